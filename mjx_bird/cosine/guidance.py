@@ -1,0 +1,146 @@
+"""Guidance law: from (reference, mass-centre state, body attitude) to the cosine generator's inputs.
+
+It acts only through the joint targets q_d of the 15 joints (Delta of Eqs. 2-3 per wing, and
+offsets of sweep, twist and tail joints); no force or torque is applied to the body.
+
+Structure (cascaded loops, all gains in ``GuidanceGains``):
+
+- energy:   Delta = Delta_trim + k_v (V_ref - V) + k_z (z_ref - z) - k_vz vz,  latched at the start
+            of each wingbeat (Delta changes from wingbeat to wingbeat, as in the paper) and faded
+            in with airspeed during the take-off dive (below ``v_flap`` the wings glide).
+- pitch:    theta_ref = theta_trim + k_zt (z_ref - z) - k_vzt vz   (clipped to +/- theta_max);
+            tail bend = k_tb (theta_ref - theta) - k_q q;   arm sweep offset = k_sw (theta_ref - theta).
+- heading:  phi_ref = k_psi wrap(psi - psi_ref) (bank toward the reference heading, clipped);
+- roll:     u = k_phi (phi_ref - phi) - k_p p;  right-wing twist offset +u, left -u (pronating a
+            wing unloads it), Delta_r = Delta (1 - k_dphi u), Delta_l = Delta (1 + k_dphi u);
+            tail twist = k_tt u + k_r r.
+
+Gains were set by hand on the default vehicle (``scripts`` in docs/design.md), and can be tuned
+by gradients (``mjx_bird.grad``). Pure functions; the controller state is a pytree.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from mjx_bird.cosine.generator import CosineParams, cosine_targets
+from mjx_bird.frames import euler_rpy, wrap_angle
+
+DEG = math.pi / 180.0
+
+
+@struct.dataclass
+class GuidanceGains:
+    """Gains of the guidance law (SI: rad, m, s). All traced, so they can be differentiated."""
+
+    delta_trim: float = 0.45  # wingbeat amplitude scale at cruise
+    delta_min: float = 0.15
+    delta_max: float = 0.8
+    k_v: float = 0.05  # Delta per m/s of speed deficit
+    k_z: float = 0.05  # Delta per m of altitude deficit
+    k_vz: float = 0.05  # Delta per m/s of climb rate
+    v_ref: float = 7.0  # m/s, cruise speed
+    v_flap: float = 3.0  # m/s: below it the wings glide (take-off dive)
+    v_flap_width: float = 2.0  # m/s over which flapping fades in
+    theta_trim: float = 0.0 * DEG
+    theta_dive: float = -40.0 * DEG  # pitch held while gliding to flight speed after release
+    theta_max: float = 15.0 * DEG
+    k_zt: float = 3.0 * DEG  # rad of pitch reference per m of altitude error
+    k_vzt: float = 3.0 * DEG  # rad of pitch reference per m/s of climb rate
+    k_tb: float = 1.5  # tail bend per rad of pitch error
+    k_q: float = 0.15  # tail bend per rad/s of pitch rate
+    k_sw: float = 0.5  # sweep offset per rad of pitch error
+    k_psi: float = 0.8  # bank per rad of heading error
+    phi_max: float = 25.0 * DEG
+    k_phi: float = 0.5  # differential twist per rad of roll error
+    k_p: float = 0.05  # differential twist per rad/s of roll rate
+    k_dphi: float = 0.5  # relative Delta asymmetry per rad of roll command
+    k_tt: float = 0.0  # tail twist per unit roll command
+    k_r: float = 0.0  # tail twist per rad/s of yaw rate
+    spread_trim: float = 20.0 * DEG  # tail spread offset: fan 65 deg open (Eq. 12)
+
+
+@struct.dataclass
+class Reference:
+    """What the guidance tracks: altitude z_ref (m), heading psi_ref (rad), speed v_ref (m/s)."""
+
+    z: jax.Array
+    psi: jax.Array
+
+
+@struct.dataclass
+class GuidanceState:
+    delta: jax.Array  # (3,) Delta latched for the current wingbeat [right, left, tail]
+    theta_prev: jax.Array  # wingbeat angle of the previous step, rad
+    params: CosineParams  # the last command (for logging)
+
+
+def init_guidance(delta0: float = 0.0) -> GuidanceState:
+    p = CosineParams.make(delta0)
+    return GuidanceState(delta=p.delta, theta_prev=jnp.asarray(0.0), params=p)
+
+
+def body_state(bird, state):
+    """Mass centre (m), trunk velocity (m/s), attitude (rad) and body rates (rad/s).
+
+    The mass centre is the one computed in the previous step's kinematics (one step, 1.85 ms, of
+    sensor delay); velocities and attitude come from the free joint's qpos/qvel.
+    """
+    d = state.data
+    com = d.subtree_com[bird.trunk_id]
+    vel = d.qvel[0:3]
+    rpy = euler_rpy(d.qpos[3:7])
+    rates = d.qvel[3:6]  # local frame: p (roll, x), q (about y: nose-down +), r (yaw, z)
+    return com, vel, rpy, rates
+
+
+def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains):
+    """One guidance update: returns the cosine params for this step and the new guidance state."""
+    com, vel, rpy, rates = body_state(bird, state)
+    phi, theta, psi = rpy[0], rpy[1], rpy[2]
+    p_rate, q_nose_up, r_rate = rates[0], -rates[1], rates[2]
+    speed = jnp.linalg.norm(vel[:2])
+    vz = vel[2]
+    dz = ref.z - com[2]
+
+    # --- energy: Delta, latched per wingbeat ---
+    d_sym = g.delta_trim + g.k_v * (g.v_ref - speed) + g.k_z * dz - g.k_vz * vz
+    fade = jax.nn.sigmoid((speed - g.v_flap) / (0.25 * g.v_flap_width))
+    d_sym = jnp.clip(d_sym, g.delta_min, g.delta_max) * fade
+
+    # --- heading -> bank -> roll ---
+    phi_ref = jnp.clip(g.k_psi * wrap_angle(psi - ref.psi), -g.phi_max, g.phi_max)
+    # Below flight speed the surfaces are stalled and roll control reverses: off until then.
+    u_roll = (g.k_phi * (phi_ref - phi) - g.k_p * p_rate) * fade
+    new_beat = state.theta < gstate.theta_prev
+    delta_new = jnp.stack([d_sym * (1 - g.k_dphi * u_roll), d_sym * (1 + g.k_dphi * u_roll), 0.0])
+    delta = jnp.where(new_beat, delta_new, gstate.delta)
+
+    # --- pitch: tail bend and sweep offsets (continuous) ---
+    theta_ref = jnp.clip(g.theta_trim + g.k_zt * dz - g.k_vzt * vz, -g.theta_max, g.theta_max)
+    theta_ref = fade * theta_ref + (1.0 - fade) * g.theta_dive
+    e_theta = theta_ref - theta
+    tail_bend = g.k_tb * e_theta - g.k_q * q_nose_up
+    sweep = g.k_sw * e_theta
+    tail_twist = g.k_tt * u_roll + g.k_r * r_rate
+    offset = jnp.zeros(15)
+    offset = offset.at[1].set(sweep).at[7].set(sweep)  # arm sweep, both wings
+    offset = offset.at[2].set(u_roll).at[8].set(-u_roll)  # arm twist, differential
+    offset = offset.at[12].set(tail_bend).at[13].set(tail_twist).at[14].set(g.spread_trim)
+    params = CosineParams(delta=delta, offset=offset)
+    return params, GuidanceState(delta=delta, theta_prev=state.theta, params=params)
+
+
+def controller(ref_fn, gains: GuidanceGains, eq5: str = "range"):
+    """A ``sim.rollout`` controller: ref_fn(bird, state) -> Reference, guidance -> q_d."""
+
+    def ctrl(bird, state, gstate):
+        ref = ref_fn(bird, state)
+        params, gstate = command(bird, state, gstate, ref, gains)
+        return cosine_targets(bird, state.theta, params, eq5), gstate
+
+    return ctrl

@@ -1,0 +1,409 @@
+"""MJCF generation from the morphology, compilation, and the JAX-side model (``BirdModel``).
+
+This is the only module where NumPy/MuJoCo structures become JAX arrays (as in MJX's ``io.py``).
+
+The MJCF is built so that MJX needs no LAPACK call and no constraint rows (see README, "What the
+simulator relies on"): ``jacobian="sparse"``, contacts and constraints disabled, joint limits stored
+in ``range`` but not enforced by constraint rows (``limited="false"``); the wingbeat generator and
+the PD loop keep joints inside them (``tests/test_flight.py`` checks this in flight).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from mjx_bird.constants import (
+    JOINT_NAMES,
+    NJOINT,
+    ROOT_JOINT,
+    SITE_NAMES,
+    SURFACES,
+    TRUNK_BODY,
+    WING_JOINTS,
+    WING_LINKS,
+)
+from mjx_bird.morphology import Morphology, seagull_vehicle
+
+
+@dataclasses.dataclass(frozen=True)
+class Physics:
+    """Environment and integration settings (SI)."""
+
+    flap_frequency_hz: float = 1.5  # paper Sec. 2.1: flown at 1.5 flaps/s
+    steps_per_degree: int = 1  # physics steps per degree of wingbeat angle
+    air_density: float = 1.225  # kg/m^3, ISA sea level
+    gravity: float = 9.81  # m/s^2
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0)  # air velocity in the world frame, m/s
+    # Divergence thresholds: any |qvel| above this (m/s or rad/s) is treated as a blown-up state.
+    qvel_limit: float = 500.0
+
+    @property
+    def timestep(self) -> float:
+        """One degree of wingbeat is a whole number of physics steps: dt = 1 / (360 f n)."""
+        return 1.0 / (360.0 * self.flap_frequency_hz * self.steps_per_degree)
+
+    def validate(self) -> None:
+        if not 0.05 <= self.flap_frequency_hz <= 20.0:
+            raise ValueError(
+                f"flap_frequency_hz must be in [0.05, 20] Hz, got {self.flap_frequency_hz}"
+            )
+        if int(self.steps_per_degree) != self.steps_per_degree or not 1 <= self.steps_per_degree <= 64:
+            raise ValueError(
+                f"steps_per_degree must be an integer in [1, 64], got {self.steps_per_degree}"
+            )
+        if not self.air_density >= 0:
+            raise ValueError(f"air_density must be >= 0 kg/m^3, got {self.air_density}")
+
+
+def _fmt(v) -> str:
+    return " ".join(f"{float(x):.6g}" for x in np.atleast_1d(v))
+
+
+def _mirror_axis(axis, side: str):
+    # Reflection y -> -y maps a hinge axis (ax, ay, az) to (-ax, ay, -az) with the same angle.
+    ax, ay, az = axis
+    return (ax, ay, az) if side == "r" else (-ax, ay, -az)
+
+
+# Hinge axes of the right wing's joints in their body frames (see morphology conventions).
+_RIGHT_AXES = {
+    "arm_dihedral": (-1.0, 0.0, 0.0),  # -y (span) rotated toward +z: wing up
+    "arm_sweep": (0.0, 0.0, 1.0),  # -y toward +x: tip forward
+    "arm_twist": (0.0, 1.0, 0.0),  # +x toward -z: leading edge down (pronation)
+    "elbow_bend": (0.0, 0.0, -1.0),  # fold backward
+    "forearm_twist": (0.0, 1.0, 0.0),
+    "wrist_bend": (0.0, 0.0, -1.0),
+}
+# The joint at the root of each wing link (the shoulder carries three).
+_LINK_JOINTS = {
+    "upper_arm": ("arm_dihedral", "arm_sweep", "arm_twist"),
+    "forearm": ("elbow_bend",),
+    "forearm_twist": ("forearm_twist",),
+    "hand": ("wrist_bend",),
+}
+
+
+def _plate_inertia(m: float, length_x: float, width_y: float):
+    ixx, iyy, it = m * width_y**2 / 12.0, m * length_x**2 / 12.0, m * 1e-4 / 12.0
+    return (ixx + it, iyy + it, ixx + iyy)
+
+
+def build_mjcf(
+    morph: Morphology | None = None,
+    physics: Physics | None = None,
+    free: bool = True,
+    trunk_pitch: float = 0.0,
+) -> str:
+    """Return the MJCF (XML string) of the vehicle.
+
+    ``free=False`` welds the trunk to the world at pitch ``trunk_pitch`` (rad, nose-up): a wind
+    tunnel for trim analysis (``mjx_bird.trim``).
+    """
+    morph = morph or seagull_vehicle()
+    physics = physics or Physics()
+    morph.validate()
+    physics.validate()
+    lims = dict(zip(JOINT_NAMES, morph.joint_limits))
+    arm = dict(zip(JOINT_NAMES, morph.armature))
+    damp = dict(zip(JOINT_NAMES, morph.damping))
+
+    def joint_xml(name, axis, pos=(0.0, 0.0, 0.0)):
+        lo, hi = lims[name]
+        return (
+            f'<joint name="{name}" type="hinge" pos="{_fmt(pos)}" axis="{_fmt(axis)}" '
+            f'limited="false" range="{lo:.6g} {hi:.6g}" armature="{arm[name]:.6g}" '
+            f'damping="{damp[name]:.6g}"/>'
+        )
+
+    def wing_xml(side: str) -> str:
+        sgn = -1.0 if side == "r" else 1.0
+        inc = morph.wing_incidence
+        # Incidence: rotation about +y by -inc (nose-up); the same for both sides under the mirror.
+        quat = (math.cos(-inc / 2), 0.0, math.sin(-inc / 2), 0.0)
+        open_tags = []
+        pos = (0.0, sgn * morph.shoulder_y, morph.shoulder_z)
+        for k, link in enumerate(WING_LINKS):
+            L, c, m = morph.seg_length[k], morph.seg_chord[k], morph.seg_mass[k]
+            body_attr = f'name="{side}_{link}" pos="{_fmt(pos)}"'
+            if k == 0:
+                body_attr += f' quat="{_fmt(quat)}"'
+            joints = "".join(
+                joint_xml(f"{side}_{j}", _mirror_axis(_RIGHT_AXES[j], side))
+                for j in _LINK_JOINTS[link]
+            )
+            # Thin-plate inertia about the segment's own centre; mass centre slightly behind the
+            # bone (the quarter-chord line at x = 0), feathers are lighter than bone.
+            # (a 1 cm plate thickness keeps the triangle inequality strict after rounding)
+            ixx, iyy, it = m * L * L / 12.0, m * c * c / 12.0, m * 1e-4 / 12.0
+            inertial = (
+                f'<inertial pos="{_fmt((-0.1 * c, sgn * L / 2, 0.0))}" mass="{m:.6g}" '
+                f'diaginertia="{_fmt((ixx + it, iyy + it, ixx + iyy))}"/>'
+            )
+            bone_r = 0.012 if k < 2 else 0.008
+            bone = (
+                f'<geom type="capsule" fromto="0 0 0 0 {sgn * L:.6g} 0" size="{bone_r}" '
+                f'material="bone" mass="0"/>'
+            )
+            # Feather planform: leading edge c/4 ahead of the bone, trailing edge 3c/4 behind.
+            feather = (
+                f'<geom type="box" pos="{_fmt((-0.25 * c, sgn * L / 2, 0.0))}" '
+                f'size="{_fmt((c / 2, L / 2, 0.004))}" material="feather" mass="0"/>'
+            )
+            # Aerodynamic site: centre on the quarter-chord line at mid-segment (force point),
+            # z axis = dorsal normal, planform 4 sx sy = c L.
+            site = (
+                f'<site name="aero_{side}_{link}" type="box" group="4" '
+                f'pos="{_fmt((0.0, sgn * L / 2, 0.0))}" size="{_fmt((c / 2, L / 2, 0.002))}" '
+                f'rgba="1 0.3 0.3 0.4"/>'
+            )
+            open_tags.append(f"<body {body_attr}>{joints}{inertial}{bone}{feather}{site}")
+            pos = (0.0, sgn * L, 0.0)
+        return "".join(open_tags) + "</body>" * len(WING_LINKS)
+
+    a, b, c = morph.trunk_semi_axes
+    mt = morph.trunk_mass
+    trunk_inertia = (mt * (b * b + c * c) / 5, mt * (a * a + c * c) / 5, mt * (a * a + b * b) / 5)
+    R = morph.tail_length
+    xc = morph.tail_centroid_frac * R
+    # Tail box: nominal planform at zero spread (the aero uses Eqs. 11-12 instead, see aero.py).
+    phi0 = morph.tail_limits[1][1]  # u_bar_14, rad: the fan's opening at q15 = 0
+    s0 = R * R * phi0 / 2.0  # sector area pi R^2 phi/(2 pi)
+    half_w = s0 / (4.0 * R / 2.0)
+    inc_t = morph.tail_incidence
+    tquat = (math.cos(-inc_t / 2), 0.0, math.sin(-inc_t / 2), 0.0)
+    tail = (
+        f'<body name="tail" pos="{_fmt((morph.tail_root_x, 0.0, 0.0))}" quat="{_fmt(tquat)}">'
+        + joint_xml("tail_bend", (0.0, 1.0, 0.0))
+        + joint_xml("tail_twist", (1.0, 0.0, 0.0))
+        # The spread hinge turns the fan about its own centroid and normal, so opening it changes
+        # the area (Eqs. 11-12) without swinging the surface sideways.
+        + joint_xml("tail_spread", (0.0, 0.0, 1.0), pos=(-xc, 0.0, 0.0))
+        + f'<inertial pos="{_fmt((-xc, 0, 0))}" mass="{morph.tail_mass:.6g}" '
+        f'diaginertia="{_fmt(_plate_inertia(morph.tail_mass, R, 2 * half_w))}"/>'
+        + f'<geom type="box" pos="{_fmt((-R / 2, 0, 0))}" size="{_fmt((R / 2, 0.6 * half_w, 0.003))}" material="feather" mass="0"/>'
+        + f'<site name="aero_tail" type="box" group="4" pos="{_fmt((-xc, 0, 0))}" '
+        f'size="{_fmt((R / 2, half_w, 0.002))}" rgba="1 0.3 0.3 0.4"/>'
+        + "</body>"
+    )
+    actuators = "".join(
+        f'<motor name="{n}" joint="{n}" gear="1" ctrllimited="true" '
+        f'ctrlrange="{-t:.6g} {t:.6g}"/>'
+        for n, t in zip(JOINT_NAMES, morph.torque_limit)
+    )
+    z0 = morph.perch_height
+    root = f'<freejoint name="{ROOT_JOINT}"/>' if free else ""
+    tp = -trunk_pitch / 2
+    trunk_quat = "" if free else f'quat="{math.cos(tp):.9g} 0 {math.sin(tp):.9g} 0"'
+    xml = f"""<mujoco model="mjx_bird_{morph.name}">
+  <compiler angle="radian" autolimits="false"/>
+  <option timestep="{physics.timestep:.9g}" gravity="0 0 {-physics.gravity:.6g}" density="0"
+          viscosity="0" integrator="Euler" jacobian="sparse" solver="CG" tolerance="1e-5"
+          iterations="1">
+    <flag contact="disable" constraint="disable" frictionloss="disable" limit="disable"/>
+  </option>
+  <default>
+    <geom contype="0" conaffinity="0" group="1"/>
+  </default>
+  <visual><global offwidth="1280" offheight="720"/><headlight ambient="0.4 0.4 0.4"/></visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.35 0.45 0.35" rgb2="0.3 0.4 0.3"
+             width="512" height="512"/>
+    <material name="ground" texture="grid" texrepeat="40 40"/>
+    <material name="bone" rgba="0.85 0.8 0.7 1"/>
+    <material name="feather" rgba="0.95 0.95 0.97 1"/>
+    <material name="body" rgba="0.92 0.92 0.95 1"/>
+    <material name="beak" rgba="0.95 0.75 0.2 1"/>
+  </asset>
+  <worldbody>
+    <light pos="0 0 30" dir="0 0 -1" directional="true"/>
+    <geom name="ground" type="plane" size="500 500 0.1" material="ground" group="0"/>
+    <body name="{TRUNK_BODY}" pos="0 0 {z0:.6g}" {trunk_quat}>
+      {root}
+      <inertial pos="{morph.trunk_com_x:.6g} 0 0" mass="{mt:.6g}" diaginertia="{_fmt(trunk_inertia)}"/>
+      <geom type="ellipsoid" size="{_fmt((a, b, c))}" material="body" mass="0"/>
+      <geom type="sphere" pos="{a * 0.95:.6g} 0 {c * 0.6:.6g}" size="{b * 0.75:.6g}" material="body" mass="0"/>
+      <geom type="capsule" fromto="{a * 1.2:.6g} 0 {c * 0.55:.6g} {a * 1.45:.6g} 0 {c * 0.45:.6g}" size="0.012" material="beak" mass="0"/>
+      <site name="com_marker" pos="{morph.trunk_com_x:.6g} 0 0" size="0.01" group="5"/>
+      {wing_xml("r")}
+      {wing_xml("l")}
+      {tail}
+    </body>
+  </worldbody>
+  <actuator>{actuators}</actuator>
+</mujoco>
+"""
+    return xml
+
+
+@struct.dataclass
+class BirdModel:
+    """Everything the JAX functions need: the MJX model plus per-joint and per-site constants.
+
+    Array fields are pytree leaves (so gains or areas can be differentiated); index tuples and
+    configs are static.
+    """
+
+    mx: mjx.Model
+    kp: jax.Array  # (15,) N m/rad, Eq. (26)
+    kd: jax.Array  # (15,) N m s/rad, Eq. (26)
+    torque_limit: jax.Array  # (15,) N m
+    q_min: jax.Array  # (15,) rad, u_min of Table 2
+    q_max: jax.Array  # (15,) rad, u_max
+    site_area: jax.Array  # (9,) m^2, 4 sx sy of each aero site
+    qpos_adr: tuple[int, ...] = struct.field(pytree_node=False)
+    dof_adr: tuple[int, ...] = struct.field(pytree_node=False)
+    site_id: tuple[int, ...] = struct.field(pytree_node=False)
+    site_body: tuple[int, ...] = struct.field(pytree_node=False)
+    trunk_id: int = struct.field(pytree_node=False)
+    nbody: int = struct.field(pytree_node=False)
+    morph: Morphology = struct.field(pytree_node=False)
+    physics: Physics = struct.field(pytree_node=False)
+    xml: str = struct.field(pytree_node=False)
+
+    @property
+    def dt(self) -> float:
+        return self.physics.timestep
+
+
+@dataclasses.dataclass(frozen=True)
+class Compiled:
+    """The C MuJoCo model and its JAX counterpart, built once."""
+
+    mj: mujoco.MjModel
+    bird: BirdModel
+
+
+def compile_mj(morph: Morphology | None = None, physics: Physics | None = None, **kw):
+    xml = build_mjcf(morph, physics, **kw)
+    return mujoco.MjModel.from_xml_string(xml), xml
+
+
+def servo_gains(mj: mujoco.MjModel, morph: Morphology) -> tuple[np.ndarray, np.ndarray]:
+    """PD gains of Eq. (26) from the joint-space inertia diagonal at the reference pose.
+
+    kp_i = M_ii w^2, kd_i = 2 zeta w M_ii with w = 2 pi f_servo: each joint, loaded by the links
+    it carries (and its armature), behaves as a second-order servo of bandwidth f_servo.
+    """
+    d = mujoco.MjData(mj)
+    mujoco.mj_forward(mj, d)
+    M = np.zeros((mj.nv, mj.nv))
+    mujoco.mj_fullM(mj, d, M)
+    dof = [mj.jnt_dofadr[mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in JOINT_NAMES]
+    mii = np.diag(M)[dof]
+    w = 2 * math.pi * morph.servo_frequency_hz
+    return mii * w * w, 2 * morph.servo_damping_ratio * w * mii
+
+
+def build(morph: Morphology | None = None, physics: Physics | None = None, **kw) -> Compiled:
+    """Build the vehicle: MJCF -> MjModel -> BirdModel (MJX). ``kw`` go to ``build_mjcf``."""
+    morph = morph or seagull_vehicle()
+    physics = physics or Physics()
+    mj, xml = compile_mj(morph, physics, **kw)
+
+    def jid(n):
+        return mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)
+
+    def sid(n):
+        return mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, n)
+
+    site_id = tuple(sid(n) for n in SITE_NAMES)
+    if min(site_id) < 0:
+        raise RuntimeError("model lacks an aero_<surface> site")
+    area = np.array([4 * mj.site_size[i, 0] * mj.site_size[i, 1] for i in site_id])
+    kp, kd = servo_gains(mj, morph)
+    lims = np.array(morph.joint_limits)
+    bird = BirdModel(
+        mx=mjx.put_model(mj, impl="jax"),
+        kp=jnp.asarray(kp, jnp.float32),
+        kd=jnp.asarray(kd, jnp.float32),
+        torque_limit=jnp.asarray(morph.torque_limit, jnp.float32),
+        q_min=jnp.asarray(lims[:, 0], jnp.float32),
+        q_max=jnp.asarray(lims[:, 1], jnp.float32),
+        site_area=jnp.asarray(area, jnp.float32),
+        qpos_adr=tuple(int(mj.jnt_qposadr[jid(n)]) for n in JOINT_NAMES),
+        dof_adr=tuple(int(mj.jnt_dofadr[jid(n)]) for n in JOINT_NAMES),
+        site_id=site_id,
+        site_body=tuple(int(mj.site_bodyid[i]) for i in site_id),
+        trunk_id=mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, TRUNK_BODY),
+        nbody=mj.nbody,
+        morph=morph,
+        physics=physics,
+        xml=xml,
+    )
+    return Compiled(mj=mj, bird=bird)
+
+
+# ----------------------------------------------------------------------------------------------
+# Geometry from the compiled model: Pennycuick's Eq. (1)
+# ----------------------------------------------------------------------------------------------
+
+
+def wing_geometry(mj: mujoco.MjModel) -> dict:
+    """Span, wing area and mass measured on the compiled model at the reference pose.
+
+    span: tip-to-tip extent (y) of the 8 wing aero-site boxes; area: sum of their planforms
+    4 sx sy; mass: sum of body masses.
+    """
+    d = mujoco.MjData(mj)
+    mujoco.mj_forward(mj, d)
+    ys, area = [], 0.0
+    for s in SURFACES[:-1]:
+        i = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, f"aero_{s}")
+        sx, sy = mj.site_size[i, :2]
+        area += 4 * sx * sy
+        R = d.site_xmat[i].reshape(3, 3)
+        for cx in (-sx, sx):
+            for cy in (-sy, sy):
+                ys.append((d.site_xpos[i] + R @ np.array([cx, cy, 0.0]))[1])
+    mass = float(np.sum(mj.body_mass))
+    span = float(max(ys) - min(ys))
+    return {"mass_kg": mass, "span_m": span, "wing_area_m2": float(area)}
+
+
+def pennycuick_frequency(mass: float, span: float, area: float, rho=1.225, g=9.81) -> float:
+    """Eq. (1): f = 1.08 (1/b) (m/rho)^(1/3) (g^2/S)^(1/4), Hz."""
+    return 1.08 / span * (mass / rho) ** (1.0 / 3.0) * (g * g / area) ** 0.25
+
+
+def describe(compiled: Compiled) -> dict:
+    """Mass, span, area, aspect ratio, wing loading, Eq. (1) frequency and the 15 joints."""
+    mj, bird = compiled.mj, compiled.bird
+    geo = wing_geometry(mj)
+    ph = bird.physics
+    f = pennycuick_frequency(geo["mass_kg"], geo["span_m"], geo["wing_area_m2"], ph.air_density, ph.gravity)
+    joints = []
+    for i, n in enumerate(JOINT_NAMES):
+        joints.append(
+            {
+                "number": i + 1,
+                "name": n,
+                "u_min_deg": math.degrees(float(bird.q_min[i])),
+                "u_max_deg": math.degrees(float(bird.q_max[i])),
+                "kp_Nm_per_rad": float(bird.kp[i]),
+                "kd_Nms_per_rad": float(bird.kd[i]),
+                "torque_limit_Nm": float(bird.torque_limit[i]),
+            }
+        )
+    return {
+        **geo,
+        "aspect_ratio": geo["span_m"] ** 2 / geo["wing_area_m2"],
+        "wing_loading_N_per_m2": geo["mass_kg"] * ph.gravity / geo["wing_area_m2"],
+        "pennycuick_frequency_hz": f,
+        "flap_frequency_hz": ph.flap_frequency_hz,
+        "timestep_s": ph.timestep,
+        "steps_per_degree": ph.steps_per_degree,
+        "nq": mj.nq,
+        "nv": mj.nv,
+        "nu": mj.nu,
+        "joints": joints,
+        "wing_joint_order": list(WING_JOINTS),
+        "njoint": NJOINT,
+    }

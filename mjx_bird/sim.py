@@ -1,0 +1,173 @@
+"""Simulation state, step and rollout: aero -> xfrc_applied -> MuJoCo rigid-body dynamics.
+
+MuJoCo's rigid-body dynamics stand in for the paper's Eqs. (13)-(24). The only external forces are
+gravity and the aerodynamics of ``aero.py``; the PD torques of ``control.py`` are internal (joint
+actuators). Nothing here writes qpos/qvel except MuJoCo's integrator.
+
+``step`` is MJX's ``forward`` + ``euler`` split open so that the aerodynamics are computed from the
+kinematics of the state the step starts from, exactly as C MuJoCo would see them with
+``xfrc_applied`` set before ``mj_step`` (tests/test_replay.py replays records in C MuJoCo).
+
+Pure functions; the caller jits and vmaps.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from mjx_bird.aero import aero
+from mjx_bird.control import pd_torque
+
+# Failure codes of State.fail
+OK, FAIL_NAN, FAIL_QVEL, FAIL_GROUND = 0, 1, 2, 3
+FAIL_REASON = {
+    FAIL_NAN: "a NaN or inf appeared in the state",
+    FAIL_QVEL: "|qvel| exceeded Physics.qvel_limit",
+    FAIL_GROUND: "the mass centre went below the ground (z < 0)",
+}
+
+
+class SimulationDiverged(RuntimeError):
+    """Raised by ``check`` when a rollout diverged."""
+
+
+@struct.dataclass
+class State:
+    """Vehicle state: MJX data, wingbeat angle Theta (rad) and the divergence flag."""
+
+    data: mjx.Data
+    theta: jax.Array  # wingbeat angle, rad, in [0, 2 pi)
+    fail: jax.Array  # int32, first failure code (0 = fine)
+    fail_time: jax.Array  # s, time of the first failure (nan if none)
+
+    @property
+    def time(self):
+        return self.data.time
+
+
+def init(bird, qpos=None, qvel=None, theta: float = 0.0) -> State:
+    """State at rest at the model's reference pose (the perch), or at the given qpos/qvel."""
+    d = mjx.make_data(bird.mx, impl="jax")
+    if qpos is not None:
+        d = d.replace(qpos=jnp.asarray(qpos, d.qpos.dtype))
+    if qvel is not None:
+        d = d.replace(qvel=jnp.asarray(qvel, d.qvel.dtype))
+    return State(
+        data=d,
+        theta=jnp.asarray(theta, jnp.float32),
+        fail=jnp.asarray(OK, jnp.int32),
+        fail_time=jnp.asarray(jnp.nan, jnp.float32),
+    )
+
+
+def mass_centre(bird, d) -> jax.Array:
+    """Mass centre of the whole vehicle (m), valid after fwd_position of this state."""
+    return d.subtree_com[bird.trunk_id]
+
+
+def _dynamics(bird, d, ctrl, aero_on: bool):
+    m = bird.mx
+    d = d.replace(ctrl=ctrl)
+    d = mjx.fwd_position(m, d)
+    d = mjx.fwd_velocity(m, d)
+    if aero_on:
+        a = aero(bird, d)
+        xfrc = a["xfrc"]
+    else:
+        xfrc = jnp.zeros_like(d.xfrc_applied)
+    d = d.replace(xfrc_applied=xfrc)
+    d = mjx.fwd_actuation(m, d)
+    d = mjx.fwd_acceleration(m, d)
+    # No constraint rows (constraint flag disabled): qacc is the unconstrained acceleration.
+    d = d.replace(qacc=d.qacc_smooth)
+    com = mass_centre(bird, d)
+    d = mjx.euler(m, d)
+    return d, xfrc, com
+
+
+def step(bird, state: State, q_d: jax.Array, qd_dot: jax.Array, aero_on: bool = True):
+    """Advance one physics step under joint targets q_d (rad) and their rates (rad/s).
+
+    Returns (new_state, info) with info = {ctrl (15,), xfrc (nbody, 6), com (3,)}: the torque and
+    wrench applied during the step and the mass centre of the state the step started from.
+    """
+    d0 = state.data
+    ctrl = pd_torque(bird, d0.qpos, d0.qvel, q_d, qd_dot)
+    d, xfrc, com = _dynamics(bird, d0, ctrl, aero_on)
+    omega = 2.0 * jnp.pi * bird.physics.flap_frequency_hz
+    theta = jnp.mod(state.theta + omega * bird.dt, 2.0 * jnp.pi)
+    code = jnp.where(
+        ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))),
+        FAIL_NAN,
+        jnp.where(
+            jnp.max(jnp.abs(d.qvel)) > bird.physics.qvel_limit,
+            FAIL_QVEL,
+            jnp.where(com[2] < 0.0, FAIL_GROUND, OK),
+        ),
+    ).astype(jnp.int32)
+    first = (state.fail == OK) & (code != OK)
+    new = State(
+        data=d,
+        theta=theta,
+        fail=jnp.where(state.fail == OK, code, state.fail),
+        fail_time=jnp.where(first, d0.time, state.fail_time),
+    )
+    return new, {"ctrl": ctrl, "xfrc": xfrc, "com": com}
+
+
+# A controller maps (bird, state, controller_state) -> ((q_d, qd_dot), controller_state).
+Controller = Callable
+
+
+def rollout(bird, state: State, controller: Controller, ctrl_state, n_steps: int,
+            aero_on: bool = True, record: bool = True):
+    """``lax.scan`` of ``step`` under a controller for n_steps (static).
+
+    Returns (final_state, final_ctrl_state, records). Records (if ``record``) hold, for every step
+    k, the state the step started from (time, qpos, qvel, theta, com) and the ctrl and
+    xfrc_applied applied during it, plus the joint targets.
+    """
+
+    def body(carry, _):
+        s, cs = carry
+        (q_d, qd_dot), cs = controller(bird, s, cs)
+        s1, info = step(bird, s, q_d, qd_dot, aero_on)
+        rec = None
+        if record:
+            rec = {
+                "time": s.data.time,
+                "qpos": s.data.qpos,
+                "qvel": s.data.qvel,
+                "theta": s.theta,
+                "com": info["com"],
+                "ctrl": info["ctrl"],
+                "xfrc_applied": info["xfrc"],
+                "q_d": q_d,
+            }
+        return (s1, cs), rec
+
+    (state, ctrl_state), recs = jax.lax.scan(body, (state, ctrl_state), None, length=n_steps)
+    return state, ctrl_state, recs
+
+
+def check(state: State, what: str = "simulation") -> None:
+    """Raise SimulationDiverged (with time and reason) if the state or any batch member failed."""
+    fail = np.asarray(state.fail)
+    if np.all(fail == OK):
+        return
+    idx = np.argwhere(fail != OK)
+    first = tuple(idx[0]) if fail.ndim else ()
+    code = int(fail[first]) if fail.ndim else int(fail)
+    t = float(np.asarray(state.fail_time)[first]) if fail.ndim else float(state.fail_time)
+    member = f" (batch member {first})" if fail.ndim else ""
+    raise SimulationDiverged(
+        f"{what} diverged at t = {t:.4f} s{member}: {FAIL_REASON.get(code, code)}. "
+        "Check the joint gains, the timestep (Physics.steps_per_degree) and the command; "
+        f"{int(np.sum(fail != OK))} of {fail.size} runs failed."
+    )
