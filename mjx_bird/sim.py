@@ -71,6 +71,13 @@ def mass_centre(bird, d) -> jax.Array:
     return d.subtree_com[bird.trunk_id]
 
 
+def mass_centre_of(bird, d) -> jax.Array:
+    """Mass centre (m) of the state's qpos, computing the kinematics it needs."""
+    d = mjx.kinematics(bird.mx, d)
+    d = mjx.com_pos(bird.mx, d)
+    return d.subtree_com[bird.trunk_id]
+
+
 def _dynamics(bird, d, ctrl, aero_on: bool):
     m = bird.mx
     d = d.replace(ctrl=ctrl)

@@ -1,0 +1,71 @@
+"""Flight records: ``record.npz`` + ``model.xml``, replayable in C MuJoCo.
+
+``record.npz`` holds, for every physics step k: ``time[k]`` (s), the state the step started from
+``qpos[k]``, ``qvel[k]`` (the state its aerodynamics were computed from), the ``ctrl[k]`` (N m) and
+``xfrc_applied[k]`` (nbody x 6, N and N m) applied during it, plus ``q_d[k]`` (rad), ``theta[k]``
+(rad) and ``com[k]`` (m, the mass centre of that state). ``model.xml`` is the exact MJCF used.
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+
+RECORD_KEYS = ("time", "qpos", "qvel", "ctrl", "xfrc_applied", "q_d", "theta", "com")
+
+
+def save_record(out_dir: str, recs: dict, xml: str, extra: dict | None = None) -> str:
+    """Write ``out_dir/record.npz`` and ``out_dir/model.xml``; returns the npz path."""
+    os.makedirs(out_dir, exist_ok=True)
+    arrays = {k: np.asarray(recs[k]) for k in RECORD_KEYS if k in recs}
+    if extra:
+        arrays.update({k: np.asarray(v) for k, v in extra.items()})
+    path = os.path.join(out_dir, "record.npz")
+    np.savez_compressed(path, **arrays)
+    with open(os.path.join(out_dir, "model.xml"), "w") as f:
+        f.write(xml)
+    return path
+
+
+def load_record(path: str) -> tuple[dict, mujoco.MjModel]:
+    """Load ``record.npz`` (a file or its folder) and the ``model.xml`` beside it."""
+    if os.path.isdir(path):
+        path = os.path.join(path, "record.npz")
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"no flight record at {path!r} (expected record.npz)")
+    with np.load(path) as z:
+        rec = {k: z[k] for k in z.files}
+    missing = [k for k in ("time", "qpos", "qvel", "ctrl", "xfrc_applied") if k not in rec]
+    if missing:
+        raise ValueError(f"{path}: record lacks {missing}")
+    xml_path = os.path.join(os.path.dirname(path), "model.xml")
+    if not os.path.exists(xml_path):
+        raise FileNotFoundError(f"{xml_path} missing: a record needs the model it was flown with")
+    return rec, mujoco.MjModel.from_xml_path(xml_path)
+
+
+def replay_c(mj: mujoco.MjModel, rec: dict, start: int = 0, n: int = 100) -> dict:
+    """Replay steps [start, start + n) in C MuJoCo from the recorded state at ``start``.
+
+    Sets ctrl and xfrc_applied as recorded and calls ``mj_step``; returns the C trajectory
+    (qpos, qvel after each step) beside the recorded states it should match.
+    """
+    d = mujoco.MjData(mj)
+    d.qpos[:] = rec["qpos"][start]
+    d.qvel[:] = rec["qvel"][start]
+    d.time = float(rec["time"][start])
+    qpos, qvel = [], []
+    for k in range(start, start + n):
+        d.ctrl[:] = rec["ctrl"][k]
+        d.xfrc_applied[:] = rec["xfrc_applied"][k]
+        mujoco.mj_step(mj, d)
+        qpos.append(d.qpos.copy())
+        qvel.append(d.qvel.copy())
+    return {
+        "qpos": np.array(qpos),
+        "qvel": np.array(qvel),
+        "qpos_rec": rec["qpos"][start + 1 : start + n + 1],
+        "qvel_rec": rec["qvel"][start + 1 : start + n + 1],
+    }
