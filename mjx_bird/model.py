@@ -3,9 +3,11 @@
 This is the only module where NumPy/MuJoCo structures become JAX arrays (as in MJX's ``io.py``).
 
 The MJCF is built so that MJX needs no LAPACK call and no constraint rows (see README, "What the
-simulator relies on"): ``jacobian="sparse"``, contacts and constraints disabled, joint limits stored
-in ``range`` but not enforced by constraint rows (``limited="false"``); the wingbeat generator and
-the PD loop keep joints inside them (``tests/test_flight.py`` checks this in flight).
+simulator relies on"): ``jacobian="sparse"``, contacts and constraints disabled. Each joint's
+``range`` holds its mechanical stops, [u_min - m, u_max + m] with m = ``Morphology.stop_margin``,
+but no constraint row enforces them (``limited="false"``): the wingbeat generator never asks for an
+angle outside [u_min, u_max] and the PD loop keeps the joints inside the stops (measured in flight:
+``flight.joint_limit_report``, tests/test_flight.py).
 """
 
 from __future__ import annotations
@@ -117,6 +119,7 @@ def build_mjcf(
 
     def joint_xml(name, axis, pos=(0.0, 0.0, 0.0)):
         lo, hi = lims[name]
+        lo, hi = lo - morph.stop_margin, hi + morph.stop_margin  # mechanical stops
         return (
             f'<joint name="{name}" type="hinge" pos="{_fmt(pos)}" axis="{_fmt(axis)}" '
             f'limited="false" range="{lo:.6g} {hi:.6g}" armature="{arm[name]:.6g}" '

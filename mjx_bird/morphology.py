@@ -80,11 +80,15 @@ class Morphology:
         # docs/design.md. Most of the twist is supination in the up-stroke, which unloads it.
         _deg(-90.0, 90.0),  # 1 arm dihedral: the paper's +/-90 deg stroke
         _deg(-15.0, 25.0),  # 2 arm sweep: forward in the down-stroke, back in the up-stroke
-        _deg(-30.0, 5.0),  # 3 arm twist (pronation +)
+        _deg(-30.0, 20.0),  # 3 arm twist (pronation +); headroom for roll control
         _deg(0.0, 10.0),  # 4 elbow bend (fold +)
-        _deg(-10.0, 5.0),  # 5 forearm twist (pronation +)
+        _deg(-15.0, 15.0),  # 5 forearm twist (pronation +)
         _deg(0.0, 55.0),  # 6 wrist bend (fold +): the hand folds back in the up-stroke
     )
+    # Mechanical stops of the MJCF joints lie this far outside [u_min, u_max]: the generator never
+    # asks for an angle beyond u_min/u_max, and the PD servo's tracking error under load (measured
+    # at most ~2.6 deg, at the wrist, in a 60 s flight) stays inside the stops.
+    stop_margin: float = 5.0 * DEG
     tail_limits: tuple[tuple[float, float], ...] = (
         _deg(-30.0, 30.0),  # 13 tail bend
         _deg(-30.0, 30.0),  # 14 tail twist

@@ -37,31 +37,35 @@ DEG = math.pi / 180.0
 class GuidanceGains:
     """Gains of the guidance law (SI: rad, m, s). All traced, so they can be differentiated."""
 
-    delta_trim: float = 0.45  # wingbeat amplitude scale at cruise
+    delta_trim: float = 0.3894  # wingbeat amplitude scale at cruise
     delta_min: float = 0.15
     delta_max: float = 0.8
-    k_v: float = 0.05  # Delta per m/s of speed deficit
-    k_z: float = 0.05  # Delta per m of altitude deficit
-    k_vz: float = 0.05  # Delta per m/s of climb rate
-    v_ref: float = 7.0  # m/s, cruise speed
-    v_flap: float = 3.0  # m/s: below it the wings glide (take-off dive)
+    delta_step: float = 0.1397  # largest change of Delta from one wingbeat to the next
+    k_v: float = 0.1426  # Delta per m/s of speed deficit
+    k_z: float = 0.02522  # Delta per m of altitude deficit
+    k_vz: float = 0.03769  # Delta per m/s of climb rate
+    v_ref: float = 5.915  # m/s, cruise speed
+    v_flap: float = 4.194  # m/s: below it the wings glide (take-off dive)
     v_flap_width: float = 2.0  # m/s over which flapping fades in
-    theta_trim: float = 0.0 * DEG
-    theta_dive: float = -40.0 * DEG  # pitch held while gliding to flight speed after release
+    theta_trim: float = -0.09238
+    theta_dive: float = -0.7161  # pitch held while gliding to flight speed after release
     theta_max: float = 15.0 * DEG
-    k_zt: float = 3.0 * DEG  # rad of pitch reference per m of altitude error
-    k_vzt: float = 3.0 * DEG  # rad of pitch reference per m/s of climb rate
-    k_tb: float = 1.5  # tail bend per rad of pitch error
-    k_q: float = 0.15  # tail bend per rad/s of pitch rate
-    k_sw: float = 0.5  # sweep offset per rad of pitch error
-    k_psi: float = 0.8  # bank per rad of heading error
+    tau_theta: float = 0.4024  # s, first-order filter on the pitch reference
+    k_zt: float = 0.04377  # rad of pitch reference per m of altitude error
+    k_vzt: float = 0.07997  # rad of pitch reference per m/s of climb rate
+    k_tb: float = 2.683  # tail bend per rad of pitch error
+    k_q: float = 0.09812  # tail bend per rad/s of pitch rate
+    k_sw: float = 0.7461  # sweep offset per rad of pitch error
+    k_psi: float = 0.5556  # bank per rad of heading error
     phi_max: float = 25.0 * DEG
-    k_phi: float = 0.5  # differential twist per rad of roll error
-    k_p: float = 0.05  # differential twist per rad/s of roll rate
-    k_dphi: float = 0.5  # relative Delta asymmetry per rad of roll command
+    k_phi: float = 0.09989  # differential twist per rad of roll error
+    k_p: float = 0.0277  # differential twist per rad/s of roll rate
+    k_beta: float = 0.2023  # Delta asymmetry per rad of sideslip (nose left of the velocity +)
+    k_yr: float = 0.07797  # Delta asymmetry per rad/s of yaw rate
+    twist_trim: float = 0.005895  # arm twist offset at cruise
     k_tt: float = 0.0  # tail twist per unit roll command
     k_r: float = 0.0  # tail twist per rad/s of yaw rate
-    spread_trim: float = 20.0 * DEG  # tail spread offset: fan 65 deg open (Eq. 12)
+    spread_trim: float = 0.2698  # tail spread offset: fan 65 deg open (Eq. 12)
 
 
 @struct.dataclass
@@ -76,12 +80,15 @@ class Reference:
 class GuidanceState:
     delta: jax.Array  # (3,) Delta latched for the current wingbeat [right, left, tail]
     theta_prev: jax.Array  # wingbeat angle of the previous step, rad
+    theta_ref: jax.Array  # filtered pitch reference, rad
     params: CosineParams  # the last command (for logging)
 
 
 def init_guidance(delta0: float = 0.0) -> GuidanceState:
     p = CosineParams.make(delta0)
-    return GuidanceState(delta=p.delta, theta_prev=jnp.asarray(0.0), params=p)
+    return GuidanceState(
+        delta=p.delta, theta_prev=jnp.asarray(0.0), theta_ref=jnp.asarray(0.0), params=p
+    )
 
 
 def body_state(bird, state):
@@ -117,22 +124,32 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     # Below flight speed the surfaces are stalled and roll control reverses: off until then.
     u_roll = (g.k_phi * (phi_ref - phi) - g.k_p * p_rate) * fade
     new_beat = state.theta < gstate.theta_prev
-    delta_new = jnp.stack([d_sym * (1 - g.k_dphi * u_roll), d_sym * (1 + g.k_dphi * u_roll), 0.0])
+    d_prev = 0.5 * (gstate.delta[0] + gstate.delta[1])
+    d_sym = jnp.clip(d_sym, d_prev - g.delta_step, d_prev + g.delta_step)
+    # Yaw: more flapping on one wing yaws away from it (differential thrust); aligns the body
+    # with its velocity and damps yaw rate. Sideslip beta = heading - course.
+    course = jnp.arctan2(vel[1], vel[0])
+    beta = wrap_angle(psi - course) * fade
+    d_yaw = jnp.clip(g.k_beta * beta + g.k_yr * r_rate, -0.15, 0.15) * fade
+    delta_new = jnp.stack([d_sym - d_yaw, d_sym + d_yaw, 0.0])
     delta = jnp.where(new_beat, delta_new, gstate.delta)
 
     # --- pitch: tail bend and sweep offsets (continuous) ---
     theta_ref = jnp.clip(g.theta_trim + g.k_zt * dz - g.k_vzt * vz, -g.theta_max, g.theta_max)
     theta_ref = fade * theta_ref + (1.0 - fade) * g.theta_dive
+    theta_ref = gstate.theta_ref + (theta_ref - gstate.theta_ref) * (bird.dt / g.tau_theta)
     e_theta = theta_ref - theta
     tail_bend = g.k_tb * e_theta - g.k_q * q_nose_up
     sweep = g.k_sw * e_theta
     tail_twist = g.k_tt * u_roll + g.k_r * r_rate
     offset = jnp.zeros(15)
     offset = offset.at[1].set(sweep).at[7].set(sweep)  # arm sweep, both wings
-    offset = offset.at[2].set(u_roll).at[8].set(-u_roll)  # arm twist, differential
+    offset = offset.at[2].set(g.twist_trim + u_roll).at[8].set(g.twist_trim - u_roll)
     offset = offset.at[12].set(tail_bend).at[13].set(tail_twist).at[14].set(g.spread_trim)
     params = CosineParams(delta=delta, offset=offset)
-    return params, GuidanceState(delta=delta, theta_prev=state.theta, params=params)
+    return params, GuidanceState(
+        delta=delta, theta_prev=state.theta, theta_ref=theta_ref, params=params
+    )
 
 
 def controller(ref_fn, gains: GuidanceGains, eq5: str = "range"):
