@@ -79,8 +79,10 @@ def simulate(bird, state, controller, cstate, seconds: float, controller_key=Non
 def hold_reference(z: float, psi: float = 0.0):
     """Reference of the free flight: constant altitude z (m) and heading psi (rad)."""
 
-    def ref_fn(bird, state):
-        return G.Reference(z=jnp.asarray(z, jnp.float32), psi=jnp.asarray(psi, jnp.float32))
+    def ref_fn(bird, state, rstate):
+        ref = G.Reference(z=jnp.asarray(z, jnp.float32), psi=jnp.asarray(psi, jnp.float32),
+                          vz=jnp.asarray(0.0, jnp.float32))
+        return ref, rstate
 
     return ref_fn
 
@@ -180,7 +182,7 @@ def fly(bird, seconds: float = 60.0, gains: G.GuidanceGains | None = None, eq5: 
     ctrl = G.controller(ref, gains, eq5)
     t0 = time.time()
     state = sim.init(bird)
-    _, _, records = simulate(bird, state, ctrl, G.init_guidance(), seconds,
+    _, _, records = simulate(bird, state, ctrl, (G.init_guidance(), jnp.zeros(())), seconds,
                              controller_key=("fly", eq5, gains), progress=progress, desc="fly")
     wall = time.time() - t0
     summary = {

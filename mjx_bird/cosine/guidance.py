@@ -5,15 +5,19 @@ offsets of sweep, twist and tail joints); no force or torque is applied to the b
 
 Structure (cascaded loops, all gains in ``GuidanceGains``):
 
-- energy:   Delta = Delta_trim + k_v (V_ref - V) + k_z (z_ref - z) - k_vz vz,  latched at the start
+- energy:   Delta = Delta_trim + k_v (V_ref - V) + k_z (z_ref - z) + k_vz (vz_ref - vz), latched at the start
             of each wingbeat (Delta changes from wingbeat to wingbeat, as in the paper) and faded
             in with airspeed during the take-off dive (below ``v_flap`` the wings glide).
-- pitch:    theta_ref = theta_trim + k_zt (z_ref - z) - k_vzt vz   (clipped to +/- theta_max);
+- pitch:    theta_ref = theta_trim + k_zt (z_ref - z) + k_vzt (vz_ref - vz) + k_zi int(z_ref - z)
+            (clipped to +/- theta_max, low-passed with tau_theta);
             tail bend = k_tb (theta_ref - theta) - k_q q;   arm sweep offset = k_sw (theta_ref - theta).
 - heading:  phi_ref = k_psi wrap(psi - psi_ref) (bank toward the reference heading, clipped);
 - roll:     u = k_phi (phi_ref - phi) - k_p p;  right-wing twist offset +u, left -u (pronating a
-            wing unloads it), Delta_r = Delta (1 - k_dphi u), Delta_l = Delta (1 + k_dphi u);
-            tail twist = k_tt u + k_r r.
+            wing unloads it; measured 0.74 N m of roll per degree of differential twist at 7 m/s);
+- yaw:      Delta_r = Delta - dy, Delta_l = Delta + dy with dy = k_beta beta + k_yr r (beta the
+            sideslip): flapping one wing harder yaws away from it (differential thrust; flat-plate
+            wings and tail give almost no weathercock stability, and the tail twist is weak:
+            0.06 N m per 10 deg), tail twist = k_tt u + k_r r (0 by default).
 
 Gains were set by hand on the default vehicle (``scripts`` in docs/design.md), and can be tuned
 by gradients (``mjx_bird.grad``). Pure functions; the controller state is a pytree.
@@ -52,16 +56,18 @@ class GuidanceGains:
     theta_max: float = 15.0 * DEG
     tau_theta: float = 0.4024  # s, first-order filter on the pitch reference
     k_zt: float = 0.04377  # rad of pitch reference per m of altitude error
-    k_vzt: float = 0.07997  # rad of pitch reference per m/s of climb rate
+    k_vzt: float = 0.07997  # rad of pitch reference per m/s of climb-rate error
+    k_zi: float = 0.0  # rad of pitch reference per m s of integrated altitude error
+    zi_max: float = 20.0  # m s, clamp of the altitude integral (anti wind-up)
     k_tb: float = 2.683  # tail bend per rad of pitch error
     k_q: float = 0.09812  # tail bend per rad/s of pitch rate
     k_sw: float = 0.7461  # sweep offset per rad of pitch error
-    k_psi: float = 0.5556  # bank per rad of heading error
+    k_psi: float = 0.5164  # bank per rad of heading error
     phi_max: float = 25.0 * DEG
-    k_phi: float = 0.09989  # differential twist per rad of roll error
-    k_p: float = 0.0277  # differential twist per rad/s of roll rate
-    k_beta: float = 0.2023  # Delta asymmetry per rad of sideslip (nose left of the velocity +)
-    k_yr: float = 0.07797  # Delta asymmetry per rad/s of yaw rate
+    k_phi: float = 0.2013  # differential twist per rad of roll error
+    k_p: float = 0.03032  # differential twist per rad/s of roll rate
+    k_beta: float = 0.1918  # Delta asymmetry per rad of sideslip (nose left of the velocity +)
+    k_yr: float = 0.09885  # Delta asymmetry per rad/s of yaw rate
     twist_trim: float = 0.005895  # arm twist offset at cruise
     k_tt: float = 0.0  # tail twist per unit roll command
     k_r: float = 0.0  # tail twist per rad/s of yaw rate
@@ -70,10 +76,11 @@ class GuidanceGains:
 
 @struct.dataclass
 class Reference:
-    """What the guidance tracks: altitude z_ref (m), heading psi_ref (rad), speed v_ref (m/s)."""
+    """What the guidance tracks: altitude z (m), heading psi (rad), climb rate vz (m/s)."""
 
     z: jax.Array
     psi: jax.Array
+    vz: jax.Array = 0.0
 
 
 @struct.dataclass
@@ -81,13 +88,15 @@ class GuidanceState:
     delta: jax.Array  # (3,) Delta latched for the current wingbeat [right, left, tail]
     theta_prev: jax.Array  # wingbeat angle of the previous step, rad
     theta_ref: jax.Array  # filtered pitch reference, rad
+    z_int: jax.Array  # integral of the altitude error while flapping, m s
     params: CosineParams  # the last command (for logging)
 
 
 def init_guidance(delta0: float = 0.0) -> GuidanceState:
     p = CosineParams.make(delta0)
     return GuidanceState(
-        delta=p.delta, theta_prev=jnp.asarray(0.0), theta_ref=jnp.asarray(0.0), params=p
+        delta=p.delta, theta_prev=jnp.asarray(0.0), theta_ref=jnp.asarray(0.0),
+        z_int=jnp.asarray(0.0), params=p,
     )
 
 
@@ -115,7 +124,7 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     dz = ref.z - com[2]
 
     # --- energy: Delta, latched per wingbeat ---
-    d_sym = g.delta_trim + g.k_v * (g.v_ref - speed) + g.k_z * dz - g.k_vz * vz
+    d_sym = g.delta_trim + g.k_v * (g.v_ref - speed) + g.k_z * dz + g.k_vz * (ref.vz - vz)
     fade = jax.nn.sigmoid((speed - g.v_flap) / (0.25 * g.v_flap_width))
     d_sym = jnp.clip(d_sym, g.delta_min, g.delta_max) * fade
 
@@ -135,7 +144,9 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     delta = jnp.where(new_beat, delta_new, gstate.delta)
 
     # --- pitch: tail bend and sweep offsets (continuous) ---
-    theta_ref = jnp.clip(g.theta_trim + g.k_zt * dz - g.k_vzt * vz, -g.theta_max, g.theta_max)
+    z_int = jnp.clip(gstate.z_int + fade * dz * bird.dt, -g.zi_max, g.zi_max)
+    theta_ref = g.theta_trim + g.k_zt * dz + g.k_vzt * (ref.vz - vz) + g.k_zi * z_int
+    theta_ref = jnp.clip(theta_ref, -g.theta_max, g.theta_max)
     theta_ref = fade * theta_ref + (1.0 - fade) * g.theta_dive
     theta_ref = gstate.theta_ref + (theta_ref - gstate.theta_ref) * (bird.dt / g.tau_theta)
     e_theta = theta_ref - theta
@@ -148,16 +159,21 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     offset = offset.at[12].set(tail_bend).at[13].set(tail_twist).at[14].set(g.spread_trim)
     params = CosineParams(delta=delta, offset=offset)
     return params, GuidanceState(
-        delta=delta, theta_prev=state.theta, theta_ref=theta_ref, params=params
+        delta=delta, theta_prev=state.theta, theta_ref=theta_ref, z_int=z_int, params=params
     )
 
 
 def controller(ref_fn, gains: GuidanceGains, eq5: str = "range"):
-    """A ``sim.rollout`` controller: ref_fn(bird, state) -> Reference, guidance -> q_d."""
+    """A ``sim.rollout`` controller over the state (guidance state, reference state).
 
-    def ctrl(bird, state, gstate):
-        ref = ref_fn(bird, state)
+    ``ref_fn(bird, state, rstate) -> (Reference, rstate)`` supplies the reference (a constant hold,
+    or a path follower with its own progress state).
+    """
+
+    def ctrl(bird, state, cstate):
+        gstate, rstate = cstate
+        ref, rstate = ref_fn(bird, state, rstate)
         params, gstate = command(bird, state, gstate, ref, gains)
-        return cosine_targets(bird, state.theta, params, eq5), gstate
+        return cosine_targets(bird, state.theta, params, eq5), (gstate, rstate)
 
     return ctrl
