@@ -90,7 +90,8 @@ def turn_radii(points: np.ndarray) -> np.ndarray:
     a = np.linalg.norm(p[1:-1] - p[:-2], axis=1)
     b = np.linalg.norm(p[2:] - p[1:-1], axis=1)
     c = np.linalg.norm(p[2:] - p[:-2], axis=1)
-    cross = np.abs(np.cross(p[1:-1] - p[:-2], p[2:] - p[:-2]))
+    u, v = p[1:-1] - p[:-2], p[2:] - p[:-2]
+    cross = np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
     with np.errstate(divide="ignore", invalid="ignore"):
         r = a * b * c / (2.0 * cross)
     return np.where(cross < 1e-12, np.inf, r)

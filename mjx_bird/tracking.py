@@ -131,8 +131,8 @@ def flight_time(bird, points: np.ndarray, v_cruise: float = 7.5, extra_s: float 
 
 def track(bird, points: np.ndarray, seconds: float | None = None,
           gains: G.GuidanceGains | None = None, fgains: FollowerGains | None = None,
-          eq5: str = "range", progress: bool = True, name: str = "path"):
-    """Fly the path from rest at the perch; returns (records, metrics, summary)."""
+          eq5: str = "range", progress: bool = True, name: str = "path", state=None):
+    """Fly the path from rest at the perch (or from ``state``); returns (records, metrics, summary)."""
     points = paths.validate(points, name)
     gains = gains or G.GuidanceGains()
     fgains = fgains or FollowerGains()
@@ -141,7 +141,7 @@ def track(bird, points: np.ndarray, seconds: float | None = None,
     t0 = time.time()
     cstate = (G.init_guidance(), jnp.asarray(0, jnp.int32))
     _, _, records = flight.simulate(
-        bird, sim.init(bird), ctrl, cstate, seconds,
+        bird, sim.init(bird) if state is None else state, ctrl, cstate, seconds,
         controller_key=("track", name, points.tobytes(), gains, fgains, eq5),
         progress=progress, desc=f"track {name}")
     wall = time.time() - t0
