@@ -1,0 +1,14 @@
+"""Benchmark suite (issue 6): C MuJoCo baseline vs the batched MJX population evaluation.
+
+    python experiments/bench.py --out runs/bench
+"""
+
+import argparse
+import sys
+
+from mjx_bird import bench
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__)
+    bench.add_arguments(ap)
+    sys.exit(bench.main(ap.parse_args()))

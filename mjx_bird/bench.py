@@ -1,0 +1,240 @@
+"""Benchmarks (``mjx-bird bench``): C MuJoCo baseline vs batched MJX population evaluation.
+
+Every figure is the median of ``reps`` timed repetitions after compilation, on this machine.
+Writes ``bench.json`` (keys documented in ``run``) and prints a table.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjx_bird import model, sim
+from mjx_bird.cosine.generator import CosineParams, cosine_targets
+
+PAPER_GA_EVALS = 100 * 1000 * 360  # P x G x degrees of one wingbeat (paper, Sec. 5.3)
+
+
+def _median_time(fn, reps):
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def c_mujoco_steps_per_s(mj: mujoco.MjModel, n_steps: int, reps: int) -> float:
+    """C MuJoCo ``mj_step`` in a loop, aero off, ctrl 0: steps/s on one core."""
+    d = mujoco.MjData(mj)
+
+    def run():
+        mujoco.mj_resetData(mj, d)
+        for _ in range(n_steps):
+            mujoco.mj_step(mj, d)
+
+    return n_steps / _median_time(run, reps)
+
+
+def _cosine_ctrl(bird, s, p):
+    return cosine_targets(bird, s.theta, p), p
+
+
+def population_rollout(bird, n_steps: int, checkpoint: bool = False):
+    """jit(vmap(rollout)) of a population under the cosine generator, aero on; returns fn(states, params)."""
+
+    def one(state, params):
+        def body(s, _):
+            (q_d, qd), _ = _cosine_ctrl(bird, s, params)
+            s, info = sim.step(bird, s, q_d, qd)
+            return s, info["com"]
+
+        body_fn = jax.checkpoint(body) if checkpoint else body
+        s, com = jax.lax.scan(body_fn, state, None, length=n_steps)
+        return s, com[-1]
+
+    return jax.jit(jax.vmap(one))
+
+
+def _batch(bird, n: int):
+    rng = np.random.default_rng(0)
+    qvel = np.zeros((n, bird.mx.nv), np.float32)
+    qvel[:, 0] = 6.0 + rng.uniform(-1, 1, n)
+    states = jax.vmap(lambda v: sim.init(bird, qvel=v))(jnp.asarray(qvel))
+    params = jax.vmap(lambda d: CosineParams.make(d))(jnp.asarray(rng.uniform(0.2, 0.5, n), jnp.float32))
+    return states, params
+
+
+def population_rate(bird, batch: int, n_steps: int, reps: int) -> dict:
+    """Env-steps/s of the batched population evaluation and its compile time."""
+    states, params = _batch(bird, batch)
+    fn = population_rollout(bird, n_steps)
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(states, params))
+    compile_s = time.perf_counter() - t0
+    t = _median_time(lambda: jax.block_until_ready(fn(states, params)), reps)
+    rate = batch * n_steps / t
+    return {"env_steps_per_s": rate, "evaluations_per_s": rate / bird.physics.steps_per_degree,
+            "compile_s": compile_s, "seconds_per_call": t}
+
+
+def cosine_realtime(bird, seconds: float, reps: int) -> float:
+    """One vehicle under the cosine generator and guidance: simulated seconds per wall second."""
+    from mjx_bird import flight
+    from mjx_bird.cosine import guidance as G
+
+    ctrl = G.controller(flight.hold_reference(bird.morph.perch_height), G.GuidanceGains())
+    n = int(round(seconds / bird.dt))
+    fn = jax.jit(lambda s, c: sim.rollout(bird, s, ctrl, c, n, record=False)[0])
+    s0, c0 = sim.init(bird), (G.init_guidance(), jnp.zeros(()))
+    jax.block_until_ready(fn(s0, c0))
+    return seconds / _median_time(lambda: jax.block_until_ready(fn(s0, c0)), reps)
+
+
+def ga_generation_compile_s(bird, population: int) -> float | None:
+    """Compile time of one GA generation (mjx_bird.ga), or None if the GA is unavailable."""
+    try:
+        from mjx_bird.ga import bench_generation  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    return float(bench_generation(bird, population))
+
+
+_GRAD_CHILD = r"""
+import json, resource, sys, time
+import jax, jax.numpy as jnp
+from mjx_bird import model, sim
+from mjx_bird.cosine.generator import CosineParams, cosine_targets
+n, ckpt = int(sys.argv[1]), sys.argv[2] == "1"
+bird = model.build().bird
+s0 = sim.init(bird, qvel=jnp.zeros(bird.mx.nv).at[0].set(6.0))
+def loss(delta):
+    p = CosineParams.make(delta)
+    def body(s, _):
+        q_d, qd = cosine_targets(bird, s.theta, p)
+        s, info = sim.step(bird, s, q_d, qd)
+        return s, info["com"]
+    body = jax.checkpoint(body) if ckpt else body
+    s, com = jax.lax.scan(body, s0, None, length=n)
+    return jnp.mean((com - com[0] - jnp.array([3.0, 0.0, 0.0])) ** 2)
+g = jax.jit(jax.grad(loss))
+jax.block_until_ready(g(0.3))
+t0 = time.perf_counter(); jax.block_until_ready(g(0.31)); t1 = time.perf_counter() - t0
+print(json.dumps({"s": t1, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+
+def gradient_wingbeat(n_steps: int, checkpoint: bool = False) -> dict:
+    """Wall time and peak RSS of the gradient of a one-wingbeat rollout, in a fresh process."""
+    out = subprocess.run([sys.executable, "-c", _GRAD_CHILD, str(n_steps), "1" if checkpoint else "0"],
+                         capture_output=True, text=True, timeout=900)
+    if out.returncode != 0:
+        raise RuntimeError(f"gradient benchmark failed: {out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def machine() -> dict:
+    import platform
+
+    info = {"cpus": os.cpu_count(), "platform": platform.platform(),
+            "processor": platform.processor(), "python": platform.python_version(),
+            "jax": jax.__version__, "jaxlib": jax.lib.__version__ if hasattr(jax, "lib") else None,
+            "mujoco": mujoco.__version__, "devices": [str(d) for d in jax.devices()]}
+    try:
+        with open("/proc/cpuinfo") as f:
+            names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
+        info["cpu_model"] = names[0] if names else None
+    except OSError:
+        pass
+    return info
+
+
+def run(out_dir: str, batches=(100, 1000), reps: int = 5, n_steps: int = 360,
+        c_steps: int = 20000, cosine_seconds: float = 10.0, gradient: bool = True) -> dict:
+    """All benchmarks; writes out_dir/bench.json and returns the dict.
+
+    Keys: c_mujoco_steps_per_s; population_env_steps_per_s, population_evaluations_per_s,
+    ratio_to_c and compile_s (objects keyed by batch size); cosine_sim_seconds_per_wall_second;
+    ga_paper_wingbeat_projected_s (3.6e7 evaluations at the batch-100 rate);
+    gradient_wingbeat_s, gradient_peak_rss_mb (and the checkpointed variant); machine.
+    """
+    c = model.build()
+    bird = c.bird
+    res: dict = {"settings": {"batches": list(batches), "reps": reps, "rollout_steps": n_steps,
+                              "c_steps": c_steps, "cosine_seconds": cosine_seconds,
+                              "timestep_s": bird.dt}}
+    res["c_mujoco_steps_per_s"] = c_mujoco_steps_per_s(c.mj, c_steps, reps)
+    pop = {str(b): population_rate(bird, b, n_steps, reps) for b in batches}
+    res["population_env_steps_per_s"] = {k: v["env_steps_per_s"] for k, v in pop.items()}
+    res["population_evaluations_per_s"] = {k: v["evaluations_per_s"] for k, v in pop.items()}
+    res["ratio_to_c"] = {k: v["env_steps_per_s"] / res["c_mujoco_steps_per_s"] for k, v in pop.items()}
+    res["compile_s"] = {f"batched_step_{k}": v["compile_s"] for k, v in pop.items()}
+    gen = ga_generation_compile_s(bird, int(batches[0]))
+    if gen is not None:
+        res["compile_s"]["ga_generation"] = gen
+    res["cosine_sim_seconds_per_wall_second"] = cosine_realtime(bird, cosine_seconds, reps)
+    ref = str(100) if "100" in pop else str(batches[0])
+    res["ga_paper_wingbeat_projected_s"] = PAPER_GA_EVALS / res["population_evaluations_per_s"][ref]
+    res["ga_projection_batch"] = int(ref)
+    if gradient:
+        g = gradient_wingbeat(n_steps, checkpoint=False)
+        gc = gradient_wingbeat(n_steps, checkpoint=True)
+        res["gradient_wingbeat_s"] = g["s"]
+        res["gradient_peak_rss_mb"] = g["rss_mb"]
+        res["gradient_wingbeat_checkpointed_s"] = gc["s"]
+        res["gradient_peak_rss_checkpointed_mb"] = gc["rss_mb"]
+    res["machine"] = machine()
+    os.makedirs(out_dir, exist_ok=True)
+    with open(os.path.join(out_dir, "bench.json"), "w") as f:
+        json.dump(res, f, indent=2)
+    return res
+
+
+def table(res: dict) -> str:
+    lines = [f"C MuJoCo mj_step (1 core, aero off): {res['c_mujoco_steps_per_s']:,.0f} steps/s"]
+    for k, v in res["population_env_steps_per_s"].items():
+        lines.append(f"MJX population batch {k:>5s} (aero on): {v:,.0f} env-steps/s  "
+                     f"ratio to C {res['ratio_to_c'][k]:.2f}  compile {res['compile_s'][f'batched_step_{k}']:.1f} s")
+    lines.append(f"cosine generator, one vehicle: {res['cosine_sim_seconds_per_wall_second']:.1f} sim s / wall s")
+    lines.append(f"paper-scale GA wingbeat (3.6e7 evals) projected: "
+                 f"{res['ga_paper_wingbeat_projected_s'] / 60:.1f} min (batch {res['ga_projection_batch']})")
+    if "gradient_wingbeat_s" in res:
+        lines.append(f"gradient of a 1-wingbeat rollout: {res['gradient_wingbeat_s']:.2f} s, peak RSS "
+                     f"{res['gradient_peak_rss_mb']:.0f} MB (checkpointed: "
+                     f"{res['gradient_wingbeat_checkpointed_s']:.2f} s, {res['gradient_peak_rss_checkpointed_mb']:.0f} MB)")
+    return "\n".join(lines)
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--out", default="runs/bench", help="output folder (bench.json)")
+    p.add_argument("--batches", default="100,1000", help="comma-separated batch sizes (default 100,1000)")
+    p.add_argument("--reps", type=int, default=5, help="timed repetitions per figure (median)")
+    p.add_argument("--steps", type=int, default=360, help="steps per batched rollout (default one wingbeat)")
+    p.add_argument("--c-steps", type=int, default=20000, help="C MuJoCo steps per repetition")
+    p.add_argument("--cosine-seconds", type=float, default=10.0, help="simulated seconds, one vehicle")
+    p.add_argument("--no-gradient", action="store_true", help="skip the gradient benchmark")
+
+
+def main(args) -> int:
+    try:
+        batches = tuple(int(b) for b in args.batches.split(","))
+    except ValueError:
+        raise ValueError(f"--batches must be comma-separated integers, got {args.batches!r}") from None
+    if any(b < 1 for b in batches) or args.reps < 1 or args.steps < 1 or args.c_steps < 1:
+        raise ValueError("--batches, --reps, --steps and --c-steps must be >= 1")
+    print("mjx-bird bench: compiling each configuration first; timings are medians after compile.",
+          file=sys.stderr)
+    res = run(args.out, batches, args.reps, args.steps, args.c_steps, args.cosine_seconds,
+              gradient=not args.no_gradient)
+    print(table(res))
+    print(f"wrote {os.path.join(args.out, 'bench.json')}")
+    return 0
