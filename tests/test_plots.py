@@ -140,9 +140,18 @@ def test_continuous_rpy_through_a_loop():
     np.testing.assert_allclose(rpy[:, [0, 2]], 0.0, atol=1e-6)
 
 
-def test_real_wingbeat_record(cruise_flight, compiled, tmp_path):
+def _conftest_flight(request):
+    """The shared session fixtures ``cruise_flight`` and ``compiled`` (tests/conftest.py), or a
+    skip where that conftest is absent."""
+    try:
+        return request.getfixturevalue("cruise_flight"), request.getfixturevalue("compiled")
+    except pytest.FixtureLookupError:
+        pytest.skip("needs the cruise_flight and compiled fixtures of tests/conftest.py")
+
+
+def test_real_wingbeat_record(request, tmp_path):
     """The record of one simulated wingbeat (conftest) plots as it is."""
-    _, recs = cruise_flight
+    (_, recs), compiled = _conftest_flight(request)
     _png_ok(plots.joints_wingbeat((recs, compiled.mj), str(tmp_path / "j.png")))
     _png_ok(plots.aero_per_surface(recs, compiled.mj, str(tmp_path / "a.png")))
     _png_ok(plots.time_series(recs, str(tmp_path / "t.png"), mj_model=compiled.mj))

@@ -182,11 +182,20 @@ def test_render_all(record_dir, gl, tmp_path):
         assert p.exists() and p.stat().st_size > 0
 
 
-def test_real_wingbeat_contact_sheet(cruise_flight, compiled, gl, tmp_path):
+def _conftest_flight(request):
+    """The shared session fixtures ``cruise_flight`` and ``compiled`` (tests/conftest.py), or a
+    skip where that conftest is absent."""
+    try:
+        return request.getfixturevalue("cruise_flight"), request.getfixturevalue("compiled")
+    except pytest.FixtureLookupError:
+        pytest.skip("needs the cruise_flight and compiled fixtures of tests/conftest.py")
+
+
+def test_real_wingbeat_contact_sheet(request, gl, tmp_path):
     """One simulated wingbeat (conftest) saved as a record renders as a contact sheet."""
     import imageio.v3 as iio
 
-    _, recs = cruise_flight
+    (_, recs), compiled = _conftest_flight(request)
     save_record(str(tmp_path / "rec"), recs, compiled.bird.xml)
     out = render.contact_sheet(str(tmp_path / "rec"), str(tmp_path / "s.png"), width=96, height=72)
     assert iio.imread(out)[..., :3].std() > 10.0
