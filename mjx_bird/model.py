@@ -156,10 +156,23 @@ def build_mjcf(
                 f'material="bone" mass="0"/>'
             )
             # Feather planform: leading edge c/4 ahead of the bone, trailing edge 3c/4 behind.
-            feather = (
-                f'<geom type="box" pos="{_fmt((-0.25 * c, sgn * L / 2, 0.0))}" '
-                f'size="{_fmt((c / 2, L / 2, 0.004))}" material="feather" mass="0"/>'
+            # Two 2 mm layers, grey mantle on top and white underneath, as a gull's wing; the hand
+            # keeps its box on the inner 55 % and ends in a black semi-elliptic tip (thinner than
+            # the box so only its outer half shows) with a white "mirror" spot.
+            xf = -0.25 * c
+            ext = 0.55 * L if link == "hand" else L
+            feather = "".join(
+                f'<geom type="box" pos="{_fmt((xf, sgn * ext / 2, z))}" '
+                f'size="{_fmt((c / 2, ext / 2, 0.002))}" material="{mat}" mass="0"/>'
+                for z, mat in ((0.002, "mantle"), (-0.002, "feather"))
             )
+            if link == "hand":
+                feather += (
+                    f'<geom type="ellipsoid" pos="{_fmt((xf, sgn * 0.55 * L, 0.0))}" '
+                    f'size="{_fmt((c / 2, 0.45 * L, 0.0035))}" material="primaries" mass="0"/>'
+                    f'<geom type="ellipsoid" pos="{_fmt((xf - 0.05 * c, sgn * 0.86 * L, 0.0))}" '
+                    f'size="{_fmt((0.1 * c, 0.06 * L, 0.0037))}" material="feather" mass="0"/>'
+                )
             # Aerodynamic site: centre on the quarter-chord line at mid-segment (force point),
             # z axis = dorsal normal, planform 4 sx sy = c L.
             site = (
@@ -215,25 +228,41 @@ def build_mjcf(
   <default>
     <geom contype="0" conaffinity="0" group="1"/>
   </default>
-  <visual><global offwidth="1280" offheight="720"/><headlight ambient="0.4 0.4 0.4"/></visual>
+  <visual>
+    <global offwidth="1280" offheight="720"/><headlight ambient="0.4 0.4 0.4"/>
+    <!-- fractions of the model extent (400 m with the 2 km ground): clip 4 cm-2 km, fog 25-400 m -->
+    <map znear="0.0001" zfar="5" fogstart="0.0625" fogend="1" haze="0.4"/>
+    <rgba fog="0.88 0.92 0.97 1"/>
+  </visual>
+  <custom>
+    <!-- Eq. (12) for the renderer's tail fan: phi = gain q15 + u_bar_14 (u_bar_14 in rad) -->
+    <numeric name="tail_phi" data="{morph.tail_phi_gain:.6g} {morph.tail_limits[1][1]:.9g}"/>
+  </custom>
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.35 0.45 0.35" rgb2="0.3 0.4 0.3"
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.42 0.52 0.36" rgb2="0.36 0.46 0.31"
              width="512" height="512"/>
-    <material name="ground" texture="grid" texrepeat="40 40"/>
-    <material name="bone" rgba="0.85 0.8 0.7 1"/>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.42 0.62 0.86"
+             rgb2="0.88 0.92 0.97" width="64" height="384"/>
+    <material name="ground" texture="grid" texrepeat="400 400"/>
+    <material name="bone" rgba="0.93 0.93 0.95 1"/>
     <material name="feather" rgba="0.95 0.95 0.97 1"/>
+    <material name="mantle" rgba="0.6 0.64 0.7 1" specular="0.15"/>
+    <material name="primaries" rgba="0.08 0.08 0.09 1" specular="0.3"/>
     <material name="body" rgba="0.92 0.92 0.95 1"/>
     <material name="beak" rgba="0.95 0.75 0.2 1"/>
+    <material name="eye" rgba="0.03 0.03 0.03 1" specular="0.8" shininess="0.9"/>
   </asset>
   <worldbody>
     <light pos="0 0 30" dir="0 0 -1" directional="true"/>
-    <geom name="ground" type="plane" size="500 500 0.1" material="ground" group="0"/>
+    <geom name="ground" type="plane" size="2000 2000 0.1" material="ground" group="0"/>
     <body name="{TRUNK_BODY}" pos="0 0 {z0:.6g}" {trunk_quat}>
       {root}
       <inertial pos="{morph.trunk_com_x:.6g} 0 0" mass="{mt:.6g}" diaginertia="{_fmt(trunk_inertia)}"/>
       <geom type="ellipsoid" size="{_fmt((a, b, c))}" material="body" mass="0"/>
       <geom type="sphere" pos="{a * 0.95:.6g} 0 {c * 0.6:.6g}" size="{b * 0.75:.6g}" material="body" mass="0"/>
       <geom type="capsule" fromto="{a * 1.2:.6g} 0 {c * 0.55:.6g} {a * 1.45:.6g} 0 {c * 0.45:.6g}" size="0.012" material="beak" mass="0"/>
+      <geom type="sphere" pos="{a * 0.95 + 0.41 * b:.6g} {0.465 * b:.6g} {c * 0.6 + 0.225 * b:.6g}" size="{0.12 * b:.6g}" material="eye" mass="0"/>
+      <geom type="sphere" pos="{a * 0.95 + 0.41 * b:.6g} {-0.465 * b:.6g} {c * 0.6 + 0.225 * b:.6g}" size="{0.12 * b:.6g}" material="eye" mass="0"/>
       <site name="com_marker" pos="{morph.trunk_com_x:.6g} 0 0" size="0.01" group="5"/>
       {wing_xml("r")}
       {wing_xml("l")}

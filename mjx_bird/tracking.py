@@ -59,12 +59,18 @@ def path_follower(points: np.ndarray, fg: FollowerGains | None = None):
         s_c = S[i] + t * seg_len[i]
         target, _ = point_at(s_c + fg.lookahead)
         zt, tang = point_at(s_c + fg.z_lead)
+        _, tang_far = point_at(s_c + fg.lookahead)
         psi = jnp.arctan2(target[1] - com[1], target[0] - com[0])
         vel = state.data.qvel[0:3]
         speed = jnp.linalg.norm(vel[:2])
         horiz = jnp.maximum(jnp.linalg.norm(tang[:2]), 1e-3)
         vz = tang[2] / horiz * speed
-        return G.Reference(z=zt[2], psi=psi, vz=vz), i
+        # curvature between here and the look-ahead point -> coordinated-turn bank, right-down +
+        dpsi = jnp.arctan2(tang[0] * tang_far[1] - tang[1] * tang_far[0],
+                           tang[0] * tang_far[0] + tang[1] * tang_far[1])
+        kappa = dpsi / (fg.lookahead - fg.z_lead)
+        phi = -jnp.arctan(speed**2 * kappa / bird.physics.gravity)
+        return G.Reference(z=zt[2], psi=psi, vz=vz, phi=phi), i
 
     return ref_fn
 

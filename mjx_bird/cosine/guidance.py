@@ -11,7 +11,9 @@ Structure (cascaded loops, all gains in ``GuidanceGains``):
 - pitch:    theta_ref = theta_trim + k_zt (z_ref - z) + k_vzt (vz_ref - vz) + k_zi int(z_ref - z)
             (clipped to +/- theta_max, low-passed with tau_theta);
             tail bend = k_tb (theta_ref - theta) - k_q q;   arm sweep offset = k_sw (theta_ref - theta).
-- heading:  phi_ref = k_psi wrap(psi - psi_ref) (bank toward the reference heading, clipped);
+- heading:  phi_ref = k_psi wrap(psi - psi_ref) + k_ff phi_path (bank toward the reference heading,
+            plus a feed-forward of the path's coordinated-turn bank, clipped); in a bank the pitch
+            reference rises by k_bank (1/cos(phi) - 1) to make up the lift lost;
 - roll:     u = k_phi (phi_ref - phi) - k_p p;  right-wing twist offset +u, left -u (pronating a
             wing unloads it; measured 0.74 N m of roll per degree of differential twist at 7 m/s);
 - yaw:      Delta_r = Delta - dy, Delta_l = Delta + dy with dy = k_beta beta + k_yr r (beta the
@@ -59,6 +61,8 @@ class GuidanceGains:
     k_vzt: float = 0.07997  # rad of pitch reference per m/s of climb-rate error
     k_zi: float = 0.0  # rad of pitch reference per m s of integrated altitude error
     zi_max: float = 20.0  # m s, clamp of the altitude integral (anti wind-up)
+    k_bank: float = 0.0  # pitch reference added per unit of (1/cos(phi) - 1): lift lost in a bank
+    k_ff: float = 0.0  # fraction of the path's coordinated-turn bank angle fed forward
     k_tb: float = 2.683  # tail bend per rad of pitch error
     k_q: float = 0.09812  # tail bend per rad/s of pitch rate
     k_sw: float = 0.7461  # sweep offset per rad of pitch error
@@ -81,6 +85,7 @@ class Reference:
     z: jax.Array
     psi: jax.Array
     vz: jax.Array = 0.0
+    phi: jax.Array = 0.0  # feed-forward bank angle of the path's curvature, rad
 
 
 @struct.dataclass
@@ -129,7 +134,8 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     d_sym = jnp.clip(d_sym, g.delta_min, g.delta_max) * fade
 
     # --- heading -> bank -> roll ---
-    phi_ref = jnp.clip(g.k_psi * wrap_angle(psi - ref.psi), -g.phi_max, g.phi_max)
+    phi_ref = g.k_psi * wrap_angle(psi - ref.psi) + g.k_ff * ref.phi
+    phi_ref = jnp.clip(phi_ref, -g.phi_max, g.phi_max)
     # Below flight speed the surfaces are stalled and roll control reverses: off until then.
     u_roll = (g.k_phi * (phi_ref - phi) - g.k_p * p_rate) * fade
     new_beat = state.theta < gstate.theta_prev
@@ -146,6 +152,7 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     # --- pitch: tail bend and sweep offsets (continuous) ---
     z_int = jnp.clip(gstate.z_int + fade * dz * bird.dt, -g.zi_max, g.zi_max)
     theta_ref = g.theta_trim + g.k_zt * dz + g.k_vzt * (ref.vz - vz) + g.k_zi * z_int
+    theta_ref = theta_ref + g.k_bank * (1.0 / jnp.maximum(jnp.cos(phi), 0.5) - 1.0)
     theta_ref = jnp.clip(theta_ref, -g.theta_max, g.theta_max)
     theta_ref = fade * theta_ref + (1.0 - fade) * g.theta_dive
     theta_ref = gstate.theta_ref + (theta_ref - gstate.theta_ref) * (bird.dt / g.tau_theta)
