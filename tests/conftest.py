@@ -1,0 +1,273 @@
+"""Session-wide model and compiled functions for the foundation tests.
+
+Compiling an MJX step takes ~10 s on CPU, so every jitted function the tests share is built once
+per session here; the tests call them with different inputs, never with different static
+arguments.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import textwrap
+import time
+from types import SimpleNamespace
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from mjx_bird import model, sim
+from mjx_bird.aero import aero
+from mjx_bird.cosine.generator import CosineParams, cosine_targets
+
+#: Steps of the aero-off PD rollout (tests 1, 5, 12): 300 steps = 0.56 s at dt = 1/540 s.
+N_HOLD = 300
+#: Forward speed (m/s) the flapping runs start from: a little below the vehicle's cruise.
+V0 = 6.0
+#: Wingbeat amplitude scale Delta of the symmetric runs (the guidance's cruise trim).
+DELTA_CRUISE = 0.45
+
+
+def n_wingbeat(bird) -> int:
+    """Physics steps in one wingbeat: 360 deg x steps_per_degree (360 at the default 1.5 Hz)."""
+    return int(round(360 * bird.physics.steps_per_degree))
+
+
+def cosine_controller(bird, state, params: CosineParams):
+    """Open-loop Eqs. (2)-(5) at the state's wingbeat angle; the params are the controller state."""
+    return cosine_targets(bird, state.theta, params), params
+
+
+def hold_controller(bird, state, q_target):
+    """Fixed joint targets with zero target rate."""
+    return (q_target, jnp.zeros_like(q_target)), q_target
+
+
+def forward_velocity_state(bird, speed: float = V0) -> sim.State:
+    qvel = np.zeros(bird.mx.nv)
+    qvel[0] = speed
+    return sim.init(bird, qvel=qvel)
+
+
+@pytest.fixture(scope="session")
+def compiled() -> model.Compiled:
+    return model.build()
+
+
+@pytest.fixture(scope="session")
+def bird(compiled):
+    return compiled.bird
+
+
+@pytest.fixture(scope="session")
+def mj(compiled) -> mujoco.MjModel:
+    return compiled.mj
+
+
+def committed(fn):
+    """Call ``fn`` with every input array committed to the default device.
+
+    ``sim.init`` returns a State whose leaves mix committed arrays (from ``mjx.make_data``) and
+    uncommitted ones (qpos/qvel given by the caller, theta, fail), and the mix depends on which
+    arguments were passed; jit keys its cache on commitment, so each mix would recompile the
+    whole rollout (~30 s). Committing everything gives one compiled function per fixture.
+    """
+    device = jax.devices()[0]
+
+    def call(*args):
+        return fn(*jax.device_put(args, device))
+
+    return call
+
+
+@pytest.fixture(scope="session")
+def hold_rollout(bird):
+    """jit: (state0, q_target (15,)) -> (final_state, records) over N_HOLD steps, aero off."""
+
+    @jax.jit
+    def run(state0, q_target):
+        s, _, recs = sim.rollout(bird, state0, hold_controller, q_target, N_HOLD, aero_on=False)
+        return s, recs
+
+    return committed(run)
+
+
+@pytest.fixture(scope="session")
+def wingbeat_fn(bird):
+    """(state0, CosineParams) -> (final_state, records) over one wingbeat, aero on (not jitted)."""
+    n = n_wingbeat(bird)
+
+    def run(state0, params):
+        s, _, recs = sim.rollout(bird, state0, cosine_controller, params, n, aero_on=True)
+        return s, recs
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def wingbeat_jvp(bird, wingbeat_fn):
+    """jit: (state0, params, d_params) -> (primal, tangent) of one wingbeat, forward mode.
+
+    primal = (final_state, records, mass centre after the wingbeat (3,)); tangent = their
+    derivatives along d_params. The cruise flight, the replay and symmetry tests and the gradient
+    test all run this one compiled function (a zero tangent for plain rollouts), which saves a
+    ~30 s compile of the bare rollout.
+    """
+
+    def run(state0, params, d_params):
+        def f(p):
+            s, recs = wingbeat_fn(state0, p)
+            return s, recs, sim.mass_centre_of(bird, s.data)
+
+        return jax.jvp(f, (params,), (d_params,))
+
+    return committed(jax.jit(run))
+
+
+@pytest.fixture(scope="session")
+def wingbeat_rollout(wingbeat_jvp):
+    """(state0, params) -> (final_state, records) of one wingbeat (the primal of wingbeat_jvp)."""
+
+    def run(state0, params):
+        primal, _ = wingbeat_jvp(state0, params, jax.tree.map(jnp.zeros_like, params))
+        return primal[0], primal[1]
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def cruise_flight(bird, wingbeat_rollout):
+    """One symmetric wingbeat (Delta = 0.45) from V0 forward: (final_state, records as NumPy)."""
+    s, recs = wingbeat_rollout(forward_velocity_state(bird), CosineParams.make(DELTA_CRUISE))
+    return s, {k: np.asarray(v) for k, v in recs.items()}
+
+
+@pytest.fixture(scope="session")
+def forward_aero(bird):
+    """jit: (qpos, qvel, wind (3,)) -> aero dict of that state (kinematics by MJX)."""
+
+    @jax.jit
+    def run(qpos, qvel, wind):
+        d = mjx.make_data(bird.mx, impl="jax").replace(qpos=qpos, qvel=qvel)
+        d = mjx.fwd_position(bird.mx, d)
+        d = mjx.fwd_velocity(bird.mx, d)
+        return aero(bird, d, wind)
+
+    return committed(run)
+
+
+def random_state(bird, mj, rng: np.random.Generator, height: float = 10.0):
+    """A random but plausible flight state, rounded to float32 so both sides see the same input.
+
+    Joint angles uniform within their limits, a random attitude, trunk speed ~5 m/s per axis,
+    angular and joint rates ~2 rad/s.
+    """
+    qpos = mj.qpos0.copy()
+    qpos[:3] = rng.normal(size=3) + (0.0, 0.0, height)
+    quat = rng.normal(size=4)
+    qpos[3:7] = quat / np.linalg.norm(quat)
+    lo, hi = np.asarray(bird.q_min, float), np.asarray(bird.q_max, float)
+    qpos[list(bird.qpos_adr)] = rng.uniform(lo, hi)
+    qvel = 2.0 * rng.normal(size=mj.nv)
+    qvel[:3] = 5.0 * rng.normal(size=3)
+    return qpos.astype(np.float32).astype(float), qvel.astype(np.float32).astype(float)
+
+
+def omega(bird) -> float:
+    """Wingbeat angular rate dTheta/dt, rad/s."""
+    return 2.0 * math.pi * bird.physics.flap_frequency_hz
+
+
+@pytest.fixture(scope="session")
+def helpers():
+    """The plain helpers and constants above, for the test modules (conftest is not imported)."""
+    return SimpleNamespace(
+        N_HOLD=N_HOLD,
+        V0=V0,
+        DELTA_CRUISE=DELTA_CRUISE,
+        n_wingbeat=n_wingbeat,
+        cosine_controller=cosine_controller,
+        hold_controller=hold_controller,
+        forward_velocity_state=forward_velocity_state,
+        random_state=random_state,
+        omega=omega,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Batch-1000 step in a subprocess (test 11), started in the background as soon as collection
+# selects the test, so that its import and compilation overlap the rest of the suite. A hang
+# (the known jaxlib LAPACK hang on 2 cores) then fails the test at the timeout, never the suite.
+# ---------------------------------------------------------------------------------------------
+
+BATCH_TEST = "test_jitted_vmapped_step_batch_1000_completes"
+BATCH_SIZE = 1000
+BATCH_STEPS = 5
+BATCH_TIMEOUT_S = 300.0  # from launch; a healthy run takes 20-60 s on a busy 2-core machine
+BATCH_SCRIPT = textwrap.dedent(
+    """
+    import jax, jax.numpy as jnp, numpy as np
+    from mjx_bird import model, sim
+    bird = model.build().bird
+    n, n_steps = {n}, {steps}
+    qvel = np.zeros((n, bird.mx.nv), np.float32)
+    qvel[:, 0] = np.linspace(3.0, 9.0, n)
+    states = jax.vmap(lambda v: sim.init(bird, qvel=v))(jnp.asarray(qvel))
+    q_d = jnp.zeros((n, 15), jnp.float32)
+    step = jax.jit(jax.vmap(lambda s, q, r: sim.step(bird, s, q, r, True)[0]))
+    for _ in range(n_steps):
+        states = step(states, q_d, q_d)
+    jax.block_until_ready(states)
+    ok = bool(np.all(np.isfinite(np.asarray(states.data.qpos))))
+    print("BATCH_DONE", ok, int(np.sum(np.asarray(states.fail) != 0)),
+          float(np.asarray(states.data.time)[0]))
+    """
+)
+
+
+def pytest_collection_finish(session):
+    if any(item.name == BATCH_TEST for item in session.items):
+        script = BATCH_SCRIPT.format(n=BATCH_SIZE, steps=BATCH_STEPS)
+        proc = subprocess.Popen(
+            [sys.executable, "-c", script],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        session.config.stash[_BATCH_KEY] = (proc, time.monotonic())
+
+
+def pytest_sessionfinish(session):
+    entry = session.config.stash.get(_BATCH_KEY, None)
+    if entry is not None and entry[0].poll() is None:
+        entry[0].kill()  # only the subprocess this conftest started
+        entry[0].communicate()
+
+
+_BATCH_KEY = pytest.StashKey[tuple]()
+
+
+@pytest.fixture
+def batch_step_run(request):
+    """(returncode, stdout, stderr) of the background batch run; fails the test on a hang."""
+    entry = request.config.stash.get(_BATCH_KEY, None)
+    if entry is None:
+        pytest.fail("the batch subprocess was not started at collection")
+    proc, t0 = entry
+    try:
+        out, err = proc.communicate(timeout=max(1.0, BATCH_TIMEOUT_S - (time.monotonic() - t0)))
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        pytest.fail(
+            f"jit(vmap(step)) at batch {BATCH_SIZE} did not finish {BATCH_TIMEOUT_S} s "
+            "after launch (hang?)"
+        )
+    return SimpleNamespace(
+        returncode=proc.returncode, stdout=out, stderr=err, n=BATCH_SIZE, steps=BATCH_STEPS
+    )

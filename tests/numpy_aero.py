@@ -1,0 +1,93 @@
+"""Independent NumPy (float64) reference of the aerodynamics, Eqs. (6)-(12), for the tests.
+
+Written from the paper, not from ``mjx_bird/aero.py``: the directions are the literal Eqs. (6)-(7)
+with ``np.cross``, the coefficient curves are SciPy's PCHIP through the Fig. 7 points, and the site
+velocities come from C MuJoCo (``mj_objectVelocity``), not from MJX's ``cvel``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+from mjx_bird.constants import SITE_NAMES, TAIL_SURFACE
+
+# Fig. 7 control points (alpha in deg, coefficient). The printed x_4 = (-90, 0.5) repeats x_0's
+# abscissa; (+90, 0.5) is the only reading that makes c_l a function of alpha.
+LIFT_POINTS = ((-90.0, -0.5), (-10.0, -1.26), (-5.0, 0.0), (15.0, 1.8), (90.0, 0.5))
+DRAG_POINTS = ((-90.0, 2.0), (0.0, 0.02), (90.0, 2.0))
+
+_cl = PchipInterpolator(*np.array(LIFT_POINTS).T)
+_cd = PchipInterpolator(*np.array(DRAG_POINTS).T)
+
+
+def lift_coefficient(alpha):
+    """c_l(alpha), alpha in rad."""
+    return _cl(np.degrees(alpha))
+
+
+def drag_coefficient(alpha):
+    """c_d(alpha), alpha in rad."""
+    return _cd(np.degrees(alpha))
+
+
+def surface_force(v, n, area, rho):
+    """Eqs. (6)-(9) for one surface: (lift (3,), drag (3,), alpha) in N, N, rad.
+
+    v: air velocity relative to the surface (m/s), n: unit normal, area: m^2, rho: kg/m^3.
+    """
+    v = np.asarray(v, float)
+    n = np.asarray(n, float)
+    speed = np.linalg.norm(v)
+    d = v / speed  # Eq. (6)
+    dxn = np.cross(d, n)
+    l = np.cross(dxn, d) / np.linalg.norm(dxn)  # Eq. (7)
+    alpha = math.asin(np.clip(d @ n, -1.0, 1.0))
+    q = 0.5 * rho * area * speed**2
+    lift = q * lift_coefficient(alpha) * l  # Eq. (8)
+    drag = q * drag_coefficient(alpha) * d  # Eq. (9)
+    return lift, drag, alpha
+
+
+def tail_area(q_spread, tail_length, u_bar_14, gain=1.78):
+    """Eq. (11) read as a sector of radius R: S_t = pi R^2 phi / 360, phi in deg; Eq. (12) with
+    the spread angle q15 (the package's documented reading): phi = gain q15 + u_bar_14 (deg)."""
+    phi = np.clip(gain * np.degrees(q_spread) + np.degrees(u_bar_14), 0.0, 360.0)
+    return math.pi * tail_length**2 * phi / 360.0
+
+
+def site_ids(mj):
+    return [mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, n) for n in SITE_NAMES]
+
+
+def aero(mj, d, morph, rho, wind=(0.0, 0.0, 0.0)):
+    """Forces of the 9 surfaces on C MuJoCo data (after ``mj_forward``), float64.
+
+    Returns lift, drag (9, 3) N, alpha (9,) rad, and xfrc (nbody, 6): per body the summed force and
+    the torque about the body's mass centre ``xipos`` (the point ``xfrc_applied`` acts at).
+    """
+    sids = site_ids(mj)
+    jid = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, "tail_spread")
+    q15 = d.qpos[mj.jnt_qposadr[jid]]
+    lift = np.zeros((len(sids), 3))
+    drag = np.zeros((len(sids), 3))
+    alpha = np.zeros(len(sids))
+    xfrc = np.zeros((mj.nbody, 6))
+    res = np.zeros(6)
+    for k, i in enumerate(sids):
+        mujoco.mj_objectVelocity(mj, d, mujoco.mjtObj.mjOBJ_SITE, i, res, 0)  # [ang; lin], world
+        v_rel = np.asarray(wind, float) - res[3:]
+        n = d.site_xmat[i].reshape(3, 3)[:, 2]
+        if k == TAIL_SURFACE:
+            area = tail_area(q15, morph.tail_length, morph.tail_limits[1][1], morph.tail_phi_gain)
+        else:
+            area = 4.0 * mj.site_size[i, 0] * mj.site_size[i, 1]
+        lift[k], drag[k], alpha[k] = surface_force(v_rel, n, area, rho)
+        f = lift[k] + drag[k]  # Eq. (10), per surface
+        b = mj.site_bodyid[i]
+        xfrc[b, :3] += f
+        xfrc[b, 3:] += np.cross(d.site_xpos[i] - d.xipos[b], f)
+    return lift, drag, alpha, xfrc
