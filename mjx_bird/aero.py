@@ -132,7 +132,9 @@ def surface_forces(v_rel: jax.Array, normal: jax.Array, area: jax.Array, rho: fl
     cd = drag_coefficient(alpha)
     q = 0.5 * rho * area  # N s^2/m^2
     # l = (n - d (d.n)) / |n - d (d.n)| = (|v|^2 n - (v.n) v) / (|v|^2 cos a), |v| cos a = vp.
-    lift_dir_scaled = speed[..., None] ** 2 * normal - vn[..., None] * v_rel  # |v|^2 cos(a) l
+    # Written with v_perp (|v|^2 n - (v.n) v = |v_perp|^2 n - (v.n) v_perp) so that nothing
+    # cancels when v is nearly parallel to n (float32 residue would otherwise be amplified).
+    lift_dir_scaled = vp[..., None] ** 2 * normal - vn[..., None] * v_perp  # |v|^2 cos(a) l
     lift = (q * cl * speed / vp)[..., None] * lift_dir_scaled
     drag = (q * cd * speed)[..., None] * v_rel  # 1/2 rho S c_d |v|^2 d
     return lift, drag, alpha

@@ -54,15 +54,16 @@ class State:
 def init(bird, qpos=None, qvel=None, theta: float = 0.0) -> State:
     """State at rest at the model's reference pose (the perch), or at the given qpos/qvel."""
     d = mjx.make_data(bird.mx, impl="jax")
+    # Inputs are placed like make_data's own arrays, so a jitted rollout sees one signature.
     if qpos is not None:
-        d = d.replace(qpos=jnp.asarray(qpos, d.qpos.dtype))
+        d = d.replace(qpos=jax.device_put(jnp.asarray(qpos, d.qpos.dtype), d.qpos.sharding))
     if qvel is not None:
-        d = d.replace(qvel=jnp.asarray(qvel, d.qvel.dtype))
+        d = d.replace(qvel=jax.device_put(jnp.asarray(qvel, d.qvel.dtype), d.qvel.sharding))
     return State(
         data=d,
-        theta=jnp.asarray(theta, jnp.float32),
+        theta=jnp.asarray(theta, d.time.dtype),
         fail=jnp.asarray(OK, jnp.int32),
-        fail_time=jnp.asarray(jnp.nan, jnp.float32),
+        fail_time=jnp.asarray(jnp.nan, d.time.dtype),
     )
 
 
@@ -169,7 +170,7 @@ def check(state: State, what: str = "simulation") -> None:
     if np.all(fail == OK):
         return
     idx = np.argwhere(fail != OK)
-    first = tuple(idx[0]) if fail.ndim else ()
+    first = tuple(int(i) for i in idx[0]) if fail.ndim else ()
     code = int(fail[first]) if fail.ndim else int(fail)
     t = float(np.asarray(state.fail_time)[first]) if fail.ndim else float(state.fail_time)
     member = f" (batch member {first})" if fail.ndim else ""

@@ -287,17 +287,6 @@ def test_v_parallel_to_normal_is_finite_with_finite_gradient(k, speed):
     assert np.all(np.isfinite(np.asarray(jac)))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "aero.surface_forces forms the lift direction as |v|^2 n - (v.n) v, which cancels "
-        "catastrophically when v is (nearly) parallel to n: the float32 residue, ~eps |v|^2 "
-        "along n, is then divided by the guarded |v_perp| = 1e-6 m/s, giving a lift along the "
-        "drag with up to 3-5x the Eq. (8) magnitude. Fix in aero.py: use the identity "
-        "|v|^2 n - (v.n) v = |v_perp|^2 n - (v.n) v_perp, i.e. "
-        "lift_dir_scaled = vp[..., None] ** 2 * normal - vn[..., None] * v_perp"
-    ),
-)
 def test_lift_bounded_by_eq8_when_v_parallel_to_normal():
     """|F_L| <= 1/2 |c_l| rho S |v|^2 must hold at every incidence, including alpha = 90 deg."""
     rng = np.random.default_rng(0)

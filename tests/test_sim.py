@@ -357,13 +357,6 @@ def test_check_passes_a_healthy_flight_and_reports_a_failed_batch(cruise_flight)
     assert "batch member" in str(e.value) and "2 of 4 runs failed" in str(e.value)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "sim.check builds the member index as tuple(idx[0]) of np.int64, which NumPy 2 prints as "
-        "'(np.int64(2),)'. Fix in sim.check: first = tuple(int(i) for i in idx[0])."
-    ),
-)
 def test_check_names_the_batch_member_plainly():
     with pytest.raises(sim.SimulationDiverged) as e:
         sim.check(_failed_batch())
@@ -418,15 +411,6 @@ def test_recorded_xfrc_equals_aero_of_recorded_state(mj, bird, cruise_flight, fo
 # ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "sim.init makes theta and fail_time float32 whatever the precision; under jax x64 "
-        "d.time is float64, so step returns fail_time float64 and lax.scan in rollout rejects "
-        "the carry (TypeError). Fix in sim.init: fail_time=jnp.asarray(jnp.nan, d.time.dtype) "
-        "(and theta likewise), or cast in step."
-    ),
-)
 def test_step_keeps_state_dtypes_under_x64():
     with jax.enable_x64(True):
         b = model.build().bird
