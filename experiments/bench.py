@@ -1,6 +1,6 @@
 """Benchmark suite (issue 6): C MuJoCo baseline vs the batched MJX population evaluation.
 
-    python experiments/bench.py --out runs/bench
+python experiments/bench.py --out runs/bench
 """
 
 import argparse

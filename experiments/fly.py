@@ -1,6 +1,6 @@
 """Free flight from rest at the perch (Figs. 12-14, 18a): the main job.
 
-    python experiments/fly.py --seconds 60 --out runs/fly
+python experiments/fly.py --seconds 60 --out runs/fly
 """
 
 import sys

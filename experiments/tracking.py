@@ -16,6 +16,8 @@ if __name__ == "__main__":
     a = ap.parse_args()
     res = tracking.tracking_report(a.out, a.paths, generalisation=not a.no_generalisation)
     for name, r in res.items():
-        print(f"{name:16s} mean {r['mean_error_3d_m']:.3f} m  max {r['max_error_3d_m']:.3f} m  "
-              f"all reached: {r['all_reached_in_order']}")
+        print(
+            f"{name:16s} mean {r['mean_error_3d_m']:.3f} m  max {r['max_error_3d_m']:.3f} m  "
+            f"all reached: {r['all_reached_in_order']}"
+        )
     print(f"report: {a.out}/report.md")

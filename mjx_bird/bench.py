@@ -70,7 +70,9 @@ def _batch(bird, n: int):
     qvel = np.zeros((n, bird.mx.nv), np.float32)
     qvel[:, 0] = 6.0 + rng.uniform(-1, 1, n)
     states = jax.vmap(lambda v: sim.init(bird, qvel=v))(jnp.asarray(qvel))
-    params = jax.vmap(lambda d: CosineParams.make(d))(jnp.asarray(rng.uniform(0.2, 0.5, n), jnp.float32))
+    params = jax.vmap(lambda d: CosineParams.make(d))(
+        jnp.asarray(rng.uniform(0.2, 0.5, n), jnp.float32)
+    )
     return states, params
 
 
@@ -83,8 +85,12 @@ def population_rate(bird, batch: int, n_steps: int, reps: int) -> dict:
     compile_s = time.perf_counter() - t0
     t = _median_time(lambda: jax.block_until_ready(fn(states, params)), reps)
     rate = batch * n_steps / t
-    return {"env_steps_per_s": rate, "evaluations_per_s": rate / bird.physics.steps_per_degree,
-            "compile_s": compile_s, "seconds_per_call": t}
+    return {
+        "env_steps_per_s": rate,
+        "evaluations_per_s": rate / bird.physics.steps_per_degree,
+        "compile_s": compile_s,
+        "seconds_per_call": t,
+    }
 
 
 def cosine_realtime(bird, seconds: float, reps: int) -> float:
@@ -135,8 +141,12 @@ print(json.dumps({"s": t1, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru
 
 def gradient_wingbeat(n_steps: int, checkpoint: bool = False) -> dict:
     """Wall time and peak RSS of the gradient of a one-wingbeat rollout, in a fresh process."""
-    out = subprocess.run([sys.executable, "-c", _GRAD_CHILD, str(n_steps), "1" if checkpoint else "0"],
-                         capture_output=True, text=True, timeout=900)
+    out = subprocess.run(
+        [sys.executable, "-c", _GRAD_CHILD, str(n_steps), "1" if checkpoint else "0"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     if out.returncode != 0:
         raise RuntimeError(f"gradient benchmark failed: {out.stderr[-2000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -145,10 +155,16 @@ def gradient_wingbeat(n_steps: int, checkpoint: bool = False) -> dict:
 def machine() -> dict:
     import platform
 
-    info = {"cpus": os.cpu_count(), "platform": platform.platform(),
-            "processor": platform.processor(), "python": platform.python_version(),
-            "jax": jax.__version__, "jaxlib": jax.lib.__version__ if hasattr(jax, "lib") else None,
-            "mujoco": mujoco.__version__, "devices": [str(d) for d in jax.devices()]}
+    info = {
+        "cpus": os.cpu_count(),
+        "platform": platform.platform(),
+        "processor": platform.processor(),
+        "python": platform.python_version(),
+        "jax": jax.__version__,
+        "jaxlib": jax.lib.__version__ if hasattr(jax, "lib") else None,
+        "mujoco": mujoco.__version__,
+        "devices": [str(d) for d in jax.devices()],
+    }
     try:
         with open("/proc/cpuinfo") as f:
             names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
@@ -158,8 +174,15 @@ def machine() -> dict:
     return info
 
 
-def run(out_dir: str, batches=(100, 1000), reps: int = 5, n_steps: int = 360,
-        c_steps: int = 20000, cosine_seconds: float = 10.0, gradient: bool = True) -> dict:
+def run(
+    out_dir: str,
+    batches=(100, 1000),
+    reps: int = 5,
+    n_steps: int = 360,
+    c_steps: int = 20000,
+    cosine_seconds: float = 10.0,
+    gradient: bool = True,
+) -> dict:
     """All benchmarks; writes out_dir/bench.json and returns the dict.
 
     Keys: c_mujoco_steps_per_s; population_env_steps_per_s, population_evaluations_per_s,
@@ -169,14 +192,23 @@ def run(out_dir: str, batches=(100, 1000), reps: int = 5, n_steps: int = 360,
     """
     c = model.build()
     bird = c.bird
-    res: dict = {"settings": {"batches": list(batches), "reps": reps, "rollout_steps": n_steps,
-                              "c_steps": c_steps, "cosine_seconds": cosine_seconds,
-                              "timestep_s": bird.dt}}
+    res: dict = {
+        "settings": {
+            "batches": list(batches),
+            "reps": reps,
+            "rollout_steps": n_steps,
+            "c_steps": c_steps,
+            "cosine_seconds": cosine_seconds,
+            "timestep_s": bird.dt,
+        }
+    }
     res["c_mujoco_steps_per_s"] = c_mujoco_steps_per_s(c.mj, c_steps, reps)
     pop = {str(b): population_rate(bird, b, n_steps, reps) for b in batches}
     res["population_env_steps_per_s"] = {k: v["env_steps_per_s"] for k, v in pop.items()}
     res["population_evaluations_per_s"] = {k: v["evaluations_per_s"] for k, v in pop.items()}
-    res["ratio_to_c"] = {k: v["env_steps_per_s"] / res["c_mujoco_steps_per_s"] for k, v in pop.items()}
+    res["ratio_to_c"] = {
+        k: v["env_steps_per_s"] / res["c_mujoco_steps_per_s"] for k, v in pop.items()
+    }
     res["compile_s"] = {f"batched_step_{k}": v["compile_s"] for k, v in pop.items()}
     gen = ga_generation_compile_s(bird, int(batches[0]))
     if gen is not None:
@@ -202,25 +234,39 @@ def run(out_dir: str, batches=(100, 1000), reps: int = 5, n_steps: int = 360,
 def table(res: dict) -> str:
     lines = [f"C MuJoCo mj_step (1 core, aero off): {res['c_mujoco_steps_per_s']:,.0f} steps/s"]
     for k, v in res["population_env_steps_per_s"].items():
-        lines.append(f"MJX population batch {k:>5s} (aero on): {v:,.0f} env-steps/s  "
-                     f"ratio to C {res['ratio_to_c'][k]:.2f}  compile {res['compile_s'][f'batched_step_{k}']:.1f} s")
-    lines.append(f"cosine generator, one vehicle: {res['cosine_sim_seconds_per_wall_second']:.1f} sim s / wall s")
-    lines.append(f"paper-scale GA wingbeat (3.6e7 evals) projected: "
-                 f"{res['ga_paper_wingbeat_projected_s'] / 60:.1f} min (batch {res['ga_projection_batch']})")
+        lines.append(
+            f"MJX population batch {k:>5s} (aero on): {v:,.0f} env-steps/s  "
+            f"ratio to C {res['ratio_to_c'][k]:.2f}  compile {res['compile_s'][f'batched_step_{k}']:.1f} s"
+        )
+    lines.append(
+        f"cosine generator, one vehicle: {res['cosine_sim_seconds_per_wall_second']:.1f} sim s / wall s"
+    )
+    lines.append(
+        f"paper-scale GA wingbeat (3.6e7 evals) projected: "
+        f"{res['ga_paper_wingbeat_projected_s'] / 60:.1f} min (batch {res['ga_projection_batch']})"
+    )
     if "gradient_wingbeat_s" in res:
-        lines.append(f"gradient of a 1-wingbeat rollout: {res['gradient_wingbeat_s']:.2f} s, peak RSS "
-                     f"{res['gradient_peak_rss_mb']:.0f} MB (checkpointed: "
-                     f"{res['gradient_wingbeat_checkpointed_s']:.2f} s, {res['gradient_peak_rss_checkpointed_mb']:.0f} MB)")
+        lines.append(
+            f"gradient of a 1-wingbeat rollout: {res['gradient_wingbeat_s']:.2f} s, peak RSS "
+            f"{res['gradient_peak_rss_mb']:.0f} MB (checkpointed: "
+            f"{res['gradient_wingbeat_checkpointed_s']:.2f} s, {res['gradient_peak_rss_checkpointed_mb']:.0f} MB)"
+        )
     return "\n".join(lines)
 
 
 def add_arguments(p) -> None:
     p.add_argument("--out", default="runs/bench", help="output folder (bench.json)")
-    p.add_argument("--batches", default="100,1000", help="comma-separated batch sizes (default 100,1000)")
+    p.add_argument(
+        "--batches", default="100,1000", help="comma-separated batch sizes (default 100,1000)"
+    )
     p.add_argument("--reps", type=int, default=5, help="timed repetitions per figure (median)")
-    p.add_argument("--steps", type=int, default=360, help="steps per batched rollout (default one wingbeat)")
+    p.add_argument(
+        "--steps", type=int, default=360, help="steps per batched rollout (default one wingbeat)"
+    )
     p.add_argument("--c-steps", type=int, default=20000, help="C MuJoCo steps per repetition")
-    p.add_argument("--cosine-seconds", type=float, default=10.0, help="simulated seconds, one vehicle")
+    p.add_argument(
+        "--cosine-seconds", type=float, default=10.0, help="simulated seconds, one vehicle"
+    )
     p.add_argument("--no-gradient", action="store_true", help="skip the gradient benchmark")
 
 
@@ -228,13 +274,24 @@ def main(args) -> int:
     try:
         batches = tuple(int(b) for b in args.batches.split(","))
     except ValueError:
-        raise ValueError(f"--batches must be comma-separated integers, got {args.batches!r}") from None
+        raise ValueError(
+            f"--batches must be comma-separated integers, got {args.batches!r}"
+        ) from None
     if any(b < 1 for b in batches) or args.reps < 1 or args.steps < 1 or args.c_steps < 1:
         raise ValueError("--batches, --reps, --steps and --c-steps must be >= 1")
-    print("mjx-bird bench: compiling each configuration first; timings are medians after compile.",
-          file=sys.stderr)
-    res = run(args.out, batches, args.reps, args.steps, args.c_steps, args.cosine_seconds,
-              gradient=not args.no_gradient)
+    print(
+        "mjx-bird bench: compiling each configuration first; timings are medians after compile.",
+        file=sys.stderr,
+    )
+    res = run(
+        args.out,
+        batches,
+        args.reps,
+        args.steps,
+        args.c_steps,
+        args.cosine_seconds,
+        gradient=not args.no_gradient,
+    )
     print(table(res))
     print(f"wrote {os.path.join(args.out, 'bench.json')}")
     return 0

@@ -20,9 +20,7 @@ TAIL_JOINTS: tuple[str, ...] = ("tail_bend", "tail_twist", "tail_spread")
 
 #: The 15 actuated joints, index i is the paper's joint i + 1.
 JOINT_NAMES: tuple[str, ...] = (
-    tuple(f"r_{j}" for j in WING_JOINTS)
-    + tuple(f"l_{j}" for j in WING_JOINTS)
-    + TAIL_JOINTS
+    tuple(f"r_{j}" for j in WING_JOINTS) + tuple(f"l_{j}" for j in WING_JOINTS) + TAIL_JOINTS
 )
 NJOINT = len(JOINT_NAMES)  # 15
 

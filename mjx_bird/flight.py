@@ -37,8 +37,17 @@ def _chunk_fn(bird, controller_key, controller, n_steps):
     return _CHUNKS[key]
 
 
-def simulate(bird, state, controller, cstate, seconds: float, controller_key=None,
-             chunk_seconds: float = 2.0, progress: bool = True, desc: str = "flight"):
+def simulate(
+    bird,
+    state,
+    controller,
+    cstate,
+    seconds: float,
+    controller_key=None,
+    chunk_seconds: float = 2.0,
+    progress: bool = True,
+    desc: str = "flight",
+):
     """Run ``controller`` for ``seconds`` of simulated time; returns (state, cstate, records).
 
     Records are NumPy arrays concatenated over chunks (see ``sim.rollout``). Raises
@@ -53,8 +62,12 @@ def simulate(bird, state, controller, cstate, seconds: float, controller_key=Non
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=round(n_total * bird.dt, 3), unit="sim s", desc=desc,
-                   bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
+        bar = tqdm(
+            total=round(n_total * bird.dt, 3),
+            unit="sim s",
+            desc=desc,
+            bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]",
+        )
         bar.set_postfix_str("compiling (first chunk, ~10-20 s)")
     out = []
     done = 0
@@ -80,8 +93,11 @@ def hold_reference(z: float, psi: float = 0.0):
     """Reference of the free flight: constant altitude z (m) and heading psi (rad)."""
 
     def ref_fn(bird, state, rstate):
-        ref = G.Reference(z=jnp.asarray(z, jnp.float32), psi=jnp.asarray(psi, jnp.float32),
-                          vz=jnp.asarray(0.0, jnp.float32))
+        ref = G.Reference(
+            z=jnp.asarray(z, jnp.float32),
+            psi=jnp.asarray(psi, jnp.float32),
+            vz=jnp.asarray(0.0, jnp.float32),
+        )
         return ref, rstate
 
     return ref_fn
@@ -94,9 +110,15 @@ def trajectory_table(records: dict, dt: float) -> dict:
     rpy = np.degrees(np.asarray(euler_rpy(jnp.asarray(records["qpos"][:, 3:7]))))
     return {
         "t_s": records["time"],
-        "x_m": com[:, 0], "y_m": com[:, 1], "z_m": com[:, 2],
-        "roll_deg": rpy[:, 0], "pitch_deg": rpy[:, 1], "yaw_deg": rpy[:, 2],
-        "vx_m_s": vel[:, 0], "vy_m_s": vel[:, 1], "vz_m_s": vel[:, 2],
+        "x_m": com[:, 0],
+        "y_m": com[:, 1],
+        "z_m": com[:, 2],
+        "roll_deg": rpy[:, 0],
+        "pitch_deg": rpy[:, 1],
+        "yaw_deg": rpy[:, 2],
+        "vx_m_s": vel[:, 0],
+        "vy_m_s": vel[:, 1],
+        "vz_m_s": vel[:, 2],
     }
 
 
@@ -123,7 +145,9 @@ def joint_limit_report(bird, records) -> dict:
         "stop_margin_deg": float(np.degrees(bird.morph.stop_margin)),
         "inside_mechanical_stops": bool(worst.max() < bird.morph.stop_margin),
         "worst_joint": JOINT_NAMES[int(np.argmax(worst))],
-        "per_joint_max_violation_deg": {n: float(np.degrees(v)) for n, v in zip(JOINT_NAMES, worst)},
+        "per_joint_max_violation_deg": {
+            n: float(np.degrees(v)) for n, v in zip(JOINT_NAMES, worst)
+        },
     }
 
 
@@ -147,7 +171,9 @@ def flight_summary(bird, records, settle_s: float = 15.0) -> dict:
         "max_abs_roll_after_deg": float(np.abs(tab["roll_deg"][late]).max()),
         "max_abs_pitch_after_deg": float(np.abs(tab["pitch_deg"][late]).max()),
         "mean_pitch_after_deg": float(tab["pitch_deg"][late].mean()),
-        "distance_m": float(np.hypot(tab["x_m"][-1] - tab["x_m"][0], tab["y_m"][-1] - tab["y_m"][0])),
+        "distance_m": float(
+            np.hypot(tab["x_m"][-1] - tab["x_m"][0], tab["y_m"][-1] - tab["y_m"][0])
+        ),
         "joint_limits": joint_limit_report(bird, records),
     }
 
@@ -155,7 +181,11 @@ def flight_summary(bird, records, settle_s: float = 15.0) -> dict:
 def versions() -> dict:
     import mujoco
 
-    out = {"python": platform.python_version(), "jax": jax.__version__, "mujoco": mujoco.__version__}
+    out = {
+        "python": platform.python_version(),
+        "jax": jax.__version__,
+        "mujoco": mujoco.__version__,
+    }
     for mod in ("evosax", "optax", "numpy"):
         try:
             out[mod] = __import__(mod).__version__
@@ -174,22 +204,40 @@ def write_outputs(out_dir: str, bird, records, summary: dict) -> None:
         json.dump(summary, f, indent=2, default=float)
 
 
-def fly(bird, seconds: float = 60.0, gains: G.GuidanceGains | None = None, eq5: str = "range",
-        out_dir: str | None = None, progress: bool = True) -> tuple[dict, dict]:
+def fly(
+    bird,
+    seconds: float = 60.0,
+    gains: G.GuidanceGains | None = None,
+    eq5: str = "range",
+    out_dir: str | None = None,
+    progress: bool = True,
+) -> tuple[dict, dict]:
     """Free flight from rest at the perch; returns (records, summary) and writes out_dir."""
     gains = gains or G.GuidanceGains()
     ref = hold_reference(bird.morph.perch_height, 0.0)
     ctrl = G.controller(ref, gains, eq5)
     t0 = time.time()
     state = sim.init(bird)
-    _, _, records = simulate(bird, state, ctrl, (G.init_guidance(), jnp.zeros(())), seconds,
-                             controller_key=("fly", eq5, gains), progress=progress, desc="fly")
+    _, _, records = simulate(
+        bird,
+        state,
+        ctrl,
+        (G.init_guidance(), jnp.zeros(())),
+        seconds,
+        controller_key=("fly", eq5, gains),
+        progress=progress,
+        desc="fly",
+    )
     wall = time.time() - t0
     summary = {
         "command": "fly",
-        "settings": {"seconds": seconds, "eq5": eq5, "morphology": bird.morph.name,
-                     "flap_frequency_hz": bird.physics.flap_frequency_hz,
-                     "steps_per_degree": bird.physics.steps_per_degree},
+        "settings": {
+            "seconds": seconds,
+            "eq5": eq5,
+            "morphology": bird.morph.name,
+            "flap_frequency_hz": bird.physics.flap_frequency_hz,
+            "steps_per_degree": bird.physics.steps_per_degree,
+        },
         "gains": {k: float(v) for k, v in gains.__dict__.items()},
         "flight": flight_summary(bird, records),
         "wall_time_s": wall,

@@ -57,7 +57,10 @@ class Physics:
             raise ValueError(
                 f"flap_frequency_hz must be in [0.05, 20] Hz, got {self.flap_frequency_hz}"
             )
-        if int(self.steps_per_degree) != self.steps_per_degree or not 1 <= self.steps_per_degree <= 64:
+        if (
+            int(self.steps_per_degree) != self.steps_per_degree
+            or not 1 <= self.steps_per_degree <= 64
+        ):
             raise ValueError(
                 f"steps_per_degree must be an integer in [1, 64], got {self.steps_per_degree}"
             )
@@ -206,12 +209,10 @@ def build_mjcf(
         f'diaginertia="{_fmt(_plate_inertia(morph.tail_mass, R, 2 * half_w))}"/>'
         + f'<geom type="box" pos="{_fmt((-R / 2, 0, 0))}" size="{_fmt((R / 2, 0.6 * half_w, 0.003))}" material="feather" mass="0"/>'
         + f'<site name="aero_tail" type="box" group="4" pos="{_fmt((-xc, 0, 0))}" '
-        f'size="{_fmt((R / 2, half_w, 0.002))}" rgba="1 0.3 0.3 0.4"/>'
-        + "</body>"
+        f'size="{_fmt((R / 2, half_w, 0.002))}" rgba="1 0.3 0.3 0.4"/>' + "</body>"
     )
     actuators = "".join(
-        f'<motor name="{n}" joint="{n}" gear="1" ctrllimited="true" '
-        f'ctrlrange="{-t:.6g} {t:.6g}"/>'
+        f'<motor name="{n}" joint="{n}" gear="1" ctrllimited="true" ctrlrange="{-t:.6g} {t:.6g}"/>'
         for n, t in zip(JOINT_NAMES, morph.torque_limit)
     )
     z0 = morph.perch_height
@@ -410,7 +411,9 @@ def describe(compiled: Compiled) -> dict:
     mj, bird = compiled.mj, compiled.bird
     geo = wing_geometry(mj)
     ph = bird.physics
-    f = pennycuick_frequency(geo["mass_kg"], geo["span_m"], geo["wing_area_m2"], ph.air_density, ph.gravity)
+    f = pennycuick_frequency(
+        geo["mass_kg"], geo["span_m"], geo["wing_area_m2"], ph.air_density, ph.gravity
+    )
     joints = []
     for i, n in enumerate(JOINT_NAMES):
         joints.append(

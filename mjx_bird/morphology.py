@@ -187,4 +187,6 @@ def preset(name: str) -> Morphology:
     try:
         return PRESETS[name]()
     except KeyError:
-        raise ValueError(f"unknown morphology preset {name!r}; choose from {sorted(PRESETS)}") from None
+        raise ValueError(
+            f"unknown morphology preset {name!r}; choose from {sorted(PRESETS)}"
+        ) from None

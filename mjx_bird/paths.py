@@ -101,7 +101,9 @@ def validate(points: np.ndarray, source: str = "path", min_radius: float = MIN_T
     """Raise ValueError naming the row of the first bad point. Rows are 1-based data rows."""
     pts = np.asarray(points, float)
     if pts.ndim != 2 or pts.shape[1] != 3:
-        raise ValueError(f"{source}: need an N x 3 array of x,y,z way-points, got shape {pts.shape}")
+        raise ValueError(
+            f"{source}: need an N x 3 array of x,y,z way-points, got shape {pts.shape}"
+        )
     if len(pts) < 2:
         raise ValueError(f"{source}: need at least 2 way-points, got {len(pts)}")
     bad = np.argwhere(~np.isfinite(pts))
@@ -158,7 +160,9 @@ def load_csv(path: str) -> np.ndarray:
             try:
                 vals.append(float(row[i]))
             except ValueError:
-                raise ValueError(f"{path}: row {r} column {c} = {row[i]!r} is not a number") from None
+                raise ValueError(
+                    f"{path}: row {r} column {c} = {row[i]!r} is not a number"
+                ) from None
         pts.append(vals)
     return validate(np.array(pts, float).reshape(-1, 3), path)
 
@@ -185,7 +189,9 @@ def generalisation_paths(z0: float = 10.0, x0: float = 100.0) -> dict:
     R = 60.0
     a = np.linspace(-math.pi / 2, math.pi / 2, 300)
     lead = np.column_stack([np.linspace(x0, x0 + 80, 80), np.zeros(80), np.full(80, z0)])
-    desc = np.column_stack([x0 + 80 + R * np.cos(a), R + R * np.sin(a), z0 - 2.0 * (a + math.pi / 2) / math.pi])
+    desc = np.column_stack(
+        [x0 + 80 + R * np.cos(a), R + R * np.sin(a), z0 - 2.0 * (a + math.pi / 2) / math.pi]
+    )
     descending_turn = np.concatenate([lead, desc[1:]])
     a = np.linspace(0, 2 * math.pi * 1.25, 600)
     R = 70.0

@@ -12,16 +12,29 @@ import numpy as np
 def add_arguments(p) -> None:
     p.add_argument("--record", required=True, help="record.npz (or its folder, with model.xml)")
     p.add_argument("--out", default=None, help="output folder (default: <record folder>/render)")
-    p.add_argument("--start", type=float, default=None,
-                   help="start of the rendered window, s (default: the last --duration seconds)")
-    p.add_argument("--duration", type=float, default=8.0,
-                   help="length of the rendered window, s (default 8; 0 = the whole flight)")
+    p.add_argument(
+        "--start",
+        type=float,
+        default=None,
+        help="start of the rendered window, s (default: the last --duration seconds)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=8.0,
+        help="length of the rendered window, s (default 8; 0 = the whole flight)",
+    )
     p.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
-    p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1 = real time)")
+    p.add_argument(
+        "--speed", type=float, default=1.0, help="playback speed (default 1 = real time)"
+    )
     p.add_argument("--width", type=int, default=640, help="video width, px (default 640)")
     p.add_argument("--height", type=int, default=480, help="video height, px (default 480)")
-    p.add_argument("--path", default=None,
-                   help="desired path CSV (x,y,z) to trace; default path.csv beside the record")
+    p.add_argument(
+        "--path",
+        default=None,
+        help="desired path CSV (x,y,z) to trace; default path.csv beside the record",
+    )
     p.add_argument("--no-video", action="store_true", help="plots and contact sheet only")
 
 
@@ -35,7 +48,9 @@ def _window(rec: dict, start, duration) -> dict:
     if not (t[0] - 1e-9 <= t0 <= t[-1]):
         raise ValueError(f"--start {t0:.3f} s is outside the record [{t[0]:.3f}, {t[-1]:.3f}] s")
     keep = (t >= t0) & (t <= t0 + duration)
-    return {k: (v[keep] if getattr(v, "shape", ()) and len(v) == len(t) else v) for k, v in rec.items()}
+    return {
+        k: (v[keep] if getattr(v, "shape", ()) and len(v) == len(t) else v) for k, v in rec.items()
+    }
 
 
 def main(args) -> int:
@@ -48,27 +63,49 @@ def main(args) -> int:
     desired = None
     path_csv = args.path or os.path.join(rdir, "path.csv")
     if os.path.exists(path_csv):
-        desired = paths.load_csv(path_csv) if args.path else np.loadtxt(path_csv, delimiter=",", skiprows=1)
+        desired = (
+            paths.load_csv(path_csv)
+            if args.path
+            else np.loadtxt(path_csv, delimiter=",", skiprows=1)
+        )
     win = _window(rec, args.start, args.duration)
     files = {}
-    print(f"mjx-bird render: {len(win['time'])} steps "
-          f"({win['time'][0]:.2f}-{win['time'][-1]:.2f} s) -> {out}/", file=sys.stderr)
+    print(
+        f"mjx-bird render: {len(win['time'])} steps "
+        f"({win['time'][0]:.2f}-{win['time'][-1]:.2f} s) -> {out}/",
+        file=sys.stderr,
+    )
     files["time_series"] = plots.time_series(rec, os.path.join(out, "time_series.png"), mj)
-    files["joints_wingbeat"] = plots.joints_wingbeat(rec, os.path.join(out, "joints_wingbeat.png"),
-                                                     mj_model=mj)
-    files["aero_per_surface"] = plots.aero_per_surface(rec, mj, os.path.join(out, "aero_per_surface.png"))
+    files["joints_wingbeat"] = plots.joints_wingbeat(
+        rec, os.path.join(out, "joints_wingbeat.png"), mj_model=mj
+    )
+    files["aero_per_surface"] = plots.aero_per_surface(
+        rec, mj, os.path.join(out, "aero_per_surface.png")
+    )
     files["coefficients"] = plots.coefficients(os.path.join(out, "coefficients.png"))
     if desired is not None:
-        files["path_3d"] = plots.path_3d(desired, rec["com"], os.path.join(out, "path_3d.png"),
-                                         title="desired vs flown")
+        files["path_3d"] = plots.path_3d(
+            desired, rec["com"], os.path.join(out, "path_3d.png"), title="desired vs flown"
+        )
     ga_csv = os.path.join(rdir, "per_degree.csv")
     if os.path.exists(ga_csv):
         files["ga_fitness"] = plots.ga_fitness(ga_csv, os.path.join(out, "ga_fitness.png"))
     if args.no_video:
-        files["contact_sheet"] = render.contact_sheet((win, mj), os.path.join(out, "contact_sheet.png"))
+        files["contact_sheet"] = render.contact_sheet(
+            (win, mj), os.path.join(out, "contact_sheet.png")
+        )
     else:
-        files.update(render.render_all((win, mj), out, desired_path=desired, fps=args.fps,
-                                       width=args.width, height=args.height, speed=args.speed))
+        files.update(
+            render.render_all(
+                (win, mj),
+                out,
+                desired_path=desired,
+                fps=args.fps,
+                width=args.width,
+                height=args.height,
+                speed=args.speed,
+            )
+        )
     with open(os.path.join(out, "render.json"), "w") as f:
         json.dump({k: os.path.basename(v) for k, v in files.items()}, f, indent=2)
     for k, v in files.items():

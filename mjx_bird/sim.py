@@ -133,8 +133,15 @@ def step(bird, state: State, q_d: jax.Array, qd_dot: jax.Array, aero_on: bool = 
 Controller = Callable
 
 
-def rollout(bird, state: State, controller: Controller, ctrl_state, n_steps: int,
-            aero_on: bool = True, record: bool = True):
+def rollout(
+    bird,
+    state: State,
+    controller: Controller,
+    ctrl_state,
+    n_steps: int,
+    aero_on: bool = True,
+    record: bool = True,
+):
     """``lax.scan`` of ``step`` under a controller for n_steps (static).
 
     Returns (final_state, final_ctrl_state, records). Records (if ``record``) hold, for every step

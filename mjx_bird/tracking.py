@@ -20,7 +20,6 @@ import json
 import os
 import time
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
@@ -66,8 +65,10 @@ def path_follower(points: np.ndarray, fg: FollowerGains | None = None):
         horiz = jnp.maximum(jnp.linalg.norm(tang[:2]), 1e-3)
         vz = tang[2] / horiz * speed
         # curvature between here and the look-ahead point -> coordinated-turn bank, right-down +
-        dpsi = jnp.arctan2(tang[0] * tang_far[1] - tang[1] * tang_far[0],
-                           tang[0] * tang_far[0] + tang[1] * tang_far[1])
+        dpsi = jnp.arctan2(
+            tang[0] * tang_far[1] - tang[1] * tang_far[0],
+            tang[0] * tang_far[0] + tang[1] * tang_far[1],
+        )
         kappa = dpsi / (fg.lookahead - fg.z_lead)
         phi = -jnp.arctan(speed**2 * kappa / bird.physics.gravity)
         return G.Reference(z=zt[2], psi=psi, vz=vz, phi=phi), i
@@ -131,13 +132,23 @@ def stabilisation_time(t, com, points, t_end=None, tol=0.5, every: int = 10):
 def flight_time(bird, points: np.ndarray, v_cruise: float = 7.5, extra_s: float = 8.0) -> float:
     """Simulated time needed to fly the path from the perch at about v_cruise."""
     start = np.array([0.0, 0.0, bird.morph.perch_height])
-    length = np.linalg.norm(points[0] - start) + np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1))
+    length = np.linalg.norm(points[0] - start) + np.sum(
+        np.linalg.norm(np.diff(points, axis=0), axis=1)
+    )
     return float(length / v_cruise + extra_s)
 
 
-def track(bird, points: np.ndarray, seconds: float | None = None,
-          gains: G.GuidanceGains | None = None, fgains: FollowerGains | None = None,
-          eq5: str = "range", progress: bool = True, name: str = "path", state=None):
+def track(
+    bird,
+    points: np.ndarray,
+    seconds: float | None = None,
+    gains: G.GuidanceGains | None = None,
+    fgains: FollowerGains | None = None,
+    eq5: str = "range",
+    progress: bool = True,
+    name: str = "path",
+    state=None,
+):
     """Fly the path from rest at the perch (or from ``state``); returns (records, metrics, summary)."""
     points = paths.validate(points, name)
     gains = gains or G.GuidanceGains()
@@ -147,9 +158,15 @@ def track(bird, points: np.ndarray, seconds: float | None = None,
     t0 = time.time()
     cstate = (G.init_guidance(), jnp.asarray(0, jnp.int32))
     _, _, records = flight.simulate(
-        bird, sim.init(bird) if state is None else state, ctrl, cstate, seconds,
+        bird,
+        sim.init(bird) if state is None else state,
+        ctrl,
+        cstate,
+        seconds,
         controller_key=("track", name, points.tobytes(), gains, fgains, eq5),
-        progress=progress, desc=f"track {name}")
+        progress=progress,
+        desc=f"track {name}",
+    )
     wall = time.time() - t0
     m = path_metrics(records["time"], records["com"], points)
     summary = {
@@ -162,8 +179,9 @@ def track(bird, points: np.ndarray, seconds: float | None = None,
         "max_error_3d_m": m["max_error_3d_m"],
         "all_reached_in_order": m["all_reached_in_order"],
         "n_reached": m["n_reached"],
-        "stabilisation_time_s": stabilisation_time(records["time"], records["com"], points,
-                                                   t_end=float(m["tof_s"][-1])),
+        "stabilisation_time_s": stabilisation_time(
+            records["time"], records["com"], points, t_end=float(m["tof_s"][-1])
+        ),
         "flight": flight.flight_summary(bird, records),
         "gains": {k: float(v) for k, v in gains.__dict__.items()},
         "follower": {k: float(v) for k, v in fgains.__dict__.items()},
@@ -175,17 +193,21 @@ def track(bird, points: np.ndarray, seconds: float | None = None,
 def write_track_outputs(out_dir, bird, points, records, metrics, summary):
     os.makedirs(out_dir, exist_ok=True)
     paths.save_csv(os.path.join(out_dir, "path.csv"), points)
-    flight.write_csv(os.path.join(out_dir, "path_points.csv"),
-                     {k: metrics[k] for k in ("path_point", "error_x_m", "error_y_m", "error_z_m",
-                                              "tof_s")})
+    flight.write_csv(
+        os.path.join(out_dir, "path_points.csv"),
+        {k: metrics[k] for k in ("path_point", "error_x_m", "error_y_m", "error_z_m", "tof_s")},
+    )
     flight.write_outputs(out_dir, bird, records, summary)
 
 
 def via_points(points: np.ndarray, name: str) -> dict:
     """The figures' via points A, B, C: path points 10/40/70 (straight), 20/70/170 (right),
     10/120/150 (left); thirds of the path otherwise."""
-    idx = {"straight_climb": (10, 40, 70), "turn_right": (20, 70, 170),
-           "turn_left": (10, 120, 150)}.get(name)
+    idx = {
+        "straight_climb": (10, 40, 70),
+        "turn_right": (20, 70, 170),
+        "turn_left": (10, 120, 150),
+    }.get(name)
     n = len(points)
     if idx is None:
         idx = (max(1, n // 3), max(1, 2 * n // 3), n)
@@ -213,8 +235,14 @@ def paper_table() -> dict:
     for r in body:
         rec = dict(zip(header, r))
         out.setdefault(rec["trajectory"], []).append(
-            (int(rec["path_point"]), float(rec["error_x_m"]), float(rec["error_y_m"]),
-             float(rec["error_z_m"]), float(rec["tof_s"])))
+            (
+                int(rec["path_point"]),
+                float(rec["error_x_m"]),
+                float(rec["error_y_m"]),
+                float(rec["error_z_m"]),
+                float(rec["tof_s"]),
+            )
+        )
     return out
 
 
@@ -222,19 +250,25 @@ def compare_with_paper(name: str, metrics: dict) -> list[dict]:
     """Our error and TOF at the paper's tabled path points of ``name``."""
     rows = []
     for k, ex, ey, ez, tof in paper_table().get(name, []):
-        rows.append({
-            "path_point": k,
-            "ours_error_x_m": float(metrics["error_x_m"][k - 1]),
-            "ours_error_y_m": float(metrics["error_y_m"][k - 1]),
-            "ours_error_z_m": float(metrics["error_z_m"][k - 1]),
-            "ours_tof_s": float(metrics["tof_s"][k - 1]),
-            "paper_error_x_m": ex, "paper_error_y_m": ey, "paper_error_z_m": ez, "paper_tof_s": tof,
-        })
+        rows.append(
+            {
+                "path_point": k,
+                "ours_error_x_m": float(metrics["error_x_m"][k - 1]),
+                "ours_error_y_m": float(metrics["error_y_m"][k - 1]),
+                "ours_error_z_m": float(metrics["error_z_m"][k - 1]),
+                "ours_tof_s": float(metrics["tof_s"][k - 1]),
+                "paper_error_x_m": ex,
+                "paper_error_y_m": ey,
+                "paper_error_z_m": ez,
+                "paper_tof_s": tof,
+            }
+        )
     return rows
 
 
-def tracking_report(out_dir: str, names=None, generalisation: bool = True, progress=True,
-                    plot: bool = True) -> dict:
+def tracking_report(
+    out_dir: str, names=None, generalisation: bool = True, progress=True, plot: bool = True
+) -> dict:
     """Fly each path, write its folder, and one report (report.md + report.csv) in out_dir."""
     from mjx_bird import model
 
@@ -252,8 +286,13 @@ def tracking_report(out_dir: str, names=None, generalisation: bool = True, progr
         if plot:
             from mjx_bird import plots
 
-            plots.path_3d(pts, rec["com"], os.path.join(sub, "path_3d.png"),
-                          via_points=via_points(pts, name), title=f"{name}: desired vs flown")
+            plots.path_3d(
+                pts,
+                rec["com"],
+                os.path.join(sub, "path_3d.png"),
+                via_points=via_points(pts, name),
+                title=f"{name}: desired vs flown",
+            )
         cmp_rows = compare_with_paper(name, m)
         for r in cmp_rows:
             table_rows.append({"trajectory": name, **r})
@@ -261,11 +300,15 @@ def tracking_report(out_dir: str, names=None, generalisation: bool = True, progr
         if cmp_rows:
             tab_max = {ax: max(abs(r[f"ours_error_{ax}_m"]) for r in cmp_rows) for ax in "xyz"}
         results[name] = {
-            "n_points": len(pts), "mean_error_3d_m": m["mean_error_3d_m"],
-            "max_error_3d_m": m["max_error_3d_m"], "all_reached_in_order": m["all_reached_in_order"],
+            "n_points": len(pts),
+            "mean_error_3d_m": m["mean_error_3d_m"],
+            "max_error_3d_m": m["max_error_3d_m"],
+            "all_reached_in_order": m["all_reached_in_order"],
             "stabilisation_time_s": summary["stabilisation_time_s"],
-            "tof_last_s": float(m["tof_s"][-1]), "tabled_max_abs_error_m": tab_max,
-            "wall_time_s": summary["wall_time_s"], "crashed": False,
+            "tof_last_s": float(m["tof_s"][-1]),
+            "tabled_max_abs_error_m": tab_max,
+            "wall_time_s": summary["wall_time_s"],
+            "crashed": False,
         }
     os.makedirs(out_dir, exist_ok=True)
     if table_rows:
@@ -286,36 +329,51 @@ def _write_table_csv(path, rows):
             w.writerow({k: (f"{v:.5g}" if isinstance(v, float) else v) for k, v in r.items()})
 
 
-PAPER_MAXIMA = {"straight_climb": (0.101, 0.080, 0.005), "turn_right": (0.026, 0.113, 0.032),
-                "turn_left": (0.263, 0.213, 0.005)}
+PAPER_MAXIMA = {
+    "straight_climb": (0.101, 0.080, 0.005),
+    "turn_right": (0.026, 0.113, 0.032),
+    "turn_left": (0.263, 0.213, 0.005),
+}
 
 
 def _write_markdown(path, results, rows):
-    lines = ["# Path tracking with the cosine generator (Sec. 5.2, Tables 4-6)", "",
-             "Produced by `python experiments/tracking.py`. Errors are mass-centre position at "
-             "closest approach minus the path point (m); TOF from release (s).", "",
-             "| path | points | mean 3D err (m) | max 3D err (m) | all reached in order | "
-             "stabilised after (s) | TOF last point (s) | tabled max abs err x/y/z (m) | "
-             "paper max x/y/z (m) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# Path tracking with the cosine generator (Sec. 5.2, Tables 4-6)",
+        "",
+        "Produced by `python experiments/tracking.py`. Errors are mass-centre position at "
+        "closest approach minus the path point (m); TOF from release (s).",
+        "",
+        "| path | points | mean 3D err (m) | max 3D err (m) | all reached in order | "
+        "stabilised after (s) | TOF last point (s) | tabled max abs err x/y/z (m) | "
+        "paper max x/y/z (m) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, r in results.items():
         tm = r["tabled_max_abs_error_m"]
         tms = "/".join(f"{tm[a]:.3f}" for a in "xyz") if tm else "-"
         pm = PAPER_MAXIMA.get(name)
         pms = "/".join(f"{v:.3f}" for v in pm) if pm else "-"
         st = r["stabilisation_time_s"]
-        lines.append(f"| {name} | {r['n_points']} | {r['mean_error_3d_m']:.3f} | "
-                     f"{r['max_error_3d_m']:.3f} | {r['all_reached_in_order']} | "
-                     f"{'-' if st is None else f'{st:.1f}'} | {r['tof_last_s']:.1f} | {tms} | {pms} |")
+        lines.append(
+            f"| {name} | {r['n_points']} | {r['mean_error_3d_m']:.3f} | "
+            f"{r['max_error_3d_m']:.3f} | {r['all_reached_in_order']} | "
+            f"{'-' if st is None else f'{st:.1f}'} | {r['tof_last_s']:.1f} | {tms} | {pms} |"
+        )
     if rows:
-        lines += ["", "## At the paper's tabled path points", "",
-                  "| path | point | ours x | ours y | ours z | ours TOF | paper x | paper y | "
-                  "paper z | paper TOF |", "|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "## At the paper's tabled path points",
+            "",
+            "| path | point | ours x | ours y | ours z | ours TOF | paper x | paper y | "
+            "paper z | paper TOF |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for r in rows:
             lines.append(
                 f"| {r['trajectory']} | {r['path_point']} | {r['ours_error_x_m']:.4f} | "
                 f"{r['ours_error_y_m']:.4f} | {r['ours_error_z_m']:.4f} | {r['ours_tof_s']:.1f} | "
                 f"{r['paper_error_x_m']:.4f} | {r['paper_error_y_m']:.4f} | "
-                f"{r['paper_error_z_m']:.4f} | {r['paper_tof_s']:.0f} |")
+                f"{r['paper_error_z_m']:.4f} | {r['paper_tof_s']:.0f} |"
+            )
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")

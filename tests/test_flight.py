@@ -79,5 +79,12 @@ def test_diverging_flight_stops_with_a_clear_message(compiled):
 
     ctrl = G.controller(flight.hold_reference(10.0), G.GuidanceGains())
     with pytest.raises(sim.SimulationDiverged, match=r"t = 0\.0\d+ s.*below the ground"):
-        flight.simulate(bird, sim.init(bird, qpos=qpos, qvel=qvel), ctrl, (G.init_guidance(), np.zeros(())),
-                        0.5, controller_key="test-diverge", progress=False)
+        flight.simulate(
+            bird,
+            sim.init(bird, qpos=qpos, qvel=qvel),
+            ctrl,
+            (G.init_guidance(), np.zeros(())),
+            0.5,
+            controller_key="test-diverge",
+            progress=False,
+        )

@@ -88,7 +88,9 @@ def test_short_tracking_run_moves_toward_next_point(compiled):
     bird = compiled.bird
     z0 = bird.morph.perch_height
     # Start in cruise (7 m/s) at the path's start; the path bends gently to the left and climbs.
-    pts = np.column_stack([np.linspace(0, 200, 41), np.linspace(0, 15, 41) ** 2 / 15, z0 + np.linspace(0, 2, 41)])
+    pts = np.column_stack(
+        [np.linspace(0, 200, 41), np.linspace(0, 15, 41) ** 2 / 15, z0 + np.linspace(0, 2, 41)]
+    )
     qvel = np.zeros(bird.mx.nv)
     qvel[0] = 7.0
     qpos = np.array(compiled.mj.qpos0)

@@ -100,8 +100,11 @@ class GuidanceState:
 def init_guidance(delta0: float = 0.0) -> GuidanceState:
     p = CosineParams.make(delta0)
     return GuidanceState(
-        delta=p.delta, theta_prev=jnp.asarray(0.0), theta_ref=jnp.asarray(0.0),
-        z_int=jnp.asarray(0.0), params=p,
+        delta=p.delta,
+        theta_prev=jnp.asarray(0.0),
+        theta_ref=jnp.asarray(0.0),
+        z_int=jnp.asarray(0.0),
+        params=p,
     )
 
 
