@@ -1,0 +1,439 @@
+"""The GA of Algorithm 5.1 (mjx_bird.ga): operators, evaluation, per-degree search, counts, resume.
+
+Small on purpose (population 8, 3 generations, 4 degrees). Compiled MJX functions are shared per
+session: the vmapped and the single evaluation, the search's degree step (reused by the runner
+test through ``search.compiled``) and the cosine reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_bird import model, sim
+from mjx_bird.constants import GENE_JOINTS, NGENE
+from mjx_bird.cosine.generator import CosineParams, amplitudes
+from mjx_bird.ga import algorithm as A
+from mjx_bird.ga import evaluate as E
+from mjx_bird.ga import runner, search
+
+P, G, N_DEG = 8, 3, 4
+DELTA = 0.3
+CONFIG = search.SearchConfig(population_size=P, generations=G)
+
+# Tolerances of the vmapped against the single evaluation: XLA fuses the batched and the
+# unbatched program differently, so float32 positions may differ in the last bits (measured
+# 4e-9 m at 10 m altitude, where one ulp is 1e-6 m).
+COM_ATOL = 1e-6  # m
+STATE_ATOL = 1e-6  # rad, m
+
+_evaluate_population = jax.jit(E.evaluate_population, static_argnames=("horizon_degrees",))
+_evaluate_individual = jax.jit(E.evaluate_individual, static_argnames=("horizon_degrees",))
+
+
+def _exe(fn, *args, horizon_degrees=1):
+    # Ahead-of-time executable, shared per session: plain jit calls recompile the whole MJX
+    # program when an argument's placement differs (a jit output against a fresh array).
+    return search.compiled(fn, {"horizon_degrees": horizon_degrees}, *args)[0]
+
+
+@pytest.fixture(scope="session")
+def bird():
+    return model.build().bird
+
+
+@pytest.fixture(scope="session")
+def start(bird):
+    qvel = np.zeros(bird.mx.nv)
+    qvel[0] = 7.0
+    return sim.init(bird, qvel=qvel)
+
+
+@pytest.fixture(scope="session")
+def bounds(bird):
+    lo, hi = A.gene_bounds(bird)
+    return np.asarray(lo), np.asarray(hi)
+
+
+@pytest.fixture(scope="session")
+def reference(bird, start):
+    exe, _ = search.compiled(
+        search.reference, {"n_degrees": N_DEG}, bird, start, CosineParams.make(DELTA)
+    )
+    return exe(bird, start, CosineParams.make(DELTA))
+
+
+@pytest.fixture(scope="session")
+def full_run(bird, start, reference, tmp_path_factory):
+    ckpt = str(tmp_path_factory.mktemp("ga_full") / "checkpoint.npz")
+    res = search.run_search(bird, start, reference.positions, CONFIG, seed=3, checkpoint=ckpt)
+    return res, ckpt
+
+
+# ---------------------------------------------------------------------------------------------
+# Genes and operators (no MJX)
+# ---------------------------------------------------------------------------------------------
+
+
+def test_genes_mirror_and_roundtrip(bird):
+    genes = jnp.arange(NGENE, dtype=jnp.float32)
+    u_up, u_down = A.genes_to_amplitudes(genes)
+    assert u_up.shape == u_down.shape == (15,)
+    np.testing.assert_array_equal(u_up[6:12], u_up[0:6])  # joints 7-12 mirror 1-6
+    np.testing.assert_array_equal(u_down[6:12], u_down[0:6])
+    np.testing.assert_array_equal(u_down[np.array(GENE_JOINTS)], genes[0::2])
+    np.testing.assert_array_equal(u_up[np.array(GENE_JOINTS)], genes[1::2])
+    np.testing.assert_array_equal(A.amplitudes_to_genes(u_up, u_down), genes)
+    lo, hi = A.gene_bounds(bird)
+    up, down = A.genes_to_amplitudes(hi)
+    np.testing.assert_array_equal(up, bird.q_max)  # each gene bounded by its joint's limits
+    np.testing.assert_array_equal(down, bird.q_max)
+    np.testing.assert_array_equal(A.genes_to_amplitudes(lo)[0], bird.q_min)
+
+
+def test_operators_keep_genes_in_bounds(bounds):
+    lo, hi = bounds
+    n = 4096
+    keys = jax.random.split(jax.random.PRNGKey(0), 4)
+    pop = A.uniform_population(keys[0], lo, hi, n)
+    assert np.all(pop >= lo) and np.all(pop <= hi)
+    other = A.uniform_population(keys[1], lo, hi, n)
+    children = jax.vmap(A.crossover, in_axes=(0, 0, 0, None))(
+        jax.random.split(keys[2], n), pop, other, 0.8
+    )
+    assert np.all(children >= lo) and np.all(children <= hi)
+    # Large steps on every gene: the clip, not luck, keeps them inside.
+    mutants = jax.vmap(A.mutation, in_axes=(0, 0, None, None, None, None))(
+        jax.random.split(keys[3], n), children, lo, hi, 1.0, 1.0
+    )
+    assert np.all(mutants >= lo) and np.all(mutants <= hi)
+    assert np.mean(mutants == lo) + np.mean(mutants == hi) > 0.1  # steps did hit the bounds
+    # The whole ask of the algorithm (shared compilation with the known-optimum test's GA),
+    # over many generations of a random fitness, with large mutations.
+    ga = A.PaperGA(16, jnp.zeros(NGENE), lo, hi)
+    params = ga.default_params.replace(mutation_rate=0.5, mutation_scale=0.5)
+    key = jax.random.PRNGKey(1)
+    state = ga.init(key, ga.sample_population(key, params), jnp.zeros(16), params)
+    for g in range(20):
+        k1, k2, k3 = jax.random.split(jax.random.fold_in(key, g), 3)
+        pop, state = ga.ask(k1, state, params)
+        assert np.all(pop >= lo) and np.all(pop <= hi)
+        state, _ = ga.tell(k3, pop, jax.random.uniform(k2, (16,)), state, params)
+
+
+def test_single_point_crossover_is_prefix_and_suffix(bounds):
+    lo, hi = bounds
+    n = 2000
+    k1, k2, k3 = jax.random.split(jax.random.PRNGKey(2), 3)
+    a = A.uniform_population(k1, lo, hi, n)
+    b = A.uniform_population(k2, lo, hi, n)
+    child = np.asarray(
+        jax.vmap(A.crossover, in_axes=(0, 0, 0, None))(jax.random.split(k3, n), a, b, 1.0)
+    )
+    a, b = np.asarray(a), np.asarray(b)
+    cuts = []
+    for c, pa, pb in zip(child, a, b, strict=True):
+        from_a = c == pa
+        cut = int(np.argmin(from_a))  # first gene not from parent 1
+        assert 1 <= cut < NGENE
+        np.testing.assert_array_equal(c[:cut], pa[:cut])
+        np.testing.assert_array_equal(c[cut:], pb[cut:])
+        cuts.append(cut)
+    assert set(cuts) == set(range(1, NGENE))  # every cut point occurs
+    # Rate 0: copies of parent 1.
+    same = jax.vmap(A.crossover, in_axes=(0, 0, 0, None))(jax.random.split(k3, n), a, b, 0.0)
+    np.testing.assert_array_equal(same, a)
+
+
+def test_rank_selection_prefers_low_error():
+    fitness = jnp.array([5.0, 1.0, jnp.nan, 3.0, jnp.inf, 0.5])
+    idx = np.asarray(A.rank_selection(jax.random.PRNGKey(0), fitness, 20000, 2.0))
+    counts = np.bincount(idx, minlength=6) / len(idx)
+    order = [5, 1, 3, 0]  # best to worst of the finite ones
+    assert all(counts[i] > counts[j] for i, j in zip(order, order[1:], strict=False))
+    assert counts[2] + counts[4] < 0.1  # NaN and inf rank last
+    np.testing.assert_allclose(A.rank_weights(6, 2.0).sum(), 1.0, rtol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# Evaluation
+# ---------------------------------------------------------------------------------------------
+
+
+def test_vmapped_evaluation_equals_single(bird, start, bounds):
+    lo, hi = bounds
+    pop = A.uniform_population(jax.random.PRNGKey(4), lo, hi, P)
+    desired = jnp.array([0.02, 0.0, 10.0])
+    ev = _exe(_evaluate_population, bird, start, pop, desired)(bird, start, pop, desired)
+    assert ev.fitness.shape == (P,) and ev.com.shape == (P, 3)
+    single = _exe(_evaluate_individual, bird, start, pop[0], desired)
+    for i in range(P):
+        one = single(bird, start, pop[i], desired)
+        np.testing.assert_allclose(one.com, ev.com[i], rtol=0, atol=COM_ATOL)
+        np.testing.assert_allclose(one.state.data.qpos, ev.state.data.qpos[i], atol=STATE_ATOL)
+        np.testing.assert_allclose(one.state.data.qvel, ev.state.data.qvel[i], atol=1e-4)
+        np.testing.assert_allclose(one.fitness, ev.fitness[i], rtol=1e-4, atol=2 * COM_ATOL * 0.1)
+        # The fitness is the mean squared error of the position it reports.
+        np.testing.assert_allclose(
+            ev.fitness[i], np.mean((np.asarray(ev.com[i]) - desired) ** 2), rtol=1e-5
+        )
+    # One degree of wingbeat: steps_per_degree physics steps.
+    n_steps = bird.physics.steps_per_degree
+    np.testing.assert_allclose(ev.state.data.time, start.data.time + n_steps * bird.dt, rtol=1e-5)
+    np.testing.assert_allclose(ev.state.theta, start.theta + np.deg2rad(1.0), atol=1e-6)
+
+
+def test_nan_fitness_is_inf():
+    com = jnp.array([[jnp.nan, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    err = E.position_error(com, jnp.zeros(3))
+    assert np.isinf(err[0]) and np.isclose(err[1], 1.0 / 3.0)
+    failed = E.position_error(jnp.zeros(3), jnp.zeros(3), jnp.asarray(sim.FAIL_QVEL))
+    assert np.isinf(failed)
+
+
+def test_ga_finds_a_known_optimum(bird, start, bounds):
+    """Desired = the position the cosine wingbeat's genes reach: the GA must get far below the
+    best of its random initial population. Over one degree the position hardly depends on the
+    genes (the mass centre moves by external forces only, and those act from the next step on),
+    so the fitness looks ahead H degrees (``horizon_degrees``)."""
+    lo, hi = bounds
+    h, n_pop, n_gen = 10, 16, 150
+    u_up, u_down = amplitudes(bird, CosineParams.make(DELTA).delta)
+    known = A.amplitudes_to_genes(u_up, u_down)
+    assert np.all(known >= lo) and np.all(known <= hi)
+    # The same (n_pop, 18) shape as the GA's populations: one compilation.
+    copies = jnp.tile(known, (n_pop, 1))
+    evaluate = _exe(_evaluate_population, bird, start, copies, jnp.zeros(3), horizon_degrees=h)
+    target = evaluate(bird, start, copies, jnp.zeros(3)).com[0]
+    ga = A.PaperGA(n_pop, jnp.zeros(NGENE), lo, hi)
+    params = ga.default_params
+    key = jax.random.PRNGKey(0)
+    pop = ga.sample_population(jax.random.fold_in(key, 0), params)
+    fit = evaluate(bird, start, pop, target).fitness
+    state = ga.init(key, pop, fit, params)
+    initial_best = float(jnp.min(fit))
+    for g in range(n_gen):
+        k_ask, k_tell = jax.random.split(jax.random.fold_in(key, g + 1))
+        pop, state = ga.ask(k_ask, state, params)
+        fit = evaluate(bird, start, pop, target).fitness
+        state, _ = ga.tell(k_tell, pop, fit, state, params)
+    # Measured over 8 seeds: worst ratio 1.4e-2, median 1e-6; worst final 3.7e-10 m^2.
+    assert float(state.best_fitness) < 0.1 * initial_best
+    assert float(state.best_fitness) < 1e-9  # m^2: ~30 um per axis from the known position
+
+
+# ---------------------------------------------------------------------------------------------
+# Search: counts, determinism, resume
+# ---------------------------------------------------------------------------------------------
+
+
+def test_cosine_reference_counts_one_per_degree(reference, bird, start):
+    assert int(reference.evaluations) == N_DEG
+    assert reference.positions.shape == (N_DEG, 3)
+    np.testing.assert_allclose(
+        reference.times,
+        start.data.time + bird.dt * bird.physics.steps_per_degree * np.arange(1, N_DEG + 1),
+        rtol=1e-5,
+    )
+
+
+def test_search_counts(full_run, bounds):
+    res, _ = full_run
+    assert res.complete and res.degrees_done == N_DEG
+    np.testing.assert_array_equal(res.evaluations, P * G)  # every degree: P x G
+    assert res.generation_evaluations == P * G * N_DEG
+    assert res.init_evaluations == P  # Algorithm 5.1 lines 1-5, once
+    assert res.reevaluations == 0
+    assert res.ga_evaluations == P * G * N_DEG + P
+    assert res.failed == 0
+    assert np.all(np.isfinite(res.fitness))
+    lo, hi = bounds
+    assert np.all(res.genes >= lo) and np.all(res.genes <= hi)
+
+
+def test_search_commits_the_best_degree(full_run, reference, bird):
+    res, _ = full_run
+    # The committed vehicle is the best individual's: its mass centre scores the best fitness.
+    err = np.mean((res.com - np.asarray(reference.positions)) ** 2, axis=1)
+    np.testing.assert_allclose(err, res.fitness, rtol=1e-4, atol=1e-16)
+    np.testing.assert_allclose(
+        res.times, bird.dt * bird.physics.steps_per_degree * np.arange(1, N_DEG + 1), rtol=1e-5
+    )
+
+
+def _same(a, b):
+    for k in ("fitness", "genes", "com", "times", "evaluations", "population_evaluations"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+    xs = jax.tree.leaves((a.final_state, a.opt_state))
+    ys = jax.tree.leaves((b.final_state, b.opt_state))
+    assert len(xs) == len(ys)
+    for x, y in zip(xs, ys, strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_resume_equals_uninterrupted(full_run, bird, start, reference, tmp_path):
+    full, full_ckpt = full_run
+    ckpt = str(tmp_path / "checkpoint.npz")
+    part = search.run_search(
+        bird, start, reference.positions, CONFIG, seed=3, checkpoint=ckpt, max_degrees=2
+    )
+    assert part.degrees_done == 2 and not part.complete
+    assert int(search.load_checkpoint(ckpt)["degree"]) == 2
+    assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]  # atomic writes
+    rest = search.run_search(
+        bird, start, reference.positions, CONFIG, seed=3, checkpoint=ckpt, resume=True
+    )
+    assert rest.complete and rest.sessions == 2
+    _same(rest, full)
+    assert rest.ga_evaluations == full.ga_evaluations
+    # The finished checkpoint resumes to the same result without running anything.
+    again = search.run_search(
+        bird, start, reference.positions, CONFIG, seed=3, checkpoint=full_ckpt, resume=True
+    )
+    _same(again, full)
+
+
+def test_same_seed_same_result_other_seed_differs(full_run, bird, start, reference):
+    full, _ = full_run
+    twin = search.run_search(bird, start, reference.positions, CONFIG, seed=3)
+    _same(twin, full)
+    other = search.run_search(bird, start, reference.positions, CONFIG, seed=4)
+    assert not np.array_equal(other.genes, full.genes)
+
+
+def test_resume_refuses_other_settings(full_run, bird, start, reference):
+    _, ckpt = full_run
+    with pytest.raises(ValueError, match="seed"):
+        search.run_search(
+            bird, start, reference.positions, CONFIG, seed=5, checkpoint=ckpt, resume=True
+        )
+    with pytest.raises(FileNotFoundError):
+        search.run_search(
+            bird, start, reference.positions, CONFIG, checkpoint="/nonexistent/c.npz", resume=True
+        )
+
+
+@pytest.mark.parametrize("name", ["simple_ga", "cma_es", "de"])
+def test_other_optimizers_by_name_stay_in_limits(name, bird, bounds):
+    """Each evosax optimiser plugs into the same search; its solutions decode inside the limits
+    (one ask/tell on a stand-in fitness: the MJX degree is the paper GA's, tested above)."""
+    lo, hi = bounds
+    config = search.SearchConfig(population_size=P, generations=G, optimizer=name)
+    params = search.optimizer_params(config, bird)
+    genes, best = _stand_in_generations(bird, params, jax.random.PRNGKey(0), config=config)
+    assert genes.shape == (3, P, NGENE)
+    assert np.all(genes >= lo[None, None]) and np.all(genes <= hi[None, None])
+    assert np.all(np.isfinite(best))
+
+
+@partial(jax.jit, static_argnames=("config",))
+def _stand_in_generations(bird, params, key, *, config):
+    # init + 3 x (ask, decode, tell) in one compilation per optimiser.
+    algo = search.make_optimizer(config)
+    state = search.init_search(params, key, config=config)
+    out = []
+    for g in range(3):
+        k_ask, k_tell = jax.random.split(jax.random.fold_in(key, g))
+        sol, state = algo.ask(k_ask, state, params)
+        out.append(search.decode(config, bird, sol))
+        state, _ = algo.tell(k_tell, sol, jnp.sum(jnp.square(sol - 0.3), axis=1), state, params)
+    return jnp.stack(out), state.best_fitness
+
+
+# ---------------------------------------------------------------------------------------------
+# Bad settings
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"population_size": 1}, r">= 2"),
+        ({"generations": 0}, r">= 1"),
+        ({"optimizer": "sgd"}, r"paper_ga, simple_ga, cma_es, de"),
+        ({"optimizer": "de", "population_size": 3}, r">= 4"),
+        ({"elitism": 8}, r"\[0, population size - 1"),
+        ({"horizon_degrees": 0}, r"\[1, 360\]"),
+    ],
+)
+def test_bad_config_raises(kw, match):
+    with pytest.raises(ValueError, match=match):
+        search.SearchConfig(**{"population_size": P, "generations": G, **kw}).validate()
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"crossover_rate": 1.5}, r"crossover_rate must be in \[0, 1\]"),
+        ({"mutation_rate": -0.1}, r"mutation_rate must be in \[0, 1\]"),
+        ({"selection_pressure": 2.5}, r"\[1, 2\]"),
+        ({"learning_rate": 0.1}, r"no parameter learning_rate"),
+    ],
+)
+def test_bad_params_raise(bird, kw, match):
+    with pytest.raises(ValueError, match=match):
+        search.optimizer_params(CONFIG, bird, **kw)
+
+
+def _args(**kw):
+    ns = argparse.Namespace(
+        **{k: None for k in runner.DEFAULTS}, out=None, resume=None, no_progress=True
+    )
+    for k, v in kw.items():
+        setattr(ns, k, v)
+    return ns
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"population": 1},
+        {"generations": 0},
+        {"crossover_rate": 2.0},
+        {"mutation_rate": -1.0},
+        {"optimizer": "adam"},
+        {"resume": "/nonexistent/run"},
+    ],
+)
+def test_runner_bad_settings_exit_2(kw, tmp_path, capsys):
+    assert runner.main(_args(out=str(tmp_path), **kw)) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("mjx-bird ga: error:")
+
+
+def test_runner_end_to_end(tmp_path, reference, full_run):
+    """The runner on 4 waypoints (= the reference, so the GA run equals ``full_run``)."""
+    wp = tmp_path / "waypoints.csv"
+    np.savetxt(wp, np.asarray(reference.positions), delimiter=",", header="x,y,z")
+    out = tmp_path / "run"
+    args = _args(population=P, generations=G, seed=3, out=str(out), waypoints=str(wp), delta=DELTA)
+    assert runner.main(args) == 0
+    for f in (
+        "per_degree.csv",
+        "trajectory.csv",
+        "trajectory.png",
+        "summary.json",
+        "settings.json",
+        "checkpoint.npz",
+    ):
+        assert (out / f).exists(), f
+    s = json.loads((out / "summary.json").read_text())
+    m = s["measured"]
+    assert m["ga"]["evaluations"] == P * G * N_DEG + P
+    assert m["ga"]["generation_evaluations"] == P * G * N_DEG
+    assert m["cosine"]["evaluations"] == N_DEG
+    assert m["ratio"]["paper"] == 1e5
+    assert s["seed"] == 3 and s["versions"]["evosax"]
+    full, _ = full_run
+    rows = np.loadtxt(out / "per_degree.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(rows[:, 3].astype(np.float32), full.fitness)
+    # Resuming the finished run reproduces it (settings come from the folder).
+    assert runner.main(_args(resume=str(out))) == 0
+    assert runner.main(_args(resume=str(out), seed=4)) == 2  # conflicting option
