@@ -468,6 +468,7 @@ def make_summary(
 ) -> dict:
     n = res.degrees_done
     err = np.linalg.norm(res.com[:n] - ref_pos[:n], axis=1)
+    track = np.linalg.norm(res.com[:n] - res.desired[:n], axis=1)
     rate = res.ga_evaluations / max(res.run_s, 1e-12)
     wingbeats = n / 360.0
     return {
@@ -523,6 +524,11 @@ def make_summary(
                 "max": float(np.max(err)) if n else None,
                 "final": float(err[-1]) if n else None,
             },
+            "tracking_error_m": {
+                # GA against its desired positions (the cosine's unless --waypoints)
+                "max": float(np.max(track)) if n else None,
+                "final": float(track[-1]) if n else None,
+            },
             "best_fitness_m2": {
                 "median": float(np.median(res.fitness[:n])) if n else None,
                 "max": float(np.max(res.fitness[:n])) if n else None,
@@ -530,7 +536,7 @@ def make_summary(
             "projection": {
                 "paper_ga_evaluations_per_wingbeat": PAPER_GA_EVALUATIONS,
                 "paper_scale_wingbeat_s": PAPER_GA_EVALUATIONS / rate,
-                "note": "P=100, G=1000, 360 degrees at the measured evaluations/s of this run",
+                "note": "P=100, G=1000, 360 degrees at this run's evaluations/s (valid near P=100)",
             },
         },
     }

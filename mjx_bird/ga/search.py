@@ -172,7 +172,7 @@ def decode(config: SearchConfig, bird, solutions: jax.Array) -> jax.Array:
     lo, hi = gene_bounds(bird)
     if config.optimizer == "paper_ga":
         return jnp.clip(solutions, lo, hi)
-    return lo + jnp.clip(solutions, 0.0, 1.0) * (hi - lo)
+    return jnp.clip(lo + jnp.clip(solutions, 0.0, 1.0) * (hi - lo), lo, hi)
 
 
 def _initial_solutions(config: SearchConfig, algo, key, params):
