@@ -106,13 +106,22 @@ def cosine_realtime(bird, seconds: float, reps: int) -> float:
     return seconds / _median_time(lambda: jax.block_until_ready(fn(s0, c0)), reps)
 
 
-def ga_generation_compile_s(bird, population: int) -> float | None:
-    """Compile time of one GA generation (mjx_bird.ga), or None if the GA is unavailable."""
-    try:
-        from mjx_bird.ga import bench_generation  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    return float(bench_generation(bird, population))
+def ga_generation_compile_s(bird, population: int) -> float:
+    """Compile time (s) of one jitted GA generation (Algorithm 5.1 lines 8-15, ``ga.search``)."""
+    from mjx_bird.ga import search as S
+
+    config = S.SearchConfig(population_size=population, generations=1)
+    config.validate()
+    params = S.optimizer_params(config, bird)
+    key = jax.random.PRNGKey(0)
+    opt_state = S.init_search(params, key, config=config)
+    state = sim.init(bird, qvel=jnp.zeros(bird.mx.nv).at[0].set(7.0))
+    desired = jnp.zeros(3)
+    best = S.empty_best(state)
+    t0 = time.perf_counter()
+    S.generation.lower(bird, params, opt_state, best, S.Counters.zero(), state, desired, key,
+                       config=config).compile()
+    return time.perf_counter() - t0
 
 
 _GRAD_CHILD = r"""
@@ -210,9 +219,7 @@ def run(
         k: v["env_steps_per_s"] / res["c_mujoco_steps_per_s"] for k, v in pop.items()
     }
     res["compile_s"] = {f"batched_step_{k}": v["compile_s"] for k, v in pop.items()}
-    gen = ga_generation_compile_s(bird, int(batches[0]))
-    if gen is not None:
-        res["compile_s"]["ga_generation"] = gen
+    res["compile_s"]["ga_generation"] = ga_generation_compile_s(bird, int(batches[0]))
     res["cosine_sim_seconds_per_wall_second"] = cosine_realtime(bird, cosine_seconds, reps)
     ref = str(100) if "100" in pop else str(batches[0])
     res["ga_paper_wingbeat_projected_s"] = PAPER_GA_EVALS / res["population_evaluations_per_s"][ref]
