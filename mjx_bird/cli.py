@@ -162,44 +162,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Subcommands implemented in other modules: name -> (module, help). Each module provides
+#: ``add_arguments(parser)`` and ``main(args) -> int``.
+_PLUGIN_MODULES = {
+    "track": (
+        "mjx_bird.tracking_cli",
+        "fly a 3D way-point path with the cosine generator (Tables 4-6)",
+    ),
+    "ga": ("mjx_bird.ga.runner", "the GA of Algorithm 5.1 against the cosine generator"),
+    "render": ("mjx_bird.render_cli", "contact sheet, video and plots of a recorded flight"),
+    "bench": ("mjx_bird.bench", "benchmarks: C MuJoCo vs batched MJX, GA projection, gradients"),
+    "optimize": ("mjx_bird.grad", "gradient-based wingbeat optimisation vs GA and CMA-ES"),
+}
+
+
 def _plugins():
-    """Subcommands implemented in other modules: name -> (main, help, add_arguments)."""
+    """name -> (main, help, add_arguments) of the plugin subcommands."""
+    import importlib
+
     out = {}
-    try:
-        from mjx_bird.tracking_cli import add_arguments as ta
-        from mjx_bird.tracking_cli import main as tm
-
-        out["track"] = (tm, "fly a 3D way-point path with the cosine generator (Tables 4-6)", ta)
-    except ImportError:
-        pass
-    try:
-        from mjx_bird.ga.runner import add_arguments as ga_a
-        from mjx_bird.ga.runner import main as ga_m
-
-        out["ga"] = (ga_m, "the GA of Algorithm 5.1 against the cosine generator", ga_a)
-    except ImportError:
-        pass
-    try:
-        from mjx_bird.render_cli import add_arguments as ra
-        from mjx_bird.render_cli import main as rm
-
-        out["render"] = (rm, "contact sheet and video of a recorded flight", ra)
-    except ImportError:
-        pass
-    try:
-        from mjx_bird.bench import add_arguments as ba
-        from mjx_bird.bench import main as bm
-
-        out["bench"] = (bm, "benchmarks: C MuJoCo vs batched MJX, GA projection, gradients", ba)
-    except ImportError:
-        pass
-    try:
-        from mjx_bird.grad import add_arguments as oa
-        from mjx_bird.grad import main as om
-
-        out["optimize"] = (om, "gradient-based wingbeat optimisation vs GA and CMA-ES", oa)
-    except ImportError:
-        pass
+    for name, (module, helptext) in _PLUGIN_MODULES.items():
+        mod = importlib.import_module(module)
+        out[name] = (mod.main, helptext, mod.add_arguments)
     return out
 
 
