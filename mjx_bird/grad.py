@@ -561,7 +561,9 @@ def per_degree_search(bird, state: sim.State, desired, optimizer: str = "paper_g
         if "result" not in last:
             raise
         res, note = last["result"], str(e)
-    com = res.com[: res.degrees_done]
+    # A diverged degree is counted in degrees_done but has nothing valid to commit.
+    n_ok = res.degrees_done - (1 if note else 0)
+    com = res.com[:n_ok]
     err = np.linalg.norm(com - np.asarray(desired)[: len(com)], axis=1)
     cum = np.cumsum(res.evaluations[: res.degrees_done] + res.population_evaluations[
         : res.degrees_done])
@@ -571,7 +573,7 @@ def per_degree_search(bird, state: sim.State, desired, optimizer: str = "paper_g
     return Result(
         method=f"{optimizer} (per degree)", search="per-degree",
         settings={**dataclasses.asdict(config), "seed": seed},
-        genes=res.genes[: res.degrees_done], com=com, evaluations=res.ga_evaluations,
+        genes=res.genes[:n_ok], com=com, evaluations=res.ga_evaluations,
         run_s=res.run_s, compile_s=res.compile_s, trace=trace, note=note,
     )
 
@@ -1037,7 +1039,7 @@ def plot_error_vs_evaluations(out: str, results: Sequence[Result], title: str = 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8.5, 5.5))
+    fig, ax = plt.subplots(figsize=(8.5, 7.0))
     for r in results:
         x = np.asarray(r.trace.evaluations, float)
         y = np.sqrt(np.maximum(np.asarray(r.trace.best, float), 1e-30))
@@ -1052,7 +1054,7 @@ def plot_error_vs_evaluations(out: str, results: Sequence[Result], title: str = 
     ax.set(xlabel="evaluations (vehicle advanced one degree)",
            ylabel="RMS position error over the wingbeat (m), best so far", title=title)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13))
     fig.tight_layout()
     path = os.path.join(out, "error_vs_evaluations.png")
     fig.savefig(path, dpi=110)
