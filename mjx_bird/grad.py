@@ -694,18 +694,25 @@ _FOLLOWER_FIELDS = ("lookahead", "z_lead")
 class TuneConfig:
     """Settings of ``tune_guidance`` (static). Flight: ``settle_s`` s of the free flight
     (``flight.fly``'s law) from the perch gives the cruise start state; then ``seconds`` s on
-    ``tuning_path``; back-propagation truncated to windows of ``window_s`` s (the state is
-    ``stop_gradient``-ed at each window start; None = the whole horizon), each step
-    checkpointed. Adam on w = log(g / g0)."""
+    ``tuning_path`` (``lead_m`` straight, a quarter turn, 60 m straight); back-propagation
+    through the whole flight (``window_s`` None) or truncated to windows of ``window_s`` s (the
+    state is ``stop_gradient``-ed at each window start), each step checkpointed. Adam on
+    w = log(g / g0).
+
+    Measured (6 s flight, default gains): the full-horizon gradient matched central
+    differences within 4 %; the gradient truncated at 2 s windows was 10-4000 times smaller
+    and of the wrong sign for k_psi (heading acts on position over more than 2 s), hence the
+    default None."""
 
     gains: tuple[str, ...] = TUNE_GAINS
     settle_s: float = 20.0
-    seconds: float = 6.0
-    window_s: float | None = 2.0
-    steps: int = 15
-    learning_rate: float = 0.05
+    seconds: float = 20.0
+    window_s: float | None = None
+    steps: int = 30
+    learning_rate: float = 0.03
     clip_norm: float = 1.0
     max_log_change: float = 1.0  # |w| <= 1: each gain within [g0 / e, g0 e]
+    lead_m: float = 40.0
     turn_radius_m: float = 40.0
     turn_sign: float = -1.0  # -1 right turn, +1 left
     climb_m: float = 1.0
@@ -729,8 +736,8 @@ class TuneConfig:
 def tuning_path(com, heading: float, radius: float = 40.0, sign: float = -1.0,
                 climb: float = 1.0, lead: float = 5.0) -> np.ndarray:
     """A short path from the mass centre ``com`` along ``heading`` (rad): ``lead`` m straight,
-    a quarter turn of ``radius`` m (sign -1 right, +1 left), 60 m straight, climbing ``climb``
-    m; about 2 m between points."""
+    a quarter turn of ``radius`` m (sign -1 right, +1 left) in 39 segments, 60 m straight in 30,
+    climbing ``climb`` m over the whole length."""
     c, s = math.cos(heading), math.sin(heading)
     fwd, left = np.array([c, s]), np.array([-s, c])
     p0 = np.asarray(com[:2], float)
@@ -829,7 +836,8 @@ def tune_guidance(bird, config: TuneConfig = TuneConfig(), gains=None, fgains=No
     com = np.asarray(state.data.subtree_com[bird.trunk_id])
     vel = np.asarray(state.data.qvel[:3])
     heading = math.atan2(vel[1], vel[0])
-    points = tuning_path(com, heading, config.turn_radius_m, config.turn_sign, config.climb_m)
+    points = tuning_path(com, heading, config.turn_radius_m, config.turn_sign, config.climb_m,
+                         config.lead_m)
     cstate = (gstate, jnp.asarray(0, jnp.int32))
     n_steps = int(round(config.seconds / bird.dt))
     n_win = 1 if config.window_s is None else max(1, int(round(config.seconds / config.window_s)))
@@ -884,10 +892,12 @@ def tune_guidance(bird, config: TuneConfig = TuneConfig(), gains=None, fgains=No
             e = jnp.zeros(len(names)).at[i].set(eps)
             fd.append((float(fwd(e, bird, state, cstate, pts))
                        - float(fwd(-e, bird, state, cstate, pts))) / (2 * eps))
-        check = {"eps": eps, "truncated_gradient": hist["grad"][0] if hist["grad"] else None,
+        check = {"eps": eps, "windows": n_win,
+                 "gradient_used": hist["grad"][0] if hist["grad"] else None,
                  "central_difference_full_loss": fd,
-                 "note": "d loss / d log(gain) at the untuned gains; the truncated gradient "
-                         "drops the windows' dependence on earlier windows"}
+                 "note": "d loss / d log(gain) at the untuned gains; with windows > 1 the "
+                         "gradient used is truncated (drops each window's dependence on the "
+                         "earlier ones)"}
     g_t, f_t = _apply_gains(best[1], names, gains, fgains)
     # Python floats: the flight drivers key their compiled chunks on the (hashable) gains.
     g_t = g_t.replace(**{k: float(v) for k, v in g_t.__dict__.items()})
@@ -1130,11 +1140,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     a("--tune-guidance", action="store_true",
       help="tune guidance gains by gradients, then track the paper's paths before/after (slow)")
     a("--tune-gains", default=",".join(TUNE_GAINS), help="gains to tune, comma-separated")
-    a("--tune-steps", type=int, default=15, help="Adam steps of --tune-guidance (default 15)")
-    a("--tune-seconds", type=float, default=6.0, help="tuning flight, s (default 6)")
-    a("--tune-window", type=float, default=2.0,
-      help="truncated back-propagation window, s (0 = whole flight; default 2)")
-    a("--tune-lr", type=float, default=0.05, help="Adam rate on log-gains (default 0.05)")
+    a("--tune-steps", type=int, default=30, help="Adam steps of --tune-guidance (default 30)")
+    a("--tune-seconds", type=float, default=20.0, help="tuning flight, s (default 20)")
+    a("--tune-window", type=float, default=0.0,
+      help="truncated back-propagation window, s (default 0 = the whole flight)")
+    a("--tune-lr", type=float, default=0.03, help="Adam rate on log-gains (default 0.03)")
     a("--no-tracking", action="store_true", help="--tune-guidance without the tracking flights")
     a("--skip-optimize", action="store_true", help="skip the wingbeat optimisation")
     return parser
