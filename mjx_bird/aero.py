@@ -68,7 +68,7 @@ def _hermite(points):
 
     def f(t: jax.Array) -> jax.Array:
         t = jnp.clip(t, xj[0], xj[-1])
-        k = jnp.clip(jnp.searchsorted(xj, t, side="right") - 1, 0, len(x) - 2)
+        k = jnp.clip(jnp.searchsorted(xj, t, side="right", method="compare_all") - 1, 0, len(x) - 2)
         h = xj[k + 1] - xj[k]
         s = (t - xj[k]) / h
         h00 = (1 + 2 * s) * (1 - s) ** 2

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_bird import model, sim
+from mjx_bird import model, parallel, sim
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 
 PAPER_GA_EVALS = 100 * 1000 * 360  # P x G x degrees of one wingbeat (paper, Sec. 5.3)
@@ -76,9 +76,17 @@ def _batch(bird, n: int):
     return states, params
 
 
-def population_rate(bird, batch: int, n_steps: int, reps: int) -> dict:
-    """Env-steps/s of the batched population evaluation and its compile time."""
+def population_rate(bird, batch: int, n_steps: int, reps: int, all_devices: bool = True) -> dict:
+    """Env-steps/s of the batched population evaluation and its compile time.
+
+    With ``all_devices`` and several CPU devices (``parallel.use_all_cores``), the population is
+    split across them (one core each); otherwise it runs on device 0, one core.
+    """
     states, params = _batch(bird, batch)
+    if all_devices:
+        states, params = parallel.shard((states, params))
+    else:
+        states, params = jax.device_put((states, params), jax.devices()[0])
     fn = population_rollout(bird, n_steps)
     t0 = time.perf_counter()
     jax.block_until_ready(fn(states, params))
@@ -90,6 +98,7 @@ def population_rate(bird, batch: int, n_steps: int, reps: int) -> dict:
         "evaluations_per_s": rate / bird.physics.steps_per_degree,
         "compile_s": compile_s,
         "seconds_per_call": t,
+        "devices": parallel.n_devices() if all_devices and parallel.can_shard(batch) else 1,
     }
 
 
@@ -127,7 +136,7 @@ def ga_generation_compile_s(bird, population: int) -> float:
 _GRAD_CHILD = r"""
 import json, resource, sys, time
 import jax, jax.numpy as jnp
-from mjx_bird import model, sim
+from mjx_bird import model, parallel, sim
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 n, ckpt = int(sys.argv[1]), sys.argv[2] == "1"
 bird = model.build().bird
@@ -194,8 +203,11 @@ def run(
 ) -> dict:
     """All benchmarks; writes out_dir/bench.json and returns the dict.
 
-    Keys: c_mujoco_steps_per_s; population_env_steps_per_s, population_evaluations_per_s,
-    ratio_to_c and compile_s (objects keyed by batch size); cosine_sim_seconds_per_wall_second;
+    Keys: c_mujoco_steps_per_s (one core); population_env_steps_per_s,
+    population_evaluations_per_s, ratio_to_c, population_devices and compile_s (objects keyed by
+    batch size; the population split across every CPU device there is, ``parallel``); with
+    several devices also population_env_steps_per_s_one_core and ratio_to_c_one_core;
+    cosine_sim_seconds_per_wall_second;
     ga_paper_wingbeat_projected_s (3.6e7 evaluations at the batch-100 rate);
     gradient_wingbeat_s, gradient_peak_rss_mb (and the checkpointed variant); machine.
     """
@@ -211,14 +223,21 @@ def run(
             "timestep_s": bird.dt,
         }
     }
-    res["c_mujoco_steps_per_s"] = c_mujoco_steps_per_s(c.mj, c_steps, reps)
+    c_rate = c_mujoco_steps_per_s(c.mj, c_steps, reps)
+    res["c_mujoco_steps_per_s"] = c_rate
     pop = {str(b): population_rate(bird, b, n_steps, reps) for b in batches}
     res["population_env_steps_per_s"] = {k: v["env_steps_per_s"] for k, v in pop.items()}
     res["population_evaluations_per_s"] = {k: v["evaluations_per_s"] for k, v in pop.items()}
-    res["ratio_to_c"] = {
-        k: v["env_steps_per_s"] / res["c_mujoco_steps_per_s"] for k, v in pop.items()
-    }
+    res["ratio_to_c"] = {k: v["env_steps_per_s"] / c_rate for k, v in pop.items()}
+    res["population_devices"] = {k: v["devices"] for k, v in pop.items()}
     res["compile_s"] = {f"batched_step_{k}": v["compile_s"] for k, v in pop.items()}
+    if any(v["devices"] > 1 for v in pop.values()):
+        # the same evaluation on one core, for the per-core comparison with C MuJoCo
+        one = {str(b): population_rate(bird, b, n_steps, reps, all_devices=False) for b in batches}
+        res["population_env_steps_per_s_one_core"] = {
+            k: v["env_steps_per_s"] for k, v in one.items()
+        }
+        res["ratio_to_c_one_core"] = {k: v["env_steps_per_s"] / c_rate for k, v in one.items()}
     res["compile_s"]["ga_generation"] = ga_generation_compile_s(bird, int(batches[0]))
     res["cosine_sim_seconds_per_wall_second"] = cosine_realtime(bird, cosine_seconds, reps)
     ref = str(100) if "100" in pop else str(batches[0])
@@ -241,9 +260,16 @@ def run(
 def table(res: dict) -> str:
     lines = [f"C MuJoCo mj_step (1 core, aero off): {res['c_mujoco_steps_per_s']:,.0f} steps/s"]
     for k, v in res["population_env_steps_per_s"].items():
+        ndev = res.get("population_devices", {}).get(k, 1)
         lines.append(
-            f"MJX population batch {k:>5s} (aero on): {v:,.0f} env-steps/s  "
-            f"ratio to C {res['ratio_to_c'][k]:.2f}  compile {res['compile_s'][f'batched_step_{k}']:.1f} s"
+            f"MJX population batch {k:>5s} (aero on, {ndev} core{'s' if ndev > 1 else ''}): "
+            f"{v:,.0f} env-steps/s  ratio to C {res['ratio_to_c'][k]:.2f}  "
+            f"compile {res['compile_s'][f'batched_step_{k}']:.1f} s"
+        )
+    for k, v in res.get("population_env_steps_per_s_one_core", {}).items():
+        lines.append(
+            f"MJX population batch {k:>5s} (aero on, 1 core):  {v:,.0f} env-steps/s  "
+            f"ratio to C {res['ratio_to_c_one_core'][k]:.2f}"
         )
     lines.append(
         f"cosine generator, one vehicle: {res['cosine_sim_seconds_per_wall_second']:.1f} sim s / wall s"

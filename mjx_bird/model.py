@@ -46,6 +46,10 @@ class Physics:
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)  # air velocity in the world frame, m/s
     # Divergence thresholds: any |qvel| above this (m/s or rad/s) is treated as a blown-up state.
     qvel_limit: float = 500.0
+    # Rigid-body dynamics: "tree" (mjx_bird.dynamics: MuJoCo's algorithms with dense tree
+    # matrices, fast when batched) or "mjx" (MJX's own fwd_position/fwd_velocity/euler). Same
+    # physics (tests/test_dynamics.py); "mjx" is the reference.
+    dynamics: str = "tree"
 
     @property
     def timestep(self) -> float:
@@ -64,6 +68,8 @@ class Physics:
             raise ValueError(
                 f"steps_per_degree must be an integer in [1, 64], got {self.steps_per_degree}"
             )
+        if self.dynamics not in ("tree", "mjx"):
+            raise ValueError(f"dynamics must be 'tree' or 'mjx', got {self.dynamics!r}")
         if not self.air_density >= 0:
             raise ValueError(f"air_density must be >= 0 kg/m^3, got {self.air_density}")
 
@@ -339,7 +345,12 @@ def build(morph: Morphology | None = None, physics: Physics | None = None, **kw)
     """Build the vehicle: MJCF -> MjModel -> BirdModel (MJX). ``kw`` go to ``build_mjcf``."""
     morph = morph or seagull_vehicle()
     physics = physics or Physics()
+    physics.validate()
     mj, xml = compile_mj(morph, physics, **kw)
+    if physics.dynamics == "tree":
+        from mjx_bird import dynamics
+
+        dynamics.check_model(mj)
 
     def jid(n):
         return mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)

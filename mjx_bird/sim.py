@@ -4,7 +4,8 @@ MuJoCo's rigid-body dynamics stand in for the paper's Eqs. (13)-(24). The only e
 gravity and the aerodynamics of ``aero.py``; the PD torques of ``control.py`` are internal (joint
 actuators). Nothing here writes qpos/qvel except MuJoCo's integrator.
 
-``step`` is MJX's ``forward`` + ``euler`` split open so that the aerodynamics are computed from the
+``step`` is MuJoCo's ``forward`` + ``euler`` split open (``Physics.dynamics``: the dense-tree
+implementation of ``dynamics.py``, default, or MJX's own functions) so that the aerodynamics are computed from the
 kinematics of the state the step starts from, exactly as C MuJoCo would see them with
 ``xfrc_applied`` set before ``mj_step`` (tests/test_replay.py replays records in C MuJoCo).
 
@@ -21,6 +22,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
+from mjx_bird import dynamics
 from mjx_bird.aero import aero
 from mjx_bird.control import pd_torque
 
@@ -81,9 +83,10 @@ def mass_centre_of(bird, d) -> jax.Array:
 
 def _dynamics(bird, d, ctrl, aero_on: bool):
     m = bird.mx
+    tree = bird.physics.dynamics == "tree"
     d = d.replace(ctrl=ctrl)
-    d = mjx.fwd_position(m, d)
-    d = mjx.fwd_velocity(m, d)
+    d = dynamics.position(m, d) if tree else mjx.fwd_position(m, d)
+    d = dynamics.velocity(m, d) if tree else mjx.fwd_velocity(m, d)
     if aero_on:
         a = aero(bird, d)
         xfrc = a["xfrc"]
@@ -91,10 +94,12 @@ def _dynamics(bird, d, ctrl, aero_on: bool):
         xfrc = jnp.zeros_like(d.xfrc_applied)
     d = d.replace(xfrc_applied=xfrc)
     d = mjx.fwd_actuation(m, d)
+    com = mass_centre(bird, d)
+    if tree:
+        return dynamics.euler(m, d), xfrc, com
     d = mjx.fwd_acceleration(m, d)
     # No constraint rows (constraint flag disabled): qacc is the unconstrained acceleration.
     d = d.replace(qacc=d.qacc_smooth)
-    com = mass_centre(bird, d)
     d = mjx.euler(m, d)
     return d, xfrc, com
 

@@ -211,6 +211,8 @@ BATCH_STEPS = 5
 BATCH_TIMEOUT_S = 300.0  # from launch; a healthy run takes 20-60 s on a busy 2-core machine
 BATCH_SCRIPT = textwrap.dedent(
     """
+    from mjx_bird import parallel
+    parallel.use_all_cores()  # as the command line does: one CPU device per core
     import jax, jax.numpy as jnp, numpy as np
     from mjx_bird import model, sim
     bird = model.build().bird
@@ -220,12 +222,19 @@ BATCH_SCRIPT = textwrap.dedent(
     states = jax.vmap(lambda v: sim.init(bird, qvel=v))(jnp.asarray(qvel))
     q_d = jnp.zeros((n, 15), jnp.float32)
     step = jax.jit(jax.vmap(lambda s, q, r: sim.step(bird, s, q, r, True)[0]))
-    for _ in range(n_steps):
-        states = step(states, q_d, q_d)
-    jax.block_until_ready(states)
-    ok = bool(np.all(np.isfinite(np.asarray(states.data.qpos))))
-    print("BATCH_DONE", ok, int(np.sum(np.asarray(states.fail) != 0)),
-          float(np.asarray(states.data.time)[0]))
+    # on device 0 (one core), then split across every device (the shipped configuration)
+    out = []
+    for label, (s, q) in (("one", jax.device_put((states, q_d), jax.devices()[0])),
+                          ("all", parallel.shard((states, q_d)))):
+        for _ in range(n_steps):
+            s = step(s, q, q)
+        jax.block_until_ready(s)
+        ok = bool(np.all(np.isfinite(np.asarray(s.data.qpos))))
+        print("BATCH_DONE", label, ok, int(np.sum(np.asarray(s.fail) != 0)),
+              float(np.asarray(s.data.time)[0]), parallel.n_devices(),
+              len(s.data.qpos.sharding.device_set), flush=True)
+        out.append(np.asarray(s.data.qvel))
+    print("BATCH_DIFF", float(np.abs(out[0] - out[1]).max()))
     """
 )
 

@@ -287,14 +287,20 @@ def test_wingbeat_reverse_mode_gradient(bird, helpers, wingbeat_fn, com_z_forwar
 
 
 def test_jitted_vmapped_step_batch_1000_completes(bird, batch_step_run):
-    """jit(vmap(step)) at batch 1000, 5 steps, in a subprocess started at collection (conftest)."""
+    """jit(vmap(step)) at batch 1000, 5 steps, in a subprocess started at collection (conftest):
+    on one device, then split across one CPU device per core (what the command line uses)."""
     run = batch_step_run
     assert run.returncode == 0, run.stderr[-3000:]
-    line = [ln for ln in run.stdout.splitlines() if ln.startswith("BATCH_DONE")]
-    assert line, run.stdout[-2000:]
-    _, ok, nfail, t = line[0].split()
-    assert ok == "True" and nfail == "0"
-    assert float(t) == pytest.approx(run.steps * bird.dt, rel=1e-5)
+    lines = [ln.split() for ln in run.stdout.splitlines() if ln.startswith("BATCH_DONE")]
+    assert [ln[1] for ln in lines] == ["one", "all"], run.stdout[-2000:]
+    for _, label, ok, nfail, t, ndev, used in lines:
+        assert ok == "True" and nfail == "0", label
+        assert float(t) == pytest.approx(run.steps * bird.dt, rel=1e-5)
+        assert int(used) == (1 if label == "one" else int(ndev))
+    assert int(lines[0][5]) == (os.cpu_count() or 1)
+    # splitting the batch across devices changes nothing but where each member is computed
+    diff = [float(ln.split()[1]) for ln in run.stdout.splitlines() if ln.startswith("BATCH_DIFF")]
+    assert diff and diff[0] <= 1e-6, run.stdout[-2000:]
 
 
 # ---------------------------------------------------------------------------------------------

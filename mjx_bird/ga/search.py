@@ -50,7 +50,7 @@ import optax
 from evosax.algorithms import CMA_ES, DifferentialEvolution, SimpleGA
 from flax import struct
 
-from mjx_bird import sim
+from mjx_bird import parallel, sim
 from mjx_bird.constants import NGENE
 from mjx_bird.ga.algorithm import PaperGA, check_params, gene_bounds
 from mjx_bird.ga.evaluate import Evaluation, cosine_reference, evaluate_population
@@ -261,7 +261,8 @@ def init_search(params, key, *, config: SearchConfig):
 
 
 def _evaluate(bird, config, solutions, sim_state, desired):
-    genes = decode(config, bird, solutions)
+    # With several CPU devices the population is split across them (parallel.py): one core each.
+    genes = parallel.constrain(decode(config, bird, solutions))
     ev = evaluate_population(bird, sim_state, genes, desired, config.horizon_degrees)
     return genes, ev
 
@@ -534,6 +535,10 @@ def run_search(
         raise ValueError(f"desired positions must be an (n >= 1, 3) array, got {desired.shape}")
     n = len(desired)
     fp = fingerprint(config, params, seed, start, desired)
+    # Several CPU devices and a population that splits evenly: every input lives on all of them
+    # and each generation's evaluation is split across them (``_evaluate``).
+    put = parallel.replicate if parallel.can_shard(config.population_size) else (lambda x: x)
+    bird, params = put(bird), put(params)
     root = jax.random.PRNGKey(seed)
     k_init, k_run = jax.random.fold_in(root, 0), jax.random.fold_in(root, 1)
     h = config.horizon_degrees
@@ -591,6 +596,7 @@ def run_search(
 
     stop = n if max_degrees is None else min(n, done + int(max_degrees))
     if done < stop:
+        opt_state, sim_state = put((opt_state, sim_state))
         degree_c, dt = compiled(
             search_degree,
             {"config": config},
@@ -598,9 +604,9 @@ def run_search(
             params,
             opt_state,
             sim_state,
-            target(done),
-            k_run,
-            jnp.asarray(True),
+            put(target(done)),
+            put(k_run),
+            put(jnp.asarray(True)),
         )
         res.compile_s += dt
 
@@ -609,7 +615,7 @@ def run_search(
         k_d = jax.random.fold_in(k_run, d)
         first = jnp.asarray(population_based(config) and (d == 0 or config.reevaluate))
         opt_state, sim_state, out = degree_c(
-            bird, params, opt_state, sim_state, target(d), k_d, first
+            bird, params, *put((opt_state, sim_state, target(d), k_d, first))
         )
         fit, genes, com = np.asarray(out.fitness), np.asarray(out.genes), np.asarray(out.com)
         c = jax.device_get(out.counts)
