@@ -6,7 +6,11 @@ python experiments/bench.py --out runs/bench
 import argparse
 import sys
 
-from mjx_bird import bench
+from mjx_bird import parallel
+
+parallel.use_all_cores()  # before JAX starts: one CPU device per core
+
+from mjx_bird import bench  # noqa: E402
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)

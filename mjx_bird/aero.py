@@ -64,9 +64,10 @@ def pchip_slopes(points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _hermite(points):
     x, y, dk = pchip_slopes(points)
-    xj, yj, dj = (jnp.asarray(a, jnp.float32) for a in (x, y, dk))
+    xn, yn, dn = (np.asarray(a, np.float32) for a in (x, y, dk))  # no JAX array at import
 
     def f(t: jax.Array) -> jax.Array:
+        xj, yj, dj = jnp.asarray(xn), jnp.asarray(yn), jnp.asarray(dn)
         t = jnp.clip(t, xj[0], xj[-1])
         k = jnp.clip(jnp.searchsorted(xj, t, side="right", method="compare_all") - 1, 0, len(x) - 2)
         h = xj[k + 1] - xj[k]

@@ -24,25 +24,47 @@ from mjx_bird.cosine.generator import CosineParams, cosine_targets
 PAPER_GA_EVALS = 100 * 1000 * 360  # P x G x degrees of one wingbeat (paper, Sec. 5.3)
 
 
-def _median_time(fn, reps):
+def _median_time(fn, reps, between=None):
     times = []
     for _ in range(reps):
+        if between is not None:
+            between()
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
 
+class CBaseline:
+    """C MuJoCo ``mj_step`` in a loop, aero off, ctrl 0, on one core, timed in repetitions
+    interleaved with the MJX timings (``rep`` is passed as their ``between``): this machine's
+    speed drifts by up to 2x over minutes (measured 112k-224k steps/s for the same loop), so
+    the ratio compares the two measured at the same times.
+
+    The loop runs in C (``mj_step(..., nstep=n)``), so no Python call overhead is counted against
+    the baseline (a Python loop of single steps measured ~7 % slower).
+    """
+
+    def __init__(self, mj: mujoco.MjModel, n_steps: int):
+        self.mj, self.d, self.n_steps, self.times = mj, mujoco.MjData(mj), n_steps, []
+
+    def rep(self) -> None:
+        mujoco.mj_resetData(self.mj, self.d)
+        t0 = time.perf_counter()
+        mujoco.mj_step(self.mj, self.d, nstep=self.n_steps)
+        self.times.append(time.perf_counter() - t0)
+
+    def steps_per_s(self, since: int = 0) -> float:
+        """Median rate over the repetitions from index ``since`` on."""
+        return self.n_steps / statistics.median(self.times[since:])
+
+
 def c_mujoco_steps_per_s(mj: mujoco.MjModel, n_steps: int, reps: int) -> float:
-    """C MuJoCo ``mj_step`` in a loop, aero off, ctrl 0: steps/s on one core."""
-    d = mujoco.MjData(mj)
-
-    def run():
-        mujoco.mj_resetData(mj, d)
-        for _ in range(n_steps):
-            mujoco.mj_step(mj, d)
-
-    return n_steps / _median_time(run, reps)
+    """C MuJoCo ``mj_step`` in a C loop, aero off, ctrl 0: steps/s on one core (median)."""
+    c = CBaseline(mj, n_steps)
+    for _ in range(reps):
+        c.rep()
+    return c.steps_per_s()
 
 
 def _cosine_ctrl(bird, s, p):
@@ -76,7 +98,9 @@ def _batch(bird, n: int):
     return states, params
 
 
-def population_rate(bird, batch: int, n_steps: int, reps: int, all_devices: bool = True) -> dict:
+def population_rate(
+    bird, batch: int, n_steps: int, reps: int, all_devices: bool = True, between=None
+) -> dict:
     """Env-steps/s of the batched population evaluation and its compile time.
 
     With ``all_devices`` and several CPU devices (``parallel.use_all_cores``), the population is
@@ -91,7 +115,7 @@ def population_rate(bird, batch: int, n_steps: int, reps: int, all_devices: bool
     t0 = time.perf_counter()
     jax.block_until_ready(fn(states, params))
     compile_s = time.perf_counter() - t0
-    t = _median_time(lambda: jax.block_until_ready(fn(states, params)), reps)
+    t = _median_time(lambda: jax.block_until_ready(fn(states, params)), reps, between)
     rate = batch * n_steps / t
     return {
         "env_steps_per_s": rate,
@@ -131,6 +155,25 @@ def ga_generation_compile_s(bird, population: int) -> float:
     S.generation.lower(bird, params, opt_state, best, S.Counters.zero(), state, desired, key,
                        config=config).compile()
     return time.perf_counter() - t0
+
+
+def ga_rate(bird, population: int, generations: int, degrees: int) -> dict:
+    """Evaluations/s of the GA itself (``ga.search.run_search``, Algorithm 5.1: ask, one-degree
+    evaluation of the population, tell, per generation) over a few degrees after compilation."""
+    from mjx_bird.cosine.generator import CosineParams as P
+    from mjx_bird.ga import search as S
+
+    start = sim.init(bird, qvel=jnp.zeros(bird.mx.nv).at[0].set(7.0))
+    ref = S.reference(bird, start, P.make(0.3), n_degrees=degrees)
+    config = S.SearchConfig(population_size=population, generations=generations)
+    res = S.run_search(bird, start, np.asarray(ref.positions), config, seed=0)
+    return {
+        "evaluations_per_s": res.ga_evaluations / res.run_s,
+        "compile_s": res.compile_s,
+        "population": population,
+        "generations": generations,
+        "degrees": degrees,
+    }
 
 
 _GRAD_CHILD = r"""
@@ -197,18 +240,23 @@ def run(
     batches=(100, 1000),
     reps: int = 5,
     n_steps: int = 360,
-    c_steps: int = 20000,
+    c_steps: int = 100000,
     cosine_seconds: float = 10.0,
     gradient: bool = True,
+    ga_generations: int = 20,
+    ga_degrees: int = 6,
 ) -> dict:
     """All benchmarks; writes out_dir/bench.json and returns the dict.
 
-    Keys: c_mujoco_steps_per_s (one core); population_env_steps_per_s,
+    Keys: c_mujoco_steps_per_s (one core, median of all repetitions; c_mujoco_steps_per_s_at:
+    of those interleaved with each batch, the ratios' denominators); population_env_steps_per_s,
     population_evaluations_per_s, ratio_to_c, population_devices and compile_s (objects keyed by
     batch size; the population split across every CPU device there is, ``parallel``); with
     several devices also population_env_steps_per_s_one_core and ratio_to_c_one_core;
     cosine_sim_seconds_per_wall_second;
-    ga_paper_wingbeat_projected_s (3.6e7 evaluations at the batch-100 rate);
+    ga_paper_wingbeat_projected_s (3.6e7 evaluations at the batch-100 population rate);
+    ga_evaluations_per_s and ga_paper_wingbeat_projected_from_ga_s (the GA itself, measured
+    over ``ga_degrees`` degrees of ``ga_generations`` generations, one device);
     gradient_wingbeat_s, gradient_peak_rss_mb (and the checkpointed variant); machine.
     """
     c = model.build()
@@ -223,26 +271,44 @@ def run(
             "timestep_s": bird.dt,
         }
     }
-    c_rate = c_mujoco_steps_per_s(c.mj, c_steps, reps)
-    res["c_mujoco_steps_per_s"] = c_rate
-    pop = {str(b): population_rate(bird, b, n_steps, reps) for b in batches}
+    cb = CBaseline(c.mj, c_steps)
+    pop = {str(b): population_rate(bird, b, n_steps, reps, between=cb.rep) for b in batches}
     res["population_env_steps_per_s"] = {k: v["env_steps_per_s"] for k, v in pop.items()}
     res["population_evaluations_per_s"] = {k: v["evaluations_per_s"] for k, v in pop.items()}
-    res["ratio_to_c"] = {k: v["env_steps_per_s"] / c_rate for k, v in pop.items()}
+    # each ratio against the C repetitions interleaved with that batch's own repetitions
+    c_at = {k: cb.n_steps / statistics.median(cb.times[i * reps : (i + 1) * reps])
+            for i, k in enumerate(pop)}
+    res["c_mujoco_steps_per_s"] = cb.steps_per_s()
+    res["c_mujoco_steps_per_s_at"] = c_at
+    res["ratio_to_c"] = {k: v["env_steps_per_s"] / c_at[k] for k, v in pop.items()}
     res["population_devices"] = {k: v["devices"] for k, v in pop.items()}
     res["compile_s"] = {f"batched_step_{k}": v["compile_s"] for k, v in pop.items()}
     if any(v["devices"] > 1 for v in pop.values()):
         # the same evaluation on one core, for the per-core comparison with C MuJoCo
-        one = {str(b): population_rate(bird, b, n_steps, reps, all_devices=False) for b in batches}
+        n0 = len(cb.times)
+        one = {
+            str(b): population_rate(bird, b, n_steps, reps, all_devices=False, between=cb.rep)
+            for b in batches
+        }
+        c_one = {k: cb.n_steps / statistics.median(cb.times[n0 + i * reps : n0 + (i + 1) * reps])
+                 for i, k in enumerate(one)}
         res["population_env_steps_per_s_one_core"] = {
             k: v["env_steps_per_s"] for k, v in one.items()
         }
-        res["ratio_to_c_one_core"] = {k: v["env_steps_per_s"] / c_rate for k, v in one.items()}
+        res["ratio_to_c_one_core"] = {k: v["env_steps_per_s"] / c_one[k] for k, v in one.items()}
+        res["c_mujoco_steps_per_s"] = cb.steps_per_s()
     res["compile_s"]["ga_generation"] = ga_generation_compile_s(bird, int(batches[0]))
     res["cosine_sim_seconds_per_wall_second"] = cosine_realtime(bird, cosine_seconds, reps)
     ref = str(100) if "100" in pop else str(batches[0])
     res["ga_paper_wingbeat_projected_s"] = PAPER_GA_EVALS / res["population_evaluations_per_s"][ref]
     res["ga_projection_batch"] = int(ref)
+    if ga_degrees > 0:
+        # the GA as it runs (per generation: ask, a one-degree evaluation, tell), one device
+        ga = ga_rate(bird, int(ref), ga_generations, ga_degrees)
+        res["ga_evaluations_per_s"] = ga["evaluations_per_s"]
+        res["ga_paper_wingbeat_projected_from_ga_s"] = PAPER_GA_EVALS / ga["evaluations_per_s"]
+        res["compile_s"]["ga_degree"] = ga["compile_s"]
+        res["settings"]["ga_rate"] = {k: ga[k] for k in ("population", "generations", "degrees")}
     if gradient:
         g = gradient_wingbeat(n_steps, checkpoint=False)
         gc = gradient_wingbeat(n_steps, checkpoint=True)
@@ -278,6 +344,12 @@ def table(res: dict) -> str:
         f"paper-scale GA wingbeat (3.6e7 evals) projected: "
         f"{res['ga_paper_wingbeat_projected_s'] / 60:.1f} min (batch {res['ga_projection_batch']})"
     )
+    if "ga_evaluations_per_s" in res:
+        lines.append(
+            f"GA as run (ask/evaluate/tell per generation, 1 core): "
+            f"{res['ga_evaluations_per_s']:,.0f} evaluations/s -> paper-scale wingbeat "
+            f"{res['ga_paper_wingbeat_projected_from_ga_s'] / 60:.1f} min"
+        )
     if "gradient_wingbeat_s" in res:
         lines.append(
             f"gradient of a 1-wingbeat rollout: {res['gradient_wingbeat_s']:.2f} s, peak RSS "
@@ -296,11 +368,17 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--steps", type=int, default=360, help="steps per batched rollout (default one wingbeat)"
     )
-    p.add_argument("--c-steps", type=int, default=20000, help="C MuJoCo steps per repetition")
+    p.add_argument("--c-steps", type=int, default=100000, help="C MuJoCo steps per repetition")
     p.add_argument(
         "--cosine-seconds", type=float, default=10.0, help="simulated seconds, one vehicle"
     )
     p.add_argument("--no-gradient", action="store_true", help="skip the gradient benchmark")
+    p.add_argument(
+        "--ga-generations", type=int, default=20, help="generations per degree of the GA rate"
+    )
+    p.add_argument(
+        "--ga-degrees", type=int, default=6, help="degrees the GA rate is measured over (0: skip)"
+    )
 
 
 def main(args) -> int:
@@ -312,6 +390,8 @@ def main(args) -> int:
         ) from None
     if any(b < 1 for b in batches) or args.reps < 1 or args.steps < 1 or args.c_steps < 1:
         raise ValueError("--batches, --reps, --steps and --c-steps must be >= 1")
+    if args.ga_generations < 1 or args.ga_degrees < 0:
+        raise ValueError("--ga-generations must be >= 1 and --ga-degrees >= 0")
     print(
         "mjx-bird bench: compiling each configuration first; timings are medians after compile.",
         file=sys.stderr,
@@ -324,6 +404,8 @@ def main(args) -> int:
         args.c_steps,
         args.cosine_seconds,
         gradient=not args.no_gradient,
+        ga_generations=args.ga_generations,
+        ga_degrees=args.ga_degrees,
     )
     print(table(res))
     print(f"wrote {os.path.join(args.out, 'bench.json')}")

@@ -76,8 +76,10 @@ def mass_centre(bird, d) -> jax.Array:
 
 def mass_centre_of(bird, d) -> jax.Array:
     """Mass centre (m) of the state's qpos, computing the kinematics it needs."""
-    d = mjx.kinematics(bird.mx, d)
-    d = mjx.com_pos(bird.mx, d)
+    if bird.physics.dynamics == "tree":
+        d = dynamics.com_pos(bird.mx, dynamics.kinematics(bird.mx, d))
+    else:
+        d = mjx.com_pos(bird.mx, mjx.kinematics(bird.mx, d))
     return d.subtree_com[bird.trunk_id]
 
 

@@ -74,7 +74,11 @@ class SearchConfig:
 
     population_size P, generations G per degree, optimiser name (``OPTIMIZERS``), elitism (best
     individuals kept unchanged, ``paper_ga`` only), horizon_degrees (1 = Algorithm 5.1, see
-    ``evaluate``), reevaluate (see module docstring).
+    ``evaluate``), reevaluate (see module docstring), shard: split each generation's population
+    across the CPU devices (``parallel``; identical results; used only when there are several
+    devices and P splits evenly). Off by default: a generation of Algorithm 5.1 evaluates one
+    degree, one physics step per individual, too little work to pay for the devices'
+    synchronisation (measured P = 100, G = 20: 33.6k evaluations/s on one device, 12.5k on two).
     """
 
     population_size: int = 32
@@ -83,6 +87,11 @@ class SearchConfig:
     elitism: int = 1
     horizon_degrees: int = 1
     reevaluate: bool = False
+    shard: bool = False
+
+    def split(self) -> bool:
+        """True if the population is split across devices (``shard`` and it splits evenly)."""
+        return self.shard and parallel.can_shard(self.population_size)
 
     def validate(self) -> None:
         """Raise ValueError naming the allowed range of the first bad setting."""
@@ -261,8 +270,9 @@ def init_search(params, key, *, config: SearchConfig):
 
 
 def _evaluate(bird, config, solutions, sim_state, desired):
-    # With several CPU devices the population is split across them (parallel.py): one core each.
-    genes = parallel.constrain(decode(config, bird, solutions))
+    genes = decode(config, bird, solutions)
+    if config.split():  # the population split across the CPU devices (parallel.py)
+        genes = parallel.constrain(genes)
     ev = evaluate_population(bird, sim_state, genes, desired, config.horizon_degrees)
     return genes, ev
 
@@ -537,7 +547,7 @@ def run_search(
     fp = fingerprint(config, params, seed, start, desired)
     # Several CPU devices and a population that splits evenly: every input lives on all of them
     # and each generation's evaluation is split across them (``_evaluate``).
-    put = parallel.replicate if parallel.can_shard(config.population_size) else (lambda x: x)
+    put = parallel.replicate if config.split() else (lambda x: x)
     bird, params = put(bird), put(params)
     root = jax.random.PRNGKey(seed)
     k_init, k_run = jax.random.fold_in(root, 0), jax.random.fold_in(root, 1)
