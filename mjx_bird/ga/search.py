@@ -222,9 +222,22 @@ def empty_best(sim_state: sim.State) -> Best:
     )
 
 
+def _pick(states: sim.State, i, like: sim.State) -> sim.State:
+    """Member i of a batch of states, as ``like`` with that member's integration state (qpos,
+    qvel, time, Theta, failure). The other Data fields are derived quantities that every step
+    recomputes from these before use; not gathering them (~150 arrays per generation) saves
+    ~10 % of a generation. They keep the values of ``like``."""
+    d = like.data.replace(
+        qpos=states.data.qpos[i], qvel=states.data.qvel[i], time=states.data.time[i]
+    )
+    return like.replace(
+        data=d, theta=states.theta[i], fail=states.fail[i], fail_time=states.fail_time[i]
+    )
+
+
 def _update_best(best: Best, ev: Evaluation, genes: jax.Array) -> Best:
     i = jnp.argmin(ev.fitness)
-    cand = Best(ev.fitness[i], genes[i], jax.tree.map(lambda x: x[i], ev.state), ev.com[i])
+    cand = Best(ev.fitness[i], genes[i], _pick(ev.state, i, best.state), ev.com[i])
     better = cand.fitness < best.fitness
     return jax.tree.map(lambda a, b: jnp.where(better, a, b).astype(b.dtype), cand, best)
 
