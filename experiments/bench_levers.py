@@ -4,8 +4,8 @@ python experiments/bench_levers.py --out runs/bench_levers [--batches 100,1000] 
 
 Each configuration is compiled, then timed ``reps`` times interleaved with the others (the
 machine's noise hits every configuration alike, and C MuJoCo is timed before each); reports the
-median and best env-steps/s and the ratio to the median C MuJoCo rate of the same run. Levers: MJX's own rigid-body functions vs
-``dynamics.py`` ('tree'), the tree path with MJX's sparse LDL instead of the arrow block solve,
+median and best env-steps/s and the ratio to the median C MuJoCo rate of the same run. Levers:
+MJX's own rigid-body functions vs ``dynamics.py`` ('tree'), the tree path with MJX's sparse LDL instead of the arrow block solve,
 and the population on one device vs split across one device per core.
 """
 
