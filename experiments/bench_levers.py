@@ -5,8 +5,9 @@ python experiments/bench_levers.py --out runs/bench_levers [--batches 100,1000] 
 Each configuration is compiled, then timed ``reps`` times interleaved with the others (the
 machine's noise hits every configuration alike, and C MuJoCo is timed before each); reports the
 median and best env-steps/s and the ratio to the median C MuJoCo rate of the same run. Levers:
-MJX's own rigid-body functions vs ``dynamics.py`` ('tree'), the tree path with MJX's sparse LDL instead of the arrow block solve,
-and the population on one device vs split across one device per core.
+MJX's own rigid-body functions vs ``dynamics.py`` ('tree'), the tree path with MJX's sparse LDL
+instead of the arrow block solve, and the population on one device vs split across one device
+per core.
 """
 
 import argparse
@@ -57,10 +58,16 @@ def main(argv=None) -> int:
             fn = bench.population_rollout(bird, a.steps)
             t0 = time.perf_counter()
             jax.block_until_ready(fn(*inputs))  # traced and compiled with this solve choice
-            configs[(b, name)] = {"fn": fn, "inputs": inputs, "compile_s": time.perf_counter() - t0,
-                                  "times": []}
-            print(f"compiled batch {b}: {name} ({configs[(b, name)]['compile_s']:.1f} s)",
-                  file=sys.stderr)
+            configs[(b, name)] = {
+                "fn": fn,
+                "inputs": inputs,
+                "compile_s": time.perf_counter() - t0,
+                "times": [],
+            }
+            print(
+                f"compiled batch {b}: {name} ({configs[(b, name)]['compile_s']:.1f} s)",
+                file=sys.stderr,
+            )
     dynamics.arrow_layout = arrow
     for _ in range(a.reps):
         for cfg in configs.values():
@@ -72,20 +79,37 @@ def main(argv=None) -> int:
     rows = []
     for (b, name), cfg in configs.items():
         med, best = (b * a.steps / f(cfg["times"]) for f in (statistics.median, min))
-        rows.append({"batch": b, "config": name, "median_env_steps_per_s": med,
-                     "best_env_steps_per_s": best, "ratio_to_c_median": med / c_rate,
-                     "compile_s": cfg["compile_s"]})
+        rows.append(
+            {
+                "batch": b,
+                "config": name,
+                "median_env_steps_per_s": med,
+                "best_env_steps_per_s": best,
+                "ratio_to_c_median": med / c_rate,
+                "compile_s": cfg["compile_s"],
+            }
+        )
     os.makedirs(a.out, exist_ok=True)
-    res = {"c_mujoco_steps_per_s": c_rate, "reps": a.reps, "steps": a.steps,
-           "devices": parallel.n_devices(), "rows": rows, "machine": bench.machine()}
+    res = {
+        "c_mujoco_steps_per_s": c_rate,
+        "reps": a.reps,
+        "steps": a.steps,
+        "devices": parallel.n_devices(),
+        "rows": rows,
+        "machine": bench.machine(),
+    }
     with open(os.path.join(a.out, "levers.json"), "w") as f:
         json.dump(res, f, indent=2)
     print(f"C MuJoCo mj_step, one core: {c_rate:,.0f} steps/s")
-    print(f"{'batch':>5}  {'configuration':32s} {'median':>9} {'best':>9} {'x C':>5} {'compile':>8}")
+    print(
+        f"{'batch':>5}  {'configuration':32s} {'median':>9} {'best':>9} {'x C':>5} {'compile':>8}"
+    )
     for r in rows:
-        print(f"{r['batch']:>5}  {r['config']:32s} {r['median_env_steps_per_s']:9,.0f} "
-              f"{r['best_env_steps_per_s']:9,.0f} {r['ratio_to_c_median']:5.2f} "
-              f"{r['compile_s']:7.1f}s")
+        print(
+            f"{r['batch']:>5}  {r['config']:32s} {r['median_env_steps_per_s']:9,.0f} "
+            f"{r['best_env_steps_per_s']:9,.0f} {r['ratio_to_c_median']:5.2f} "
+            f"{r['compile_s']:7.1f}s"
+        )
     return 0
 
 

@@ -152,8 +152,9 @@ def ga_generation_compile_s(bird, population: int) -> float:
     desired = jnp.zeros(3)
     best = S.empty_best(state)
     t0 = time.perf_counter()
-    S.generation.lower(bird, params, opt_state, best, S.Counters.zero(), state, desired, key,
-                       config=config).compile()
+    S.generation.lower(
+        bird, params, opt_state, best, S.Counters.zero(), state, desired, key, config=config
+    ).compile()
     return time.perf_counter() - t0
 
 
@@ -276,8 +277,10 @@ def run(
     res["population_env_steps_per_s"] = {k: v["env_steps_per_s"] for k, v in pop.items()}
     res["population_evaluations_per_s"] = {k: v["evaluations_per_s"] for k, v in pop.items()}
     # each ratio against the C repetitions interleaved with that batch's own repetitions
-    c_at = {k: cb.n_steps / statistics.median(cb.times[i * reps : (i + 1) * reps])
-            for i, k in enumerate(pop)}
+    c_at = {
+        k: cb.n_steps / statistics.median(cb.times[i * reps : (i + 1) * reps])
+        for i, k in enumerate(pop)
+    }
     res["c_mujoco_steps_per_s"] = cb.steps_per_s()
     res["c_mujoco_steps_per_s_at"] = c_at
     res["ratio_to_c"] = {k: v["env_steps_per_s"] / c_at[k] for k, v in pop.items()}
@@ -290,8 +293,10 @@ def run(
             str(b): population_rate(bird, b, n_steps, reps, all_devices=False, between=cb.rep)
             for b in batches
         }
-        c_one = {k: cb.n_steps / statistics.median(cb.times[n0 + i * reps : n0 + (i + 1) * reps])
-                 for i, k in enumerate(one)}
+        c_one = {
+            k: cb.n_steps / statistics.median(cb.times[n0 + i * reps : n0 + (i + 1) * reps])
+            for i, k in enumerate(one)
+        }
         res["population_env_steps_per_s_one_core"] = {
             k: v["env_steps_per_s"] for k, v in one.items()
         }
