@@ -191,7 +191,7 @@ def main(argv=None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from mjx_bird import parallel
 
-    parallel.use_all_cores()  # one CPU device per core (before JAX starts), for split populations
+    parallel.use_all_cores(quiet=True)  # one CPU device per core, if JAX has not started
     parser = build_parser()
     args = parser.parse_args(argv)
     handlers = {k: v[0] for k, v in _subcommands().items()}

@@ -34,11 +34,12 @@ def _backend_started() -> bool:
         return True
 
 
-def use_all_cores(n: int | None = None) -> int:
+def use_all_cores(n: int | None = None, quiet: bool = False) -> int:
     """Ask for ``n`` (default: the machine's cores) CPU devices; returns the count requested.
 
     Sets ``XLA_FLAGS`` if JAX's backend has not started and the flag is not already set (then
-    the user's setting stands). Warns and does nothing once the backend is up.
+    the user's setting stands). Once the backend is up it does nothing and warns (unless
+    ``quiet``: the command line called in-process by a test or a notebook).
     """
     n = int(n or os.cpu_count() or 1)
     if n < 1:
@@ -47,7 +48,7 @@ def use_all_cores(n: int | None = None) -> int:
     if _FLAG in flags:
         return n
     if _backend_started():
-        if n > 1 and jax.local_device_count() < n:
+        if n > 1 and jax.local_device_count() < n and not quiet:
             warnings.warn(
                 f"JAX's backend already started with {jax.local_device_count()} device(s); "
                 f"call mjx_bird.parallel.use_all_cores() before any JAX computation",
