@@ -8,7 +8,9 @@ subtree centre of mass), but with each walk over the tree written as one product
 0/1 matrix of the tree's ancestry instead of a gather/scatter per tree level. For the vehicle's
 11 bodies and 21 dofs these products are a few hundred multiply-adds, and they vectorise over a
 batch where the level-by-level scatters of MJX do not (docs/results/bench: the change and its
-speed-up). Nothing of the physics changes: ``tests/test_dynamics.py`` checks every field against
+speed-up). Also here: the kinematics as one fused pass over the bodies (``kinematics``), the
+implicit-damping Euler step (``euler``) and its solve of (M + h D) qacc = f by blocks for a free
+root with serial chains (``solve_arrow``). Nothing of the physics changes: ``tests/test_dynamics.py`` checks every field against
 MJX's own functions and the whole step against C MuJoCo.
 
 Supports trees of free and hinge joints (the vehicle: a free trunk and 15 hinges); ``check_model``
