@@ -10,8 +10,9 @@ subtree centre of mass), but with each walk over the tree written as one product
 batch where the level-by-level scatters of MJX do not (docs/results/bench: the change and its
 speed-up). Also here: the kinematics as one fused pass over the bodies (``kinematics``), the
 implicit-damping Euler step (``euler``) and its solve of (M + h D) qacc = f by blocks for a free
-root with serial chains (``solve_arrow``). Nothing of the physics changes: ``tests/test_dynamics.py`` checks every field against
-MJX's own functions and the whole step against C MuJoCo.
+root with serial chains (``solve_arrow``). Nothing of the physics changes:
+``tests/test_dynamics.py`` checks every field against MJX's own functions and the whole step
+against C MuJoCo.
 
 Supports trees of free and hinge joints (the vehicle: a free trunk and 15 hinges); ``check_model``
 refuses anything else. Pure functions; the caller jits and vmaps. The ancestry matrices are
