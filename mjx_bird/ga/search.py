@@ -528,6 +528,24 @@ def _restore(data: dict, template) -> Any:
     return jax.tree.unflatten(treedef, leaves)
 
 
+def _why_all_diverged(opt_state) -> str:
+    """The likely cause when a whole degree diverged, for the error message."""
+    bad = not all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(opt_state)
+                  if jnp.issubdtype(jnp.result_type(x), jnp.floating))
+    std = getattr(opt_state, "std", None)
+    std = float(np.min(np.asarray(std))) if std is not None else None
+    if bad or (std is not None and not std > 1e-30):
+        # Seen with CMA-ES on the one-degree fitness, whose differences sit at float32 rounding:
+        # the step size collapses (to 5e-38 at degree 49 of P = 32, G = 10), the next update
+        # divides by it and every asked solution is NaN.
+        return (
+            f"The optimiser's state is not usable (non-finite: {bad}, smallest std: {std}): its "
+            "step size collapsed on a flat fitness and it asked for NaN solutions. Try "
+            "--horizon > 1 (a fitness that depends more on the genes) or the paper_ga optimiser."
+        )
+    return "Check the start state and the joint limits."
+
+
 def run_search(
     bird,
     start: sim.State,
@@ -653,7 +671,7 @@ def run_search(
         if not np.isfinite(fit):
             raise sim.SimulationDiverged(
                 f"GA degree {d}: all {int(c.generation + c.population)} evaluations diverged "
-                "(fitness +inf); nothing to commit. Check the start state and the joint limits."
+                "(fitness +inf); nothing to commit. " + _why_all_diverged(opt_state)
             )
         if checkpoint:
             t0 = time.perf_counter()
