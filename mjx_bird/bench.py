@@ -54,17 +54,15 @@ class CBaseline:
         mujoco.mj_step(self.mj, self.d, nstep=self.n_steps)
         self.times.append(time.perf_counter() - t0)
 
-    def steps_per_s(self, since: int = 0) -> float:
-        """Median rate over the repetitions from index ``since`` on."""
-        return self.n_steps / statistics.median(self.times[since:])
+    def steps_per_s(self, start: int = 0, count: int | None = None) -> float:
+        """Median rate (steps/s) over ``count`` repetitions from index ``start`` (default all)."""
+        stop = None if count is None else start + count
+        return self.n_steps / statistics.median(self.times[start:stop])
 
 
-def c_mujoco_steps_per_s(mj: mujoco.MjModel, n_steps: int, reps: int) -> float:
-    """C MuJoCo ``mj_step`` in a C loop, aero off, ctrl 0: steps/s on one core (median)."""
-    c = CBaseline(mj, n_steps)
-    for _ in range(reps):
-        c.rep()
-    return c.steps_per_s()
+def _interleaved(pop: dict, cb: CBaseline, start: int, reps: int) -> dict:
+    """C MuJoCo's rate during each batch's own repetitions (batches timed in ``pop``'s order)."""
+    return {k: cb.steps_per_s(start + i * reps, reps) for i, k in enumerate(pop)}
 
 
 def _cosine_ctrl(bird, s, p):
@@ -180,7 +178,7 @@ def ga_rate(bird, population: int, generations: int, degrees: int) -> dict:
 _GRAD_CHILD = r"""
 import json, resource, sys, time
 import jax, jax.numpy as jnp
-from mjx_bird import model, parallel, sim
+from mjx_bird import model, sim
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 n, ckpt = int(sys.argv[1]), sys.argv[2] == "1"
 bird = model.build().bird
@@ -277,11 +275,7 @@ def run(
     res["population_env_steps_per_s"] = {k: v["env_steps_per_s"] for k, v in pop.items()}
     res["population_evaluations_per_s"] = {k: v["evaluations_per_s"] for k, v in pop.items()}
     # each ratio against the C repetitions interleaved with that batch's own repetitions
-    c_at = {
-        k: cb.n_steps / statistics.median(cb.times[i * reps : (i + 1) * reps])
-        for i, k in enumerate(pop)
-    }
-    res["c_mujoco_steps_per_s"] = cb.steps_per_s()
+    c_at = _interleaved(pop, cb, 0, reps)
     res["c_mujoco_steps_per_s_at"] = c_at
     res["ratio_to_c"] = {k: v["env_steps_per_s"] / c_at[k] for k, v in pop.items()}
     res["population_devices"] = {k: v["devices"] for k, v in pop.items()}
@@ -293,15 +287,12 @@ def run(
             str(b): population_rate(bird, b, n_steps, reps, all_devices=False, between=cb.rep)
             for b in batches
         }
-        c_one = {
-            k: cb.n_steps / statistics.median(cb.times[n0 + i * reps : n0 + (i + 1) * reps])
-            for i, k in enumerate(one)
-        }
+        c_one = _interleaved(one, cb, n0, reps)
         res["population_env_steps_per_s_one_core"] = {
             k: v["env_steps_per_s"] for k, v in one.items()
         }
         res["ratio_to_c_one_core"] = {k: v["env_steps_per_s"] / c_one[k] for k, v in one.items()}
-        res["c_mujoco_steps_per_s"] = cb.steps_per_s()
+    res["c_mujoco_steps_per_s"] = cb.steps_per_s()  # median of every repetition
     res["compile_s"]["ga_generation"] = ga_generation_compile_s(bird, int(batches[0]))
     res["cosine_sim_seconds_per_wall_second"] = cosine_realtime(bird, cosine_seconds, reps)
     ref = str(100) if "100" in pop else str(batches[0])

@@ -28,6 +28,8 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
+from mujoco.mjx._src import forward, passive, smooth, support
+from mujoco.mjx._src import math as mm
 
 _FREE, _HINGE = int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_HINGE)
 # cinert layout (MJX): [Ixx, Iyy, Izz, Ixy, Ixz, Iyz, m c_x, m c_y, m c_z, m]
@@ -122,8 +124,6 @@ def kinematics(m, d):
     One pass over the bodies in index order (parents come first in MuJoCo), each a few
     quaternion products on static slices of qpos, so that XLA fuses the whole pass.
     """
-    from mujoco.mjx._src import math as mm
-
     qpos = d.qpos
     jnt_type, jnt_adr = np.asarray(m.jnt_type), np.asarray(m.jnt_qposadr)
     parent = np.asarray(m.body_parentid)
@@ -153,7 +153,7 @@ def kinematics(m, d):
         quat_l.append(quat)
     xpos, xquat = jnp.stack(pos_l).astype(qpos.dtype), jnp.stack(quat_l).astype(qpos.dtype)
     xmat = jax.vmap(mm.quat_to_mat)(xquat)
-    l2g = jax.vmap(_local_to_global)
+    l2g = jax.vmap(support.local_to_global)
     xipos, ximat = l2g(xpos, xquat, m.body_ipos, m.body_iquat)
     sb = [int(b) for b in np.asarray(m.site_bodyid)]
     site_xpos, site_xmat = l2g(
@@ -174,13 +174,6 @@ def kinematics(m, d):
         site_xpos=site_xpos,
         site_xmat=site_xmat,
     )
-
-
-def _local_to_global(world_pos, world_quat, local_pos, local_quat):
-    from mujoco.mjx._src import math as mm
-
-    pos = world_pos + mm.rotate(local_pos, world_quat)
-    return pos, mm.quat_to_mat(mm.quat_mul(world_quat, local_quat))
 
 
 def com_pos(m, d):
@@ -288,8 +281,6 @@ def xfrc_accumulate(m, d) -> jax.Array:
 def velocity(m, d):
     """Velocity-dependent terms (MJX ``fwd_velocity`` for this tree): actuator velocities,
     ``cvel``/``cdof_dot``, passive (joint damping) and bias forces."""
-    from mujoco.mjx._src import passive
-
     d = d.tree_replace({"_impl.actuator_velocity": d._impl.actuator_moment @ d.qvel})
     d = com_vel(m, d)
     d = passive.passive(m, d)
@@ -300,8 +291,6 @@ def position(m, d):
     """Position-dependent terms (MJX ``fwd_position`` for this tree, without its factorisation of
     M, which the implicit Euler step does not use): kinematics, ``subtree_com/cinert/cdof``, the
     mass matrix M and the actuator moments."""
-    from mujoco.mjx._src import smooth
-
     d = kinematics(m, d)
     d = com_pos(m, d)
     d = crb(m, d)
@@ -318,8 +307,6 @@ def euler(m, d):
     the step does not use, is not computed). The solve is ``solve_arrow`` for a free root with
     serial chains (the vehicle), MJX's sparse LDL otherwise. Needs no constraint rows.
     """
-    from mujoco.mjx._src import forward, smooth
-
     qfrc = d.qfrc_passive - d.qfrc_bias + d.qfrc_actuator + d.qfrc_applied + xfrc_accumulate(m, d)
     M = d._impl.M
     if not m.opt.disableflags & mjx.DisableBit.EULERDAMP:
@@ -363,8 +350,8 @@ def _arrow(dof_parent: tuple, rownnz: tuple, rowadr: tuple, colind: tuple, root_
         for k in range(rownnz[i]):
             adr[(i, colind[rowadr[i] + k])] = rowadr[i] + k
 
-    def at(i, j):
-        return adr.get((max(i, j), min(i, j)) if (max(i, j), min(i, j)) in adr else (i, j), nnz)
+    def at(i, j):  # M is symmetric and stored as its lower triangle
+        return adr.get((max(i, j), min(i, j)), nnz)
 
     K = len(chains)
     idx = np.zeros((K, nmax), int)
@@ -382,17 +369,11 @@ def _arrow(dof_parent: tuple, rownnz: tuple, rowadr: tuple, colind: tuple, root_
             for t in range(nmax):
                 if valid[k, t]:
                     c_adr[k, s, t] = at(idx[k, s], idx[k, t])
-    pad_eye = np.zeros((K, nmax, nmax), np.float32)
-    for k in range(K):
-        for s in range(nmax):
-            pad_eye[k, s, s] = 0.0 if valid[k, s] else 1.0
+    pad_eye = ((~valid)[:, :, None] * np.eye(nmax)).astype(np.float32)  # 1 on padded rows
     f_adr = np.where(valid, idx, nv)  # nv = a zero slot of f
-    order = np.zeros(nv, int)
+    order = np.zeros(nv, int)  # dof -> its place in [x_0 (6), x_1 .. x_K padded, flattened]
     order[:6] = np.arange(6)
-    for k in range(K):
-        for s in range(nmax):
-            if valid[k, s]:
-                order[idx[k, s]] = 6 + k * nmax + s
+    order[idx[valid]] = 6 + np.flatnonzero(valid.ravel())
     # int32 like MuJoCo's own index arrays: int64 NumPy indices are cached by JAX as int32 in
     # x32 mode and then clash with int64 sizes if x64 is switched on later in the process.
     i32 = lambda a: np.asarray(a, np.int32)  # noqa: E731

@@ -345,8 +345,7 @@ def build(morph: Morphology | None = None, physics: Physics | None = None, **kw)
     """Build the vehicle: MJCF -> MjModel -> BirdModel (MJX). ``kw`` go to ``build_mjcf``."""
     morph = morph or seagull_vehicle()
     physics = physics or Physics()
-    physics.validate()
-    mj, xml = compile_mj(morph, physics, **kw)
+    mj, xml = compile_mj(morph, physics, **kw)  # build_mjcf validates morph and physics
     if physics.dynamics == "tree":
         from mjx_bird import dynamics
 

@@ -5,8 +5,8 @@ gravity and the aerodynamics of ``aero.py``; the PD torques of ``control.py`` ar
 actuators). Nothing here writes qpos/qvel except MuJoCo's integrator.
 
 ``step`` is MuJoCo's ``forward`` + ``euler`` split open (``Physics.dynamics``: the dense-tree
-implementation of ``dynamics.py``, default, or MJX's own functions) so that the aerodynamics are computed from the
-kinematics of the state the step starts from, exactly as C MuJoCo would see them with
+implementation of ``dynamics.py``, default, or MJX's own functions) so that the aerodynamics are
+computed from the kinematics of the state the step starts from, exactly as C MuJoCo would see them with
 ``xfrc_applied`` set before ``mj_step`` (tests/test_replay.py replays records in C MuJoCo).
 
 Pure functions; the caller jits and vmaps.
