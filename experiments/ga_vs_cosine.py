@@ -1,22 +1,114 @@
-"""Sec. 5.3: the GA of Algorithm 5.1 against the cosine generator on one wingbeat.
+"""Sec. 5.3: the GA of Algorithm 5.1 against the cosine generator, error against cost.
 
-    python experiments/ga_vs_cosine.py                      # P=100, G=20, 1 wingbeat
-    python experiments/ga_vs_cosine.py --generations 1000   # the paper's scale (hours on a CPU)
-    python experiments/ga_vs_cosine.py --resume runs/ga_vs_cosine   # after an interruption
+    python experiments/ga_vs_cosine.py --out runs/ga_vs_cosine            # the whole table
+    python experiments/ga_vs_cosine.py --cases literal,h90_p64 --wingbeats 1
 
-All options are those of ``mjx-bird ga`` (mjx_bird/ga/runner.py); only the defaults differ.
+The reference is the paper's: the cosine + guidance flight of the combined path
+(``mjx-bird track --path combined``, flown first into OUT/reference unless --reference is given),
+from the first wingbeat after --start-time (20 s: cruise, before the turn). Every case is one
+``mjx-bird ga`` run into OUT/<case> (a finished case is not run again; an interrupted one resumes),
+then OUT/comparison.{csv,md,json} and the figures are written (``mjx_bird.ga.report``).
 """
 
 import argparse
+import os
 import sys
 
-from mjx_bird.ga import runner
+from mjx_bird import cli
+from mjx_bird.ga import report
+
+#: The compared searches: ``mjx-bird ga`` flags per case.
+CASES = {
+    "literal_p100_g20": ["--literal", "--population", "100", "--generations", "20"],
+    "h30_p32_g5": ["--horizon", "30", "--population", "32", "--generations", "5"],
+    "h90_p32_g5": ["--horizon", "90", "--population", "32", "--generations", "5"],
+    "h90_p64_g5": ["--horizon", "90", "--population", "64", "--generations", "5"],
+    "h90_p32_g5_asym": [
+        "--horizon",
+        "90",
+        "--population",
+        "32",
+        "--generations",
+        "5",
+        "--genes",
+        "asymmetric",
+    ],
+    "h90_p32_g5_fixed_step": [
+        "--horizon",
+        "90",
+        "--population",
+        "32",
+        "--generations",
+        "5",
+        "--step",
+        "fixed",
+    ],
+    "h90_p32_g5_cma_es": [
+        "--horizon",
+        "90",
+        "--population",
+        "32",
+        "--generations",
+        "5",
+        "--optimizer",
+        "CMA_ES",
+    ],
+}
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--out", default="runs/ga_vs_cosine")
+    p.add_argument("--reference", help="record.npz of the reference flight (default: fly it)")
+    p.add_argument("--start-time", type=float, default=20.0)
+    p.add_argument("--wingbeats", type=int, default=3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cases", default=",".join(CASES), help=f"comma-separated of {list(CASES)}")
+    args = p.parse_args()
+    cases = [c for c in args.cases.split(",") if c]
+    unknown = [c for c in cases if c not in CASES]
+    if unknown:
+        p.error(f"unknown cases {unknown}; choose from {list(CASES)}")
+    ref = args.reference or os.path.join(args.out, "reference", "record.npz")
+    if not os.path.exists(ref):
+        rc = cli.main(["track", "--path", "combined", "--out", os.path.dirname(ref)])
+        if rc:
+            return rc
+    common = [
+        "--reference",
+        ref,
+        "--start-time",
+        str(args.start_time),
+        "--align",
+        "wingbeat",
+        "--wingbeats",
+        str(args.wingbeats),
+        "--seed",
+        str(args.seed),
+        "--no-progress",
+    ]
+    folders = []
+    for case in cases:
+        folder = os.path.join(args.out, case)
+        if not os.path.exists(os.path.join(folder, "summary.json")):
+            resume = os.path.exists(os.path.join(folder, "checkpoint.npz"))
+            argv = (
+                ["ga", "--resume", folder]
+                if resume
+                else ["ga", *CASES[case], *common, "--out", folder, "--overwrite"]
+            )
+            print(f"case {case}: mjx-bird {' '.join(argv)}", flush=True)
+            if cli.main(argv):
+                print(f"case {case} failed; left out of the table", file=sys.stderr)
+                continue
+        folders.append(folder)
+    rows = [report.load_run(f) for f in folders]
+    summary = report.write_table(args.out, rows)
+    paths = report.plot(args.out, rows)
+    print(open(os.path.join(args.out, "comparison.md")).read())
+    print("wrote", ", ".join(paths), summary["equal_accuracy"])
+    return 0
+
 
 if __name__ == "__main__":
-    parser = runner.add_arguments(argparse.ArgumentParser(description=__doc__.split("\n")[0]))
-    args = parser.parse_args()
-    if args.resume is None:
-        for k, v in {"population": 100, "generations": 20, "out": "runs/ga_vs_cosine"}.items():
-            if getattr(args, k) is None:
-                setattr(args, k, v)
-    sys.exit(runner.main(args))
+    sys.exit(main())

@@ -53,14 +53,17 @@ class State:
         return self.data.time
 
 
-def init(bird, qpos=None, qvel=None, theta: float = 0.0) -> State:
-    """State at rest at the model's reference pose (the perch), or at the given qpos/qvel."""
+def init(bird, qpos=None, qvel=None, theta: float = 0.0, time: float = 0.0) -> State:
+    """State at rest at the model's reference pose (the perch), or at the given qpos/qvel,
+    wingbeat angle theta (rad) and time (s)."""
     d = mjx.make_data(bird.mx, impl="jax")
     # Inputs are placed like make_data's own arrays, so a jitted rollout sees one signature.
     if qpos is not None:
         d = d.replace(qpos=jax.device_put(jnp.asarray(qpos, d.qpos.dtype), d.qpos.sharding))
     if qvel is not None:
         d = d.replace(qvel=jax.device_put(jnp.asarray(qvel, d.qvel.dtype), d.qvel.sharding))
+    if time:
+        d = d.replace(time=jax.device_put(jnp.asarray(time, d.time.dtype), d.time.sharding))
     return State(
         data=d,
         theta=jnp.asarray(theta, d.time.dtype),

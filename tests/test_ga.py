@@ -1,8 +1,10 @@
-"""The GA of Algorithm 5.1 (mjx_bird.ga): operators, evaluation, per-degree search, counts, resume.
+"""The GA of Algorithm 5.1 (mjx_bird.ga): operators, evaluation, per-degree search, counts, resume,
+the recorded reference and the committed record.
 
-Small on purpose (population 8, 3 generations, 4 degrees). Compiled MJX functions are shared per
-session: the vmapped and the single evaluation, the search's degree step (reused by the runner
-test through ``search.compiled``) and the cosine reference.
+Small on purpose (population 8, 3 generations, 4 degrees; the horizon search with H = 12).
+Compiled MJX functions are shared per session: the vmapped and the single evaluation, the
+search's degree step (reused by the runner test through ``search.compiled``) and the cosine
+reference.
 """
 
 from __future__ import annotations
@@ -10,6 +12,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
+import subprocess
+import sys
+import time
 from functools import partial
 
 import jax
@@ -17,16 +23,20 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_bird import model, sim
-from mjx_bird.constants import GENE_JOINTS, NGENE
+from mjx_bird import model, record, sim
+from mjx_bird.constants import GENE_JOINTS, NGENE, NJOINT
 from mjx_bird.cosine.generator import CosineParams, amplitudes
 from mjx_bird.ga import algorithm as A
 from mjx_bird.ga import evaluate as E
+from mjx_bird.ga import reference as R
 from mjx_bird.ga import runner, search
 
 P, G, N_DEG = 8, 3, 4
 DELTA = 0.3
-CONFIG = search.SearchConfig(population_size=P, generations=G)
+# Algorithm 5.1 as printed but with one elite (the runner's --literal --elitism 1).
+CONFIG = search.SearchConfig.literal(P, G, elitism=1)
+H = 12  # horizon of the receding-horizon tests (degrees)
+HORIZON = search.SearchConfig(population_size=P, generations=G, horizon_degrees=H)
 
 # Tolerances of the vmapped against the single evaluation: XLA fuses the batched and the
 # unbatched program differently, so float32 positions may differ in the last bits (measured up
@@ -34,14 +44,14 @@ CONFIG = search.SearchConfig(population_size=P, generations=G)
 COM_ATOL = 4e-6  # m
 STATE_ATOL = 1e-6  # rad, m
 
-_evaluate_population = jax.jit(E.evaluate_population, static_argnames=("horizon_degrees",))
-_evaluate_individual = jax.jit(E.evaluate_individual, static_argnames=("horizon_degrees",))
+_evaluate_population = jax.jit(E.evaluate_population)
+_evaluate_individual = jax.jit(E.evaluate_individual)
 
 
-def _exe(fn, *args, horizon_degrees=1):
+def _exe(fn, *args):
     # Ahead-of-time executable, shared per session: plain jit calls recompile the whole MJX
     # program when an argument's placement differs (a jit output against a fresh array).
-    return search.compiled(fn, {"horizon_degrees": horizon_degrees}, *args)[0]
+    return search.compiled(fn, {}, *args)[0]
 
 
 @pytest.fixture(scope="session")
@@ -172,22 +182,32 @@ def test_vmapped_evaluation_equals_single(bird, start, bounds):
     pop = A.uniform_population(jax.random.PRNGKey(4), lo, hi, P)
     desired = jnp.array([0.02, 0.0, 10.0])
     ev = _exe(_evaluate_population, bird, start, pop, desired)(bird, start, pop, desired)
-    assert ev.fitness.shape == (P,) and ev.com.shape == (P, 3)
+    assert ev.fitness.shape == (P,) and ev.com.shape == (P, 1, 3)
+    np.testing.assert_array_equal(ev.count, 1)
+    np.testing.assert_array_equal(ev.degrees, 1)
     single = _exe(_evaluate_individual, bird, start, pop[0], desired)
     for i in range(P):
         one = single(bird, start, pop[i], desired)
         np.testing.assert_allclose(one.com, ev.com[i], rtol=0, atol=COM_ATOL)
-        np.testing.assert_allclose(one.state.data.qpos, ev.state.data.qpos[i], atol=STATE_ATOL)
-        np.testing.assert_allclose(one.state.data.qvel, ev.state.data.qvel[i], atol=1e-4)
         np.testing.assert_allclose(one.fitness, ev.fitness[i], rtol=1e-4, atol=2 * COM_ATOL * 0.1)
         # The fitness is the mean squared error of the position it reports.
         np.testing.assert_allclose(
-            ev.fitness[i], np.mean((np.asarray(ev.com[i]) - desired) ** 2), rtol=1e-5
+            ev.fitness[i], np.mean((np.asarray(ev.com[i, 0]) - desired) ** 2), rtol=1e-5
         )
-    # One degree of wingbeat: steps_per_degree physics steps.
+
+
+def test_commit_flies_one_recorded_degree(bird, start, bounds):
+    """The committed degree is a single-vehicle rollout whose records are the format of
+    record.npz, and its end is one degree later: steps_per_degree steps, Theta + 1 degree."""
+    genes = jnp.asarray(bounds[0] + 0.3 * (bounds[1] - bounds[0]))
+    commit = jax.jit(E.commit)
+    state, recs = commit(bird, start, genes)
     n_steps = bird.physics.steps_per_degree
-    np.testing.assert_allclose(ev.state.data.time, start.data.time + n_steps * bird.dt, rtol=1e-5)
-    np.testing.assert_allclose(ev.state.theta, start.theta + np.deg2rad(1.0), atol=1e-6)
+    np.testing.assert_allclose(state.data.time, start.data.time + n_steps * bird.dt, rtol=1e-5)
+    np.testing.assert_allclose(state.theta, start.theta + np.deg2rad(1.0), atol=1e-6)
+    for k in search.RECORD_FIELDS:
+        assert recs[k].shape[0] == n_steps, k
+    np.testing.assert_array_equal(recs["qpos"][0], start.data.qpos)  # the state it started from
 
 
 def test_nan_fitness_is_inf():
@@ -210,9 +230,9 @@ def test_ga_finds_a_known_optimum(bird, start, bounds):
     assert np.all(known >= lo) and np.all(known <= hi)
     # The same (n_pop, 18) shape as the GA's populations: one compilation.
     copies = jnp.tile(known, (n_pop, 1))
-    evaluate = _exe(_evaluate_population, bird, start, copies, jnp.zeros(3), horizon_degrees=h)
-    target = evaluate(bird, start, copies, jnp.zeros(3)).com[0]
-    ga = A.PaperGA(n_pop, jnp.zeros(NGENE), lo, hi)
+    evaluate = _exe(_evaluate_population, bird, start, copies, jnp.zeros((h, 3)))
+    target = evaluate(bird, start, copies, jnp.zeros((h, 3))).com[0]  # (h, 3); scored at its end
+    ga = A.PaperGA(n_pop, jnp.zeros(NGENE), lo, hi)  # the paper's fixed step
     params = ga.default_params
     key = jax.random.PRNGKey(0)
     pop = ga.sample_population(jax.random.fold_in(key, 0), params)
@@ -252,6 +272,10 @@ def test_search_counts(full_run, bounds):
     assert res.init_evaluations == P  # Algorithm 5.1 lines 1-5, once
     assert res.reevaluations == 0
     assert res.ga_evaluations == P * G * N_DEG + P
+    # Horizon 1: each evaluation simulates one degree; plus one committed degree per degree.
+    np.testing.assert_array_equal(res.degrees, P * G + np.r_[P, [0] * (N_DEG - 1)])
+    assert res.simulated_degrees == res.ga_evaluations + N_DEG
+    np.testing.assert_array_equal(res.generations, G)
     assert res.failed == 0
     assert np.all(np.isfinite(res.fitness))
     lo, hi = bounds
@@ -361,7 +385,11 @@ def _stand_in_generations(bird, params, key, *, config):
     [
         ({"population_size": 1}, r">= 2"),
         ({"generations": 0}, r">= 1"),
-        ({"optimizer": "sgd"}, r"paper_ga, simple_ga, cma_es, de"),
+        ({"optimizer": "sgd"}, r"paper_ga, one of simple_ga, cma_es, de, or an evosax"),
+        ({"score": "max"}, r"score must be one of sum, end"),
+        ({"genes": "left"}, r"genes must be one of mirrored, asymmetric"),
+        ({"step": "big"}, r"step must be one of fixed, self_adaptive"),
+        ({"tolerance": -1.0}, r"tolerance must be in \[0, 10\)"),
         ({"optimizer": "de", "population_size": 3}, r">= 4"),
         ({"elitism": 8}, r"\[0, population size - 1"),
         ({"horizon_degrees": 0}, r"\[1, 360\]"),
@@ -386,9 +414,17 @@ def test_bad_params_raise(bird, kw, match):
         search.optimizer_params(CONFIG, bird, **kw)
 
 
+#: The runner's settings that make it ``CONFIG`` (the literal search with one elite).
+LITERAL_ARGS = dict(horizon=1, score="end", step="fixed", reevaluate=False, elitism=1)
+
+
 def _args(**kw):
     ns = argparse.Namespace(
-        **{k: None for k in runner.DEFAULTS}, out=None, resume=None, no_progress=True
+        **{k: None for k in runner.DEFAULTS},
+        out=None,
+        resume=None,
+        no_progress=True,
+        overwrite=False,
     )
     for k, v in kw.items():
         setattr(ns, k, v)
@@ -417,7 +453,15 @@ def test_runner_end_to_end(tmp_path, reference, full_run):
     wp = tmp_path / "waypoints.csv"
     np.savetxt(wp, np.asarray(reference.positions), delimiter=",", header="x,y,z")
     out = tmp_path / "run"
-    args = _args(population=P, generations=G, seed=3, out=str(out), waypoints=str(wp), delta=DELTA)
+    args = _args(
+        population=P,
+        generations=G,
+        seed=3,
+        out=str(out),
+        waypoints=str(wp),
+        delta=DELTA,
+        **LITERAL_ARGS,
+    )
     assert runner.main(args) == 0
     for f in (
         "per_degree.csv",
@@ -426,6 +470,8 @@ def test_runner_end_to_end(tmp_path, reference, full_run):
         "summary.json",
         "settings.json",
         "checkpoint.npz",
+        "record.npz",
+        "model.xml",
     ):
         assert (out / f).exists(), f
     s = json.loads((out / "summary.json").read_text())
@@ -434,10 +480,272 @@ def test_runner_end_to_end(tmp_path, reference, full_run):
     assert m["ga"]["generation_evaluations"] == P * G * N_DEG
     assert m["cosine"]["evaluations"] == N_DEG
     assert m["ratio"]["paper"] == 1e5
+    assert m["ga"]["simulated_degrees"] == P * G * N_DEG + P + N_DEG
+    assert m["cosine"]["simulated_degrees"] == N_DEG
     assert s["seed"] == 3 and s["versions"]["evosax"]
     full, _ = full_run
     rows = np.loadtxt(out / "per_degree.csv", delimiter=",", skiprows=1)
     np.testing.assert_array_equal(rows[:, 3].astype(np.float32), full.fitness)
+    # The committed flight replays in C MuJoCo from its record (the C step and the MJX step
+    # agree to float32 rounding: tests/test_sim.py's replay tolerance).
+    rec, mj = record.load_record(str(out / "record.npz"))
+    assert len(rec["time"]) == N_DEG * 1  # one step per degree
+    np.testing.assert_allclose(rec["com"][1:], full.com[:-1], atol=COM_ATOL)
+    c = record.replay_c(mj, rec, 0, N_DEG - 1)
+    np.testing.assert_allclose(c["qpos"], c["qpos_rec"], atol=2e-5)
     # Resuming the finished run reproduces it (settings come from the folder).
     assert runner.main(_args(resume=str(out))) == 0
     assert runner.main(_args(resume=str(out), seed=4)) == 2  # conflicting option
+    # The folder holds a run: a new run there is refused unless --overwrite.
+    again = _args(population=P, generations=G, seed=3, out=str(out), waypoints=str(wp))
+    assert runner.main(again) == 2
+
+
+# ---------------------------------------------------------------------------------------------
+# The horizon fitness, the engine's step, optimisers by name
+# ---------------------------------------------------------------------------------------------
+
+
+def test_horizon_fitness_sees_the_genes_the_literal_one_does_not(bird, start, bounds):
+    """Two random gene sets from the same state: after one degree (Algorithm 5.1's fitness) the
+    mass centres agree to float32 rounding (the genes act on the mass centre only through the
+    next step's aerodynamics: O(dt^3)); after a horizon of H degrees they differ by far more.
+
+    Bounds: one ulp of a position near 10 m is 9.5e-7 m, so the literal difference stays under
+    1e-5 m (10 ulps; measured 1.5e-6 m); over H = 12 degrees (22 ms) the joints under the PD
+    servo move the wing by degrees and its lift changes by newtons, so the mass centres part
+    by more than 1e-4 m (measured: see the assertion message)."""
+    lo, hi = bounds
+    pop = A.uniform_population(jax.random.PRNGKey(11), lo, hi, P)
+    one = _exe(_evaluate_population, bird, start, pop, jnp.zeros(3))(bird, start, pop, jnp.zeros(3))
+    lit = np.asarray(one.com[:, -1])
+    evaluate = _exe(_evaluate_population, bird, start, pop, jnp.zeros((H, 3)))
+    hor = np.asarray(evaluate(bird, start, pop, jnp.zeros((H, 3))).com[:, -1])
+    d_lit = np.max(np.linalg.norm(lit - lit[0], axis=1))
+    d_hor = np.max(np.linalg.norm(hor - hor[0], axis=1))
+    assert d_lit < 1e-5, d_lit
+    assert d_hor > 1e-4, d_hor
+    assert d_hor > 100 * max(d_lit, 9.5e-7), (d_hor, d_lit)
+
+
+def test_horizon_weights():
+    np.testing.assert_array_equal(E.horizon_weights(4, "sum", 4), [1, 1, 1, 1])
+    np.testing.assert_array_equal(E.horizon_weights(4, "sum", 2), [1, 1, 0, 0])
+    np.testing.assert_array_equal(E.horizon_weights(4, "end", 4), [0, 0, 0, 1])
+    np.testing.assert_array_equal(E.horizon_weights(4, "end", 3), [0, 0, 1, 0])
+    window, w = search.horizon_window(np.arange(15.0).reshape(5, 3), 3, HORIZON)
+    assert window.shape == (H, 3) and float(w.sum()) == 2  # degrees 3 and 4 left
+    np.testing.assert_array_equal(window[5], [12.0, 13.0, 14.0])  # past the end: the last row
+
+
+@pytest.fixture(scope="session")
+def horizon_run(bird, start, reference):
+    return search.run_search(bird, start, reference.positions, HORIZON, seed=1)
+
+
+def test_horizon_search_counts_both_units(horizon_run):
+    """Evaluations (the paper's unit) and simulated degrees (what they cost) are counted where
+    they happen: P per generation and P re-evaluated per degree, H degrees each, plus one
+    committed degree per degree."""
+    res = horizon_run
+    assert res.complete and np.all(np.isfinite(res.fitness))
+    np.testing.assert_array_equal(res.evaluations, P * G)
+    np.testing.assert_array_equal(res.population_evaluations, P)  # reevaluate: every degree
+    assert res.ga_evaluations == (P * G + P) * N_DEG
+    np.testing.assert_array_equal(res.degrees, (P * G + P) * H)
+    assert res.simulated_degrees == (P * G + P) * H * N_DEG + N_DEG
+
+
+def test_self_adaptive_step_beats_the_fixed_one_on_the_sphere():
+    """The engine alone (no MJX): on an 18-D sphere in [-5.12, 5.12] the paper's fixed step
+    (0.1 of the range) stalls near its own scale, the self-adaptive step keeps shrinking.
+    Measured (P = 32, 150 generations, seed 0): 0.039 against 0.73 (19x); bound: 10x better."""
+    d, n, gens = NGENE, 32, 150
+    lo, hi = -5.12 * jnp.ones(d), 5.12 * jnp.ones(d)
+
+    def best(step):
+        ga = A.PaperGA(n, jnp.zeros(d), lo, hi, step=step)
+        params = ga.default_params
+        key = jax.random.PRNGKey(0)
+        f = jax.vmap(lambda x: jnp.sum(x**2))
+        pop = ga.sample_population(key, params)
+        state = ga.init(key, pop, f(pop), params)
+
+        def gen(state, k):
+            x, state = ga.ask(k, state, params)
+            return ga.tell(k, x, f(x), state, params)[0], None
+
+        state, _ = jax.lax.scan(gen, state, jax.random.split(key, gens))
+        return float(state.best_fitness), np.asarray(state.step)
+
+    fixed, steps_fixed = best("fixed")
+    adaptive, steps = best("self_adaptive")
+    np.testing.assert_array_equal(steps_fixed, np.float32(0.1))
+    assert np.all(steps <= 0.5) and np.all(steps >= 1e-6)
+    assert adaptive < 0.1 * fixed, (adaptive, fixed)
+
+
+def test_every_evosax_algorithm_is_selectable():
+    """Every name of evosax's registry (and the short aliases) builds its optimiser on the
+    GA's genes; unknown names are refused with the list."""
+    from evosax.algorithms import algorithms
+
+    for name in (*algorithms, "simple_ga", "cma_es", "de", "cma_es".upper()):
+        config = search.SearchConfig(population_size=P, generations=G, optimizer=name)
+        config.validate()
+        assert search.make_optimizer(config).population_size in (P, P // 2)
+    with pytest.raises(ValueError, match="evosax algorithm"):
+        search.canonical_optimizer("adam")
+
+
+@pytest.mark.parametrize("name", ["simple_ga", "cma_es", "de", "SAMR_GA", "xNES", "PSO"])
+def test_other_optimizers_by_name_stay_in_limits_2(name, bird, bounds):
+    test_other_optimizers_by_name_stay_in_limits(name, bird, bounds)
+
+
+def test_asymmetric_genes_roundtrip(bird):
+    genes = jnp.arange(2 * NJOINT, dtype=jnp.float32)
+    u_up, u_down = A.genes_to_amplitudes(genes)
+    np.testing.assert_array_equal(u_down, genes[0::2])
+    np.testing.assert_array_equal(u_up, genes[1::2])
+    assert not np.array_equal(u_up[6:12], u_up[0:6])  # the wings are free
+    np.testing.assert_array_equal(A.amplitudes_to_genes(u_up, u_down, "asymmetric"), genes)
+    lo, hi = A.gene_bounds(bird, "asymmetric")
+    np.testing.assert_array_equal(A.genes_to_amplitudes(hi)[0], bird.q_max)
+    np.testing.assert_array_equal(A.genes_to_amplitudes(lo)[1], bird.q_min)
+
+
+# ---------------------------------------------------------------------------------------------
+# The recorded reference
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def flight_record(full_run, bird, tmp_path_factory):
+    """A recorded flight of this vehicle: the literal search's committed degrees."""
+    res, _ = full_run
+    out = tmp_path_factory.mktemp("flight")
+    record.save_record(str(out), res.flight(), bird.xml)
+    return out / "record.npz"
+
+
+def test_reference_start_and_desired_equal_the_record(flight_record, bird):
+    rec, mj = record.load_record(str(flight_record))
+    t = rec["time"]
+    ref = R.from_record(bird, rec, mj, float(t[1]) - 1e-4, 2)
+    spd = bird.physics.steps_per_degree
+    k = ref.start_step
+    assert k == 1  # the first degree boundary at or after the start time
+    np.testing.assert_array_equal(ref.start.data.qpos, rec["qpos"][k])
+    np.testing.assert_array_equal(ref.start.data.qvel, rec["qvel"][k])
+    np.testing.assert_array_equal(ref.start.theta, rec["theta"][k])
+    np.testing.assert_array_equal(ref.start.data.time, t[k])
+    idx = k + spd * np.arange(1, len(ref.desired) + 1)
+    np.testing.assert_array_equal(ref.desired, rec["com"][idx])
+    assert len(ref.desired) == (len(t) - 1 - k) // spd
+
+
+def test_reference_gives_the_search_nothing_else(flight_record, bird, full_run):
+    """Scrambling everything of the record but the states and mass centres (controls, targets,
+    aerodynamic wrenches) changes neither the start, the desired positions nor the search."""
+    rec, mj = record.load_record(str(flight_record))
+    ref = R.from_record(bird, rec, mj, float(rec["time"][0]), 2)
+    bad = dict(rec)
+    for k in ("ctrl", "q_d", "xfrc_applied"):
+        bad[k] = np.full_like(rec[k], np.nan)
+    other = R.from_record(bird, bad, mj, float(rec["time"][0]), 2)
+    assert sorted(f.name for f in __import__("dataclasses").fields(other)) == [
+        "desired",
+        "source",
+        "start",
+        "start_step",
+        "times",
+    ]
+    for a, b in zip(jax.tree.leaves(ref.start), jax.tree.leaves(other.start), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ref.desired, other.desired)
+    one = search.run_search(bird, ref.start, ref.desired, CONFIG, seed=3, n_degrees=2)
+    two = search.run_search(bird, other.start, other.desired, CONFIG, seed=3, n_degrees=2)
+    np.testing.assert_array_equal(one.genes, two.genes)
+    np.testing.assert_array_equal(one.com, two.com)
+
+
+def test_bad_references_are_refused(flight_record, bird):
+    rec, mj = record.load_record(str(flight_record))
+    t0 = float(rec["time"][0])
+    with pytest.raises(ValueError, match=r"ends at t = .* fewer than the 720"):
+        R.from_record(bird, rec, mj, t0, 720)
+    with pytest.raises(ValueError, match="start time must be within the record"):
+        R.from_record(bird, rec, mj, t0 + 100.0, 1)
+    from mjx_bird.morphology import herring_gull
+
+    other, _ = model.compile_mj(herring_gull())
+    with pytest.raises(ValueError, match="another model|timestep"):
+        R.from_record(bird, rec, other, t0, 1)
+
+
+def test_runner_refuses_bad_reference(flight_record, tmp_path, capsys):
+    args = _args(out=str(tmp_path / "r"), reference=str(flight_record), wingbeats=1)
+    assert runner.main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "fewer than the 360" in err[0]
+    args = _args(out=str(tmp_path / "s"), reference=str(tmp_path / "none.npz"))
+    assert runner.main(args) == 2
+
+
+def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference, bird):
+    """A run killed with SIGKILL mid-search and resumed from its folder ends with the same
+    per-degree results and the same committed record as an uninterrupted run."""
+    n = 300
+    wp = tmp_path / "wp.csv"
+    pos = np.asarray(reference.positions)
+    np.savetxt(wp, np.repeat(pos, n // N_DEG, axis=0), delimiter=",", header="x,y,z")
+    flags = [
+        "--population",
+        str(P),
+        "--generations",
+        str(G),
+        "--seed",
+        "5",
+        "--waypoints",
+        str(wp),
+        "--no-progress",
+        "--literal",
+        "--elitism",
+        "0",
+    ]
+    killed = tmp_path / "killed"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mjx_bird.cli", "ga", *flags, "--out", str(killed)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    ckpt = killed / "checkpoint.npz"
+    t_end, degree = time.time() + 600, -1
+    try:
+        while time.time() < t_end and proc.poll() is None:
+            time.sleep(0.02)
+            try:
+                degree = int(search.load_checkpoint(str(ckpt))["degree"])
+            except (FileNotFoundError, ValueError):
+                continue
+            if degree >= 3:
+                break
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(timeout=60)
+    assert 3 <= degree < n, f"not killed mid-run (degree {degree})"
+    assert int(search.load_checkpoint(str(ckpt))["degree"]) < n
+    assert not (killed / "summary.json").exists()
+    assert runner.main(_args(resume=str(killed))) == 0
+    whole = tmp_path / "whole"
+    args = runner.add_arguments(argparse.ArgumentParser()).parse_args([*flags, "--out", str(whole)])
+    assert runner.main(args) == 0
+    for f in ("per_degree.csv", "trajectory.csv"):
+        assert (killed / f).read_bytes() == (whole / f).read_bytes(), f
+    a, _ = record.load_record(str(killed))
+    b, _ = record.load_record(str(whole))
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)

@@ -1,38 +1,51 @@
 """Evolutionary wingbeat-parameter search of Sec. 5.3 (Algorithm 5.1), on MJX.
 
 - ``algorithm``: the paper's GA (``PaperGA``, an evosax population-based algorithm) and its pure
-  operators; genes <-> joint amplitudes.
-- ``evaluate``: fitness of wingbeat parameters over one degree (one vmap over the population) and
-  the cosine generator's reference flight.
-- ``search``: the per-degree search with counters, checkpoints and exact resume; other evosax
-  optimisers by name.
+  operators, the fixed or self-adaptive mutation step; genes <-> joint amplitudes (the paper's
+  18 mirrored genes or 30 asymmetric ones).
+- ``evaluate``: fitness of wingbeat parameters over a horizon of degrees (one vmap over the
+  population), the recorded commit of the chosen degree, and the cosine generator's flight.
+- ``reference``: a recorded cosine flight as the search's start state and desired positions.
+- ``search``: the per-degree search with counters, checkpoints and exact resume; any evosax
+  optimiser by name.
 - ``runner``: the ``mjx-bird ga`` subcommand (``add_arguments``, ``main``).
+
+Floor 2 of the house (controllers and optimisers): imports the physics core only; ``runner``
+(command line, files, figures) is the exception that imports upwards.
 """
 
 from mjx_bird.ga.algorithm import (
+    GENE_LAYOUTS,
     GENE_SOURCE,
+    STEP_ADAPTATIONS,
     PaperGA,
     Params,
     State,
+    adapt_step,
     amplitudes_to_genes,
     check_params,
     crossover,
     gene_bounds,
     genes_to_amplitudes,
     mutation,
+    n_genes,
     rank_selection,
     rank_weights,
     uniform_population,
 )
 from mjx_bird.ga.evaluate import (
+    SCORES,
     Evaluation,
     Reference,
     advance,
+    commit,
     cosine_reference,
     evaluate_individual,
     evaluate_population,
+    horizon_weights,
     position_error,
 )
+from mjx_bird.ga.reference import RecordReference, from_record
 from mjx_bird.ga.search import (
     OPTIMIZERS,
     Best,
@@ -40,6 +53,7 @@ from mjx_bird.ga.search import (
     DegreeResult,
     SearchConfig,
     SearchResult,
+    canonical_optimizer,
     decode,
     generation,
     init_search,
@@ -52,33 +66,43 @@ from mjx_bird.ga.search import (
 )
 
 __all__ = [
+    "GENE_LAYOUTS",
     "GENE_SOURCE",
     "OPTIMIZERS",
+    "SCORES",
+    "STEP_ADAPTATIONS",
     "Best",
     "Counters",
     "DegreeResult",
     "Evaluation",
     "Params",
     "PaperGA",
+    "RecordReference",
     "Reference",
     "SearchConfig",
     "SearchResult",
     "State",
+    "adapt_step",
     "advance",
     "amplitudes_to_genes",
+    "canonical_optimizer",
     "check_params",
+    "commit",
     "cosine_reference",
     "crossover",
     "decode",
     "evaluate_individual",
     "evaluate_population",
+    "from_record",
     "gene_bounds",
     "generation",
     "genes_to_amplitudes",
+    "horizon_weights",
     "init_search",
     "load_checkpoint",
     "make_optimizer",
     "mutation",
+    "n_genes",
     "optimizer_params",
     "position_error",
     "rank_selection",

@@ -1,14 +1,23 @@
 """Fitness of wingbeat parameters (Algorithm 5.1 lines 3-4 and 13-14) and the cosine reference.
 
-One *evaluation* is one individual's fitness: the vehicle advanced from the current state for one
-degree of wingbeat (``steps_per_degree`` physics steps, joint targets from Eqs. 4-5 with the
-individual's u_up/u_down, ``cosine.generator.joint_targets``), and the squared error of the mass
-centre it reaches against the desired position (m^2, the mean over x, y, z: the paper's "MSE").
-A run that diverged (NaN, |qvel| limit, ground) scores +inf.
+One *evaluation* is one individual's fitness: the vehicle advanced from the current state under
+the individual's u_up/u_down (Eqs. 4-5, ``cosine.generator.joint_targets``) and the squared error
+of the mass centre it reaches against the desired positions (m^2, the mean over x, y, z: the
+paper's "MSE"). A run that diverged (NaN, |qvel| limit, ground) scores +inf.
 
-``horizon_degrees`` > 1 holds the parameters for that many degrees and scores the position at the
-end of the horizon (a receding-horizon variant, not in the paper); the state after the first
-degree is what a search commits. The default 1 is Algorithm 5.1.
+The horizon. Algorithm 5.1 scores the position after one degree (``horizon_degrees=1``). With one
+physics step per degree that position depends on the genes only at O(dt^3) (the aerodynamics of a
+step come from the state it starts from, and the internal joint torques cannot move the mass
+centre), so 16 random individuals end within 1.5e-6 m of each other: the literal fitness cannot
+tell genes apart. ``horizon_degrees`` H > 1 holds the genes for H degrees (a receding horizon:
+the search commits only the first degree and plans again from there) and scores the positions
+reached after each of them against ``desired`` (H, 3) with ``weights`` (H,): all ones scores the
+error summed over the horizon (``score="sum"``), a one-hot the error at its end (``score="end"``).
+Summing sees the velocity the genes give as well as the position, which is what keeps a receding
+horizon from drifting.
+
+Counting: an evaluation is one individual scored once (``count``, the paper's unit); it simulates
+H degrees (``degrees``), which is what it costs.
 
 Pure functions; ``evaluate_population`` is the one vmap over the population. The caller jits.
 """
@@ -23,9 +32,12 @@ from mjx_bird import sim
 from mjx_bird.cosine.generator import CosineParams, cosine_targets, joint_targets
 from mjx_bird.ga.algorithm import genes_to_amplitudes
 
+#: How a horizon is scored: the mean error over its degrees, or the error at its end.
+SCORES = ("sum", "end")
+
 
 def gene_controller(bird, state: sim.State, genes: jax.Array):
-    """``sim.rollout`` controller holding the 18 genes (rad): Eqs. (4)-(5) at the state's Theta."""
+    """``sim.rollout`` controller holding the genes (rad): Eqs. (4)-(5) at the state's Theta."""
     u_up, u_down = genes_to_amplitudes(genes)
     return joint_targets(bird, state.theta, u_up, u_down), genes
 
@@ -55,50 +67,80 @@ def position_error(com: jax.Array, desired: jax.Array, fail: jax.Array | None = 
     return jnp.where(bad, jnp.inf, err)
 
 
+def horizon_weights(horizon_degrees: int, score: str, valid: int | jax.Array) -> jax.Array:
+    """Weights (H,) of a horizon of which the first ``valid`` degrees have a desired position:
+    ones on them (``sum``) or a one-hot on the last of them (``end``)."""
+    if score not in SCORES:
+        raise ValueError(f"score must be one of {', '.join(SCORES)}, got {score!r}")
+    i = jnp.arange(horizon_degrees)
+    if score == "sum":
+        return (i < valid).astype(jnp.float32)
+    return (i == jnp.minimum(valid, horizon_degrees) - 1).astype(jnp.float32)
+
+
 @struct.dataclass
 class Evaluation:
     """Result of evaluating individuals (leading axis = population after ``evaluate_population``).
 
-    fitness: m^2; state: the vehicle after the first degree (what a search commits); com: mass
-    centre (m) at the end of the horizon, the position the fitness scores; count: evaluations
-    done (1 per individual), what the search's counters add up.
+    fitness: m^2, the weighted mean of the per-degree errors; com: (H, 3) m, the mass centre after
+    each degree of the horizon; count: evaluations done (1 per individual); degrees: degrees
+    simulated for them (H per individual).
     """
 
     fitness: jax.Array
-    state: sim.State
     com: jax.Array
     count: jax.Array
+    degrees: jax.Array
 
 
 def evaluate_individual(
-    bird, state: sim.State, genes: jax.Array, desired: jax.Array, horizon_degrees: int = 1
+    bird, state: sim.State, genes: jax.Array, desired: jax.Array, weights: jax.Array | None = None
 ) -> Evaluation:
-    """Algorithm 5.1 lines 3-4: fitness of one individual (18 genes, rad) from ``state``.
+    """Algorithm 5.1 lines 3-4: fitness of one individual (genes, rad) from ``state``.
 
-    ``desired`` (3,) m is the desired mass-centre position at the end of the horizon.
+    ``desired`` (H, 3) m: the desired mass centre after each of the H (static) degrees the genes
+    are held for, or (3,) for one degree; ``weights`` (H,): each degree's weight in the fitness
+    (default: the end only, Algorithm 5.1 for H = 1).
     """
-    if horizon_degrees == 1:
-        first = last = advance(bird, state, genes, 1)
-    else:
-        # One rollout instance in a scan over the degrees (compiles once), keeping the first.
-        def body(carry, i):
-            s, first = carry
-            s = advance(bird, s, genes, 1)
-            first = jax.tree.map(lambda a, b: jnp.where(i == 0, a, b), s, first)
-            return (s, first), None
+    desired = jnp.atleast_2d(desired)
+    h, spd = desired.shape[0], bird.physics.steps_per_degree
+    if weights is None:
+        weights = horizon_weights(h, "end", h)
 
-        (last, first), _ = jax.lax.scan(body, (state, state), jnp.arange(horizon_degrees))
-    com = sim.mass_centre_of(bird, last.data)
-    return Evaluation(position_error(com, desired, last.fail), first, com, jnp.ones((), jnp.int32))
+    def body(s, _):
+        (q_d, qd_dot), _ = gene_controller(bird, s, genes)
+        s1, info = sim.step(bird, s, q_d, qd_dot)
+        return s1, info["com"]  # the mass centre of the state the step started from
+
+    last, com_start = jax.lax.scan(body, state, None, length=h * spd)
+    # After degree j (1..H): the state at the start of step j * spd, the last one computed anew.
+    com = jnp.concatenate([com_start[spd::spd], sim.mass_centre_of(bird, last.data)[None]])
+    err = jnp.where(weights > 0, position_error(com, desired), 0.0)
+    fitness = jnp.sum(weights * err) / jnp.sum(weights)
+    fitness = jnp.where((last.fail != sim.OK) | jnp.isnan(fitness), jnp.inf, fitness)
+    one = jnp.ones((), jnp.int32)
+    return Evaluation(fitness, com, one, one * h)
 
 
 def evaluate_population(
-    bird, state: sim.State, population: jax.Array, desired: jax.Array, horizon_degrees: int = 1
+    bird, state: sim.State, population: jax.Array, desired: jax.Array, weights=None
 ) -> Evaluation:
-    """Lines 12-15: ``evaluate_individual`` vmapped over a (P, 18) population, one MJX batch."""
+    """Lines 12-15: ``evaluate_individual`` vmapped over a (P, n_genes) population, one MJX
+    batch."""
     return jax.vmap(evaluate_individual, in_axes=(None, None, 0, None, None))(
-        bird, state, population, desired, horizon_degrees
+        bird, state, population, desired, weights
     )
+
+
+def commit(bird, state: sim.State, genes: jax.Array):
+    """One degree flown under the chosen genes by a single-vehicle rollout that records every
+    step (``sim.rollout``): what a search commits, and the record of it.
+
+    Returns (state after the degree, records of its ``steps_per_degree`` steps).
+    """
+    n = bird.physics.steps_per_degree
+    final, _, recs = sim.rollout(bird, state, gene_controller, genes, n, record=True)
+    return final, recs
 
 
 @struct.dataclass

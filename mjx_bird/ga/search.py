@@ -1,35 +1,47 @@
 """Per-degree wingbeat search of Algorithm 5.1, with counting, checkpoints and exact resume.
 
-For every wingbeat angle Theta (one degree after another) the optimiser runs G generations; each
-individual's fitness is the error of the mass centre it reaches after that degree from the current
-vehicle state (``evaluate.evaluate_population``); the best individual seen in the degree is then
-committed (the vehicle takes its state after that degree) and the next degree starts from it.
+For every wingbeat angle Theta (one degree after another) the optimiser runs up to G generations;
+each individual's fitness is the error of the mass centre it reaches from the current vehicle
+state against the desired positions (``evaluate.evaluate_population``: after one degree in the
+literal algorithm, over a receding horizon of H degrees by default); the best individual of the
+degree is then flown for one degree by a single recorded rollout (``evaluate.commit``), the vehicle
+takes the state that rollout produced, and the next degree starts from it. The search sees only
+the start state and the desired positions.
 
 Structure (STYLE.md): a degree is one jitted call (``search_degree``), its G generations a
 ``lax.scan`` of ``generation`` (itself one jitted call when used alone), the population one vmap
 over MJX states. Fixed sizes sit in the static ``SearchConfig``; what the optimiser tunes (rates,
-bounds) in its traced ``Params``.
+bounds) in its traced ``Params``. ``SearchConfig()`` is the search that traces a flight;
+``SearchConfig.literal(P, G)`` is Algorithm 5.1 as printed (horizon 1, the paper's fixed
+mutation step, no elite), the degenerate case whose fitness cannot tell genes apart.
 
-Which population the search keeps: as in Algorithm 5.1 the population is initialised and
-evaluated once (lines 1-5, on degree 0) and then evolves across all degrees; the fitness the first
-generation of a degree ranks by is therefore the previous degree's. ``reevaluate=True`` instead
-re-evaluates the carried population on every degree before its first generation (P more
-evaluations per degree; DE, which compares trials with their parents' fitness, needs it).
+Which population the search keeps: as in Algorithm 5.1 the population is initialised (line 1,
+uniform in the joint limits) and evaluated once (lines 2-5, on degree 0) and then evolves across
+all degrees. With ``reevaluate`` (default) the carried population is re-scored on every degree
+before its first generation (P more evaluations per degree), so that selection ranks by this
+degree's fitness rather than the previous one's. With ``tolerance`` > 0 a degree stops its
+generations once the best RMS error over the horizon is below it (adaptive stopping).
 
 Counting (``SearchResult``): an *evaluation* is one individual's fitness on one degree, counted
 where it happens (``Evaluation.count`` summed by ``Counters``): every generation (P; the paper's
 100 x 1000 x 360 = 3.6e7 counts these), the initial population (P once, ``init_evaluations``,
 not in the paper's figure) and with ``reevaluate`` the carried population (P per later degree).
-``ga_evaluations`` is their total.
+``ga_evaluations`` is their total. *Simulated degrees* count what the evaluations cost: H per
+evaluation, plus the one committed degree (``simulated_degrees``). The cosine generator costs
+360 of both per wingbeat.
+
+Optimisers: ``paper_ga`` (``algorithm.PaperGA``, in radians inside the joint limits) or any
+algorithm of evosax's registry by name (``evosax.algorithms.algorithms``, population- and
+distribution-based alike), searching the unit box mapped to the joint limits (``decode``).
 
 Randomness: key(seed) -> fold_in(., 0) for the initial population, fold_in(., 1) -> fold_in(.,
 degree) for each degree -> fold_in(., generation). A degree's randomness depends only on the
 seed and its number, so a resumed run repeats an uninterrupted one bit for bit.
 
 Checkpoints (``checkpoint=PATH``): after the initialisation and after every degree, an npz with
-the optimiser and vehicle state arrays, the RNG key, the per-degree results and the counters,
-written to a temporary file and moved into place with ``os.replace`` (a kill leaves the previous
-checkpoint intact).
+the optimiser and vehicle state arrays, the RNG key, the per-degree results, the committed
+flight's records and the counters, written to a temporary file and moved into place with
+``os.replace`` (a kill leaves the previous checkpoint intact).
 """
 
 from __future__ import annotations
@@ -39,6 +51,7 @@ import hashlib
 import json
 import os
 import time
+import zipfile
 from collections.abc import Callable
 from functools import partial
 from typing import Any
@@ -47,47 +60,101 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-from evosax.algorithms import CMA_ES, DifferentialEvolution, SimpleGA
+from evosax.algorithms import algorithms as EVOSAX_ALGORITHMS
+from evosax.algorithms.population_based.base import PopulationBasedAlgorithm
 from flax import struct
 
 from mjx_bird import parallel, sim
-from mjx_bird.constants import NGENE
-from mjx_bird.ga.algorithm import PaperGA, check_params, gene_bounds
-from mjx_bird.ga.evaluate import Evaluation, cosine_reference, evaluate_population
+from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS, PaperGA, check_params, n_genes
+from mjx_bird.ga.algorithm import gene_bounds as _gene_bounds
+from mjx_bird.ga.evaluate import (
+    SCORES,
+    Evaluation,
+    commit,
+    cosine_reference,
+    evaluate_population,
+    horizon_weights,
+)
 
-#: Optimisers selectable by name. ``paper_ga`` searches in radians inside the joint limits; the
-#: evosax ones search the unit box, mapped to the limits after clipping (``decode``).
-OPTIMIZERS = ("paper_ga", "simple_ga", "cma_es", "de")
-_POPULATION_BASED = ("paper_ga", "simple_ga", "de")
-_MIN_POPULATION = {"paper_ga": 2, "simple_ga": 2, "cma_es": 2, "de": 4}
+#: Short names kept for evosax's algorithms that the command line has always offered.
+ALIASES = {"simple_ga": "SimpleGA", "cma_es": "CMA_ES", "de": "DifferentialEvolution"}
+#: Optimisers selectable by name: ``paper_ga``, the aliases, and every evosax registry name.
+OPTIMIZERS = ("paper_ga", *ALIASES, *EVOSAX_ALGORITHMS)
+_MIN_POPULATION = {"DifferentialEvolution": 4, "SV_CMA_ES": 4, "SV_Open_ES": 4}
 
 # Unit-box settings for the evosax optimisers (their own defaults assume a scale of ~1).
 SIMPLE_GA_STD = 0.1  # Gaussian mutation std in the unit box: 0.1 of each joint's range
 CMA_ES_STD_INIT = 0.25  # initial step in the unit box, the mean starting at its centre
+POPULATION_STD_INIT = 0.1  # first mutation std of the self-adapting GAs (SAMR, GESMR, MR15, LGA)
+SV_POPULATIONS = 2  # Stein-variational ESs: the population is split into this many particles
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+
+
+def canonical_optimizer(name: str) -> str:
+    """``paper_ga`` or the evosax registry key of ``name`` (aliases and any letter case)."""
+    if name == "paper_ga":
+        return name
+    if name in ALIASES:
+        return ALIASES[name]
+    for key in EVOSAX_ALGORITHMS:
+        if key.lower() == str(name).lower():
+            return key
+    raise ValueError(
+        f"optimizer must be paper_ga, one of {', '.join(ALIASES)}, or an evosax algorithm "
+        f"({', '.join(EVOSAX_ALGORITHMS)}); got {name!r}"
+    )
 
 
 @dataclasses.dataclass(frozen=True)
 class SearchConfig:
     """Static settings of the search (sizes and switches; hashable, a jit static argument).
 
-    population_size P, generations G per degree, optimiser name (``OPTIMIZERS``), elitism (best
-    individuals kept unchanged, ``paper_ga`` only), horizon_degrees (1 = Algorithm 5.1, see
-    ``evaluate``), reevaluate (see module docstring), shard: split each generation's population
-    across the CPU devices (``parallel``; identical results; used only when there are several
-    devices and P splits evenly). Off by default: a generation of Algorithm 5.1 evaluates one
-    degree, one physics step per individual, too little work to pay for the devices'
-    synchronisation (measured P = 100, G = 20: 33.6k evaluations/s on one device, 12.5k on two).
+    The defaults are the search that traces a flight (measured in experiments/ga_vs_cosine.py);
+    ``literal`` gives Algorithm 5.1 as printed.
+
+    - population_size P, generations G per degree (at most, see ``tolerance``);
+    - optimizer: a name of ``OPTIMIZERS``;
+    - elitism: best individuals kept unchanged (``paper_ga`` only; 0 in the paper);
+    - horizon_degrees H: degrees each individual is flown and scored over (1 = Algorithm 5.1);
+    - score: ``sum``, the mean error over the horizon's degrees, or ``end``, the error after it;
+    - step: ``paper_ga``'s mutation step, ``fixed`` (the paper's) or ``self_adaptive``;
+    - genes: ``mirrored`` (the paper's 18) or ``asymmetric`` (30, the wings apart: turns);
+    - reevaluate: re-score the carried population at the start of every degree;
+    - tolerance (m): stop a degree's generations once the best individual's RMS 3D error over the
+      horizon is below it (0: always run G);
+    - shard: split each generation's population across the CPU devices (``parallel``; identical
+      results; used only with several devices and a P that splits evenly). A literal generation
+      is one physics step per individual, too little to pay for the devices' synchronisation
+      (measured P = 100, G = 20, H = 1: 33.6k evaluations/s on one device, 12.5k on two).
     """
 
     population_size: int = 32
     generations: int = 10
     optimizer: str = "paper_ga"
     elitism: int = 1
-    horizon_degrees: int = 1
-    reevaluate: bool = False
+    horizon_degrees: int = 30
+    score: str = "sum"
+    step: str = "self_adaptive"
+    genes: str = "mirrored"
+    reevaluate: bool = True
+    tolerance: float = 0.0
     shard: bool = False
+
+    @classmethod
+    def literal(cls, population_size: int = 100, generations: int = 1000, **kw) -> "SearchConfig":
+        """Algorithm 5.1 as printed: horizon 1, the fixed mutation step, no elite, no
+        re-evaluation (the paper's scale by default)."""
+        settings = dict(horizon_degrees=1, score="end", step="fixed", elitism=0, reevaluate=False)
+        return cls(population_size, generations, **{**settings, **kw})
+
+    @property
+    def n_genes(self) -> int:
+        return n_genes(self.genes)
+
+    @property
+    def algorithm(self) -> str:
+        return canonical_optimizer(self.optimizer)
 
     def split(self) -> bool:
         """True if the population is split across devices (``shard`` and it splits evenly)."""
@@ -95,16 +162,15 @@ class SearchConfig:
 
     def validate(self) -> None:
         """Raise ValueError naming the allowed range of the first bad setting."""
-        if self.optimizer not in OPTIMIZERS:
-            raise ValueError(
-                f"optimizer must be one of {', '.join(OPTIMIZERS)}; got {self.optimizer!r}"
-            )
-        p_min = _MIN_POPULATION[self.optimizer]
+        algo = self.algorithm
+        p_min = _MIN_POPULATION.get(algo, 2)
         if int(self.population_size) != self.population_size or self.population_size < p_min:
             raise ValueError(
                 f"population size must be an integer >= {p_min} for {self.optimizer}, "
                 f"got {self.population_size}"
             )
+        if algo.startswith("SV_") and self.population_size % SV_POPULATIONS:
+            raise ValueError(f"population size must be even for {algo}")
         if int(self.generations) != self.generations or self.generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {self.generations}")
         if not 0 <= self.elitism < self.population_size:
@@ -119,6 +185,15 @@ class SearchConfig:
             raise ValueError(
                 f"horizon_degrees must be an integer in [1, 360], got {self.horizon_degrees}"
             )
+        for name, value, allowed in (
+            ("score", self.score, SCORES),
+            ("step", self.step, STEP_ADAPTATIONS),
+            ("genes", self.genes, GENE_LAYOUTS),
+        ):
+            if value not in allowed:
+                raise ValueError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
+        if not (0.0 <= float(self.tolerance) < 10.0):
+            raise ValueError(f"tolerance must be in [0, 10) m, got {self.tolerance}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -126,36 +201,53 @@ class SearchConfig:
 # ---------------------------------------------------------------------------------------------
 
 
+def gene_bounds(config: SearchConfig, bird) -> tuple[jax.Array, jax.Array]:
+    """(lower, upper) rad of the config's genes: their joints' limits."""
+    return _gene_bounds(bird, config.genes)
+
+
 def make_optimizer(config: SearchConfig, bounds: tuple | None = None):
-    """The evosax algorithm named by ``config.optimizer`` (18 genes, P individuals).
+    """The algorithm named by ``config.optimizer`` (``config.n_genes`` genes, P individuals).
 
     ``bounds`` (lower, upper) only feed ``PaperGA.default_params``.
     """
-    n, sol = config.population_size, jnp.zeros(NGENE)
-    if config.optimizer == "paper_ga":
+    n, sol, algo = config.population_size, jnp.zeros(config.n_genes), config.algorithm
+    if algo == "paper_ga":
         lo, hi = (None, None) if bounds is None else bounds
-        return PaperGA(n, sol, lower=lo, upper=hi, elitism=config.elitism)
-    if config.optimizer == "simple_ga":
-        return SimpleGA(n, sol, std_schedule=optax.constant_schedule(SIMPLE_GA_STD))
-    if config.optimizer == "cma_es":
-        return CMA_ES(n, sol)
-    if config.optimizer == "de":
-        return DifferentialEvolution(n, sol)
-    raise ValueError(f"optimizer must be one of {', '.join(OPTIMIZERS)}; got {config.optimizer!r}")
+        return PaperGA(n, sol, lower=lo, upper=hi, elitism=config.elitism, step=config.step)
+    cls = EVOSAX_ALGORITHMS[algo]
+    if algo == "SimpleGA":
+        return cls(n, sol, std_schedule=optax.constant_schedule(SIMPLE_GA_STD))
+    if algo == "RandomSearch":
+        return cls(n, sol, sampling_fn=lambda key: jax.random.uniform(key, sol.shape))
+    if algo.startswith("SV_"):
+        return cls(n // SV_POPULATIONS, SV_POPULATIONS, sol)
+    return cls(n, sol)
+
+
+def population_based(config: SearchConfig) -> bool:
+    """Whether the optimiser carries an evaluated population (``paper_ga``, the GAs, DE, PSO)."""
+    if config.algorithm == "paper_ga":
+        return True
+    return isinstance(make_optimizer(config), PopulationBasedAlgorithm)
 
 
 def optimizer_params(config: SearchConfig, bird, **overrides):
-    """The optimiser's default Params (for ``paper_ga`` with the joint-limit bounds), with
-    ``overrides`` (fields of that optimiser's Params, e.g. ``crossover_rate``) replaced.
+    """The optimiser's default Params (for ``paper_ga`` with the joint-limit bounds; for the
+    evosax ones a first step suited to the unit box), with ``overrides`` (fields of that
+    optimiser's Params, e.g. ``crossover_rate``) replaced.
 
     Raises ValueError for an unknown field or a rate outside [0, 1].
     """
     config.validate()
-    lo, hi = gene_bounds(bird)
+    lo, hi = gene_bounds(config, bird)
     algo = make_optimizer(config, (np.asarray(lo), np.asarray(hi)))
     params = algo.default_params
-    if config.optimizer == "cma_es":
-        params = params.replace(std_init=jnp.asarray(CMA_ES_STD_INIT))
+    if config.algorithm == "paper_ga" and config.n_genes != 18:
+        params = params.replace(step_learning_rate=1.0 / np.sqrt(config.n_genes))
+    if config.algorithm != "paper_ga" and hasattr(params, "std_init"):
+        std = POPULATION_STD_INIT if population_based(config) else CMA_ES_STD_INIT
+        params = params.replace(std_init=jnp.asarray(std))
     names = {f.name for f in dataclasses.fields(params)}
     unknown = sorted(set(overrides) - names)
     if unknown:
@@ -167,7 +259,7 @@ def optimizer_params(config: SearchConfig, bird, **overrides):
         if k.endswith("_rate") and not 0.0 <= float(v) <= 1.0:
             raise ValueError(f"{k} must be in [0, 1], got {v}")
     params = params.replace(**overrides)
-    if config.optimizer == "paper_ga":
+    if config.algorithm == "paper_ga":
         check_params(params)
     return params
 
@@ -178,21 +270,16 @@ def decode(config: SearchConfig, bird, solutions: jax.Array) -> jax.Array:
     ``paper_ga`` already works in radians within the limits (a clip guards only rounding);
     the evosax optimisers work in the unit box, clipped to it, then scaled to the limits.
     """
-    lo, hi = gene_bounds(bird)
-    if config.optimizer == "paper_ga":
+    lo, hi = gene_bounds(config, bird)
+    if config.algorithm == "paper_ga":
         return jnp.clip(solutions, lo, hi)
     return jnp.clip(lo + jnp.clip(solutions, 0.0, 1.0) * (hi - lo), lo, hi)
 
 
 def _initial_solutions(config: SearchConfig, algo, key, params):
-    if config.optimizer == "paper_ga":
+    if config.algorithm == "paper_ga":
         return algo.sample_population(key, params)
-    return jax.random.uniform(key, (config.population_size, NGENE))
-
-
-def population_based(config: SearchConfig) -> bool:
-    """Whether the optimiser carries an evaluated population (all but CMA-ES)."""
-    return config.optimizer in _POPULATION_BASED
+    return jax.random.uniform(key, (config.population_size, config.n_genes))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -202,63 +289,51 @@ def population_based(config: SearchConfig) -> bool:
 
 @struct.dataclass
 class Best:
-    """Best individual seen in the current degree: fitness (m^2), genes (18,) rad, the vehicle
-    after its first degree, the mass centre (3,) m its fitness scored."""
+    """Best individual seen in the current degree: fitness (m^2), genes (rad), and the mass
+    centre (H, 3) m its fitness scored."""
 
     fitness: jax.Array
     genes: jax.Array
-    state: sim.State
     com: jax.Array
 
 
-def empty_best(sim_state: sim.State) -> Best:
+def empty_best(config: SearchConfig, sim_state: sim.State) -> Best:
     """No candidate yet (fitness +inf); positions in the state's float type (x64 or not)."""
     dtype = sim_state.data.qpos.dtype
     return Best(
         fitness=jnp.asarray(jnp.inf, dtype),
-        genes=jnp.full((NGENE,), jnp.nan, jnp.result_type(float)),
-        state=sim_state,
-        com=jnp.full((3,), jnp.nan, dtype),
-    )
-
-
-def _pick(states: sim.State, i, like: sim.State) -> sim.State:
-    """Member i of a batch of states, as ``like`` with that member's integration state (qpos,
-    qvel, time, Theta, failure). The other Data fields are derived quantities that every step
-    recomputes from these before use; not gathering them (~150 arrays per generation) saves
-    ~10 % of a generation. They keep the values of ``like``."""
-    d = like.data.replace(
-        qpos=states.data.qpos[i], qvel=states.data.qvel[i], time=states.data.time[i]
-    )
-    return like.replace(
-        data=d, theta=states.theta[i], fail=states.fail[i], fail_time=states.fail_time[i]
+        genes=jnp.full((config.n_genes,), jnp.nan, jnp.result_type(float)),
+        com=jnp.full((config.horizon_degrees, 3), jnp.nan, dtype),
     )
 
 
 def _update_best(best: Best, ev: Evaluation, genes: jax.Array) -> Best:
     i = jnp.argmin(ev.fitness)
-    cand = Best(ev.fitness[i], genes[i], _pick(ev.state, i, best.state), ev.com[i])
+    cand = Best(ev.fitness[i], genes[i], ev.com[i])
     better = cand.fitness < best.fitness
     return jax.tree.map(lambda a, b: jnp.where(better, a, b).astype(b.dtype), cand, best)
 
 
 @struct.dataclass
 class Counters:
-    """Evaluations counted in the jitted code where they happen (int32 per degree call).
+    """Counts kept in the jitted code where they happen (int32 per degree call).
 
-    generation: in generations (the paper's P x G per degree); population: of the initial
-    population (degree 0) or the re-evaluated carried one (``reevaluate``); failed: evaluations
-    that diverged (fitness +inf), of either kind.
+    generation: evaluations in generations (the paper's P x G per degree); population: of the
+    initial population (degree 0) or the re-evaluated carried one (``reevaluate``); failed:
+    evaluations that diverged (fitness +inf), of either kind; degrees: degrees simulated by all
+    of them (H each); generations: generations run (fewer than G after an early stop).
     """
 
     generation: jax.Array
     population: jax.Array
     failed: jax.Array
+    degrees: jax.Array
+    generations: jax.Array
 
     @staticmethod
     def zero() -> "Counters":
         z = jnp.zeros((), jnp.int32)
-        return Counters(z, z, z)
+        return Counters(z, z, z, z, z)
 
     def add(self, ev: Evaluation, of_population: jax.Array) -> "Counters":
         n = jnp.sum(ev.count)
@@ -266,44 +341,43 @@ class Counters:
             self.generation + jnp.where(of_population, 0, n),
             self.population + jnp.where(of_population, n, 0),
             self.failed + jnp.sum(jnp.where(jnp.isinf(ev.fitness), ev.count, 0)),
+            self.degrees + jnp.sum(ev.degrees),
+            self.generations + jnp.where(of_population, 0, 1),
         )
 
 
 @partial(jax.jit, static_argnames=("config",))
 def init_search(params, key, *, config: SearchConfig):
     """Algorithm 5.1 line 1: the optimiser state with a random population (uniform in the joint
-    limits; fitness +inf until the first degree evaluates it, lines 2-5). CMA-ES: its mean at
-    the centre of the limits."""
+    limits; fitness +inf until the first degree evaluates it, lines 2-5). Distribution-based
+    optimisers: their mean at the centre of the limits."""
     algo = make_optimizer(config)
     if not population_based(config):
-        return algo.init(key, jnp.full((NGENE,), 0.5), params)
+        return algo.init(key, jnp.full((config.n_genes,), 0.5), params)
     k_pop, k_init = jax.random.split(key)
     solutions = _initial_solutions(config, algo, k_pop, params)
     return algo.init(k_init, solutions, jnp.full((config.population_size,), jnp.inf), params)
 
 
-def _evaluate(bird, config, solutions, sim_state, desired):
+def _evaluate(bird, config, solutions, sim_state, desired, weights):
     genes = decode(config, bird, solutions)
     if config.split():  # the population split across the CPU devices (parallel.py)
         genes = parallel.constrain(genes)
-    ev = evaluate_population(bird, sim_state, genes, desired, config.horizon_degrees)
-    return genes, ev
+    return genes, evaluate_population(bird, sim_state, genes, desired, weights)
 
 
-def _step(bird, config, params, carry, sim_state, desired, key, of_population):
+def _step(bird, config, params, carry, sim_state, desired, weights, key, of_population):
     """Ask a new population (or, if ``of_population``, take the carried one), evaluate it on the
     degree, tell the optimiser (or store the carried population's fitness), update the best."""
     opt_state, best, counts = carry
     algo = make_optimizer(config)
     k_ask, k_tell = jax.random.split(key)
     asked, asked_state = algo.ask(k_ask, opt_state, params)
-    if population_based(config):
-        solutions = jnp.where(of_population, opt_state.population, asked)
-    else:
-        solutions = asked
-    genes, ev = _evaluate(bird, config, solutions, sim_state, desired)
+    pop_based = population_based(config)
+    solutions = jnp.where(of_population, opt_state.population, asked) if pop_based else asked
+    genes, ev = _evaluate(bird, config, solutions, sim_state, desired, weights)
     told, _ = algo.tell(k_tell, solutions, ev.fitness, asked_state, params)
-    if population_based(config):
+    if pop_based:
         stored = opt_state.replace(fitness=jnp.where(jnp.isnan(ev.fitness), jnp.inf, ev.fitness))
         opt_state = jax.tree.map(lambda a, b: jnp.where(of_population, a, b), stored, told)
     else:
@@ -311,58 +385,64 @@ def _step(bird, config, params, carry, sim_state, desired, key, of_population):
     return opt_state, _update_best(best, ev, genes), counts.add(ev, of_population)
 
 
-def _generation(bird, params, opt_state, best, counts, sim_state, desired, key, *, config):
-    return _step(bird, config, params, (opt_state, best, counts), sim_state, desired, key, False)
+def _generation(bird, params, opt_state, best, counts, sim_state, desired, weights, key, *, config):
+    carry = (opt_state, best, counts)
+    return _step(bird, config, params, carry, sim_state, desired, weights, key, False)
 
 
 #: Algorithm 5.1 lines 8-15, one generation: ask (rank, crossover, mutation), evaluate, tell.
-#: ``generation(bird, params, opt_state, best, counters, sim_state, desired, key, config=...)``
-#: -> (opt_state, best, counters).
+#: ``generation(bird, params, opt_state, best, counters, sim_state, desired, weights, key,
+#: config=...)`` -> (opt_state, best, counters).
 generation = jax.jit(_generation, static_argnames=("config",))
 
 
 @struct.dataclass
 class DegreeResult:
     """What one degree produced: best fitness (m^2) and genes (rad), the committed vehicle's mass
-    centre (m) after the degree, and the degree's counters."""
+    centre (m) after the degree, the degree's counters and the records of the committed degree
+    (``sim.rollout``'s, ``steps_per_degree`` steps)."""
 
     fitness: jax.Array
     genes: jax.Array
     com: jax.Array
     counts: Counters
+    records: dict
 
 
 @partial(jax.jit, static_argnames=("config",))
 def search_degree(
-    bird, params, opt_state, sim_state, desired, key, evaluate_first, *, config: SearchConfig
+    bird, params, opt_state, sim_state, desired, weights, key, evaluate_first, *, config
 ):
-    """One wingbeat degree (Algorithm 5.1 lines 7-16): G generations in a ``lax.scan``.
+    """One wingbeat degree (Algorithm 5.1 lines 7-16): up to G generations in a ``lax.scan``.
 
-    ``desired`` (3,) m is the position the fitness scores, ``key`` the degree's key.
-    ``evaluate_first`` (traced bool; population-based optimisers): first evaluate the
-    carried population on this degree (lines 2-5 on degree 0; every degree with
-    ``reevaluate``). That evaluation is the scan's step 0, skipped by ``lax.cond`` when not
-    asked for, so the whole degree compiles a single MJX rollout. The best individual seen is
-    committed. Returns (opt_state, committed vehicle state, DegreeResult).
+    ``desired`` (H, 3) m: the desired mass centre after each degree of the horizon, ``weights``
+    (H,) their weights in the fitness (``evaluate.horizon_weights``), ``key`` the degree's key.
+    ``evaluate_first`` (traced bool; population-based optimisers): first evaluate the carried
+    population on this degree (lines 2-5 on degree 0; every degree with ``reevaluate``). That
+    evaluation is the scan's step 0, skipped by ``lax.cond`` when not asked for, as are the
+    generations after the best error fell below ``config.tolerance``, so the whole degree
+    compiles a single batched rollout. The best individual is then flown one degree by a
+    recorded single-vehicle rollout, and that flight is committed. Returns (opt_state,
+    committed vehicle state, DegreeResult).
     """
-    carry = (opt_state, empty_best(sim_state), Counters.zero())
-    if population_based(config):
-        steps = jnp.arange(config.generations + 1)  # step 0: the carried population
-    else:
-        steps = jnp.arange(1, config.generations + 1)
+    carry = (opt_state, empty_best(config, sim_state), Counters.zero())
+    pop_based = population_based(config)
+    steps = jnp.arange(0 if pop_based else 1, config.generations + 1)  # 0: the carried population
+    # fitness is the mean over x, y, z of the squared error: RMS 3D error < tol <=> fitness < tol^2/3
+    good_enough = jnp.asarray(config.tolerance**2 / 3.0, sim_state.data.qpos.dtype)
 
     def body(carry, g):
         def run(c):
-            return _step(
-                bird, config, params, c, sim_state, desired, jax.random.fold_in(key, g), g == 0
-            )
+            k = jax.random.fold_in(key, g)
+            return _step(bird, config, params, c, sim_state, desired, weights, k, g == 0)
 
-        skip = (g == 0) & ~evaluate_first
+        skip = ((g == 0) & ~evaluate_first) | ((g > 0) & (carry[1].fitness < good_enough))
         return jax.lax.cond(skip, lambda c: c, run, carry), None
 
     (opt_state, best, counts), _ = jax.lax.scan(body, carry, steps)
-    com = sim.mass_centre_of(bird, best.state.data)
-    return opt_state, best.state, DegreeResult(best.fitness, best.genes, com, counts)
+    state, records = commit(bird, sim_state, best.genes)
+    com = sim.mass_centre_of(bird, state.data)
+    return opt_state, state, DegreeResult(best.fitness, best.genes, com, counts, records)
 
 
 #: The cosine reference flight (``evaluate.cosine_reference``), jitted once for ``compiled``.
@@ -391,15 +471,23 @@ def compiled(fn, static: dict, *args) -> tuple[Callable, float]:
     return exe, time.perf_counter() - t0
 
 
+#: Per-step arrays of the committed flight kept by a search (``sim.rollout``'s records).
+RECORD_FIELDS = ("time", "qpos", "qvel", "theta", "com", "ctrl", "xfrc_applied", "q_d")
+
+
 @dataclasses.dataclass
 class SearchResult:
     """Per-degree results (rows 0..degrees_done-1 valid) and counters of a search.
 
-    fitness (n,) m^2; genes (n, 18) rad; com (n, 3) m, mass centre of the committed vehicle after
-    each degree; times (n,) s; desired (n, 3) m; evaluations (n,) in each degree's generations;
-    population_evaluations (n,) of the initial (degree 0) or re-evaluated population; failed
-    (diverged evaluations, +inf fitness). Wall times (s, summed over resumed sessions):
-    compile_s (XLA compilation), run_s (the degrees' computation), checkpoint_s (writing).
+    fitness (n,) m^2; genes (n, n_genes) rad; com (n, 3) m, mass centre of the committed vehicle
+    after each degree; times (n,) s, simulation time then; desired (m >= n, 3) m, the desired
+    positions (those past degree n only feed the last horizons); evaluations (n,) in each
+    degree's generations; population_evaluations (n,) of the initial (degree 0) or re-evaluated
+    population; degrees (n,) simulated by each degree's evaluations; generations (n,) run in each
+    degree; failed (diverged evaluations, +inf fitness); records: the committed flight, per
+    physics step (``RECORD_FIELDS``, n x steps_per_degree rows; the format of ``record.npz``).
+    Wall times (s, summed over resumed sessions): compile_s (XLA compilation), run_s (the
+    degrees' computation), checkpoint_s (writing).
     """
 
     config: SearchConfig
@@ -412,6 +500,9 @@ class SearchResult:
     desired: np.ndarray
     evaluations: np.ndarray
     population_evaluations: np.ndarray
+    degrees: np.ndarray
+    generations: np.ndarray
+    records: dict
     failed: int
     compile_s: float
     run_s: float
@@ -422,7 +513,7 @@ class SearchResult:
 
     @property
     def n_degrees(self) -> int:
-        return len(self.desired)
+        return len(self.fitness)
 
     @property
     def complete(self) -> bool:
@@ -450,6 +541,16 @@ class SearchResult:
             np.sum(self.population_evaluations[: self.degrees_done])
         )
 
+    @property
+    def simulated_degrees(self) -> int:
+        """Degrees simulated: H per evaluation, plus each committed degree once."""
+        return int(np.sum(self.degrees[: self.degrees_done])) + self.degrees_done
+
+    def flight(self) -> dict:
+        """The committed flight's records up to the degrees done (``record.npz`` fields)."""
+        spd = len(self.records["time"]) // max(self.n_degrees, 1)
+        return {k: v[: self.degrees_done * spd] for k, v in self.records.items()}
+
 
 def _hash_arrays(*arrays) -> str:
     h = hashlib.sha256()
@@ -467,20 +568,31 @@ def fingerprint(config: SearchConfig, params, seed: int, start: sim.State, desir
         "config": dataclasses.asdict(config),
         "params": p,
         "seed": int(seed),
-        "start": _hash_arrays(start.data.qpos, start.data.qvel, start.theta),
+        "start": _hash_arrays(start.data.qpos, start.data.qvel, start.data.time, start.theta),
         "desired": _hash_arrays(desired),
     }
 
 
-_RESULT_ARRAYS = ("fitness", "genes", "com", "times", "evaluations", "population_evaluations")
+_RESULT_ARRAYS = (
+    "fitness",
+    "genes",
+    "com",
+    "times",
+    "evaluations",
+    "population_evaluations",
+    "degrees",
+    "generations",
+)
 
 
 def save_checkpoint(path: str, fp: dict, degree: int, opt_state, sim_state, key, res: SearchResult):
     """Atomically write the search after ``degree`` degrees (temp file + fsync + os.replace):
-    optimiser and committed vehicle state arrays, RNG key, per-degree results, counters."""
+    optimiser and committed vehicle state arrays, RNG key, per-degree results, the committed
+    flight's records, counters."""
     leaves = jax.tree.leaves((opt_state, sim_state))
     arrays = {f"leaf_{i:04d}": np.asarray(x) for i, x in enumerate(leaves)}
     arrays.update({k: getattr(res, k) for k in _RESULT_ARRAYS})
+    arrays.update({f"record_{k}": v for k, v in res.records.items()})
     arrays.update(
         fingerprint=np.asarray(json.dumps(fp, sort_keys=True)),
         degree=np.asarray(degree, np.int64),
@@ -503,12 +615,27 @@ def save_checkpoint(path: str, fp: dict, degree: int, opt_state, sim_state, key,
 
 
 def load_checkpoint(path: str) -> dict:
-    """The arrays of a checkpoint (``fingerprint`` decoded to a dict)."""
+    """The arrays of a checkpoint (``fingerprint`` decoded to a dict). FileNotFoundError if
+    absent; ValueError if it is not a readable checkpoint of this format."""
     if not os.path.exists(path):
         raise FileNotFoundError(f"no checkpoint at {path!r}")
-    with np.load(path) as z:
-        data = {k: z[k] for k in z.files}
-    data["fingerprint"] = json.loads(str(data["fingerprint"]))
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+        data["fingerprint"] = json.loads(str(data["fingerprint"]))
+        degree = int(data["degree"])
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        raise ValueError(
+            f"{path} is not a readable GA checkpoint ({type(e).__name__}: {e})"
+        ) from None
+    version = data["fingerprint"].get("version")
+    if version != CHECKPOINT_VERSION:
+        raise ValueError(
+            f"{path} is a GA checkpoint of format {version}; this version of mjx_bird reads "
+            f"format {CHECKPOINT_VERSION} only: start the run again in a new folder"
+        )
+    if not 0 <= degree <= len(data["fitness"]):
+        raise ValueError(f"{path}: degree {degree} outside [0, {len(data['fitness'])}]")
     return data
 
 
@@ -530,8 +657,11 @@ def _restore(data: dict, template) -> Any:
 
 def _why_all_diverged(opt_state) -> str:
     """The likely cause when a whole degree diverged, for the error message."""
-    bad = not all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(opt_state)
-                  if jnp.issubdtype(jnp.result_type(x), jnp.floating))
+    bad = not all(
+        np.all(np.isfinite(np.asarray(x)))
+        for x in jax.tree.leaves(opt_state)
+        if jnp.issubdtype(jnp.result_type(x), jnp.floating)
+    )
     std = getattr(opt_state, "std", None)
     std = float(np.min(np.asarray(std))) if std is not None else None
     if bad or (std is not None and not std > 1e-30):
@@ -546,6 +676,74 @@ def _why_all_diverged(opt_state) -> str:
     return "Check the start state and the joint limits."
 
 
+def horizon_window(desired: np.ndarray, degree: int, config: SearchConfig):
+    """Desired positions (H, 3) and weights (H,) of the horizon that starts at ``degree``:
+    degrees past the end of ``desired`` repeat its last row with weight 0."""
+    h, m = config.horizon_degrees, len(desired)
+    idx = np.minimum(degree + np.arange(h), m - 1)
+    valid = max(0, min(h, m - degree))
+    return jnp.asarray(desired[idx]), horizon_weights(h, config.score, valid)
+
+
+def _empty_result(config, seed, desired, n, spd, start) -> SearchResult:
+    steps = n * spd
+    d = start.data
+    shapes = {
+        "time": (d.time, ()),
+        "qpos": (d.qpos, d.qpos.shape),
+        "qvel": (d.qvel, d.qvel.shape),
+        "theta": (start.theta, ()),
+        "com": (d.qpos, (3,)),
+        "ctrl": (d.ctrl, d.ctrl.shape),
+        "xfrc_applied": (d.xfrc_applied, d.xfrc_applied.shape),
+        "q_d": (d.ctrl, d.ctrl.shape),
+    }
+    records = {
+        k: np.full((steps,) + shape, np.nan, np.asarray(like).dtype)
+        for k, (like, shape) in shapes.items()
+    }
+    return SearchResult(
+        config=config,
+        seed=int(seed),
+        degrees_done=0,
+        fitness=np.full(n, np.nan, np.float32),
+        genes=np.full((n, config.n_genes), np.nan, np.float32),
+        com=np.full((n, 3), np.nan, np.float32),
+        times=np.full(n, np.nan, np.float32),
+        desired=desired,
+        evaluations=np.zeros(n, np.int64),
+        population_evaluations=np.zeros(n, np.int64),
+        degrees=np.zeros(n, np.int64),
+        generations=np.zeros(n, np.int64),
+        records=records,
+        failed=0,
+        compile_s=0.0,
+        run_s=0.0,
+        checkpoint_s=0.0,
+        sessions=1,
+    )
+
+
+def _resume_into(res: SearchResult, data: dict, checkpoint: str, fp: dict) -> int:
+    if data["fingerprint"] != fp:
+        diff = sorted(k for k in fp if data["fingerprint"].get(k) != fp[k])
+        raise ValueError(
+            f"checkpoint {checkpoint!r} was written with different {', '.join(diff)}; "
+            "resume with the settings it was started with"
+        )
+    for k in _RESULT_ARRAYS:
+        getattr(res, k)[:] = data[k]
+    for k in res.records:
+        res.records[k][:] = data[f"record_{k}"]
+    res.failed = int(data["failed"])
+    res.compile_s = float(data["compile_s"])
+    res.run_s = float(data["run_s"])
+    res.checkpoint_s = float(data["checkpoint_s"])
+    res.sessions = int(data["sessions"]) + 1
+    res.degrees_done = int(data["degree"])
+    return res.degrees_done
+
+
 def run_search(
     bird,
     start: sim.State,
@@ -557,9 +755,12 @@ def run_search(
     resume: bool = False,
     max_degrees: int | None = None,
     callback: Callable[[int, dict], None] | None = None,
+    n_degrees: int | None = None,
 ) -> SearchResult:
-    """Algorithm 5.1 over the degrees of ``desired`` ((n, 3) m: the mass centre wanted after each
-    degree, e.g. ``cosine_reference(...).positions`` or waypoints), from ``start``.
+    """Algorithm 5.1 over ``n_degrees`` degrees (default: one per row of ``desired``) from
+    ``start``. ``desired`` ((m >= n_degrees, 3) m): the mass centre wanted after each degree,
+    e.g. ``cosine_reference(...).positions``, a recorded flight's (``ga.reference``) or
+    waypoints; rows past n_degrees feed only the last degrees' horizons.
 
     ``params``: the optimiser's (default ``optimizer_params(config, bird)``). ``checkpoint``: npz
     path written after the initialisation and every degree; ``resume``: continue from it (it
@@ -574,7 +775,11 @@ def run_search(
     desired = np.asarray(desired, np.float32)
     if desired.ndim != 2 or desired.shape[1] != 3 or len(desired) < 1:
         raise ValueError(f"desired positions must be an (n >= 1, 3) array, got {desired.shape}")
-    n = len(desired)
+    if not np.all(np.isfinite(desired)):
+        raise ValueError("desired positions must be finite")
+    n = len(desired) if n_degrees is None else int(n_degrees)
+    if not 1 <= n <= len(desired):
+        raise ValueError(f"n_degrees must be in [1, {len(desired)}] (rows of desired), got {n}")
     fp = fingerprint(config, params, seed, start, desired)
     # Several CPU devices and a population that splits evenly: every input lives on all of them
     # and each generation's evaluation is split across them (``_evaluate``).
@@ -582,49 +787,15 @@ def run_search(
     bird, params = put(bird), put(params)
     root = jax.random.PRNGKey(seed)
     k_init, k_run = jax.random.fold_in(root, 0), jax.random.fold_in(root, 1)
-    h = config.horizon_degrees
-
-    def target(d):
-        return jnp.asarray(desired[min(d + h - 1, n - 1)])
-
-    res = SearchResult(
-        config=config,
-        seed=int(seed),
-        degrees_done=0,
-        fitness=np.full(n, np.nan, np.float32),
-        genes=np.full((n, NGENE), np.nan, np.float32),
-        com=np.full((n, 3), np.nan, np.float32),
-        times=np.full(n, np.nan, np.float32),
-        desired=desired,
-        evaluations=np.zeros(n, np.int64),
-        population_evaluations=np.zeros(n, np.int64),
-        failed=0,
-        compile_s=0.0,
-        run_s=0.0,
-        checkpoint_s=0.0,
-        sessions=1,
-    )
+    spd = bird.physics.steps_per_degree
+    res = _empty_result(config, seed, desired, n, spd, start)
     if resume:
         if checkpoint is None:
             raise ValueError("resume needs a checkpoint path")
         data = load_checkpoint(checkpoint)
-        if data["fingerprint"] != fp:
-            diff = sorted(k for k in fp if data["fingerprint"].get(k) != fp[k])
-            raise ValueError(
-                f"checkpoint {checkpoint!r} was written with different {', '.join(diff)}; "
-                "resume with the settings it was started with"
-            )
+        done = _resume_into(res, data, checkpoint, fp)
         template = jax.eval_shape(lambda: (init_search(params, k_init, config=config), start))
         opt_state, sim_state = _restore(data, template)
-        done = int(data["degree"])
-        for k in _RESULT_ARRAYS:
-            getattr(res, k)[:] = data[k]
-        res.failed = int(data["failed"])
-        res.compile_s = float(data["compile_s"])
-        res.run_s = float(data["run_s"])
-        res.checkpoint_s = float(data["checkpoint_s"])
-        res.sessions = int(data["sessions"]) + 1
-        res.degrees_done = done
     else:
         t0 = time.perf_counter()
         opt_state = jax.block_until_ready(init_search(params, k_init, config=config))
@@ -645,34 +816,41 @@ def run_search(
             params,
             opt_state,
             sim_state,
-            put(target(done)),
+            *put(horizon_window(desired, done, config)),
             put(k_run),
             put(jnp.asarray(True)),
         )
         res.compile_s += dt
 
+    pop_based = population_based(config)
     for d in range(done, stop):
         t0 = time.perf_counter()
         k_d = jax.random.fold_in(k_run, d)
-        first = jnp.asarray(population_based(config) and (d == 0 or config.reevaluate))
+        first = jnp.asarray(pop_based and (d == 0 or config.reevaluate))
+        window = horizon_window(desired, d, config)
         opt_state, sim_state, out = degree_c(
-            bird, params, *put((opt_state, sim_state, target(d), k_d, first))
+            bird, params, *put((opt_state, sim_state, *window, k_d, first))
         )
-        fit, genes, com = np.asarray(out.fitness), np.asarray(out.genes), np.asarray(out.com)
-        c = jax.device_get(out.counts)
-        t_sim = float(sim_state.data.time)
+        out = jax.device_get(out)
+        c = out.counts
         dt_run = time.perf_counter() - t0
         res.run_s += dt_run
-        res.fitness[d], res.genes[d], res.com[d], res.times[d] = fit, genes, com, t_sim
+        res.fitness[d], res.genes[d], res.com[d] = out.fitness, out.genes, out.com
+        res.times[d] = float(sim_state.data.time)
+        for k, v in res.records.items():
+            v[d * spd : (d + 1) * spd] = out.records[k]
         res.evaluations[d] = int(c.generation)
         res.population_evaluations[d] = int(c.population)
+        res.degrees[d] = int(c.degrees)
+        res.generations[d] = int(c.generations)
         res.failed += int(c.failed)
         res.degrees_done = d + 1
-        if not np.isfinite(fit):
+        if not np.isfinite(out.fitness):
             raise sim.SimulationDiverged(
                 f"GA degree {d}: all {int(c.generation + c.population)} evaluations diverged "
                 "(fitness +inf); nothing to commit. " + _why_all_diverged(opt_state)
             )
+        sim.check(sim_state, f"the committed flight of GA degree {d}")
         if checkpoint:
             t0 = time.perf_counter()
             save_checkpoint(checkpoint, fp, d + 1, opt_state, sim_state, k_run, res)
@@ -680,7 +858,13 @@ def run_search(
         if callback is not None:
             evals = int(c.generation + c.population)
             callback(
-                d, {"fitness": float(fit), "evaluations": evals, "run_s": dt_run, "result": res}
+                d,
+                {
+                    "fitness": float(out.fitness),
+                    "evaluations": evals,
+                    "run_s": dt_run,
+                    "result": res,
+                },
             )
 
     res.final_state, res.opt_state = sim_state, opt_state
