@@ -297,7 +297,7 @@ def position(m, d):
     return smooth.transmission(m, d)
 
 
-def euler(m, d):
+def euler(m, d, solve: str = "arrow"):
     """Sum the smooth forces and take MuJoCo's Euler step (after ``fwd_actuation``).
 
     qfrc_smooth = qfrc_passive - qfrc_bias + qfrc_actuator + qfrc_applied + J^T xfrc_applied.
@@ -305,13 +305,14 @@ def euler(m, d):
     acceleration integrated is (M + h D)^-1 qfrc_smooth, exactly as in MJX/MuJoCo ``euler``;
     it is what ``qacc`` and ``qacc_smooth`` hold here (MuJoCo's explicit M^-1 qfrc_smooth, which
     the step does not use, is not computed). The solve is ``solve_arrow`` for a free root with
-    serial chains (the vehicle), MJX's sparse LDL otherwise. Needs no constraint rows.
+    serial chains (the vehicle), MJX's sparse LDL otherwise or with ``solve="ldl"``
+    (``model.Physics.solve``). Needs no constraint rows.
     """
     qfrc = d.qfrc_passive - d.qfrc_bias + d.qfrc_actuator + d.qfrc_applied + xfrc_accumulate(m, d)
     M = d._impl.M
     if not m.opt.disableflags & mjx.DisableBit.EULERDAMP:
         M = M + _m_layout(m)[1] @ (m.opt.timestep * m.dof_damping)
-    if arrow_layout(m) is not None:
+    if solve == "arrow" and arrow_layout(m) is not None:
         qacc = solve_arrow(m, M, qfrc)
     else:
         qacc = smooth.solve_m(m, smooth.factor_m(m, d.tree_replace({"_impl.M": M})), qfrc)

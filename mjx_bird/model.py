@@ -13,7 +13,10 @@ angle outside [u_min, u_max] and the PD loop keeps the joints inside the stops (
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import string
+from importlib import resources
 
 import jax
 import jax.numpy as jnp
@@ -50,6 +53,10 @@ class Physics:
     # matrices, fast when batched) or "mjx" (MJX's own fwd_position/fwd_velocity/euler). Same
     # physics (tests/test_dynamics.py); "mjx" is the reference.
     dynamics: str = "tree"
+    # Solve of (M + h D) qacc = qfrc in the "tree" dynamics: "arrow" (``dynamics.solve_arrow``,
+    # the block solve for a free root with serial chains; MJX's sparse LDL where M has another
+    # structure) or "ldl" (MJX's sparse LDL always). Same accelerations; "arrow" is faster.
+    solve: str = "arrow"
 
     @property
     def timestep(self) -> float:
@@ -70,6 +77,8 @@ class Physics:
             )
         if self.dynamics not in ("tree", "mjx"):
             raise ValueError(f"dynamics must be 'tree' or 'mjx', got {self.dynamics!r}")
+        if self.solve not in ("arrow", "ldl"):
+            raise ValueError(f"solve must be 'arrow' or 'ldl', got {self.solve!r}")
         if not self.air_density >= 0:
             raise ValueError(f"air_density must be >= 0 kg/m^3, got {self.air_density}")
 
@@ -107,95 +116,85 @@ def _plate_inertia(m: float, length_x: float, width_y: float):
     return (ixx + it, iyy + it, ixx + iyy)
 
 
-def build_mjcf(
-    morph: Morphology | None = None,
-    physics: Physics | None = None,
-    free: bool = True,
-    trunk_pitch: float = 0.0,
-) -> str:
-    """Return the MJCF (XML string) of the vehicle.
+def _joint_xml(morph: Morphology, name: str, axis, pos=(0.0, 0.0, 0.0)) -> str:
+    """A hinge of Table 2: ``range`` holds the mechanical stops, no constraint row enforces them."""
+    k = JOINT_NAMES.index(name)
+    lo, hi = morph.joint_limits[k]
+    lo, hi = lo - morph.stop_margin, hi + morph.stop_margin  # mechanical stops
+    return (
+        f'<joint name="{name}" type="hinge" pos="{_fmt(pos)}" axis="{_fmt(axis)}" '
+        f'limited="false" range="{lo:.6g} {hi:.6g}" armature="{morph.armature[k]:.6g}" '
+        f'damping="{morph.damping[k]:.6g}"/>'
+    )
 
-    ``free=False`` welds the trunk to the world at pitch ``trunk_pitch`` (rad, nose-up): a wind
-    tunnel for trim analysis (``mjx_bird.trim``).
-    """
-    morph = morph or seagull_vehicle()
-    physics = physics or Physics()
-    morph.validate()
-    physics.validate()
-    lims = dict(zip(JOINT_NAMES, morph.joint_limits))
-    arm = dict(zip(JOINT_NAMES, morph.armature))
-    damp = dict(zip(JOINT_NAMES, morph.damping))
 
-    def joint_xml(name, axis, pos=(0.0, 0.0, 0.0)):
-        lo, hi = lims[name]
-        lo, hi = lo - morph.stop_margin, hi + morph.stop_margin  # mechanical stops
-        return (
-            f'<joint name="{name}" type="hinge" pos="{_fmt(pos)}" axis="{_fmt(axis)}" '
-            f'limited="false" range="{lo:.6g} {hi:.6g}" armature="{arm[name]:.6g}" '
-            f'damping="{damp[name]:.6g}"/>'
+def _wing_link_xml(morph: Morphology, side: str, k: int, link: str) -> str:
+    """The opening tag and contents of wing link ``k``: joints, inertia, bone, feathers, site."""
+    sgn = -1.0 if side == "r" else 1.0
+    L, c, m = morph.seg_length[k], morph.seg_chord[k], morph.seg_mass[k]
+    joints = "".join(
+        _joint_xml(morph, f"{side}_{j}", _mirror_axis(_RIGHT_AXES[j], side))
+        for j in _LINK_JOINTS[link]
+    )
+    # Thin-plate inertia about the segment's own centre; mass centre slightly behind the
+    # bone (the quarter-chord line at x = 0), feathers are lighter than bone.
+    # (a 1 cm plate thickness keeps the triangle inequality strict after rounding)
+    ixx, iyy, it = m * L * L / 12.0, m * c * c / 12.0, m * 1e-4 / 12.0
+    inertial = (
+        f'<inertial pos="{_fmt((-0.1 * c, sgn * L / 2, 0.0))}" mass="{m:.6g}" '
+        f'diaginertia="{_fmt((ixx + it, iyy + it, ixx + iyy))}"/>'
+    )
+    bone_r = 0.012 if k < 2 else 0.008
+    bone = (
+        f'<geom type="capsule" fromto="0 0 0 0 {sgn * L:.6g} 0" size="{bone_r}" '
+        f'material="bone" mass="0"/>'
+    )
+    # Feather planform: leading edge c/4 ahead of the bone, trailing edge 3c/4 behind.
+    # Two 2 mm layers, grey mantle on top and white underneath, as a gull's wing; the hand
+    # keeps its box on the inner 55 % and ends in a black semi-elliptic tip (thinner than
+    # the box so only its outer half shows) with a white "mirror" spot.
+    xf = -0.25 * c
+    ext = 0.55 * L if link == "hand" else L
+    feather = "".join(
+        f'<geom type="box" pos="{_fmt((xf, sgn * ext / 2, z))}" '
+        f'size="{_fmt((c / 2, ext / 2, 0.002))}" material="{mat}" mass="0"/>'
+        for z, mat in ((0.002, "mantle"), (-0.002, "feather"))
+    )
+    if link == "hand":
+        feather += (
+            f'<geom type="ellipsoid" pos="{_fmt((xf, sgn * 0.55 * L, 0.0))}" '
+            f'size="{_fmt((c / 2, 0.45 * L, 0.0035))}" material="primaries" mass="0"/>'
+            f'<geom type="ellipsoid" pos="{_fmt((xf - 0.05 * c, sgn * 0.86 * L, 0.0))}" '
+            f'size="{_fmt((0.1 * c, 0.06 * L, 0.0037))}" material="feather" mass="0"/>'
         )
+    # Aerodynamic site: centre on the quarter-chord line at mid-segment (force point),
+    # z axis = dorsal normal, planform 4 sx sy = c L.
+    site = (
+        f'<site name="aero_{side}_{link}" type="box" group="4" '
+        f'pos="{_fmt((0.0, sgn * L / 2, 0.0))}" size="{_fmt((c / 2, L / 2, 0.002))}" '
+        f'rgba="1 0.3 0.3 0.4"/>'
+    )
+    return f"{joints}{inertial}{bone}{feather}{site}"
 
-    def wing_xml(side: str) -> str:
-        sgn = -1.0 if side == "r" else 1.0
-        inc = morph.wing_incidence
-        # Incidence: rotation about +y by -inc (nose-up); the same for both sides under the mirror.
-        quat = (math.cos(-inc / 2), 0.0, math.sin(-inc / 2), 0.0)
-        open_tags = []
-        pos = (0.0, sgn * morph.shoulder_y, morph.shoulder_z)
-        for k, link in enumerate(WING_LINKS):
-            L, c, m = morph.seg_length[k], morph.seg_chord[k], morph.seg_mass[k]
-            body_attr = f'name="{side}_{link}" pos="{_fmt(pos)}"'
-            if k == 0:
-                body_attr += f' quat="{_fmt(quat)}"'
-            joints = "".join(
-                joint_xml(f"{side}_{j}", _mirror_axis(_RIGHT_AXES[j], side))
-                for j in _LINK_JOINTS[link]
-            )
-            # Thin-plate inertia about the segment's own centre; mass centre slightly behind the
-            # bone (the quarter-chord line at x = 0), feathers are lighter than bone.
-            # (a 1 cm plate thickness keeps the triangle inequality strict after rounding)
-            ixx, iyy, it = m * L * L / 12.0, m * c * c / 12.0, m * 1e-4 / 12.0
-            inertial = (
-                f'<inertial pos="{_fmt((-0.1 * c, sgn * L / 2, 0.0))}" mass="{m:.6g}" '
-                f'diaginertia="{_fmt((ixx + it, iyy + it, ixx + iyy))}"/>'
-            )
-            bone_r = 0.012 if k < 2 else 0.008
-            bone = (
-                f'<geom type="capsule" fromto="0 0 0 0 {sgn * L:.6g} 0" size="{bone_r}" '
-                f'material="bone" mass="0"/>'
-            )
-            # Feather planform: leading edge c/4 ahead of the bone, trailing edge 3c/4 behind.
-            # Two 2 mm layers, grey mantle on top and white underneath, as a gull's wing; the hand
-            # keeps its box on the inner 55 % and ends in a black semi-elliptic tip (thinner than
-            # the box so only its outer half shows) with a white "mirror" spot.
-            xf = -0.25 * c
-            ext = 0.55 * L if link == "hand" else L
-            feather = "".join(
-                f'<geom type="box" pos="{_fmt((xf, sgn * ext / 2, z))}" '
-                f'size="{_fmt((c / 2, ext / 2, 0.002))}" material="{mat}" mass="0"/>'
-                for z, mat in ((0.002, "mantle"), (-0.002, "feather"))
-            )
-            if link == "hand":
-                feather += (
-                    f'<geom type="ellipsoid" pos="{_fmt((xf, sgn * 0.55 * L, 0.0))}" '
-                    f'size="{_fmt((c / 2, 0.45 * L, 0.0035))}" material="primaries" mass="0"/>'
-                    f'<geom type="ellipsoid" pos="{_fmt((xf - 0.05 * c, sgn * 0.86 * L, 0.0))}" '
-                    f'size="{_fmt((0.1 * c, 0.06 * L, 0.0037))}" material="feather" mass="0"/>'
-                )
-            # Aerodynamic site: centre on the quarter-chord line at mid-segment (force point),
-            # z axis = dorsal normal, planform 4 sx sy = c L.
-            site = (
-                f'<site name="aero_{side}_{link}" type="box" group="4" '
-                f'pos="{_fmt((0.0, sgn * L / 2, 0.0))}" size="{_fmt((c / 2, L / 2, 0.002))}" '
-                f'rgba="1 0.3 0.3 0.4"/>'
-            )
-            open_tags.append(f"<body {body_attr}>{joints}{inertial}{bone}{feather}{site}")
-            pos = (0.0, sgn * L, 0.0)
-        return "".join(open_tags) + "</body>" * len(WING_LINKS)
 
-    a, b, c = morph.trunk_semi_axes
-    mt = morph.trunk_mass
-    trunk_inertia = (mt * (b * b + c * c) / 5, mt * (a * a + c * c) / 5, mt * (a * a + b * b) / 5)
+def _wing_xml(morph: Morphology, side: str) -> str:
+    """The serial chain of one wing's four links, each body nested in the previous one."""
+    sgn = -1.0 if side == "r" else 1.0
+    inc = morph.wing_incidence
+    # Incidence: rotation about +y by -inc (nose-up); the same for both sides under the mirror.
+    quat = (math.cos(-inc / 2), 0.0, math.sin(-inc / 2), 0.0)
+    open_tags = []
+    pos = (0.0, sgn * morph.shoulder_y, morph.shoulder_z)
+    for k, link in enumerate(WING_LINKS):
+        body_attr = f'name="{side}_{link}" pos="{_fmt(pos)}"'
+        if k == 0:
+            body_attr += f' quat="{_fmt(quat)}"'
+        open_tags.append(f"<body {body_attr}>{_wing_link_xml(morph, side, k, link)}")
+        pos = (0.0, sgn * morph.seg_length[k], 0.0)
+    return "".join(open_tags) + "</body>" * len(WING_LINKS)
+
+
+def _tail_xml(morph: Morphology) -> str:
     R = morph.tail_length
     xc = morph.tail_centroid_frac * R
     # Tail box: nominal planform at zero spread (the aero uses Eqs. 11-12 instead, see aero.py).
@@ -204,82 +203,86 @@ def build_mjcf(
     half_w = s0 / (4.0 * R / 2.0)
     inc_t = morph.tail_incidence
     tquat = (math.cos(-inc_t / 2), 0.0, math.sin(-inc_t / 2), 0.0)
-    tail = (
+    return (
         f'<body name="tail" pos="{_fmt((morph.tail_root_x, 0.0, 0.0))}" quat="{_fmt(tquat)}">'
-        + joint_xml("tail_bend", (0.0, 1.0, 0.0))
-        + joint_xml("tail_twist", (1.0, 0.0, 0.0))
+        + _joint_xml(morph, "tail_bend", (0.0, 1.0, 0.0))
+        + _joint_xml(morph, "tail_twist", (1.0, 0.0, 0.0))
         # The spread hinge turns the fan about its own centroid and normal, so opening it changes
         # the area (Eqs. 11-12) without swinging the surface sideways.
-        + joint_xml("tail_spread", (0.0, 0.0, 1.0), pos=(-xc, 0.0, 0.0))
+        + _joint_xml(morph, "tail_spread", (0.0, 0.0, 1.0), pos=(-xc, 0.0, 0.0))
         + f'<inertial pos="{_fmt((-xc, 0, 0))}" mass="{morph.tail_mass:.6g}" '
         f'diaginertia="{_fmt(_plate_inertia(morph.tail_mass, R, 2 * half_w))}"/>'
         + f'<geom type="box" pos="{_fmt((-R / 2, 0, 0))}" size="{_fmt((R / 2, 0.6 * half_w, 0.003))}" material="feather" mass="0"/>'
         + f'<site name="aero_tail" type="box" group="4" pos="{_fmt((-xc, 0, 0))}" '
         f'size="{_fmt((R / 2, half_w, 0.002))}" rgba="1 0.3 0.3 0.4"/>' + "</body>"
     )
-    actuators = "".join(
-        f'<motor name="{n}" joint="{n}" gear="1" ctrllimited="true" ctrlrange="{-t:.6g} {t:.6g}"/>'
-        for n, t in zip(JOINT_NAMES, morph.torque_limit)
-    )
-    z0 = morph.perch_height
+
+
+def _trunk_xml(morph: Morphology, free: bool, trunk_pitch: float) -> str:
+    """The trunk (ellipsoid body, head, beak, eyes) carrying both wings and the tail."""
+    a, b, c = morph.trunk_semi_axes
+    mt = morph.trunk_mass
+    trunk_inertia = (mt * (b * b + c * c) / 5, mt * (a * a + c * c) / 5, mt * (a * a + b * b) / 5)
     root = f'<freejoint name="{ROOT_JOINT}"/>' if free else ""
     tp = -trunk_pitch / 2
     trunk_quat = "" if free else f'quat="{math.cos(tp):.9g} 0 {math.sin(tp):.9g} 0"'
-    xml = f"""<mujoco model="mjx_bird_{morph.name}">
-  <compiler angle="radian" autolimits="false"/>
-  <option timestep="{physics.timestep:.9g}" gravity="0 0 {-physics.gravity:.6g}" density="0"
-          viscosity="0" integrator="Euler" jacobian="sparse" solver="CG" tolerance="1e-5"
-          iterations="1">
-    <flag contact="disable" constraint="disable" frictionloss="disable" limit="disable"/>
-  </option>
-  <default>
-    <geom contype="0" conaffinity="0" group="1"/>
-  </default>
-  <visual>
-    <global offwidth="1280" offheight="720"/><headlight ambient="0.4 0.4 0.4"/>
-    <!-- fractions of the model extent (400 m with the 2 km ground): clip 4 cm-2 km, fog 25-400 m -->
-    <map znear="0.0001" zfar="5" fogstart="0.0625" fogend="1" haze="0.4"/>
-    <rgba fog="0.88 0.92 0.97 1"/>
-  </visual>
-  <custom>
-    <!-- Eq. (12) for the renderer's tail fan: phi = gain q15 + u_bar_14 (u_bar_14 in rad) -->
-    <numeric name="tail_phi" data="{morph.tail_phi_gain:.6g} {morph.tail_limits[1][1]:.9g}"/>
-  </custom>
-  <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.42 0.52 0.36" rgb2="0.36 0.46 0.31"
-             width="512" height="512"/>
-    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.42 0.62 0.86"
-             rgb2="0.88 0.92 0.97" width="64" height="384"/>
-    <material name="ground" texture="grid" texrepeat="400 400"/>
-    <material name="bone" rgba="0.93 0.93 0.95 1"/>
-    <material name="feather" rgba="0.95 0.95 0.97 1"/>
-    <material name="mantle" rgba="0.6 0.64 0.7 1" specular="0.15"/>
-    <material name="primaries" rgba="0.08 0.08 0.09 1" specular="0.3"/>
-    <material name="body" rgba="0.92 0.92 0.95 1"/>
-    <material name="beak" rgba="0.95 0.75 0.2 1"/>
-    <material name="eye" rgba="0.03 0.03 0.03 1" specular="0.8" shininess="0.9"/>
-  </asset>
-  <worldbody>
-    <light pos="0 0 30" dir="0 0 -1" directional="true"/>
-    <geom name="ground" type="plane" size="2000 2000 0.1" material="ground" group="0"/>
-    <body name="{TRUNK_BODY}" pos="0 0 {z0:.6g}" {trunk_quat}>
-      {root}
-      <inertial pos="{morph.trunk_com_x:.6g} 0 0" mass="{mt:.6g}" diaginertia="{_fmt(trunk_inertia)}"/>
-      <geom type="ellipsoid" size="{_fmt((a, b, c))}" material="body" mass="0"/>
-      <geom type="sphere" pos="{a * 0.95:.6g} 0 {c * 0.6:.6g}" size="{b * 0.75:.6g}" material="body" mass="0"/>
-      <geom type="capsule" fromto="{a * 1.2:.6g} 0 {c * 0.55:.6g} {a * 1.45:.6g} 0 {c * 0.45:.6g}" size="0.012" material="beak" mass="0"/>
-      <geom type="sphere" pos="{a * 0.95 + 0.41 * b:.6g} {0.465 * b:.6g} {c * 0.6 + 0.225 * b:.6g}" size="{0.12 * b:.6g}" material="eye" mass="0"/>
-      <geom type="sphere" pos="{a * 0.95 + 0.41 * b:.6g} {-0.465 * b:.6g} {c * 0.6 + 0.225 * b:.6g}" size="{0.12 * b:.6g}" material="eye" mass="0"/>
-      <site name="com_marker" pos="{morph.trunk_com_x:.6g} 0 0" size="0.01" group="5"/>
-      {wing_xml("r")}
-      {wing_xml("l")}
-      {tail}
-    </body>
-  </worldbody>
-  <actuator>{actuators}</actuator>
-</mujoco>
-"""
-    return xml
+    eye = (a * 0.95 + 0.41 * b, 0.465 * b, c * 0.6 + 0.225 * b)
+    lines = [
+        f'<body name="{TRUNK_BODY}" pos="0 0 {morph.perch_height:.6g}" {trunk_quat}>',
+        root,
+        f'<inertial pos="{morph.trunk_com_x:.6g} 0 0" mass="{mt:.6g}" diaginertia="{_fmt(trunk_inertia)}"/>',
+        f'<geom type="ellipsoid" size="{_fmt((a, b, c))}" material="body" mass="0"/>',
+        f'<geom type="sphere" pos="{a * 0.95:.6g} 0 {c * 0.6:.6g}" size="{b * 0.75:.6g}" material="body" mass="0"/>',
+        f'<geom type="capsule" fromto="{a * 1.2:.6g} 0 {c * 0.55:.6g} {a * 1.45:.6g} 0 {c * 0.45:.6g}" size="0.012" material="beak" mass="0"/>',
+        f'<geom type="sphere" pos="{eye[0]:.6g} {eye[1]:.6g} {eye[2]:.6g}" size="{0.12 * b:.6g}" material="eye" mass="0"/>',
+        f'<geom type="sphere" pos="{eye[0]:.6g} {-eye[1]:.6g} {eye[2]:.6g}" size="{0.12 * b:.6g}" material="eye" mass="0"/>',
+        f'<site name="com_marker" pos="{morph.trunk_com_x:.6g} 0 0" size="0.01" group="5"/>',
+        _wing_xml(morph, "r"),
+        _wing_xml(morph, "l"),
+        _tail_xml(morph),
+    ]
+    return "\n      ".join(lines) + "\n    </body>"
+
+
+def _actuators_xml(morph: Morphology) -> str:
+    return "".join(
+        f'<motor name="{n}" joint="{n}" gear="1" ctrllimited="true" ctrlrange="{-t:.6g} {t:.6g}"/>'
+        for n, t in zip(JOINT_NAMES, morph.torque_limit)
+    )
+
+
+@functools.lru_cache(maxsize=1)
+def _template() -> string.Template:
+    """``data/vehicle.xml``: compiler, physics options, defaults, visual settings, assets, the
+    world; ``$name``, ``$timestep``, ``$gravity_z``, ``$tail_phi``, ``$trunk``, ``$actuators``
+    are filled in by ``build_mjcf``."""
+    return string.Template(resources.files("mjx_bird").joinpath("data/vehicle.xml").read_text())
+
+
+def build_mjcf(
+    morph: Morphology | None = None,
+    physics: Physics | None = None,
+    free: bool = True,
+    trunk_pitch: float = 0.0,
+) -> str:
+    """Return the MJCF (XML string) of the vehicle: the package's template (``data/vehicle.xml``)
+    with the kinematic tree emitted from the morphology.
+
+    ``free=False`` welds the trunk to the world at pitch ``trunk_pitch`` (rad, nose-up): a wind
+    tunnel for trim analysis.
+    """
+    morph = morph or seagull_vehicle()
+    physics = physics or Physics()
+    morph.validate()
+    physics.validate()
+    return _template().substitute(
+        name=morph.name,
+        timestep=f"{physics.timestep:.9g}",
+        gravity_z=f"{-physics.gravity:.6g}",
+        tail_phi=f"{morph.tail_phi_gain:.6g} {morph.tail_limits[1][1]:.9g}",
+        trunk=_trunk_xml(morph, free, trunk_pitch),
+        actuators=_actuators_xml(morph),
+    )
 
 
 @struct.dataclass

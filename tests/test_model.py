@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+import os
 
 import mujoco
 import numpy as np
 import pytest
 
 from mjx_bird import model
-from mjx_bird.morphology import herring_gull, seagull_vehicle
+from mjx_bird.morphology import herring_gull, preset, seagull_vehicle
 
 # Table 2 of the paper, joints 1-6 (right wing) and 13-15 (tail), written out here rather than
 # taken from mjx_bird.constants so that a renumbering in the package is caught.
@@ -201,3 +202,52 @@ def test_morphology_validation_names_the_bad_value():
     bad = dataclasses.replace(seagull_vehicle(), trunk_mass=-1.0)
     with pytest.raises(ValueError, match="trunk_mass"):
         model.build_mjcf(bad)
+
+
+#: The MJCF text of four builds, kept as fixtures (tests/data/mjcf/): the template and the tree
+#: emitted from the morphology must reproduce each of them exactly.
+FROZEN_MJCF = {
+    "seagull_vehicle": {},
+    "herring_gull": {"morph": "herring_gull"},
+    "seagull_vehicle_spd3_f2_g9.7": {
+        "physics": model.Physics(steps_per_degree=3, flap_frequency_hz=2.0, gravity=9.7)
+    },
+    "seagull_vehicle_welded": {"free": False, "trunk_pitch": 0.1},
+}
+
+
+def _numeric_fields(obj, prefix: str = "", depth: int = 0) -> dict:
+    """Every numeric array and number of an MjModel, and of its opt, vis and stat structs."""
+    out = {}
+    for name in dir(obj):
+        if name.startswith("_"):
+            continue
+        v = getattr(obj, name)
+        if isinstance(v, np.ndarray) and v.dtype != object:
+            out[prefix + name] = v
+        elif isinstance(v, (int, float)):
+            out[prefix + name] = np.asarray(v)
+        elif depth < 2 and type(v).__module__.startswith("mujoco") and not callable(v):
+            if depth == 0 and name not in ("opt", "vis", "stat"):
+                continue
+            out.update(_numeric_fields(v, f"{prefix}{name}.", depth + 1))
+    return out
+
+
+@pytest.mark.parametrize("case", list(FROZEN_MJCF))
+def test_mjcf_matches_the_frozen_builds(case):
+    # The template and the tree emitted from the morphology give the same MJCF text and the same
+    # compiled numbers, field by field, as the frozen builds.
+    kw = dict(FROZEN_MJCF[case])
+    if "morph" in kw:
+        kw["morph"] = preset(kw["morph"])
+    with open(os.path.join(os.path.dirname(__file__), "data", "mjcf", f"{case}.xml")) as f:
+        frozen = f.read()
+    xml = model.build_mjcf(**kw)
+    old = _numeric_fields(mujoco.MjModel.from_xml_string(frozen))
+    new = _numeric_fields(mujoco.MjModel.from_xml_string(xml))
+    assert set(old) == set(new)
+    assert len(old) > 100
+    for name in old:
+        np.testing.assert_array_equal(new[name], old[name], err_msg=name)
+    assert xml == frozen
