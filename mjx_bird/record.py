@@ -13,6 +13,8 @@ import os
 import mujoco
 import numpy as np
 
+from mjx_bird.writers import write_text
+
 RECORD_KEYS = ("time", "qpos", "qvel", "ctrl", "xfrc_applied", "q_d", "theta", "com")
 
 
@@ -24,25 +26,32 @@ def save_record(out_dir: str, recs: dict, xml: str, extra: dict | None = None) -
         arrays.update({k: np.asarray(v) for k, v in extra.items()})
     path = os.path.join(out_dir, "record.npz")
     np.savez_compressed(path, **arrays)
-    with open(os.path.join(out_dir, "model.xml"), "w") as f:
-        f.write(xml)
+    write_text(os.path.join(out_dir, "model.xml"), xml)
     return path
 
 
-def load_record(path: str) -> tuple[dict, mujoco.MjModel]:
-    """Load ``record.npz`` (a file or its folder) and the ``model.xml`` beside it."""
+def read_record(path: str) -> tuple[dict, str, str]:
+    """The arrays of ``record.npz`` (a file or its folder), its path and the path of the
+    ``model.xml`` beside it; raises FileNotFoundError naming what is missing."""
+    path = os.fspath(path)
     if os.path.isdir(path):
         path = os.path.join(path, "record.npz")
     if not os.path.exists(path):
         raise FileNotFoundError(f"no flight record at {path!r} (expected record.npz)")
+    xml_path = os.path.join(os.path.dirname(path), "model.xml")
     with np.load(path) as z:
         rec = {k: z[k] for k in z.files}
+    if not os.path.exists(xml_path):
+        raise FileNotFoundError(f"{xml_path} missing: a record needs the model it was flown with")
+    return rec, path, xml_path
+
+
+def load_record(path: str) -> tuple[dict, mujoco.MjModel]:
+    """Load ``record.npz`` (a file or its folder) and the ``model.xml`` beside it."""
+    rec, path, xml_path = read_record(path)
     missing = [k for k in ("time", "qpos", "qvel", "ctrl", "xfrc_applied") if k not in rec]
     if missing:
         raise ValueError(f"{path}: record lacks {missing}")
-    xml_path = os.path.join(os.path.dirname(path), "model.xml")
-    if not os.path.exists(xml_path):
-        raise FileNotFoundError(f"{xml_path} missing: a record needs the model it was flown with")
     return rec, mujoco.MjModel.from_xml_path(xml_path)
 
 

@@ -42,6 +42,7 @@ import numpy as np  # noqa: E402
 
 from mjx_bird.constants import ROOT_JOINT, TRUNK_BODY  # noqa: E402
 from mjx_bird.morphology import seagull_vehicle  # noqa: E402
+from mjx_bird.record import read_record  # noqa: E402
 
 
 def _ensure_gl_backend() -> None:
@@ -150,18 +151,7 @@ def load(record, tail_fan: bool = True) -> Replay:
     with a sky added), a pair ``(rec, mj_model)`` (the model is copied), or a ``Replay``.
     """
     if isinstance(record, (str, os.PathLike)):
-        path = os.fspath(record)
-        if os.path.isdir(path):
-            path = os.path.join(path, "record.npz")
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"no flight record at {path!r} (expected record.npz)")
-        xml_path = os.path.join(os.path.dirname(path), "model.xml")
-        if not os.path.exists(xml_path):
-            raise FileNotFoundError(
-                f"{xml_path} missing: a record needs the model it was flown with"
-            )
-        with np.load(path) as z:
-            rec = {k: z[k] for k in z.files}
+        rec, _, xml_path = read_record(record)
         with open(xml_path) as f:
             mj = mujoco.MjModel.from_xml_string(_dress_xml(f.read()))
     elif isinstance(record, Replay):

@@ -14,6 +14,7 @@ Pure functions; the caller jits and vmaps.
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import jax
@@ -25,6 +26,7 @@ from mujoco import mjx
 from mjx_bird import dynamics
 from mjx_bird.aero import aero
 from mjx_bird.control import pd_torque
+from mjx_bird.executables import cached_jit
 
 # Failure codes of State.fail
 OK, FAIL_NAN, FAIL_QVEL, FAIL_GROUND = 0, 1, 2, 3
@@ -98,7 +100,7 @@ def _dynamics(bird, d, ctrl, aero_on: bool):
     d = mjx.fwd_actuation(m, d)
     com = mass_centre(bird, d)
     if tree:
-        return dynamics.euler(m, d), xfrc, com
+        return dynamics.euler(m, d, bird.physics.solve), xfrc, com
     d = mjx.fwd_acceleration(m, d)
     # No constraint rows (constraint flag disabled): qacc is the unconstrained acceleration.
     d = d.replace(qacc=d.qacc_smooth)
@@ -193,3 +195,67 @@ def check(state: State, what: str = "simulation") -> None:
         "Check the joint gains, the timestep (Physics.steps_per_degree) and the command; "
         f"{int(np.sum(fail != OK))} of {fail.size} runs failed."
     )
+
+
+def _chunk_fn(bird, controller_key, controller, n_steps):
+    def make():
+        def run(bird, state, cstate):
+            return rollout(bird, state, controller, cstate, n_steps)
+
+        return run
+
+    return cached_jit(("sim.chunk", id(bird.mx), bird.physics, controller_key, n_steps), make)
+
+
+def simulate(
+    bird,
+    state,
+    controller,
+    cstate,
+    seconds: float,
+    controller_key=None,
+    chunk_seconds: float = 2.0,
+    progress: bool = True,
+    desc: str = "flight",
+):
+    """Run ``controller`` for ``seconds`` of simulated time in jitted chunks of ``chunk_seconds``
+    (one compile, an optional progress bar on stderr, no giant scan); returns (state, cstate,
+    records).
+
+    Records are NumPy arrays concatenated over chunks (see ``sim.rollout``). Raises
+    ``sim.SimulationDiverged`` naming the time and reason if the state fails.
+    """
+    if not (seconds > 0 and math.isfinite(seconds)):
+        raise ValueError(f"seconds must be a positive finite number, got {seconds}")
+    n_total = int(round(seconds / bird.dt))
+    n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
+    fn = _chunk_fn(bird, controller_key or id(controller), controller, n_chunk)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(
+            total=round(n_total * bird.dt, 3),
+            unit="sim s",
+            desc=desc,
+            bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]",
+        )
+        bar.set_postfix_str("compiling (first chunk, ~10-20 s)")
+    out = []
+    done = 0
+    while done < n_total:
+        state, cstate, recs = fn(bird, state, cstate)
+        recs = jax.tree.map(np.asarray, recs)
+        take = min(n_chunk, n_total - done)
+        out.append({k: v[:take] for k, v in recs.items()})
+        done += take
+        if bar is not None:
+            bar.set_postfix_str("")
+            bar.update(round(take * bird.dt, 3))
+        if int(state.fail) != OK:
+            break
+    if bar is not None:
+        bar.close()
+    records = {k: np.concatenate([o[k] for o in out]) for k in out[0]}
+    check(state, desc)
+    return state, cstate, records

@@ -77,9 +77,9 @@ def test_diverging_flight_stops_with_a_clear_message(compiled):
     qpos[2] = 0.1
     from mjx_bird.cosine import guidance as G
 
-    ctrl = G.controller(flight.hold_reference(10.0), G.GuidanceGains())
+    ctrl = G.controller(G.hold_reference(10.0), G.GuidanceGains())
     with pytest.raises(sim.SimulationDiverged, match=r"t = 0\.0\d+ s.*below the ground"):
-        flight.simulate(
+        sim.simulate(
             bird,
             sim.init(bird, qpos=qpos, qvel=qvel),
             ctrl,

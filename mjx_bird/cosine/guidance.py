@@ -187,3 +187,17 @@ def controller(ref_fn, gains: GuidanceGains, eq5: str = "range"):
         return cosine_targets(bird, state.theta, params, eq5), (gstate, rstate)
 
     return ctrl
+
+
+def hold_reference(z: float, psi: float = 0.0):
+    """Reference of the free flight: constant altitude z (m) and heading psi (rad)."""
+
+    def ref_fn(bird, state, rstate):
+        ref = Reference(
+            z=jnp.asarray(z, jnp.float32),
+            psi=jnp.asarray(psi, jnp.float32),
+            vz=jnp.asarray(0.0, jnp.float32),
+        )
+        return ref, rstate
+
+    return ref_fn

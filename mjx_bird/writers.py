@@ -1,0 +1,95 @@
+"""Result writers: CSV, JSON and markdown tables, every one atomic.
+
+Each file is written to a temporary file in the same folder and moved over its name with
+``os.replace``, so a reader (or a run killed half-way) never sees half a file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import os
+import tempfile
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+
+
+@contextlib.contextmanager
+def atomic_open(path: str, newline: str | None = None):
+    """A text file opened for writing that replaces ``path`` only when the block succeeds."""
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline=newline) as f:
+            yield f
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_text(path: str, text: str) -> str:
+    with atomic_open(path) as f:
+        f.write(text)
+    return path
+
+
+def write_json(path: str, obj, indent: int = 2, default=float) -> str:
+    """``obj`` as JSON (NumPy scalars and other numbers through ``default``)."""
+    return write_text(path, json.dumps(obj, indent=indent, default=default))
+
+
+def write_rows(path: str, header: Sequence[str], rows: Iterable[Sequence]) -> str:
+    """A CSV file: ``header`` then ``rows``."""
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(header)
+    w.writerows(rows)
+    with atomic_open(path, newline="") as f:
+        f.write(buf.getvalue())
+    return path
+
+
+def write_columns(path: str, cols: dict, fmt: str = "%.6g") -> str:
+    """A CSV of numeric columns (name -> 1-D array), each value formatted by ``fmt``."""
+    keys = list(cols)
+    data = np.column_stack([np.asarray(cols[k], float) for k in keys])
+    return write_rows(path, keys, ([fmt % v for v in row] for row in data))
+
+
+def write_dicts(path: str, rows: Sequence[dict], float_fmt: str | None = None) -> str:
+    """A CSV of records (the first one's keys as header); floats through ``float_fmt``."""
+    cols = list(rows[0])
+
+    def cell(v):
+        return float_fmt % v if float_fmt and isinstance(v, float) else v
+
+    return write_rows(path, cols, ([cell(r[c]) for c in cols] for r in rows))
+
+
+def markdown_cell(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, int):
+        return f"{v:,}"
+    return str(v)
+
+
+def markdown_table(rows: Sequence[dict]) -> str:
+    """A markdown table of records (the first one's keys as header)."""
+    cols = list(rows[0])
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(markdown_cell(r[c]) for c in cols) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_table(out: str, rows: list[dict], name: str) -> tuple[str, str]:
+    """``name``.csv and ``name``.md of the records ``rows`` in the folder ``out``."""
+    os.makedirs(out, exist_ok=True)
+    p_csv = write_dicts(os.path.join(out, f"{name}.csv"), rows)
+    p_md = write_text(os.path.join(out, f"{name}.md"), markdown_table(rows))
+    return p_csv, p_md
