@@ -573,3 +573,30 @@ def ga_fitness(csv_or_array, out: str) -> str:
         ax2.legend(fontsize=8, ncol=2)
     fig.subplots_adjust(left=0.08, right=0.98, top=0.9, bottom=0.13, wspace=0.25)
     return _save(fig, out)
+
+
+def error_vs_evaluations(out: str, curves, title: str = "") -> str:
+    """RMS position error (m, sqrt of the best loss so far) against evaluations, log-log, one
+    line per method. ``curves``: (label, evaluations, best loss m^2, note, degrees done) each; a
+    single point is a marker, an "x" where the method diverged (``note``)."""
+    fig = Figure(figsize=(8.5, 7.0), facecolor="white")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    for label, evals, best, note, n_done in curves:
+        x = np.asarray(evals, float)
+        y = np.sqrt(np.maximum(np.asarray(best, float), 1e-30))
+        if len(x) > 1:
+            ax.loglog(x, y, "-", label=label)
+        elif note:
+            ax.loglog(x, y, "x", ms=9, mew=2,
+                      label=f"{label}: diverged after {n_done} deg (RMS over those)")
+        else:
+            ax.loglog(x, y, "o", ms=8, label=label)
+    ax.set(xlabel="evaluations (vehicle advanced one degree)",
+           ylabel="RMS position error over the wingbeat (m), best so far", title=title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13))
+    fig.tight_layout()
+    path = os.path.join(out, "error_vs_evaluations.png")
+    fig.savefig(path, dpi=110)
+    return path

@@ -1,132 +1,22 @@
-"""Path tracking with the cosine generator (Sec. 5.2): path follower, flight and metrics.
+"""Path tracking with the cosine generator (Sec. 5.2): fly a path, write its results, and the
+report over the paper's paths (Tables 4-6) and a few paths not tuned on.
 
-Path follower (pure JAX, a reference for ``guidance.command``): it keeps the index of the path
-segment the mass centre is on (advancing when the projection passes the segment's end), projects
-the mass centre onto it, and aims at the point ``lookahead`` metres further along the path:
-
-- heading psi_ref = direction from the mass centre to the look-ahead point (pure pursuit);
-- altitude z_ref  = path altitude at the projection plus ``z_lead`` metres of look-ahead;
-- climb rate vz_ref = path slope there times the speed.
-
-Metrics (exactly as written in the CSVs, recomputable from trajectory.csv): for path point k, the
-mass-centre sample of closest approach to point k, searched forward from the time of point k-1's
-closest approach (point 1 from release); error = that position minus point k; TOF = its time.
-A point is "reached" when its closest approach is within ``reach_radius`` (1 m).
+The path follower is ``cosine.follower``; the per-point metrics are ``metrics``.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import time
+from collections.abc import Sequence
 
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
-from mjx_bird import flight, paths, sim
+from mjx_bird import flight, paths, runinfo, sim, writers
 from mjx_bird.cosine import guidance as G
-
-
-@struct.dataclass
-class FollowerGains:
-    lookahead: float = 17.28  # m, pure-pursuit distance along the path
-    z_lead: float = 3.0  # m of look-ahead for the altitude reference
-
-
-def path_follower(points: np.ndarray, fg: FollowerGains | None = None):
-    """A stateful reference for ``guidance.controller``; state = segment index (int32)."""
-    fg = fg or FollowerGains()
-    P = jnp.asarray(points, jnp.float32)
-    seg_len = jnp.linalg.norm(P[1:] - P[:-1], axis=1)
-    S = jnp.concatenate([jnp.zeros(1), jnp.cumsum(seg_len)])
-    nseg = len(points) - 1
-
-    def point_at(s):
-        # extrapolate beyond the ends along the first/last segment
-        j = jnp.clip(jnp.searchsorted(S, s, side="right") - 1, 0, nseg - 1)
-        u = (s - S[j]) / seg_len[j]
-        return P[j] + u * (P[j + 1] - P[j]), (P[j + 1] - P[j]) / seg_len[j]
-
-    def ref_fn(bird, state, i):
-        com = state.data.subtree_com[bird.trunk_id]
-        a, b = P[i], P[i + 1]
-        t = jnp.dot(com - a, b - a) / seg_len[i] ** 2
-        i = jnp.where((t > 1.0) & (i < nseg - 1), i + 1, i)
-        a, b = P[i], P[i + 1]
-        t = jnp.clip(jnp.dot(com - a, b - a) / seg_len[i] ** 2, -10.0, 10.0)
-        s_c = S[i] + t * seg_len[i]
-        target, _ = point_at(s_c + fg.lookahead)
-        zt, tang = point_at(s_c + fg.z_lead)
-        _, tang_far = point_at(s_c + fg.lookahead)
-        psi = jnp.arctan2(target[1] - com[1], target[0] - com[0])
-        vel = state.data.qvel[0:3]
-        speed = jnp.linalg.norm(vel[:2])
-        horiz = jnp.maximum(jnp.linalg.norm(tang[:2]), 1e-3)
-        vz = tang[2] / horiz * speed
-        # curvature between here and the look-ahead point -> coordinated-turn bank, right-down +
-        dpsi = jnp.arctan2(
-            tang[0] * tang_far[1] - tang[1] * tang_far[0],
-            tang[0] * tang_far[0] + tang[1] * tang_far[1],
-        )
-        kappa = dpsi / (fg.lookahead - fg.z_lead)
-        phi = -jnp.arctan(speed**2 * kappa / bird.physics.gravity)
-        return G.Reference(z=zt[2], psi=psi, vz=vz, phi=phi), i
-
-    return ref_fn
-
-
-def path_metrics(t: np.ndarray, com: np.ndarray, points: np.ndarray, reach_radius: float = 1.0):
-    """Per-point closest approach (see module docstring) and the summary figures."""
-    start = 0
-    rows = []
-    for k, p in enumerate(points):
-        d = np.linalg.norm(com[start:] - p, axis=1)
-        j = start + int(np.argmin(d))
-        e = com[j] - p
-        rows.append((k + 1, e[0], e[1], e[2], t[j], float(np.linalg.norm(e))))
-        start = j
-    arr = np.array(rows)
-    err3 = arr[:, 5]
-    return {
-        "path_point": arr[:, 0].astype(int),
-        "error_x_m": arr[:, 1],
-        "error_y_m": arr[:, 2],
-        "error_z_m": arr[:, 3],
-        "tof_s": arr[:, 4],
-        "error_3d_m": err3,
-        "mean_error_3d_m": float(err3.mean()),
-        "max_error_3d_m": float(err3.max()),
-        "all_reached_in_order": bool(np.all(err3 <= reach_radius)),
-        "n_reached": int(np.sum(err3 <= reach_radius)),
-        "reach_radius_m": reach_radius,
-    }
-
-
-def distance_to_path(com: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Distance (m) from each sample to the nearest point of the path polyline."""
-    a, b = points[:-1], points[1:]
-    ab = b - a
-    out = np.empty(len(com))
-    for i in range(0, len(com), 2048):
-        p = com[i : i + 2048, None, :]
-        t = np.clip(np.sum((p - a) * ab, -1) / np.sum(ab * ab, -1), 0.0, 1.0)
-        out[i : i + 2048] = np.min(np.linalg.norm(p - (a + t[..., None] * ab), axis=-1), axis=1)
-    return out
-
-
-def stabilisation_time(t, com, points, t_end=None, tol=0.5, every: int = 10):
-    """Time after release from which the mass centre stays within tol (m) of the path (until
-    ``t_end``, the time of the last point). None if it never settles. Sampled every ``every``
-    steps.
-    """
-    keep = slice(None) if t_end is None else t <= t_end
-    t, com = t[keep][::every], com[keep][::every]
-    bad = distance_to_path(com, points) > tol
-    if not bad.any():
-        return float(t[0])
-    last = int(np.nonzero(bad)[0][-1])
-    return None if last == len(t) - 1 else float(t[last + 1])
+from mjx_bird.cosine.follower import FollowerGains, path_follower
+from mjx_bird.metrics import path_metrics, stabilisation_time
 
 
 def flight_time(bird, points: np.ndarray, v_cruise: float = 7.5, extra_s: float = 8.0) -> float:
@@ -157,7 +47,7 @@ def track(
     ctrl = G.controller(path_follower(points, fgains), gains, eq5)
     t0 = time.time()
     cstate = (G.init_guidance(), jnp.asarray(0, jnp.int32))
-    _, _, records = flight.simulate(
+    _, _, records = sim.simulate(
         bird,
         sim.init(bird) if state is None else state,
         ctrl,
@@ -185,7 +75,7 @@ def track(
         "flight": flight.flight_summary(bird, records),
         "gains": {k: float(v) for k, v in gains.__dict__.items()},
         "follower": {k: float(v) for k, v in fgains.__dict__.items()},
-        "versions": flight.versions(),
+        "versions": runinfo.versions(),
     }
     return records, m, summary
 
@@ -193,7 +83,7 @@ def track(
 def write_track_outputs(out_dir, bird, points, records, metrics, summary):
     os.makedirs(out_dir, exist_ok=True)
     paths.save_csv(os.path.join(out_dir, "path.csv"), points)
-    flight.write_csv(
+    writers.write_columns(
         os.path.join(out_dir, "path_points.csv"),
         {k: metrics[k] for k in ("path_point", "error_x_m", "error_y_m", "error_z_m", "tof_s")},
     )
@@ -214,8 +104,51 @@ def via_points(points: np.ndarray, name: str) -> dict:
     return {lab: points[min(i, n) - 1] for lab, i in zip("ABC", idx)}
 
 
-def summary_json(summary) -> str:
-    return json.dumps(summary, indent=2, default=float)
+def tracking_before_after(
+    bird,
+    tuned: dict,
+    names: Sequence[str] | None = None,
+    generalisation: str = "s_curve",
+    progress: bool = False,
+) -> list[dict]:
+    """``tracking.track`` with the default and the tuned gains on the paper's three paths and
+    one path not used for tuning (``paths.generalisation_paths``): one row per (path, gains)."""
+
+    names = list(names or ("straight_climb", "turn_right", "turn_left"))
+    jobs = [(n, paths.get_path(n, bird.morph.perch_height)[1], "paper") for n in names]
+    if generalisation:
+        jobs.append(
+            (
+                generalisation,
+                paths.generalisation_paths(bird.morph.perch_height)[generalisation],
+                "generalisation",
+            )
+        )
+    rows = []
+    for name, pts, kind in jobs:
+        for label, g, f in (("default", None, None), ("tuned", tuned["gains"], tuned["follower"])):
+            row = {"path": name, "kind": kind, "gains": label}
+            try:
+                _, m, s = track(bird, pts, gains=g, fgains=f, progress=progress, name=name)
+                row.update(
+                    {
+                        k: s[k]
+                        for k in (
+                            "mean_error_3d_m",
+                            "max_error_3d_m",
+                            "n_reached",
+                            "all_reached_in_order",
+                            "stabilisation_time_s",
+                            "wall_time_s",
+                        )
+                    },
+                    n_points=len(pts),
+                    crashed=False,
+                )
+            except sim.SimulationDiverged as e:
+                row.update(crashed=True, reason=str(e), n_points=len(pts))
+            rows.append(row)
+    return rows
 
 
 # ----------------------------------------------------------------------------------------------
@@ -312,21 +245,10 @@ def tracking_report(
         }
     os.makedirs(out_dir, exist_ok=True)
     if table_rows:
-        _write_table_csv(os.path.join(out_dir, "report.csv"), table_rows)
+        writers.write_dicts(os.path.join(out_dir, "report.csv"), table_rows, "%.5g")
     _write_markdown(os.path.join(out_dir, "report.md"), results, table_rows)
-    with open(os.path.join(out_dir, "report.json"), "w") as f:
-        json.dump(results, f, indent=2, default=float)
+    writers.write_json(os.path.join(out_dir, "report.json"), results)
     return results
-
-
-def _write_table_csv(path, rows):
-    import csv
-
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: (f"{v:.5g}" if isinstance(v, float) else v) for k, v in r.items()})
 
 
 PAPER_MAXIMA = {
@@ -375,5 +297,4 @@ def _write_markdown(path, results, rows):
                 f"{r['paper_error_x_m']:.4f} | {r['paper_error_y_m']:.4f} | "
                 f"{r['paper_error_z_m']:.4f} | {r['paper_tof_s']:.0f} |"
             )
-    with open(path, "w") as f:
-        f.write("\n".join(lines) + "\n")
+    writers.write_text(path, "\n".join(lines) + "\n")

@@ -1,8 +1,8 @@
 """Gradient wingbeat optimisation (mjx_bird.grad): loss gradients against central differences,
-the reparameterisation's limits, optax descent, memory of the backward pass with checkpointing.
+the reparameterisation's limits, optax descent, memory of the backward pass with rematerialisation.
 
-One value-and-gradient is compiled for the session (``grad.loss_and_grad`` on a 30-degree
-horizon; checkpoint="none", which compiles faster than "step": jax.checkpoint changes what the
+One value-and-gradient is compiled for the session (``loss_and_grad`` on a 30-degree
+horizon; remat="none", which compiles faster than "step": jax.checkpoint changes what the
 backward pass stores, not what it computes); every test reuses it.
 """
 
@@ -15,9 +15,21 @@ import numpy as np
 import optax
 import pytest
 
-from mjx_bird import grad, sim
+from mjx_bird import sim
 from mjx_bird.constants import NGENE
 from mjx_bird.cosine.generator import CosineParams, joint_targets
+from mjx_bird.executables import compiled
+from mjx_bird.grad.guidance_tuning import path_distance_sq, tuning_path
+from mjx_bird.grad.loss import (
+    REMAT_MODES,
+    cosine_genes,
+    decode,
+    encode,
+    gene_bounds,
+    genes_to_amplitudes,
+)
+from mjx_bird.grad.memory import residual_bytes
+from mjx_bird.grad.optimize import OptimizeConfig, loss_and_grad, make_optimizer
 
 #: Short horizon of the gradient tests: 30 degrees (56 ms of flight at 1.5 Hz), started 2 m up:
 #: the dynamics do not depend on altitude, and float32 positions near 2 m round to 2.4e-7 m
@@ -39,14 +51,14 @@ Z_EXTREME = (-1e4, -80.0, -20.0, 0.0, 20.0, 80.0, 1e4)
 def problem(bird):
     """Start state (7 m/s forward, START_Z up), the cosine genes (Delta = 0.3) and, as desired
     positions, the mass centre after each of N_DEG degrees under those genes (the cosine
-    reference: Eqs. 2-5 with zero offsets are these genes, ``grad.cosine_genes``)."""
+    reference: Eqs. 2-5 with zero offsets are these genes, ``cosine_genes``)."""
     qvel = np.zeros(bird.mx.nv)
     qvel[0] = 7.0
     qpos = np.array(bird.mx.qpos0)
     qpos[2] = START_Z
     state = sim.init(bird, qpos=qpos, qvel=qvel)
-    z_ref = grad.encode(bird, grad.cosine_genes(bird, CosineParams.make(0.3)))[None]
-    vg = grad.compiled(grad.loss_and_grad, {"checkpoint": "none", "segment_degrees": 30},
+    z_ref = encode(bird, cosine_genes(bird, CosineParams.make(0.3)))[None]
+    vg = compiled(loss_and_grad, {"remat": "none", "segment_degrees": 30},
                        z_ref, bird, state, jnp.zeros((N_DEG, 3)))[0]
     (_, aux), _ = vg(z_ref, bird, state, jnp.zeros((N_DEG, 3)))
     desired = aux["com"]
@@ -85,28 +97,28 @@ def test_loss_gradient_matches_central_differences(problem, seed):
 
 
 def test_reparameterisation_keeps_targets_inside_joint_limits(bird):
-    lo, hi = (np.asarray(b) for b in grad.gene_bounds(bird))
+    lo, hi = (np.asarray(b) for b in gene_bounds(bird))
     zs = jnp.asarray([[v] * NGENE for v in Z_EXTREME] + [[-1e4, 1e4] * (NGENE // 2)]
                      + [[1e4, -1e4] * (NGENE // 2)], jnp.float32)
-    genes = np.asarray(grad.decode(bird, zs))
+    genes = np.asarray(decode(bird, zs))
     assert np.all(genes >= lo) and np.all(genes <= hi)
     assert np.all(np.isfinite(genes))
     np.testing.assert_allclose(genes[0], lo)
     np.testing.assert_allclose(genes[len(Z_EXTREME) - 1], hi)
     q_lo, q_hi = np.asarray(bird.q_min), np.asarray(bird.q_max)
     for g in genes:
-        u_up, u_down = grad.genes_to_amplitudes(jnp.asarray(g))
+        u_up, u_down = genes_to_amplitudes(jnp.asarray(g))
         for theta in np.linspace(0.0, 2 * math.pi, 37):
             q, _ = joint_targets(bird, jnp.asarray(theta), u_up, u_down)
             q = np.asarray(q)
             assert np.all(q >= q_lo) and np.all(q <= q_hi)
     # encode inverts decode away from the limits
     z = jnp.linspace(-5.0, 5.0, NGENE)
-    np.testing.assert_allclose(grad.encode(bird, grad.decode(bird, z)), z, atol=2e-3)
+    np.testing.assert_allclose(encode(bird, decode(bird, z)), z, atol=2e-3)
 
 
 def test_adam_steps_reduce_the_loss(problem):
-    opt = grad.make_optimizer(grad.OptimizeConfig(optimizer="adam", learning_rate=0.3))
+    opt = make_optimizer(OptimizeConfig(optimizer="adam", learning_rate=0.3))
     z = jnp.zeros((1, NGENE))
     state = opt.init(z)
     l0, _ = problem["value_and_grad"](z)
@@ -119,14 +131,14 @@ def test_adam_steps_reduce_the_loss(problem):
     assert losses[-1] < 0.5 * losses[0], losses
 
 
-def test_checkpointing_reduces_backward_memory(bird, problem):
+def test_remat_reduces_backward_memory(bird, problem):
     # Residuals kept by the reverse pass, found by tracing (deterministic), with and without
     # jax.checkpoint.
     state = problem["state"]
     # Tracing costs the same for any horizon (~10 s each on a loaded CPU): one wingbeat, the
     # three modes.
-    res = {m: grad.residual_bytes(bird, state, jnp.zeros((360, 3)), m, 30)
-           for m in grad.CHECKPOINT_MODES}
+    res = {m: residual_bytes(bird, state, jnp.zeros((360, 3)), m, 30)
+           for m in REMAT_MODES}
     assert res["step"] < 0.2 * res["none"], res
     assert res["nested"] < res["step"], res
 
@@ -134,16 +146,17 @@ def test_checkpointing_reduces_backward_memory(bird, problem):
 
 def test_tuning_path_and_distance():
     # The guidance-tuning path is flyable (paths.validate: turn radius >= 25 m) and the loss's
-    # distance to it agrees with tracking.distance_to_path (NumPy).
-    from mjx_bird import paths, tracking
+    # distance to it agrees with metrics.distance_to_path (NumPy).
+    from mjx_bird import paths
+    from mjx_bird.metrics import distance_to_path
 
     com = np.array([120.0, -3.0, 10.5])
-    pts = grad.tuning_path(com, heading=0.3, radius=40.0, sign=-1.0, climb=1.0)
+    pts = tuning_path(com, heading=0.3, radius=40.0, sign=-1.0, climb=1.0)
     paths.validate(pts, "tuning path")
     np.testing.assert_allclose(pts[0], com)
     rng = np.random.default_rng(0)
     probe = pts[rng.integers(0, len(pts), 20)] + rng.normal(scale=3.0, size=(20, 3))
-    ours = np.array([float(grad.path_distance_sq(jnp.asarray(p), jnp.asarray(pts)))
+    ours = np.array([float(path_distance_sq(jnp.asarray(p), jnp.asarray(pts)))
                      for p in probe])
-    np.testing.assert_allclose(np.sqrt(ours), tracking.distance_to_path(probe, pts), rtol=1e-4,
+    np.testing.assert_allclose(np.sqrt(ours), distance_to_path(probe, pts), rtol=1e-4,
                                atol=1e-4)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mjx_bird import paths, sim, tracking
+from mjx_bird import metrics, paths, sim, tracking
 
 
 def _write(tmp_path, text, name="p.csv"):
@@ -17,7 +17,7 @@ def test_metrics_hand_made_trajectory():
     t = np.arange(0, 10.01, 0.5)
     com = np.column_stack([t, np.zeros_like(t), np.full_like(t, 0.1)])
     pts = np.array([[2.0, 0.0, 0.0], [5.0, 0.2, 0.0], [5.25, 0.0, 0.0], [9.0, 0.0, 0.0]])
-    m = tracking.path_metrics(t, com, pts, reach_radius=0.5)
+    m = metrics.path_metrics(t, com, pts, reach_radius=0.5)
     np.testing.assert_allclose(m["error_x_m"], [0.0, 0.0, -0.25, 0.0])
     np.testing.assert_allclose(m["error_y_m"], [0.0, -0.2, 0.0, 0.0])
     np.testing.assert_allclose(m["error_z_m"], [0.1, 0.1, 0.1, 0.1])
@@ -26,7 +26,7 @@ def test_metrics_hand_made_trajectory():
     np.testing.assert_allclose(m["max_error_3d_m"], np.hypot(0.25, 0.1))
     assert m["all_reached_in_order"]
     # Searching forward: a point behind the vehicle is matched no earlier than its predecessor.
-    back = tracking.path_metrics(t, com, np.array([[6.0, 0, 0], [1.0, 0, 0]]), reach_radius=0.5)
+    back = metrics.path_metrics(t, com, np.array([[6.0, 0, 0], [1.0, 0, 0]]), reach_radius=0.5)
     assert back["tof_s"][1] >= back["tof_s"][0]
     assert not back["all_reached_in_order"]
 
@@ -34,9 +34,9 @@ def test_metrics_hand_made_trajectory():
 def test_distance_to_path_and_stabilisation():
     pts = np.array([[0.0, 0, 0], [10.0, 0, 0]])
     com = np.array([[5.0, 3.0, 0.0], [5.0, 0.4, 0.0], [12.0, 0.0, 0.0]])
-    np.testing.assert_allclose(tracking.distance_to_path(com, pts), [3.0, 0.4, 2.0])
+    np.testing.assert_allclose(metrics.distance_to_path(com, pts), [3.0, 0.4, 2.0])
     t = np.array([0.0, 1.0, 2.0])
-    assert tracking.stabilisation_time(t, com[:2], pts, every=1) == 1.0
+    assert metrics.stabilisation_time(t, com[:2], pts, every=1) == 1.0
 
 
 def test_builtin_paths_match_the_paper():
@@ -103,4 +103,4 @@ def test_short_tracking_run_moves_toward_next_point(compiled):
     lo, hi = np.asarray(bird.q_min), np.asarray(bird.q_max)
     assert np.all(rec["q_d"] >= lo - 1e-6) and np.all(rec["q_d"] <= hi + 1e-6)
     # lateral: it stays within a metre of the curving path
-    assert tracking.distance_to_path(com, pts).max() < 1.0
+    assert metrics.distance_to_path(com, pts).max() < 1.0

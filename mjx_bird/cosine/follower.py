@@ -1,0 +1,66 @@
+"""Path follower (pure JAX): a stateful reference for ``guidance.controller``.
+
+It keeps the index of the path segment the mass centre is on (advancing when the projection
+passes the segment's end), projects the mass centre onto it, and aims at the point ``lookahead``
+metres further along the path:
+
+- heading psi_ref = direction from the mass centre to the look-ahead point (pure pursuit);
+- altitude z_ref  = path altitude at the projection plus ``z_lead`` metres of look-ahead;
+- climb rate vz_ref = path slope there times the speed.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from mjx_bird.cosine import guidance as G
+
+
+@struct.dataclass
+class FollowerGains:
+    lookahead: float = 17.28  # m, pure-pursuit distance along the path
+    z_lead: float = 3.0  # m of look-ahead for the altitude reference
+
+
+def path_follower(points: np.ndarray, fg: FollowerGains | None = None):
+    """A stateful reference for ``guidance.controller``; state = segment index (int32)."""
+    fg = fg or FollowerGains()
+    P = jnp.asarray(points, jnp.float32)
+    seg_len = jnp.linalg.norm(P[1:] - P[:-1], axis=1)
+    S = jnp.concatenate([jnp.zeros(1), jnp.cumsum(seg_len)])
+    nseg = len(points) - 1
+
+    def point_at(s):
+        # extrapolate beyond the ends along the first/last segment
+        j = jnp.clip(jnp.searchsorted(S, s, side="right") - 1, 0, nseg - 1)
+        u = (s - S[j]) / seg_len[j]
+        return P[j] + u * (P[j + 1] - P[j]), (P[j + 1] - P[j]) / seg_len[j]
+
+    def ref_fn(bird, state, i):
+        com = state.data.subtree_com[bird.trunk_id]
+        a, b = P[i], P[i + 1]
+        t = jnp.dot(com - a, b - a) / seg_len[i] ** 2
+        i = jnp.where((t > 1.0) & (i < nseg - 1), i + 1, i)
+        a, b = P[i], P[i + 1]
+        t = jnp.clip(jnp.dot(com - a, b - a) / seg_len[i] ** 2, -10.0, 10.0)
+        s_c = S[i] + t * seg_len[i]
+        target, _ = point_at(s_c + fg.lookahead)
+        zt, tang = point_at(s_c + fg.z_lead)
+        _, tang_far = point_at(s_c + fg.lookahead)
+        psi = jnp.arctan2(target[1] - com[1], target[0] - com[0])
+        vel = state.data.qvel[0:3]
+        speed = jnp.linalg.norm(vel[:2])
+        horiz = jnp.maximum(jnp.linalg.norm(tang[:2]), 1e-3)
+        vz = tang[2] / horiz * speed
+        # curvature between here and the look-ahead point -> coordinated-turn bank, right-down +
+        dpsi = jnp.arctan2(
+            tang[0] * tang_far[1] - tang[1] * tang_far[0],
+            tang[0] * tang_far[0] + tang[1] * tang_far[1],
+        )
+        kappa = dpsi / (fg.lookahead - fg.z_lead)
+        phi = -jnp.arctan(speed**2 * kappa / bird.physics.gravity)
+        return G.Reference(z=zt[2], psi=psi, vz=vz, phi=phi), i
+
+    return ref_fn
