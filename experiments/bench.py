@@ -1,6 +1,8 @@
-"""Benchmark suite (issue 6): C MuJoCo baseline vs the batched MJX population evaluation.
+"""Benchmark suite: C MuJoCo baseline vs the batched MJX population evaluation.
 
 python experiments/bench.py --out runs/bench
+
+All options are those of ``mjx-bird bench``.
 """
 
 import argparse
@@ -10,9 +12,9 @@ from mjx_bird import parallel
 
 parallel.use_all_cores()  # before JAX starts: one CPU device per core
 
-from mjx_bird import bench  # noqa: E402
+from mjx_bird.cli import bench  # noqa: E402
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     bench.add_arguments(ap)
-    sys.exit(bench.main(ap.parse_args()))
+    sys.exit(bench.run(ap.parse_args()))

@@ -1,4 +1,4 @@
-"""The speed levers of issue 6, one at a time, on the batched population evaluation (aero on).
+"""The speed levers, one at a time, on the batched population evaluation (aero on).
 
 python experiments/bench_levers.py --out runs/bench_levers [--batches 100,1000] [--reps 7]
 
@@ -11,7 +11,6 @@ per core.
 """
 
 import argparse
-import json
 import os
 import statistics
 import sys
@@ -23,7 +22,7 @@ parallel.use_all_cores()  # before JAX starts
 
 import jax  # noqa: E402
 
-from mjx_bird import bench, dynamics, model  # noqa: E402
+from mjx_bird import bench, model, runinfo, writers  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -41,23 +40,22 @@ def main(argv=None) -> int:
     birds = {
         "mjx": model.build(physics=model.Physics(dynamics="mjx")).bird,
         "tree": c.bird,
+        "tree_ldl": model.build(physics=model.Physics(solve="ldl")).bird,
     }
-    arrow = dynamics.arrow_layout
     configs = {}
     for b in batches:
-        for name, bird_key, solve, split in (
-            ("MJX functions, 1 core", "mjx", "arrow", False),
-            ("tree, sparse LDL, 1 core", "tree", "ldl", False),
-            ("tree, arrow solve, 1 core", "tree", "arrow", False),
-            ("tree, arrow solve, all cores", "tree", "arrow", True),
+        for name, bird_key, split in (
+            ("MJX functions, 1 core", "mjx", False),
+            ("tree, sparse LDL, 1 core", "tree_ldl", False),
+            ("tree, arrow solve, 1 core", "tree", False),
+            ("tree, arrow solve, all cores", "tree", True),
         ):
             bird = birds[bird_key]
-            states, params = bench._batch(bird, b)
+            states, params = bench.make_population(bird, b)
             inputs = parallel.shard((states, params)) if split else (states, params)
-            dynamics.arrow_layout = arrow if solve == "arrow" else (lambda m: None)
             fn = bench.population_rollout(bird, a.steps)
             t0 = time.perf_counter()
-            jax.block_until_ready(fn(*inputs))  # traced and compiled with this solve choice
+            jax.block_until_ready(fn(*inputs))  # traced and compiled
             configs[(b, name)] = {
                 "fn": fn,
                 "inputs": inputs,
@@ -68,7 +66,6 @@ def main(argv=None) -> int:
                 f"compiled batch {b}: {name} ({configs[(b, name)]['compile_s']:.1f} s)",
                 file=sys.stderr,
             )
-    dynamics.arrow_layout = arrow
     for _ in range(a.reps):
         for cfg in configs.values():
             cb.rep()  # C MuJoCo interleaved with every configuration
@@ -96,10 +93,9 @@ def main(argv=None) -> int:
         "steps": a.steps,
         "devices": parallel.n_devices(),
         "rows": rows,
-        "machine": bench.machine(),
+        "machine": runinfo.machine(),
     }
-    with open(os.path.join(a.out, "levers.json"), "w") as f:
-        json.dump(res, f, indent=2)
+    writers.write_json(os.path.join(a.out, "levers.json"), res, default=None)
     print(f"C MuJoCo mj_step, one core: {c_rate:,.0f} steps/s")
     print(
         f"{'batch':>5}  {'configuration':32s} {'median':>9} {'best':>9} {'x C':>5} {'compile':>8}"

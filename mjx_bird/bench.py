@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_bird import model, parallel, sim
+from mjx_bird import model, parallel, runinfo, sim, writers
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 
 PAPER_GA_EVALS = 100 * 1000 * 360  # P x G x degrees of one wingbeat (paper, Sec. 5.3)
@@ -85,7 +85,9 @@ def population_rollout(bird, n_steps: int, checkpoint: bool = False):
     return jax.jit(jax.vmap(one))
 
 
-def _batch(bird, n: int):
+def make_population(bird, n: int):
+    """A population of ``n`` start states (6 +- 1 m/s forward) and cosine parameters (Delta
+    0.2-0.5), the same for every call (seed 0)."""
     rng = np.random.default_rng(0)
     qvel = np.zeros((n, bird.mx.nv), np.float32)
     qvel[:, 0] = 6.0 + rng.uniform(-1, 1, n)
@@ -104,7 +106,7 @@ def population_rate(
     With ``all_devices`` and several CPU devices (``parallel.use_all_cores``), the population is
     split across them (one core each); otherwise it runs on device 0, one core.
     """
-    states, params = _batch(bird, batch)
+    states, params = make_population(bird, batch)
     if all_devices:
         states, params = parallel.shard((states, params))
     else:
@@ -126,10 +128,9 @@ def population_rate(
 
 def cosine_realtime(bird, seconds: float, reps: int) -> float:
     """One vehicle under the cosine generator and guidance: simulated seconds per wall second."""
-    from mjx_bird import flight
     from mjx_bird.cosine import guidance as G
 
-    ctrl = G.controller(flight.hold_reference(bird.morph.perch_height), G.GuidanceGains())
+    ctrl = G.controller(G.hold_reference(bird.morph.perch_height), G.GuidanceGains())
     n = int(round(seconds / bird.dt))
     fn = jax.jit(lambda s, c: sim.rollout(bird, s, ctrl, c, n, record=False)[0])
     s0, c0 = sim.init(bird), (G.init_guidance(), jnp.zeros(()))
@@ -212,28 +213,6 @@ def gradient_wingbeat(n_steps: int, checkpoint: bool = False) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def machine() -> dict:
-    import platform
-
-    info = {
-        "cpus": os.cpu_count(),
-        "platform": platform.platform(),
-        "processor": platform.processor(),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "jaxlib": jax.lib.__version__ if hasattr(jax, "lib") else None,
-        "mujoco": mujoco.__version__,
-        "devices": [str(d) for d in jax.devices()],
-    }
-    try:
-        with open("/proc/cpuinfo") as f:
-            names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
-        info["cpu_model"] = names[0] if names else None
-    except OSError:
-        pass
-    return info
-
-
 def run(
     out_dir: str,
     batches=(100, 1000),
@@ -312,10 +291,9 @@ def run(
         res["gradient_peak_rss_mb"] = g["rss_mb"]
         res["gradient_wingbeat_checkpointed_s"] = gc["s"]
         res["gradient_peak_rss_checkpointed_mb"] = gc["rss_mb"]
-    res["machine"] = machine()
+    res["machine"] = runinfo.machine()
     os.makedirs(out_dir, exist_ok=True)
-    with open(os.path.join(out_dir, "bench.json"), "w") as f:
-        json.dump(res, f, indent=2)
+    writers.write_json(os.path.join(out_dir, "bench.json"), res, default=None)
     return res
 
 
@@ -353,56 +331,3 @@ def table(res: dict) -> str:
             f"{res['gradient_wingbeat_checkpointed_s']:.2f} s, {res['gradient_peak_rss_checkpointed_mb']:.0f} MB)"
         )
     return "\n".join(lines)
-
-
-def add_arguments(p) -> None:
-    p.add_argument("--out", default="runs/bench", help="output folder (bench.json)")
-    p.add_argument(
-        "--batches", default="100,1000", help="comma-separated batch sizes (default 100,1000)"
-    )
-    p.add_argument("--reps", type=int, default=5, help="timed repetitions per figure (median)")
-    p.add_argument(
-        "--steps", type=int, default=360, help="steps per batched rollout (default one wingbeat)"
-    )
-    p.add_argument("--c-steps", type=int, default=100000, help="C MuJoCo steps per repetition")
-    p.add_argument(
-        "--cosine-seconds", type=float, default=10.0, help="simulated seconds, one vehicle"
-    )
-    p.add_argument("--no-gradient", action="store_true", help="skip the gradient benchmark")
-    p.add_argument(
-        "--ga-generations", type=int, default=20, help="generations per degree of the GA rate"
-    )
-    p.add_argument(
-        "--ga-degrees", type=int, default=6, help="degrees the GA rate is measured over (0: skip)"
-    )
-
-
-def main(args) -> int:
-    try:
-        batches = tuple(int(b) for b in args.batches.split(","))
-    except ValueError:
-        raise ValueError(
-            f"--batches must be comma-separated integers, got {args.batches!r}"
-        ) from None
-    if any(b < 1 for b in batches) or args.reps < 1 or args.steps < 1 or args.c_steps < 1:
-        raise ValueError("--batches, --reps, --steps and --c-steps must be >= 1")
-    if args.ga_generations < 1 or args.ga_degrees < 0:
-        raise ValueError("--ga-generations must be >= 1 and --ga-degrees >= 0")
-    print(
-        "mjx-bird bench: compiling each configuration first; timings are medians after compile.",
-        file=sys.stderr,
-    )
-    res = run(
-        args.out,
-        batches,
-        args.reps,
-        args.steps,
-        args.c_steps,
-        args.cosine_seconds,
-        gradient=not args.no_gradient,
-        ga_generations=args.ga_generations,
-        ga_degrees=args.ga_degrees,
-    )
-    print(table(res))
-    print(f"wrote {os.path.join(args.out, 'bench.json')}")
-    return 0

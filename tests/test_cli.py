@@ -65,3 +65,67 @@ def test_fly_writes_its_outputs(tmp_path):
         assert os.path.getsize(os.path.join(out, f)) > 0
     s = json.load(open(os.path.join(out, "summary.json")))
     assert s["settings"]["seconds"] == 2.0 and "versions" in s and "jax" in s["versions"]
+
+
+@pytest.mark.parametrize(
+    "error, code",
+    [
+        (ValueError("bad"), 2),
+        (FileNotFoundError("no such record"), 2),
+        (PermissionError("read-only folder"), 4),
+        (KeyboardInterrupt(), 130),
+        (RuntimeError("boom"), 1),
+    ],
+)
+def test_every_failure_is_one_line_and_one_exit_code(error, code, monkeypatch, capsys):
+    from mjx_bird.cli import info
+
+    def fail(args):
+        raise error
+
+    monkeypatch.setattr(info, "run", fail)
+    assert cli.main(["info"]) == code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("mjx-bird info: error: ")
+
+
+def test_a_diverged_simulation_exits_3(monkeypatch, capsys):
+    from mjx_bird import sim
+    from mjx_bird.cli import fly
+
+    def fail(args):
+        raise sim.SimulationDiverged("t = 1.0 s: |qvel| > 500")
+
+    monkeypatch.setattr(fly, "run", fail)
+    assert cli.main(["fly"]) == 3
+    assert capsys.readouterr().err.startswith("mjx-bird fly: error: t = 1.0 s")
+
+
+def test_help_documents_the_exit_codes(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["fly", "--help"])
+    out = capsys.readouterr().out
+    for code, what in cli.EXIT_CODES:
+        assert f"{code:>3}  {what}" in out
+
+
+def test_optimize_flags_take_their_defaults_from_the_configs():
+    from mjx_bird.grad.baselines import CMAConfig
+    from mjx_bird.grad.guidance_tuning import TuneConfig
+    from mjx_bird.grad.loss import Problem
+    from mjx_bird.grad.optimize import OptimizeConfig
+
+    args = cli.build_parser().parse_args(["optimize"])
+    opt, problem, cma, tune = OptimizeConfig(), Problem(), CMAConfig(), TuneConfig()
+    assert (args.steps, args.optimizer, args.lr, args.clip_norm, args.remat) == (
+        opt.steps, opt.optimizer, opt.learning_rate, opt.clip_norm, opt.remat)
+    assert (args.segment_degrees, args.init_std, args.seed) == (
+        opt.segment_degrees, opt.init_std, opt.seed)
+    assert (args.wingbeats, args.start_speed, args.delta) == (
+        problem.wingbeats, problem.start_speed, problem.delta)
+    assert (args.cma_population, args.cma_generations) == (cma.population_size, cma.generations)
+    assert (args.tune_steps, args.tune_seconds, args.tune_lr) == (
+        tune.steps, tune.seconds, tune.learning_rate)
+    assert tuple(args.tune_gains.split(",")) == tune.gains
+    # --checkpoint is the other spelling of --remat
+    assert cli.build_parser().parse_args(["optimize", "--checkpoint", "none"]).remat == "none"

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 
 import numpy as np
 
+from mjx_bird.cli.common import default_of
+
 
 def add_arguments(p) -> None:
+    from mjx_bird.render import render_all
+
     p.add_argument("--record", required=True, help="record.npz (or its folder, with model.xml)")
     p.add_argument("--out", default=None, help="output folder (default: <record folder>/render)")
     p.add_argument(
@@ -22,14 +25,32 @@ def add_arguments(p) -> None:
         "--duration",
         type=float,
         default=8.0,
-        help="length of the rendered window, s (default 8; 0 = the whole flight)",
+        help="length of the rendered window, s (default %(default)g; 0 = the whole flight)",
     )
-    p.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
     p.add_argument(
-        "--speed", type=float, default=1.0, help="playback speed (default 1 = real time)"
+        "--fps",
+        type=float,
+        default=default_of(render_all, "fps"),
+        help="video frames per second (default %(default)g)",
     )
-    p.add_argument("--width", type=int, default=640, help="video width, px (default 640)")
-    p.add_argument("--height", type=int, default=480, help="video height, px (default 480)")
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=default_of(render_all, "speed"),
+        help="playback speed (default %(default)g = real time)",
+    )
+    p.add_argument(
+        "--width",
+        type=int,
+        default=default_of(render_all, "width"),
+        help="video width, px (default %(default)s)",
+    )
+    p.add_argument(
+        "--height",
+        type=int,
+        default=default_of(render_all, "height"),
+        help="video height, px (default %(default)s)",
+    )
     p.add_argument(
         "--path",
         default=None,
@@ -53,8 +74,8 @@ def _window(rec: dict, start, duration) -> dict:
     }
 
 
-def main(args) -> int:
-    from mjx_bird import paths, plots, record, render
+def run(args) -> int:
+    from mjx_bird import paths, plots, record, render, writers
 
     rec, mj = record.load_record(args.record)
     rdir = args.record if os.path.isdir(args.record) else os.path.dirname(args.record)
@@ -106,8 +127,9 @@ def main(args) -> int:
                 speed=args.speed,
             )
         )
-    with open(os.path.join(out, "render.json"), "w") as f:
-        json.dump({k: os.path.basename(v) for k, v in files.items()}, f, indent=2)
+    writers.write_json(
+        os.path.join(out, "render.json"), {k: os.path.basename(v) for k, v in files.items()}
+    )
     for k, v in files.items():
         print(f"  {k:18s} {v}")
     return 0

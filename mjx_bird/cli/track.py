@@ -7,12 +7,11 @@ import os
 import sys
 
 from mjx_bird import paths
+from mjx_bird.cli.common import add_eq5_arg, add_model_args, build_model, positive
 
 
 def add_arguments(p) -> None:
-    from mjx_bird.cli import _add_model_args, _positive
-
-    _add_model_args(p)
+    add_model_args(p)
     p.add_argument(
         "--path",
         required=True,
@@ -21,26 +20,20 @@ def add_arguments(p) -> None:
     )
     p.add_argument(
         "--seconds",
-        type=_positive(float, 3600.0, "--seconds"),
+        type=positive(float, 3600.0, "--seconds"),
         default=None,
         help="simulated time, s (default: path length / 7.5 m/s + 8 s)",
     )
-    p.add_argument(
-        "--eq5",
-        choices=["range", "printed"],
-        default="range",
-        help="Eq. (5) variant (default range)",
-    )
+    add_eq5_arg(p, "Eq. (5) variant (default %(default)s)")
     p.add_argument("--out", default=None, help="output folder (default runs/track_<path>)")
     p.add_argument("--no-plot", action="store_true", help="skip the 3D plot")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def main(args) -> int:
-    from mjx_bird import tracking
-    from mjx_bird.cli import _build
+def run(args) -> int:
+    from mjx_bird import plots, tracking
 
-    c = _build(args)
+    c = build_model(args)
     name, pts = paths.get_path(args.path, c.bird.morph.perch_height)
     out = args.out or os.path.join("runs", f"track_{name}")
     print(
@@ -52,19 +45,14 @@ def main(args) -> int:
     )
     tracking.write_track_outputs(out, c.bird, pts, rec, m, summary)
     if not args.no_plot:
-        try:
-            from mjx_bird import plots
-
-            plot = plots.path_3d(
-                pts,
-                rec["com"],
-                os.path.join(out, "path_3d.png"),
-                via_points=tracking.via_points(pts, name),
-                title=f"{name}: desired vs flown",
-            )
-            summary["plot"] = os.path.basename(plot)
-        except ImportError:  # plots module not available
-            pass
+        plot = plots.path_3d(
+            pts,
+            rec["com"],
+            os.path.join(out, "path_3d.png"),
+            via_points=tracking.via_points(pts, name),
+            title=f"{name}: desired vs flown",
+        )
+        summary["plot"] = os.path.basename(plot)
     keys = (
         "path",
         "n_points",

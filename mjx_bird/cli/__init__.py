@@ -1,0 +1,97 @@
+"""``mjx-bird``: the command line. One module per subcommand (``info``, ``fly``, ``track``,
+``ga``, ``optimize``, ``render``, ``bench``), each with ``add_arguments(parser)`` and
+``run(args) -> int``; ``common`` holds the shared options and the flag helpers.
+
+Floor 4: imports every floor below and is imported by nothing of the package. Each subcommand
+builds a config, runs and writes results; every failure is reported here, as one line and one
+exit code from ``EXIT_CODES``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+#: name -> one line of help; the module ``mjx_bird.cli.<name>`` implements it.
+SUBCOMMANDS = {
+    "info": "print the vehicle: mass, span, area, Eq. (1) frequency, the 15 joints",
+    "fly": "free flight from rest at the perch (Figs. 12-14, 18a)",
+    "track": "fly a 3D way-point path with the cosine generator (Tables 4-6)",
+    "ga": "the GA of Algorithm 5.1 against the cosine generator",
+    "render": "contact sheet, video and plots of a recorded flight",
+    "bench": "benchmarks: C MuJoCo vs batched MJX, GA projection, gradients",
+    "optimize": "gradient-based wingbeat optimisation vs GA and CMA-ES",
+}
+
+#: Exit codes of every subcommand (``exit_code`` maps an exception to its code).
+EXIT_CODES = (
+    (0, "success"),
+    (1, "anything unexpected"),
+    (2, "bad usage or input (argparse, ValueError, a missing input file)"),
+    (3, "the simulation diverged (sim.SimulationDiverged)"),
+    (4, "input/output error (OSError: an unwritable output folder, ...)"),
+    (130, "interrupted (Ctrl-C)"),
+)
+
+EPILOG = "exit codes:\n" + "\n".join(f"  {code:>3}  {what}" for code, what in EXIT_CODES)
+
+
+def exit_code(e: BaseException) -> int:
+    """The exit code of an exception (``EXIT_CODES``)."""
+    from mjx_bird.sim import SimulationDiverged
+
+    if isinstance(e, KeyboardInterrupt):
+        return 130
+    if isinstance(e, SimulationDiverged):
+        return 3
+    if isinstance(e, (ValueError, FileNotFoundError)):
+        return 2
+    if isinstance(e, OSError):
+        return 4
+    return 1
+
+
+def _module(name: str):
+    return importlib.import_module(f"mjx_bird.cli.{name}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mjx-bird",
+        description="15-DOF flexible-wing seagull-like vehicle in MuJoCo MJX (SI units).",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    for name, helptext in SUBCOMMANDS.items():
+        p = sub.add_parser(
+            name, help=helptext, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter
+        )
+        _module(name).add_arguments(p)
+    return parser
+
+
+def report(cmd: str, e: BaseException) -> int:
+    """Print ``mjx-bird <cmd>: error: ...`` (one line) and return the exit code of ``e``."""
+    code = exit_code(e)
+    what = " ".join(str(e).split()) or type(e).__name__
+    if code == 130:
+        what = "interrupted"
+    elif code == 1:
+        what = f"unexpected {type(e).__name__}: {what}"
+    print(f"mjx-bird {cmd}: error: {what}", file=sys.stderr)
+    return code
+
+
+def main(argv=None) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from mjx_bird import parallel
+
+    parallel.use_all_cores(quiet=True)  # one CPU device per core, if JAX has not started
+    args = build_parser().parse_args(argv)
+    try:
+        return int(_module(args.cmd).run(args) or 0)
+    except (Exception, KeyboardInterrupt) as e:
+        return report(args.cmd, e)

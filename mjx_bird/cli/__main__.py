@@ -1,0 +1,5 @@
+import sys
+
+from mjx_bird.cli import main
+
+sys.exit(main())

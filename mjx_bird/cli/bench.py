@@ -1,0 +1,86 @@
+"""``mjx-bird bench``: C MuJoCo vs batched MJX, the GA projection, the gradient's cost."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from mjx_bird.cli.common import default_of
+
+
+def add_arguments(p) -> None:
+    from mjx_bird.bench import run
+
+    def d(name):
+        return default_of(run, name)
+
+    p.add_argument("--out", default="runs/bench", help="output folder (bench.json)")
+    p.add_argument(
+        "--batches",
+        default=",".join(map(str, d("batches"))),
+        help="comma-separated batch sizes (default %(default)s)",
+    )
+    p.add_argument(
+        "--reps", type=int, default=d("reps"), help="timed repetitions per figure (median)"
+    )
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=d("n_steps"),
+        help="steps per batched rollout (default one wingbeat)",
+    )
+    p.add_argument(
+        "--c-steps", type=int, default=d("c_steps"), help="C MuJoCo steps per repetition"
+    )
+    p.add_argument(
+        "--cosine-seconds",
+        type=float,
+        default=d("cosine_seconds"),
+        help="simulated seconds, one vehicle",
+    )
+    p.add_argument("--no-gradient", action="store_true", help="skip the gradient benchmark")
+    p.add_argument(
+        "--ga-generations",
+        type=int,
+        default=d("ga_generations"),
+        help="generations per degree of the GA rate",
+    )
+    p.add_argument(
+        "--ga-degrees",
+        type=int,
+        default=d("ga_degrees"),
+        help="degrees the GA rate is measured over (0: skip)",
+    )
+
+
+def run(args) -> int:
+    from mjx_bird import bench
+
+    try:
+        batches = tuple(int(b) for b in args.batches.split(","))
+    except ValueError:
+        raise ValueError(
+            f"--batches must be comma-separated integers, got {args.batches!r}"
+        ) from None
+    if any(b < 1 for b in batches) or args.reps < 1 or args.steps < 1 or args.c_steps < 1:
+        raise ValueError("--batches, --reps, --steps and --c-steps must be >= 1")
+    if args.ga_generations < 1 or args.ga_degrees < 0:
+        raise ValueError("--ga-generations must be >= 1 and --ga-degrees >= 0")
+    print(
+        "mjx-bird bench: compiling each configuration first; timings are medians after compile.",
+        file=sys.stderr,
+    )
+    res = bench.run(
+        args.out,
+        batches,
+        args.reps,
+        args.steps,
+        args.c_steps,
+        args.cosine_seconds,
+        gradient=not args.no_gradient,
+        ga_generations=args.ga_generations,
+        ga_degrees=args.ga_degrees,
+    )
+    print(bench.table(res))
+    print(f"wrote {os.path.join(args.out, 'bench.json')}")
+    return 0
