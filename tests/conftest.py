@@ -200,7 +200,7 @@ def helpers():
 
 
 # ---------------------------------------------------------------------------------------------
-# Batch-1000 step in a subprocess (test 11), started in the background as soon as collection
+# Batch-1000 step in a subprocess (BATCH_TEST), started in the background as soon as collection
 # selects the test, so that its import and compilation overlap the rest of the suite. A hang
 # (the known jaxlib LAPACK hang on 2 cores) then fails the test at the timeout, never the suite.
 # ---------------------------------------------------------------------------------------------

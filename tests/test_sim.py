@@ -76,7 +76,7 @@ def _c_pd_rollout(mj, bird, qpos0, qvel0, q_target, n):
 
 
 # ---------------------------------------------------------------------------------------------
-# 1. MJX vs C MuJoCo, aero off
+# MJX vs C MuJoCo, aero off
 # ---------------------------------------------------------------------------------------------
 
 
@@ -101,7 +101,7 @@ def test_mjx_matches_c_mujoco_aero_off(mj, bird, hold_rollout, helpers):
 
 
 # ---------------------------------------------------------------------------------------------
-# 5. Free fall at g with aero off
+# Free fall at g with aero off
 # ---------------------------------------------------------------------------------------------
 
 
@@ -132,7 +132,7 @@ def test_free_fall_at_g_aero_off(bird, hold_rollout, helpers):
 
 
 # ---------------------------------------------------------------------------------------------
-# 6. Mirror symmetry of a symmetric wingbeat
+# Mirror symmetry of a symmetric wingbeat
 # ---------------------------------------------------------------------------------------------
 
 
@@ -197,7 +197,7 @@ def test_symmetric_wingbeat_has_mirror_forces_and_no_drift(mj, bird, cruise_flig
 
 
 # ---------------------------------------------------------------------------------------------
-# 9. vmap batch equals single runs
+# vmap batch equals single runs
 # ---------------------------------------------------------------------------------------------
 
 
@@ -224,7 +224,7 @@ def test_vmap_batch_equals_single_runs(bird, wingbeat_fn, wingbeat_rollout, help
 
 
 # ---------------------------------------------------------------------------------------------
-# 10. Gradient of a wingbeat w.r.t. Delta
+# Gradient of a wingbeat w.r.t. Delta
 # ---------------------------------------------------------------------------------------------
 
 
@@ -282,7 +282,7 @@ def test_wingbeat_reverse_mode_gradient(bird, helpers, wingbeat_fn, com_z_forwar
 
 
 # ---------------------------------------------------------------------------------------------
-# 11. A jitted vmapped step at batch 1000 completes
+# A jitted vmapped step at batch 1000 completes
 # ---------------------------------------------------------------------------------------------
 
 
@@ -304,7 +304,7 @@ def test_jitted_vmapped_step_batch_1000_completes(bird, batch_step_run):
 
 
 # ---------------------------------------------------------------------------------------------
-# 12. Divergence checks
+# Divergence checks
 # ---------------------------------------------------------------------------------------------
 
 
@@ -370,7 +370,7 @@ def test_check_names_the_batch_member_plainly():
 
 
 # ---------------------------------------------------------------------------------------------
-# 13. Replay of records in C MuJoCo
+# Replay of records in C MuJoCo
 # ---------------------------------------------------------------------------------------------
 
 N_REPLAY = 50
