@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from mjx_bird import model, parallel, runinfo, sim, writers
-from mjx_bird.cosine.generator import CosineParams, cosine_targets
+from mjx_bird.cosine.generator import CosineParams, cosine_controller
 
 PAPER_GA_EVALS = 100 * 1000 * 360  # P x G x degrees of one wingbeat (paper, Sec. 5.3)
 
@@ -65,16 +65,12 @@ def _interleaved(pop: dict, cb: CBaseline, start: int, reps: int) -> dict:
     return {k: cb.steps_per_s(start + i * reps, reps) for i, k in enumerate(pop)}
 
 
-def _cosine_ctrl(bird, s, p):
-    return cosine_targets(bird, s.theta, p), p
-
-
 def population_rollout(bird, n_steps: int, checkpoint: bool = False):
     """jit(vmap(rollout)) of a population under the cosine generator, aero on; returns fn(states, params)."""
 
     def one(state, params):
         def body(s, _):
-            (q_d, qd), _ = _cosine_ctrl(bird, s, params)
+            (q_d, qd), _ = cosine_controller(bird, s, params)
             s, info = sim.step(bird, s, q_d, qd)
             return s, info["com"]
 

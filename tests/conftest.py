@@ -23,7 +23,7 @@ from mujoco import mjx
 
 from mjx_bird import model, sim
 from mjx_bird.aero import aero
-from mjx_bird.cosine.generator import CosineParams, cosine_targets
+from mjx_bird.cosine.generator import CosineParams, cosine_controller
 
 #: Steps of the aero-off PD rollout (tests 1, 5, 12): 300 steps = 0.56 s at dt = 1/540 s.
 N_HOLD = 300
@@ -36,11 +36,6 @@ DELTA_CRUISE = 0.45
 def n_wingbeat(bird) -> int:
     """Physics steps in one wingbeat: 360 deg x steps_per_degree (360 at the default 1.5 Hz)."""
     return int(round(360 * bird.physics.steps_per_degree))
-
-
-def cosine_controller(bird, state, params: CosineParams):
-    """Open-loop Eqs. (2)-(5) at the state's wingbeat angle; the params are the controller state."""
-    return cosine_targets(bird, state.theta, params), params
 
 
 def hold_controller(bird, state, q_target):

@@ -90,3 +90,9 @@ def cosine_targets(bird, theta, params: CosineParams, eq5: str = "range"):
     """q_d and its rate from Eqs. (2)-(5) with the params' Delta and offsets."""
     u_up, u_down = amplitudes(bird, params.delta)
     return joint_targets(bird, theta, u_up, u_down, params.offset, eq5)
+
+
+def cosine_controller(bird, state, params: CosineParams):
+    """``sim.rollout`` controller of the open-loop cosine generator: Eqs. (2)-(5) at the state's
+    wingbeat angle; the parameters are the controller state."""
+    return cosine_targets(bird, state.theta, params), params
