@@ -175,6 +175,24 @@ def cruise_state(bird, settle_s: float = 20.0, gains=None, progress: bool = Fals
     return state, gstate
 
 
+def _gradient_check(full_loss, n: int, n_windows: int, gradient_used, eps: float = 0.05) -> dict:
+    """Central differences (step ``eps`` in log-gain) of the full-flight loss at w = 0, beside the
+    gradient the first update used."""
+    fd = []
+    for i in range(n):
+        e = jnp.zeros(n).at[i].set(eps)
+        fd.append((float(full_loss(e)) - float(full_loss(-e))) / (2 * eps))
+    return {
+        "eps": eps,
+        "windows": n_windows,
+        "gradient_used": gradient_used,
+        "central_difference_full_loss": fd,
+        "note": "d loss / d log(gain) at the untuned gains; with windows > 1 the "
+        "gradient used is truncated (drops each window's dependence on the "
+        "earlier ones)",
+    }
+
+
 def tune_guidance(
     bird,
     config: TuneConfig = TuneConfig(),
@@ -252,25 +270,16 @@ def tune_guidance(
     final_loss = float(fwd(w, bird, state, cstate, pts))
     if math.isfinite(final_loss) and final_loss < best[0]:
         best = (final_loss, w)
-    check = None
-    if fd_check:
-        eps = 0.05
-        fd = []
-        for i in range(len(names)):
-            e = jnp.zeros(len(names)).at[i].set(eps)
-            fd.append(
-                (float(fwd(e, bird, state, cstate, pts)) - float(fwd(-e, bird, state, cstate, pts)))
-                / (2 * eps)
-            )
-        check = {
-            "eps": eps,
-            "windows": n_win,
-            "gradient_used": hist["grad"][0] if hist["grad"] else None,
-            "central_difference_full_loss": fd,
-            "note": "d loss / d log(gain) at the untuned gains; with windows > 1 the "
-            "gradient used is truncated (drops each window's dependence on the "
-            "earlier ones)",
-        }
+    check = (
+        _gradient_check(
+            lambda w: fwd(w, bird, state, cstate, pts),
+            len(names),
+            n_win,
+            hist["grad"][0] if hist["grad"] else None,
+        )
+        if fd_check
+        else None
+    )
     g_t, f_t = _apply_gains(best[1], names, gains, fgains)
     # Python floats: the flight drivers key their compiled chunks on the (hashable) gains.
     g_t = g_t.replace(**{k: float(v) for k, v in g_t.__dict__.items()})
