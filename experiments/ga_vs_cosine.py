@@ -1,58 +1,32 @@
 """Sec. 5.3: the GA of Algorithm 5.1 against the cosine generator, error against cost.
 
     python experiments/ga_vs_cosine.py --out runs/ga_vs_cosine            # the whole table
-    python experiments/ga_vs_cosine.py --cases literal,h90_p64 --wingbeats 1
+    python experiments/ga_vs_cosine.py --cases literal_p100_g20,default --wingbeats 1
 
 The reference is the paper's: the cosine + guidance flight of the combined path
 (``mjx-bird track --path combined``, flown first into OUT/reference unless --reference is given),
-from the first wingbeat after --start-time (20 s: cruise, before the turn). Every case is one
+from the first degree boundary at or after --start-time (20 s: cruise, before the turn). Every case is one
 ``mjx-bird ga`` run into OUT/<case> (a finished case is not run again; an interrupted one resumes),
-then OUT/comparison.{csv,md,json} and the figures are written (``mjx_bird.ga.report``).
+then OUT/comparison.{csv,md,json} and the figures are written (``mjx_bird.ga_runs``,
+``mjx_bird.plots.ga_comparison``).
 """
 
 import argparse
 import os
 import sys
 
-from mjx_bird import cli
-from mjx_bird.ga import report
+from mjx_bird import cli, ga_runs, plots
 
-#: The compared searches: ``mjx-bird ga`` flags per case.
+#: The compared searches: ``mjx-bird ga`` flags per case (the defaults: P 32, G 5, H 90,
+#: the error summed over the horizon, the self-adaptive step, 30 asymmetric genes).
 CASES = {
     "literal_p100_g20": ["--literal", "--population", "100", "--generations", "20"],
-    "h30_p32_g5": ["--horizon", "30", "--population", "32", "--generations", "5"],
-    "h90_p32_g5": ["--horizon", "90", "--population", "32", "--generations", "5"],
-    "h90_p64_g5": ["--horizon", "90", "--population", "64", "--generations", "5"],
-    "h90_p32_g5_asym": [
-        "--horizon",
-        "90",
-        "--population",
-        "32",
-        "--generations",
-        "5",
-        "--genes",
-        "asymmetric",
-    ],
-    "h90_p32_g5_fixed_step": [
-        "--horizon",
-        "90",
-        "--population",
-        "32",
-        "--generations",
-        "5",
-        "--step",
-        "fixed",
-    ],
-    "h90_p32_g5_cma_es": [
-        "--horizon",
-        "90",
-        "--population",
-        "32",
-        "--generations",
-        "5",
-        "--optimizer",
-        "CMA_ES",
-    ],
+    "default_h30": ["--horizon", "30"],
+    "default": [],
+    "default_fixed_step": ["--step", "fixed"],
+    "default_cma_es": ["--optimizer", "CMA_ES"],
+    "mirrored": ["--genes", "mirrored"],
+    "mirrored_p64": ["--genes", "mirrored", "--population", "64"],
 }
 
 
@@ -79,8 +53,6 @@ def main() -> int:
         ref,
         "--start-time",
         str(args.start_time),
-        "--align",
-        "wingbeat",
         "--wingbeats",
         str(args.wingbeats),
         "--seed",
@@ -102,9 +74,9 @@ def main() -> int:
                 print(f"case {case} failed; left out of the table", file=sys.stderr)
                 continue
         folders.append(folder)
-    rows = [report.load_run(f) for f in folders]
-    summary = report.write_table(args.out, rows)
-    paths = report.plot(args.out, rows)
+    rows = [ga_runs.load_run(f) for f in folders]
+    summary = ga_runs.write_comparison(args.out, rows)
+    paths = plots.ga_comparison(args.out, rows, highlight="default")
     print(open(os.path.join(args.out, "comparison.md")).read())
     print("wrote", ", ".join(paths), summary["equal_accuracy"])
     return 0

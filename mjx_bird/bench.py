@@ -135,39 +135,55 @@ def cosine_realtime(bird, seconds: float, reps: int) -> float:
 
 
 def ga_generation_compile_s(bird, population: int) -> float:
-    """Compile time (s) of one jitted GA generation (Algorithm 5.1 lines 8-15, ``ga.search``)."""
+    """Compile time (s) of one jitted generation of Algorithm 5.1 (lines 8-15, ``ga.search``;
+    the literal one-degree fitness)."""
     from mjx_bird.ga import search as S
 
-    config = S.SearchConfig(population_size=population, generations=1)
-    config.validate()
+    config = S.SearchConfig.literal(population, 1, elitism=1)
     params = S.optimizer_params(config, bird)
     key = jax.random.PRNGKey(0)
     opt_state = S.init_search(params, key, config=config)
     state = sim.init(bird, qvel=jnp.zeros(bird.mx.nv).at[0].set(7.0))
-    desired = jnp.zeros(3)
-    best = S.empty_best(state)
+    desired, weights = S.horizon_window(np.zeros((1, 3)), 0, config)
+    best = S.empty_best(config, state)
     t0 = time.perf_counter()
     S.generation.lower(
-        bird, params, opt_state, best, S.Counters.zero(), state, desired, key, config=config
+        bird,
+        params,
+        opt_state,
+        best,
+        S.Counters.zero(),
+        state,
+        desired,
+        weights,
+        key,
+        config=config,
     ).compile()
     return time.perf_counter() - t0
 
 
-def ga_rate(bird, population: int, generations: int, degrees: int) -> dict:
-    """Evaluations/s of the GA itself (``ga.search.run_search``, Algorithm 5.1: ask, one-degree
-    evaluation of the population, tell, per generation) over a few degrees after compilation."""
+def ga_rate(bird, population: int, generations: int, degrees: int, horizon: int = 1) -> dict:
+    """Rate of the GA itself (``ga.search.run_search``: ask, evaluation of the population over
+    ``horizon`` degrees, tell, per generation; horizon 1 is Algorithm 5.1, otherwise the default
+    search with that horizon) over a few degrees after compilation: evaluations/s and simulated
+    degrees/s (= physics steps/s at one step per degree)."""
     from mjx_bird.cosine.generator import CosineParams as P
     from mjx_bird.ga import search as S
 
     start = sim.init(bird, qvel=jnp.zeros(bird.mx.nv).at[0].set(7.0))
-    ref = S.reference(bird, start, P.make(0.3), n_degrees=degrees)
-    config = S.SearchConfig(population_size=population, generations=generations)
-    res = S.run_search(bird, start, np.asarray(ref.positions), config, seed=0)
+    ref = S.reference(bird, start, P.make(0.3), n_degrees=degrees + horizon)
+    if horizon == 1:
+        config = S.SearchConfig.literal(population, generations, elitism=1)
+    else:
+        config = S.SearchConfig(population, generations, horizon_degrees=horizon)
+    res = S.run_search(bird, start, np.asarray(ref.positions), config, seed=0, n_degrees=degrees)
     return {
         "evaluations_per_s": res.ga_evaluations / res.run_s,
+        "simulated_degrees_per_s": res.simulated_degrees / res.run_s,
         "compile_s": res.compile_s,
         "population": population,
         "generations": generations,
+        "horizon_degrees": horizon,
         "degrees": degrees,
     }
 
@@ -219,6 +235,7 @@ def run(
     gradient: bool = True,
     ga_generations: int = 20,
     ga_degrees: int = 6,
+    ga_horizon: int = 90,
 ) -> dict:
     """All benchmarks; writes out_dir/bench.json and returns the dict.
 
@@ -231,6 +248,9 @@ def run(
     ga_paper_wingbeat_projected_s (3.6e7 evaluations at the batch-100 population rate);
     ga_evaluations_per_s and ga_paper_wingbeat_projected_from_ga_s (the GA itself, measured
     over ``ga_degrees`` degrees of ``ga_generations`` generations, one device);
+    ga_horizon_simulated_degrees_per_s (the default receding-horizon GA, H = ``ga_horizon``) and
+    ga_to_population_one_device (both GA rates in simulated degrees/s over the one-device
+    population rate at the same batch);
     gradient_wingbeat_s, gradient_peak_rss_mb (and the checkpointed variant); machine.
     """
     c = model.build()
@@ -280,6 +300,20 @@ def run(
         res["ga_paper_wingbeat_projected_from_ga_s"] = PAPER_GA_EVALS / ga["evaluations_per_s"]
         res["compile_s"]["ga_degree"] = ga["compile_s"]
         res["settings"]["ga_rate"] = {k: ga[k] for k in ("population", "generations", "degrees")}
+        # The default (receding-horizon) GA: each evaluation flies HORIZON degrees, so its
+        # simulated degrees/s compare with the population's env-steps/s at the same batch.
+        gh = ga_rate(bird, int(ref), 5, max(1, ga_degrees // 3), horizon=ga_horizon)
+        res["ga_horizon_simulated_degrees_per_s"] = gh["simulated_degrees_per_s"]
+        res["ga_horizon_evaluations_per_s"] = gh["evaluations_per_s"]
+        res["compile_s"]["ga_horizon_degree"] = gh["compile_s"]
+        one_core = res.get("population_env_steps_per_s_one_core", res["population_env_steps_per_s"])
+        res["ga_to_population_one_device"] = {
+            "population_env_steps_per_s": one_core[ref],
+            "literal_evaluations_per_s": ga["simulated_degrees_per_s"],
+            "horizon_simulated_degrees_per_s": gh["simulated_degrees_per_s"],
+            "literal_ratio": ga["simulated_degrees_per_s"] / one_core[ref],
+            "horizon_ratio": gh["simulated_degrees_per_s"] / one_core[ref],
+        }
     if gradient:
         g = gradient_wingbeat(n_steps, checkpoint=False)
         gc = gradient_wingbeat(n_steps, checkpoint=True)

@@ -481,7 +481,7 @@ def _load_ga(csv_or_array):
 
     Arrays: (D,) best per degree; (D, G) best so far per generation for each degree. CSV: with a
     header naming a degree column and a fitness column (and optionally a generation column, long
-    format; ``mjx_bird.ga.runner``'s ``per_degree.csv`` reads as degree, best_fitness_m2), or
+    format; a GA run's ``per_degree.csv`` reads as degree, best_fitness_m2), or
     plain numbers: one column (best per degree) or two (degree, best).
     """
     if isinstance(csv_or_array, (str, os.PathLike)):
@@ -500,7 +500,7 @@ def _load_ga(csv_or_array):
             cols = {n.lower(): n for n in data.dtype.names}
             dcol = next((cols[c] for c in _DEG_COLS if c in cols), None)
             fcol = next((cols[c] for c in _FIT_COLS if c in cols), None)
-            if fcol is None:  # e.g. ga.runner's per_degree.csv: best_fitness_m2
+            if fcol is None:  # e.g. a GA run's per_degree.csv: best_fitness_m2
                 fcol = next((cols[c] for c in cols if "fitness" in c), None)
             gcol = next((cols[c] for c in _GEN_COLS if c in cols), None)
             if fcol is None:
@@ -588,15 +588,99 @@ def error_vs_evaluations(out: str, curves, title: str = "") -> str:
         if len(x) > 1:
             ax.loglog(x, y, "-", label=label)
         elif note:
-            ax.loglog(x, y, "x", ms=9, mew=2,
-                      label=f"{label}: diverged after {n_done} deg (RMS over those)")
+            ax.loglog(
+                x,
+                y,
+                "x",
+                ms=9,
+                mew=2,
+                label=f"{label}: diverged after {n_done} deg (RMS over those)",
+            )
         else:
             ax.loglog(x, y, "o", ms=8, label=label)
-    ax.set(xlabel="evaluations (vehicle advanced one degree)",
-           ylabel="RMS position error over the wingbeat (m), best so far", title=title)
+    ax.set(
+        xlabel="evaluations (vehicle advanced one degree)",
+        ylabel="RMS position error over the wingbeat (m), best so far",
+        title=title,
+    )
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13))
     fig.tight_layout()
     path = os.path.join(out, "error_vs_evaluations.png")
     fig.savefig(path, dpi=110)
     return path
+
+
+def ga_trajectory(out_dir: str, ga, ref, fitness, title: str = "") -> str:
+    """A GA run beside its reference: side and top views of the mass centre (m), the distance
+    between them per degree and the best fitness per degree (m^2). ``ga``/``ref`` (n, 3);
+    writes ``out_dir/trajectory.png``."""
+    ga, ref, fitness = np.asarray(ga), np.asarray(ref), np.asarray(fitness)
+    deg = np.arange(len(ga))
+    fig = _figure(11.0, 8.0)
+    ax = fig.subplots(2, 2)
+    ax[0, 0].plot(ref[:, 0], ref[:, 2], label="reference (desired)", lw=2)
+    ax[0, 0].plot(ga[:, 0], ga[:, 2], "--", label="GA")
+    ax[0, 0].set(xlabel="x (m)", ylabel="z (m)", title="side view")
+    ax[0, 0].legend()
+    ax[0, 1].plot(ref[:, 0], ref[:, 1], lw=2)
+    ax[0, 1].plot(ga[:, 0], ga[:, 1], "--")
+    ax[0, 1].set(xlabel="x (m)", ylabel="y (m)", title="top view")
+    ax[1, 0].semilogy(deg, np.maximum(np.linalg.norm(ga - ref, axis=1), 1e-12))
+    ax[1, 0].set(xlabel="degree of wingbeat", ylabel="|GA - reference| (m)", title="position error")
+    ax[1, 1].semilogy(deg, np.maximum(fitness, 1e-20))
+    ax[1, 1].set(xlabel="degree of wingbeat", ylabel="best fitness (m^2)", title="per-degree best")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, os.path.join(out_dir, "trajectory.png"))
+
+
+def ga_comparison(out_dir: str, rows: list[dict], highlight: str | None = None) -> list[str]:
+    """Figures of the GA-vs-cosine comparison (``ga_runs.load_run`` rows): the highlighted
+    (default: most accurate) run against the reference, side and top views; every run's error
+    per degree; max error against cost in simulated degrees. Returns the paths."""
+    best = next((r for r in rows if r["case"] == highlight), None) or min(
+        rows, key=lambda r: r["max_error_m"]
+    )
+    t = best["trajectory"]  # degree, time, reference xyz, GA xyz, error
+    fig = _figure(12.0, 4.2)
+    ax = fig.subplots(1, 2)
+    ax[0].plot(t[:, 2], t[:, 4], lw=3, alpha=0.5, label="reference (cosine + guidance)")
+    ax[0].plot(t[:, 5], t[:, 7], "--", label=f"GA ({best['case']})")
+    ax[0].set(xlabel="x (m)", ylabel="z (m)", title="side view")
+    ax[0].legend()
+    ax[1].plot(t[:, 2], t[:, 3], lw=3, alpha=0.5)
+    ax[1].plot(t[:, 5], t[:, 6], "--")
+    ax[1].set(xlabel="x (m)", ylabel="y (m)", title="top view")
+    fig.tight_layout()
+    paths = [_save(fig, os.path.join(out_dir, "ga_vs_reference.png"))]
+
+    fig = _figure(9.0, 4.5)
+    ax = fig.subplots()
+    for r in rows:
+        tr = r["trajectory"]
+        ax.semilogy(tr[:, 0], np.maximum(tr[:, 8], 1e-6), lw=1, label=r["case"])
+    ax.set(
+        xlabel="degree since the start",
+        ylabel="|GA - reference| (m)",
+        title="position error per degree",
+    )
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    paths.append(_save(fig, os.path.join(out_dir, "error_per_degree.png")))
+
+    fig = _figure(7.5, 4.8)
+    ax = fig.subplots()
+    for r in rows:
+        ax.loglog(r["simulated_degrees"], r["max_error_m"], "o")
+        ax.annotate(r["case"], (r["simulated_degrees"], r["max_error_m"]), fontsize=7)
+    ax.set(
+        xlabel="cost (simulated degrees)",
+        ylabel="max error over every degree (m)",
+        title="GA error against cost (cosine: 360 degrees per wingbeat, error 0)",
+    )
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    paths.append(_save(fig, os.path.join(out_dir, "error_vs_cost.png")))
+    return paths

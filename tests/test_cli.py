@@ -118,14 +118,28 @@ def test_optimize_flags_take_their_defaults_from_the_configs():
     args = cli.build_parser().parse_args(["optimize"])
     opt, problem, cma, tune = OptimizeConfig(), Problem(), CMAConfig(), TuneConfig()
     assert (args.steps, args.optimizer, args.lr, args.clip_norm, args.remat) == (
-        opt.steps, opt.optimizer, opt.learning_rate, opt.clip_norm, opt.remat)
+        opt.steps,
+        opt.optimizer,
+        opt.learning_rate,
+        opt.clip_norm,
+        opt.remat,
+    )
     assert (args.segment_degrees, args.init_std, args.seed) == (
-        opt.segment_degrees, opt.init_std, opt.seed)
+        opt.segment_degrees,
+        opt.init_std,
+        opt.seed,
+    )
     assert (args.wingbeats, args.start_speed, args.delta) == (
-        problem.wingbeats, problem.start_speed, problem.delta)
+        problem.wingbeats,
+        problem.start_speed,
+        problem.delta,
+    )
     assert (args.cma_population, args.cma_generations) == (cma.population_size, cma.generations)
     assert (args.tune_steps, args.tune_seconds, args.tune_lr) == (
-        tune.steps, tune.seconds, tune.learning_rate)
+        tune.steps,
+        tune.seconds,
+        tune.learning_rate,
+    )
     assert tuple(args.tune_gains.split(",")) == tune.gains
     # --checkpoint is the other spelling of --remat
     assert cli.build_parser().parse_args(["optimize", "--checkpoint", "none"]).remat == "none"

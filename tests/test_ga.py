@@ -3,13 +3,12 @@ the recorded reference and the committed record.
 
 Small on purpose (population 8, 3 generations, 4 degrees; the horizon search with H = 12).
 Compiled MJX functions are shared per session: the vmapped and the single evaluation, the
-search's degree step (reused by the runner test through ``search.compiled``) and the cosine
+search's degree step (reused by the command-line tests through ``executables.compiled``) and the cosine
 reference.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import signal
@@ -23,17 +22,19 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_bird import model, record, sim
+from mjx_bird import cli, model, record, sim
 from mjx_bird.constants import GENE_JOINTS, NGENE, NJOINT
 from mjx_bird.cosine.generator import CosineParams, amplitudes
+from mjx_bird.executables import compiled
 from mjx_bird.ga import algorithm as A
+from mjx_bird.ga import checkpoint, search
+from mjx_bird.ga import config as config_mod
 from mjx_bird.ga import evaluate as E
 from mjx_bird.ga import reference as R
-from mjx_bird.ga import runner, search
 
 P, G, N_DEG = 8, 3, 4
 DELTA = 0.3
-# Algorithm 5.1 as printed but with one elite (the runner's --literal --elitism 1).
+# Algorithm 5.1 as printed but with one elite.
 CONFIG = search.SearchConfig.literal(P, G, elitism=1)
 H = 12  # horizon of the receding-horizon tests (degrees)
 HORIZON = search.SearchConfig(population_size=P, generations=G, horizon_degrees=H)
@@ -51,7 +52,7 @@ _evaluate_individual = jax.jit(E.evaluate_individual)
 def _exe(fn, *args):
     # Ahead-of-time executable, shared per session: plain jit calls recompile the whole MJX
     # program when an argument's placement differs (a jit output against a fresh array).
-    return search.compiled(fn, {}, *args)[0]
+    return compiled(fn, {}, *args)[0]
 
 
 @pytest.fixture(scope="session")
@@ -74,9 +75,7 @@ def bounds(bird):
 
 @pytest.fixture(scope="session")
 def reference(bird, start):
-    exe, _ = search.compiled(
-        search.reference, {"n_degrees": N_DEG}, bird, start, CosineParams.make(DELTA)
-    )
+    exe, _ = compiled(search.reference, {"n_degrees": N_DEG}, bird, start, CosineParams.make(DELTA))
     return exe(bird, start, CosineParams.make(DELTA))
 
 
@@ -313,7 +312,7 @@ def test_resume_equals_uninterrupted(full_run, bird, start, reference, tmp_path)
         bird, start, reference.positions, CONFIG, seed=3, checkpoint=ckpt, max_degrees=2
     )
     assert part.degrees_done == 2 and not part.complete
-    assert int(search.load_checkpoint(ckpt)["degree"]) == 2
+    assert int(checkpoint.load_checkpoint(ckpt)["degree"]) == 2
     assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp")]  # atomic writes
     rest = search.run_search(
         bird, start, reference.positions, CONFIG, seed=3, checkpoint=ckpt, resume=True
@@ -414,21 +413,24 @@ def test_bad_params_raise(bird, kw, match):
         search.optimizer_params(CONFIG, bird, **kw)
 
 
-#: The runner's settings that make it ``CONFIG`` (the literal search with one elite).
-LITERAL_ARGS = dict(horizon=1, score="end", step="fixed", reevaluate=False, elitism=1)
+#: ``mjx-bird ga`` settings that make it ``CONFIG`` (the literal search with one elite).
+LITERAL_ARGS = dict(
+    genes="mirrored", horizon=1, score="end", step="fixed", reevaluate=False, elitism=1
+)
 
 
-def _args(**kw):
-    ns = argparse.Namespace(
-        **{k: None for k in runner.DEFAULTS},
-        out=None,
-        resume=None,
-        no_progress=True,
-        overwrite=False,
-    )
+def _ga(**kw) -> int:
+    """``mjx-bird ga`` with ``--key value`` per keyword (True: a bare flag; False: --no-key)."""
+    argv = ["ga", "--no-progress"]
     for k, v in kw.items():
-        setattr(ns, k, v)
-    return ns
+        flag = "--" + k.replace("_", "-")
+        if v is True:
+            argv.append(flag)
+        elif v is False:
+            argv.append("--no-" + k.replace("_", "-"))
+        else:
+            argv += [flag, str(v)]
+    return cli.main(argv)
 
 
 @pytest.mark.parametrize(
@@ -443,7 +445,7 @@ def _args(**kw):
     ],
 )
 def test_runner_bad_settings_exit_2(kw, tmp_path, capsys):
-    assert runner.main(_args(out=str(tmp_path), **kw)) == 2
+    assert _ga(out=str(tmp_path / "run"), **kw) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("mjx-bird ga: error:")
 
@@ -453,7 +455,7 @@ def test_runner_end_to_end(tmp_path, reference, full_run):
     wp = tmp_path / "waypoints.csv"
     np.savetxt(wp, np.asarray(reference.positions), delimiter=",", header="x,y,z")
     out = tmp_path / "run"
-    args = _args(
+    args = dict(
         population=P,
         generations=G,
         seed=3,
@@ -462,7 +464,7 @@ def test_runner_end_to_end(tmp_path, reference, full_run):
         delta=DELTA,
         **LITERAL_ARGS,
     )
-    assert runner.main(args) == 0
+    assert _ga(**args) == 0
     for f in (
         "per_degree.csv",
         "trajectory.csv",
@@ -494,11 +496,10 @@ def test_runner_end_to_end(tmp_path, reference, full_run):
     c = record.replay_c(mj, rec, 0, N_DEG - 1)
     np.testing.assert_allclose(c["qpos"], c["qpos_rec"], atol=2e-5)
     # Resuming the finished run reproduces it (settings come from the folder).
-    assert runner.main(_args(resume=str(out))) == 0
-    assert runner.main(_args(resume=str(out), seed=4)) == 2  # conflicting option
+    assert _ga(resume=str(out)) == 0
+    assert _ga(resume=str(out), seed=4) == 2  # conflicting option
     # The folder holds a run: a new run there is refused unless --overwrite.
-    again = _args(population=P, generations=G, seed=3, out=str(out), waypoints=str(wp))
-    assert runner.main(again) == 2
+    assert _ga(population=P, generations=G, seed=3, out=str(out), waypoints=str(wp)) == 2
 
 
 # ---------------------------------------------------------------------------------------------
@@ -595,7 +596,7 @@ def test_every_evosax_algorithm_is_selectable():
         config.validate()
         assert search.make_optimizer(config).population_size in (P, P // 2)
     with pytest.raises(ValueError, match="evosax algorithm"):
-        search.canonical_optimizer("adam")
+        config_mod.canonical_optimizer("adam")
 
 
 @pytest.mark.parametrize("name", ["simple_ga", "cma_es", "de", "SAMR_GA", "xNES", "PSO"])
@@ -685,12 +686,10 @@ def test_bad_references_are_refused(flight_record, bird):
 
 
 def test_runner_refuses_bad_reference(flight_record, tmp_path, capsys):
-    args = _args(out=str(tmp_path / "r"), reference=str(flight_record), wingbeats=1)
-    assert runner.main(args) == 2
+    assert _ga(out=str(tmp_path / "r"), reference=str(flight_record), wingbeats=1) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "fewer than the 360" in err[0]
-    args = _args(out=str(tmp_path / "s"), reference=str(tmp_path / "none.npz"))
-    assert runner.main(args) == 2
+    assert _ga(out=str(tmp_path / "s"), reference=str(tmp_path / "none.npz")) == 2
 
 
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference, bird):
@@ -728,7 +727,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference, bird):
         while time.time() < t_end and proc.poll() is None:
             time.sleep(0.02)
             try:
-                degree = int(search.load_checkpoint(str(ckpt))["degree"])
+                degree = int(checkpoint.load_checkpoint(str(ckpt))["degree"])
             except (FileNotFoundError, ValueError):
                 continue
             if degree >= 3:
@@ -737,12 +736,11 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference, bird):
     finally:
         proc.wait(timeout=60)
     assert 3 <= degree < n, f"not killed mid-run (degree {degree})"
-    assert int(search.load_checkpoint(str(ckpt))["degree"]) < n
+    assert int(checkpoint.load_checkpoint(str(ckpt))["degree"]) < n
     assert not (killed / "summary.json").exists()
-    assert runner.main(_args(resume=str(killed))) == 0
+    assert cli.main(["ga", "--resume", str(killed), "--no-progress"]) == 0
     whole = tmp_path / "whole"
-    args = runner.add_arguments(argparse.ArgumentParser()).parse_args([*flags, "--out", str(whole)])
-    assert runner.main(args) == 0
+    assert cli.main(["ga", *flags, "--out", str(whole)]) == 0
     for f in ("per_degree.csv", "trajectory.csv"):
         assert (killed / f).read_bytes() == (whole / f).read_bytes(), f
     a, _ = record.load_record(str(killed))

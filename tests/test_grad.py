@@ -58,8 +58,14 @@ def problem(bird):
     qpos[2] = START_Z
     state = sim.init(bird, qpos=qpos, qvel=qvel)
     z_ref = encode(bird, cosine_genes(bird, CosineParams.make(0.3)))[None]
-    vg = compiled(loss_and_grad, {"remat": "none", "segment_degrees": 30},
-                       z_ref, bird, state, jnp.zeros((N_DEG, 3)))[0]
+    vg = compiled(
+        loss_and_grad,
+        {"remat": "none", "segment_degrees": 30},
+        z_ref,
+        bird,
+        state,
+        jnp.zeros((N_DEG, 3)),
+    )[0]
     (_, aux), _ = vg(z_ref, bird, state, jnp.zeros((N_DEG, 3)))
     desired = aux["com"]
 
@@ -70,8 +76,13 @@ def problem(bird):
         (v, _), g = vg(z, bird, state, desired)
         return float(v), np.asarray(g)
 
-    return {"state": state, "desired": desired, "z_ref": z_ref, "loss": loss,
-            "value_and_grad": value_and_grad}
+    return {
+        "state": state,
+        "desired": desired,
+        "z_ref": z_ref,
+        "loss": loss,
+        "value_and_grad": value_and_grad,
+    }
 
 
 def test_reference_genes_reach_the_desired_positions(problem):
@@ -98,8 +109,12 @@ def test_loss_gradient_matches_central_differences(problem, seed):
 
 def test_reparameterisation_keeps_targets_inside_joint_limits(bird):
     lo, hi = (np.asarray(b) for b in gene_bounds(bird))
-    zs = jnp.asarray([[v] * NGENE for v in Z_EXTREME] + [[-1e4, 1e4] * (NGENE // 2)]
-                     + [[1e4, -1e4] * (NGENE // 2)], jnp.float32)
+    zs = jnp.asarray(
+        [[v] * NGENE for v in Z_EXTREME]
+        + [[-1e4, 1e4] * (NGENE // 2)]
+        + [[1e4, -1e4] * (NGENE // 2)],
+        jnp.float32,
+    )
     genes = np.asarray(decode(bird, zs))
     assert np.all(genes >= lo) and np.all(genes <= hi)
     assert np.all(np.isfinite(genes))
@@ -137,11 +152,9 @@ def test_remat_reduces_backward_memory(bird, problem):
     state = problem["state"]
     # Tracing costs the same for any horizon (~10 s each on a loaded CPU): one wingbeat, the
     # three modes.
-    res = {m: residual_bytes(bird, state, jnp.zeros((360, 3)), m, 30)
-           for m in REMAT_MODES}
+    res = {m: residual_bytes(bird, state, jnp.zeros((360, 3)), m, 30) for m in REMAT_MODES}
     assert res["step"] < 0.2 * res["none"], res
     assert res["nested"] < res["step"], res
-
 
 
 def test_tuning_path_and_distance():
@@ -156,7 +169,5 @@ def test_tuning_path_and_distance():
     np.testing.assert_allclose(pts[0], com)
     rng = np.random.default_rng(0)
     probe = pts[rng.integers(0, len(pts), 20)] + rng.normal(scale=3.0, size=(20, 3))
-    ours = np.array([float(path_distance_sq(jnp.asarray(p), jnp.asarray(pts)))
-                     for p in probe])
-    np.testing.assert_allclose(np.sqrt(ours), distance_to_path(probe, pts), rtol=1e-4,
-                               atol=1e-4)
+    ours = np.array([float(path_distance_sq(jnp.asarray(p), jnp.asarray(pts))) for p in probe])
+    np.testing.assert_allclose(np.sqrt(ours), distance_to_path(probe, pts), rtol=1e-4, atol=1e-4)

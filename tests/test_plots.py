@@ -97,7 +97,7 @@ def test_ga_fitness_inputs(tmp_path):
     _png_ok(plots.ga_fitness(best, str(tmp_path / "g1.png")))
     hist = best[:, None] * np.geomspace(10, 1, 5)[None, :]
     _png_ok(plots.ga_fitness(hist, str(tmp_path / "g2.png")))
-    # ga.runner's per_degree.csv layout
+    # a GA run's per_degree.csv layout
     csv = tmp_path / "per_degree.csv"
     rows = "\n".join(f"{d},{d % 360},{d / 540:.4f},{best[d]:.6e},100" for d in range(360))
     csv.write_text("degree,theta_deg,time_s,best_fitness_m2,evaluations\n" + rows + "\n")

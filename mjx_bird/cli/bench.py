@@ -51,6 +51,13 @@ def add_arguments(p) -> None:
         default=d("ga_degrees"),
         help="degrees the GA rate is measured over (0: skip)",
     )
+    p.add_argument(
+        "--ga-horizon",
+        type=int,
+        default=d("ga_horizon"),
+        help="horizon (degrees) of the receding-horizon GA timed beside the literal one "
+        "(default %(default)s)",
+    )
 
 
 def run(args) -> int:
@@ -64,8 +71,10 @@ def run(args) -> int:
         ) from None
     if any(b < 1 for b in batches) or args.reps < 1 or args.steps < 1 or args.c_steps < 1:
         raise ValueError("--batches, --reps, --steps and --c-steps must be >= 1")
-    if args.ga_generations < 1 or args.ga_degrees < 0:
-        raise ValueError("--ga-generations must be >= 1 and --ga-degrees >= 0")
+    if args.ga_generations < 1 or args.ga_degrees < 0 or not 2 <= args.ga_horizon <= 360:
+        raise ValueError(
+            "--ga-generations must be >= 1, --ga-degrees >= 0, --ga-horizon in [2, 360]"
+        )
     print(
         "mjx-bird bench: compiling each configuration first; timings are medians after compile.",
         file=sys.stderr,
@@ -80,6 +89,7 @@ def run(args) -> int:
         gradient=not args.no_gradient,
         ga_generations=args.ga_generations,
         ga_degrees=args.ga_degrees,
+        ga_horizon=args.ga_horizon,
     )
     print(bench.table(res))
     print(f"wrote {os.path.join(args.out, 'bench.json')}")

@@ -1,21 +1,387 @@
-"""``mjx-bird ga``: the GA of Algorithm 5.1 against the cosine generator.
+"""``mjx-bird ga``: the GA of Algorithm 5.1 against the cosine generator (Sec. 5.3).
 
-The options and the run live in ``mjx_bird.ga.runner``; this module maps its return codes onto
-the common exit codes (its 1 is a diverged search: exit code 3).
+The desired positions are, in order of preference: ``--reference DIR/record.npz --start-time T``
+(a recorded cosine flight of ``mjx-bird fly`` or ``track``, the paper's Fig. 18 reference: the GA
+starts from the recorded state at the first degree boundary at or after T, ``--align wingbeat``
+at the first wingbeat start, and wants the recorded mass centre after every degree);
+``--waypoints FILE`` (one position per degree); otherwise the open-loop cosine generator
+(``--delta``) flown from the start state. The search is the receding-horizon GA by default
+(``ga.SearchConfig``); ``--literal`` runs Algorithm 5.1 as printed. The files written are listed
+in ``mjx_bird.ga_runs``; ``--resume DIR`` continues a killed run and ends as the uninterrupted run
+would. A folder holding another GA run is refused unless ``--resume`` or ``--overwrite``.
 """
 
 from __future__ import annotations
 
-from mjx_bird.ga import runner
+import argparse
+import json
+import math
+import os
 
-#: ``runner.main``'s return codes -> the command line's (``mjx_bird.cli.EXIT_CODES``).
-_CODES = {0: 0, 1: 3, 2: 2}
+from mjx_bird import writers
+from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS
+from mjx_bird.ga.config import ALIASES, SearchConfig, canonical_optimizer
+from mjx_bird.ga.evaluate import SCORES
+from mjx_bird.ga.reference import ALIGNMENTS
+
+_TRACE = SearchConfig()
+#: Defaults of the settings (None on the command line = not given, so --resume can tell).
+DEFAULTS = {
+    "wingbeats": 1,
+    "population": _TRACE.population_size,
+    "generations": _TRACE.generations,
+    "seed": 0,
+    "optimizer": _TRACE.optimizer,
+    "elitism": _TRACE.elitism,
+    "horizon": _TRACE.horizon_degrees,
+    "score": _TRACE.score,
+    "step": _TRACE.step,
+    "genes": _TRACE.genes,
+    "reevaluate": _TRACE.reevaluate,
+    "tolerance": _TRACE.tolerance,
+    "literal": False,
+    "crossover_rate": None,  # None: the optimiser's default (PaperGA: 0.8)
+    "mutation_rate": None,  # PaperGA: 1/18
+    "mutation_scale": None,  # PaperGA: 0.1 of the range (the first step when self-adaptive)
+    "selection_pressure": None,  # PaperGA: 1.5
+    "start_speed": 7.0,  # m/s, forward speed of the start state
+    "start": None,  # npz with qpos, qvel (and theta) of the start state
+    "delta": 0.3,  # cosine reference: Delta of both wings
+    "delta_tail": 0.0,  # cosine reference: Delta of the tail
+    "waypoints": None,  # csv/npy (n, 3) m, desired positions instead of the reference
+    "reference": None,  # record.npz of a cosine flight: start state and desired positions
+    "start_time": None,  # s, where the GA starts in --reference (default: its first step)
+    "align": "degree",  # --reference: start at a degree boundary or at a wingbeat's start
+}
+_OPT_PARAMS = ("crossover_rate", "mutation_rate", "mutation_scale", "selection_pressure")
+#: What --literal sets (Algorithm 5.1 as printed), from ``SearchConfig.literal``.
+_LITERAL = SearchConfig.literal()
+LITERAL = {
+    "genes": _LITERAL.genes,
+    "horizon": _LITERAL.horizon_degrees,
+    "score": _LITERAL.score,
+    "step": _LITERAL.step,
+    "elitism": _LITERAL.elitism,
+    "reevaluate": _LITERAL.reevaluate,
+}
 
 
-def add_arguments(p) -> None:
-    runner.add_arguments(p)
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the ``ga`` subcommand's options to ``parser`` (defaults: ``SearchConfig()``)."""
+    a = parser.add_argument
+    d = DEFAULTS
+    a("--wingbeats", type=int, help="wingbeats to search, 360 degrees each (default 1)")
+    a(
+        "--population",
+        type=int,
+        help=f"individuals P per generation, >= 2 (default {d['population']})",
+    )
+    a(
+        "--generations",
+        type=int,
+        help=f"generations G per degree, >= 1 (default {d['generations']}; paper 1000)",
+    )
+    a("--seed", type=int, help="random seed, in [0, 2**31) (default 0)")
+    a(
+        "--optimizer",
+        help=f"paper_ga (default), {', '.join(ALIASES)}, or any evosax algorithm by name "
+        "(e.g. CMA_ES, SAMR_GA, xNES; see evosax.algorithms.algorithms)",
+    )
+    a("--out", help="output folder (default runs/ga, or the --resume folder)")
+    a("--resume", metavar="DIR", help="continue the run whose checkpoint is in DIR")
+    a("--overwrite", action="store_true", help="replace another GA run's files in --out")
+    a(
+        "--elitism",
+        type=int,
+        help=f"paper_ga: best individuals kept unchanged (default {d['elitism']}; 0 = paper)",
+    )
+    a(
+        "--horizon",
+        type=int,
+        help=f"degrees each individual is flown and scored over, in [1, 360] "
+        f"(default {d['horizon']}; 1 = Algorithm 5.1)",
+    )
+    a("--score", choices=SCORES, help=f"horizon error summed or at its end (default {d['score']})")
+    a(
+        "--step",
+        choices=STEP_ADAPTATIONS,
+        help=f"paper_ga mutation step: the paper's fixed one or self-adaptive (default {d['step']})",
+    )
+    a(
+        "--genes",
+        choices=GENE_LAYOUTS,
+        help="mirrored: the paper's 18 genes; asymmetric: 30, each wing its own (turns) "
+        f"(default {d['genes']})",
+    )
+    a(
+        "--reevaluate",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="re-score the carried population at the start of every degree (default on)",
+    )
+    a(
+        "--tolerance",
+        type=float,
+        help="m: stop a degree's generations once the best RMS error over the horizon is below "
+        "it, in [0, 10) (default 0: always G)",
+    )
+    a(
+        "--literal",
+        action="store_const",
+        const=True,
+        help="Algorithm 5.1 as printed: --genes mirrored --horizon 1 --score end --step fixed "
+        "--elitism 0 --no-reevaluate (its fitness cannot tell genes apart: see the README)",
+    )
+    a("--crossover-rate", type=float, help="in [0, 1] (paper_ga default 0.8)")
+    a("--mutation-rate", type=float, help="paper_ga: per-gene rate in [0, 1] (default 1/18)")
+    a(
+        "--mutation-scale",
+        type=float,
+        help="paper_ga: (first) step std / gene range, in [0, 1] (default 0.1)",
+    )
+    a("--selection-pressure", type=float, help="paper_ga: linear ranking s in [1, 2] (default 1.5)")
+    a(
+        "--reference",
+        metavar="RECORD",
+        help="record.npz of a cosine flight (mjx-bird fly/track): start state and desired positions",
+    )
+    a(
+        "--start-time",
+        type=float,
+        help="s: with --reference, start at the first degree boundary at or after it (default: "
+        "the record's start)",
+    )
+    a(
+        "--align",
+        choices=ALIGNMENTS,
+        help="with --reference: start at the first degree boundary (default) or the first "
+        "wingbeat start at or after --start-time",
+    )
+    a("--start-speed", type=float, help="start state forward speed, m/s (default 7)")
+    a("--start", metavar="NPZ", help="start state: npz with qpos, qvel (and theta, rad)")
+    a("--delta", type=float, help="cosine reference Delta of both wings, in (0, 1] (default 0.3)")
+    a("--delta-tail", type=float, help="cosine reference Delta of the tail, in [0, 1] (default 0)")
+    a(
+        "--waypoints",
+        metavar="FILE",
+        help="desired positions (n, 3) m, .csv or .npy, one per degree",
+    )
+    a("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+# ---------------------------------------------------------------------------------------------
+# Settings
+# ---------------------------------------------------------------------------------------------
+
+
+def _given(args) -> dict:
+    return {k: getattr(args, k) for k in DEFAULTS if getattr(args, k, None) is not None}
+
+
+def _check_out(out: str, overwrite: bool) -> None:
+    """Refuse a folder that holds another GA run (unless ``overwrite``) or that is not a
+    folder; ``--resume`` is the way to continue one."""
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise ValueError(f"--out {out} exists and is not a folder")
+    from mjx_bird.ga_runs import OUTPUTS
+
+    found = [f for f in OUTPUTS if os.path.exists(os.path.join(out, f))]
+    if found and not overwrite:
+        raise ValueError(
+            f"--out {out} holds another GA run ({', '.join(found[:3])}); continue it with "
+            "--resume, or pass --overwrite to replace it"
+        )
+
+
+def resolve_settings(args) -> tuple[dict, str, str | None]:
+    """(settings, out dir, resume dir) from the arguments; with --resume the stored settings,
+    which given options must match. ValueError on a bad or conflicting setting."""
+    given = _given(args)
+    resume = getattr(args, "resume", None)
+    if resume:
+        path = os.path.join(resume, "settings.json")
+        if not os.path.exists(path):
+            raise ValueError(f"--resume {resume}: no settings.json there (not a ga run folder)")
+        try:
+            with open(path) as f:
+                settings = json.load(f)
+        except (OSError, ValueError) as e:
+            raise ValueError(f"--resume {resume}: settings.json unreadable ({e})") from None
+        missing = sorted(set(DEFAULTS) - set(settings))
+        if missing:
+            raise ValueError(
+                f"--resume {resume}: settings.json lacks {', '.join(missing)} (written by "
+                "another version of mjx_bird); start the run again in a new folder"
+            )
+        for k, v in given.items():
+            if settings.get(k) != v:
+                raise ValueError(
+                    f"--{k.replace('_', '-')} {v} differs from the resumed run's "
+                    f"{settings.get(k)}; leave it out to resume"
+                )
+        out = getattr(args, "out", None) or resume
+        if os.path.abspath(out) != os.path.abspath(resume):
+            raise ValueError("--out must be the --resume folder (or left out)")
+    else:
+        if given.get("literal"):
+            clash = sorted(k for k in LITERAL if k in given and given[k] != LITERAL[k])
+            if clash:
+                raise ValueError(f"--literal sets --{clash[0]} {LITERAL[clash[0]]}; leave it out")
+            given = {**LITERAL, **given}
+        settings = {**DEFAULTS, **given}
+        out = getattr(args, "out", None) or os.path.join("runs", "ga")
+        _check_out(out, bool(getattr(args, "overwrite", False)))
+    check_settings(settings)
+    return settings, out, resume
+
+
+def search_config(settings: dict) -> SearchConfig:
+    return SearchConfig(
+        population_size=settings["population"],
+        generations=settings["generations"],
+        optimizer=settings["optimizer"],
+        elitism=settings["elitism"] if settings["optimizer"] == "paper_ga" else 0,
+        horizon_degrees=settings["horizon"],
+        score=settings["score"],
+        step=settings["step"],
+        genes=settings["genes"],
+        reevaluate=bool(settings["reevaluate"]),
+        tolerance=float(settings["tolerance"]),
+    )
+
+
+def param_overrides(settings: dict) -> dict:
+    return {k: settings[k] for k in _OPT_PARAMS if settings.get(k) is not None}
+
+
+def _finite(settings: dict, key: str, lo: float, hi: float, lo_open=False) -> None:
+    v = settings.get(key)
+    if v is None:
+        return
+    ok = math.isfinite(v) and (lo < v if lo_open else lo <= v) and v <= hi
+    if not ok:
+        left = "(" if lo_open else "["
+        raise ValueError(f"--{key.replace('_', '-')} must be in {left}{lo:g}, {hi:g}], got {v}")
+
+
+def check_settings(settings: dict) -> None:
+    """Raise ValueError (naming the allowed range) for a bad setting, before anything is built."""
+    canonical_optimizer(settings["optimizer"])
+    if settings["population"] < 2 or settings["population"] > 100_000:
+        raise ValueError(f"--population must be in [2, 100000], got {settings['population']}")
+    if settings["generations"] < 1 or settings["generations"] > 100_000:
+        raise ValueError(f"--generations must be in [1, 100000], got {settings['generations']}")
+    if not 1 <= settings["wingbeats"] <= 1000:
+        raise ValueError(f"--wingbeats must be in [1, 1000], got {settings['wingbeats']}")
+    if not 0 <= settings["seed"] < 2**31:
+        raise ValueError(f"--seed must be in [0, 2**31), got {settings['seed']}")
+    for k in ("crossover_rate", "mutation_rate", "mutation_scale"):
+        _finite(settings, k, 0.0, 1.0)
+    _finite(settings, "selection_pressure", 1.0, 2.0)
+    _finite(settings, "delta", 0.0, 1.0, lo_open=True)
+    _finite(settings, "delta_tail", 0.0, 1.0)
+    _finite(settings, "start_speed", 0.0, 30.0)
+    _finite(settings, "tolerance", 0.0, 10.0)
+    if settings["optimizer"] != "paper_ga":
+        bad = [
+            k
+            for k in ("mutation_rate", "mutation_scale", "selection_pressure")
+            if settings.get(k) is not None
+        ]
+        if bad:
+            raise ValueError(f"--{bad[0].replace('_', '-')} applies to paper_ga only")
+    if settings.get("reference"):
+        if settings.get("waypoints") or settings.get("start"):
+            raise ValueError(
+                "--reference gives the start and the desired positions: leave out "
+                "--waypoints and --start"
+            )
+    elif settings.get("start_time") is not None or settings.get("align") != "degree":
+        raise ValueError("--start-time and --align apply to --reference only")
+    search_config(settings).validate()
 
 
 def run(args) -> int:
-    rc = int(runner.main(args) or 0)
-    return _CODES.get(rc, rc)
+    """Run the subcommand; bad settings raise ValueError (exit code 2), a diverged search
+    ``sim.SimulationDiverged`` (3): ``mjx_bird.cli`` reports them."""
+    import numpy as np
+
+    from mjx_bird import ga_runs, model
+    from mjx_bird.cosine.generator import CosineParams
+    from mjx_bird.ga import checkpoint, search
+
+    settings, out, resume = resolve_settings(args)
+    bird = model.build().bird
+    config = search_config(settings)
+    params = search.optimizer_params(config, bird, **param_overrides(settings))
+    problem = ga_runs.build_problem(
+        bird,
+        settings["wingbeats"],
+        reference=settings["reference"],
+        start_time=settings["start_time"],
+        align=settings["align"],
+        waypoints=settings["waypoints"],
+        start=settings["start"],
+        start_speed=settings["start_speed"],
+    )
+    os.makedirs(out, exist_ok=True)
+    if not resume:
+        writers.write_json(os.path.join(out, "settings.json"), settings, indent=1)
+    cos_params = CosineParams.make(settings["delta"], delta_tail=settings["delta_tail"])
+    cosine = ga_runs.cosine_cost(bird, problem, cos_params)
+    ckpt = os.path.join(out, "checkpoint.npz")
+    done = int(checkpoint.load_checkpoint(ckpt)["degree"]) if resume else 0
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=problem.n_degrees,
+            initial=done,
+            unit="deg",
+            desc=f"ga {settings['optimizer']}",
+            dynamic_ncols=True,
+        )
+
+    def progress(d, info):
+        if bar is not None:
+            bar.update(1)
+            err = float(np.linalg.norm(info["result"].com[d] - problem.ref_pos[d]))
+            bar.set_postfix_str(
+                f"{info['evaluations'] / info['run_s']:,.0f} eval/s, error {err:.3g} m"
+            )
+
+    try:
+        res = search.run_search(
+            bird,
+            problem.start,
+            problem.desired,
+            config,
+            params,
+            seed=settings["seed"],
+            checkpoint=ckpt,
+            resume=bool(resume),
+            callback=progress,
+            n_degrees=problem.n_degrees,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    title = (
+        f"{settings['optimizer']} P={config.population_size} G={config.generations} "
+        f"H={config.horizon_degrees} seed={settings['seed']} vs {problem.source}"
+    )
+    summary = ga_runs.make_summary(settings, config, params, res, cosine, problem, bird)
+    ga_runs.write_outputs(out, bird, res, problem, summary, title)
+    m = summary["measured"]
+    print(
+        f"GA {m['ga']['evaluations']:,} evaluations ({m['ga']['simulated_degrees']:,} simulated "
+        f"degrees) in {m['ga']['run_s']:.1f} s; cosine {m['cosine']['evaluations']} in "
+        f"{m['cosine']['run_s']:.3f} s; ratio {m['ratio']['evaluations']:.3g} (evaluations), "
+        f"{m['ratio']['simulated_degrees']:.3g} (degrees), {m['ratio']['wall']:.3g} (wall; paper "
+        f"{ga_runs.PAPER_RATIO:.0e}); error to the reference max "
+        f"{m['position_error_m']['max']:.3g} m, mean {m['position_error_m']['mean']:.3g} m. "
+        f"Wrote {out}/"
+    )
+    return 0

@@ -6,12 +6,15 @@
 - ``evaluate``: fitness of wingbeat parameters over a horizon of degrees (one vmap over the
   population), the recorded commit of the chosen degree, and the cosine generator's flight.
 - ``reference``: a recorded cosine flight as the search's start state and desired positions.
-- ``search``: the per-degree search with counters, checkpoints and exact resume; any evosax
-  optimiser by name.
-- ``runner``: the ``mjx-bird ga`` subcommand (``add_arguments``, ``main``).
+- ``config``: the search's static settings (``SearchConfig``; ``literal`` is Algorithm 5.1) and
+  the optimisers' names (``paper_ga`` and every evosax algorithm);
+- ``optimizers``: the optimisers by name, their parameters, the unit box -> genes mapping;
+- ``search``: the per-degree search with its counters and exact resume;
+- ``checkpoint``: the search's atomic checkpoints and their fingerprint.
 
-Floor 2 of the house (controllers and optimisers): imports the physics core only; ``runner``
-(command line, files, figures) is the exception that imports upwards.
+Floor 2 of the house (controllers and optimisers): imports the physics core only; may be
+imported by the runs-and-reports floor (``mjx_bird.ga_runs``: files, summaries, the comparison)
+and the command line (``mjx_bird.cli.ga``).
 """
 
 from mjx_bird.ga.algorithm import (
@@ -33,6 +36,8 @@ from mjx_bird.ga.algorithm import (
     rank_weights,
     uniform_population,
 )
+from mjx_bird.ga.checkpoint import load_checkpoint, save_checkpoint
+from mjx_bird.ga.config import OPTIMIZERS, SearchConfig, canonical_optimizer
 from mjx_bird.ga.evaluate import (
     SCORES,
     Evaluation,
@@ -45,23 +50,16 @@ from mjx_bird.ga.evaluate import (
     horizon_weights,
     position_error,
 )
+from mjx_bird.ga.optimizers import decode, make_optimizer, optimizer_params
 from mjx_bird.ga.reference import RecordReference, from_record
 from mjx_bird.ga.search import (
-    OPTIMIZERS,
     Best,
     Counters,
     DegreeResult,
-    SearchConfig,
     SearchResult,
-    canonical_optimizer,
-    decode,
     generation,
     init_search,
-    load_checkpoint,
-    make_optimizer,
-    optimizer_params,
     run_search,
-    save_checkpoint,
     search_degree,
 )
 

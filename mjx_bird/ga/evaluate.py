@@ -29,7 +29,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_bird import sim
-from mjx_bird.cosine.generator import CosineParams, cosine_targets, joint_targets
+from mjx_bird.cosine.generator import CosineParams, cosine_controller, joint_targets
 from mjx_bird.ga.algorithm import genes_to_amplitudes
 
 #: How a horizon is scored: the mean error over its degrees, or the error at its end.
@@ -40,11 +40,6 @@ def gene_controller(bird, state: sim.State, genes: jax.Array):
     """``sim.rollout`` controller holding the genes (rad): Eqs. (4)-(5) at the state's Theta."""
     u_up, u_down = genes_to_amplitudes(genes)
     return joint_targets(bird, state.theta, u_up, u_down), genes
-
-
-def cosine_controller(bird, state: sim.State, params: CosineParams):
-    """``sim.rollout`` controller of the cosine generator, Eqs. (2)-(5)."""
-    return cosine_targets(bird, state.theta, params), params
 
 
 def advance(bird, state: sim.State, genes: jax.Array, n_degrees: int = 1) -> sim.State:

@@ -47,11 +47,7 @@ flight's records and the counters, written to a temporary file and moved into pl
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
-import os
 import time
-import zipfile
 from collections.abc import Callable
 from functools import partial
 from typing import Any
@@ -59,228 +55,26 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
-from evosax.algorithms import algorithms as EVOSAX_ALGORITHMS
-from evosax.algorithms.population_based.base import PopulationBasedAlgorithm
 from flax import struct
 
 from mjx_bird import parallel, sim
-from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS, PaperGA, check_params, n_genes
-from mjx_bird.ga.algorithm import gene_bounds as _gene_bounds
+from mjx_bird.executables import compiled
+from mjx_bird.ga import checkpoint as ckpt
+from mjx_bird.ga.config import SearchConfig
 from mjx_bird.ga.evaluate import (
-    SCORES,
     Evaluation,
     commit,
     cosine_reference,
     evaluate_population,
     horizon_weights,
 )
-
-#: Short names kept for evosax's algorithms that the command line has always offered.
-ALIASES = {"simple_ga": "SimpleGA", "cma_es": "CMA_ES", "de": "DifferentialEvolution"}
-#: Optimisers selectable by name: ``paper_ga``, the aliases, and every evosax registry name.
-OPTIMIZERS = ("paper_ga", *ALIASES, *EVOSAX_ALGORITHMS)
-_MIN_POPULATION = {"DifferentialEvolution": 4, "SV_CMA_ES": 4, "SV_Open_ES": 4}
-
-# Unit-box settings for the evosax optimisers (their own defaults assume a scale of ~1).
-SIMPLE_GA_STD = 0.1  # Gaussian mutation std in the unit box: 0.1 of each joint's range
-CMA_ES_STD_INIT = 0.25  # initial step in the unit box, the mean starting at its centre
-POPULATION_STD_INIT = 0.1  # first mutation std of the self-adapting GAs (SAMR, GESMR, MR15, LGA)
-SV_POPULATIONS = 2  # Stein-variational ESs: the population is split into this many particles
-
-CHECKPOINT_VERSION = 2
-
-
-def canonical_optimizer(name: str) -> str:
-    """``paper_ga`` or the evosax registry key of ``name`` (aliases and any letter case)."""
-    if name == "paper_ga":
-        return name
-    if name in ALIASES:
-        return ALIASES[name]
-    for key in EVOSAX_ALGORITHMS:
-        if key.lower() == str(name).lower():
-            return key
-    raise ValueError(
-        f"optimizer must be paper_ga, one of {', '.join(ALIASES)}, or an evosax algorithm "
-        f"({', '.join(EVOSAX_ALGORITHMS)}); got {name!r}"
-    )
-
-
-@dataclasses.dataclass(frozen=True)
-class SearchConfig:
-    """Static settings of the search (sizes and switches; hashable, a jit static argument).
-
-    The defaults are the search that traces a flight (measured in experiments/ga_vs_cosine.py);
-    ``literal`` gives Algorithm 5.1 as printed.
-
-    - population_size P, generations G per degree (at most, see ``tolerance``);
-    - optimizer: a name of ``OPTIMIZERS``;
-    - elitism: best individuals kept unchanged (``paper_ga`` only; 0 in the paper);
-    - horizon_degrees H: degrees each individual is flown and scored over (1 = Algorithm 5.1);
-    - score: ``sum``, the mean error over the horizon's degrees, or ``end``, the error after it;
-    - step: ``paper_ga``'s mutation step, ``fixed`` (the paper's) or ``self_adaptive``;
-    - genes: ``mirrored`` (the paper's 18) or ``asymmetric`` (30, the wings apart: turns);
-    - reevaluate: re-score the carried population at the start of every degree;
-    - tolerance (m): stop a degree's generations once the best individual's RMS 3D error over the
-      horizon is below it (0: always run G);
-    - shard: split each generation's population across the CPU devices (``parallel``; identical
-      results; used only with several devices and a P that splits evenly). A literal generation
-      is one physics step per individual, too little to pay for the devices' synchronisation
-      (measured P = 100, G = 20, H = 1: 33.6k evaluations/s on one device, 12.5k on two).
-    """
-
-    population_size: int = 32
-    generations: int = 10
-    optimizer: str = "paper_ga"
-    elitism: int = 1
-    horizon_degrees: int = 30
-    score: str = "sum"
-    step: str = "self_adaptive"
-    genes: str = "mirrored"
-    reevaluate: bool = True
-    tolerance: float = 0.0
-    shard: bool = False
-
-    @classmethod
-    def literal(cls, population_size: int = 100, generations: int = 1000, **kw) -> "SearchConfig":
-        """Algorithm 5.1 as printed: horizon 1, the fixed mutation step, no elite, no
-        re-evaluation (the paper's scale by default)."""
-        settings = dict(horizon_degrees=1, score="end", step="fixed", elitism=0, reevaluate=False)
-        return cls(population_size, generations, **{**settings, **kw})
-
-    @property
-    def n_genes(self) -> int:
-        return n_genes(self.genes)
-
-    @property
-    def algorithm(self) -> str:
-        return canonical_optimizer(self.optimizer)
-
-    def split(self) -> bool:
-        """True if the population is split across devices (``shard`` and it splits evenly)."""
-        return self.shard and parallel.can_shard(self.population_size)
-
-    def validate(self) -> None:
-        """Raise ValueError naming the allowed range of the first bad setting."""
-        algo = self.algorithm
-        p_min = _MIN_POPULATION.get(algo, 2)
-        if int(self.population_size) != self.population_size or self.population_size < p_min:
-            raise ValueError(
-                f"population size must be an integer >= {p_min} for {self.optimizer}, "
-                f"got {self.population_size}"
-            )
-        if algo.startswith("SV_") and self.population_size % SV_POPULATIONS:
-            raise ValueError(f"population size must be even for {algo}")
-        if int(self.generations) != self.generations or self.generations < 1:
-            raise ValueError(f"generations must be an integer >= 1, got {self.generations}")
-        if not 0 <= self.elitism < self.population_size:
-            raise ValueError(
-                f"elitism must be in [0, population size - 1 = {self.population_size - 1}], "
-                f"got {self.elitism}"
-            )
-        if (
-            int(self.horizon_degrees) != self.horizon_degrees
-            or not 1 <= self.horizon_degrees <= 360
-        ):
-            raise ValueError(
-                f"horizon_degrees must be an integer in [1, 360], got {self.horizon_degrees}"
-            )
-        for name, value, allowed in (
-            ("score", self.score, SCORES),
-            ("step", self.step, STEP_ADAPTATIONS),
-            ("genes", self.genes, GENE_LAYOUTS),
-        ):
-            if value not in allowed:
-                raise ValueError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
-        if not (0.0 <= float(self.tolerance) < 10.0):
-            raise ValueError(f"tolerance must be in [0, 10) m, got {self.tolerance}")
-
-
-# ---------------------------------------------------------------------------------------------
-# Optimisers by name
-# ---------------------------------------------------------------------------------------------
-
-
-def gene_bounds(config: SearchConfig, bird) -> tuple[jax.Array, jax.Array]:
-    """(lower, upper) rad of the config's genes: their joints' limits."""
-    return _gene_bounds(bird, config.genes)
-
-
-def make_optimizer(config: SearchConfig, bounds: tuple | None = None):
-    """The algorithm named by ``config.optimizer`` (``config.n_genes`` genes, P individuals).
-
-    ``bounds`` (lower, upper) only feed ``PaperGA.default_params``.
-    """
-    n, sol, algo = config.population_size, jnp.zeros(config.n_genes), config.algorithm
-    if algo == "paper_ga":
-        lo, hi = (None, None) if bounds is None else bounds
-        return PaperGA(n, sol, lower=lo, upper=hi, elitism=config.elitism, step=config.step)
-    cls = EVOSAX_ALGORITHMS[algo]
-    if algo == "SimpleGA":
-        return cls(n, sol, std_schedule=optax.constant_schedule(SIMPLE_GA_STD))
-    if algo == "RandomSearch":
-        return cls(n, sol, sampling_fn=lambda key: jax.random.uniform(key, sol.shape))
-    if algo.startswith("SV_"):
-        return cls(n // SV_POPULATIONS, SV_POPULATIONS, sol)
-    return cls(n, sol)
-
-
-def population_based(config: SearchConfig) -> bool:
-    """Whether the optimiser carries an evaluated population (``paper_ga``, the GAs, DE, PSO)."""
-    if config.algorithm == "paper_ga":
-        return True
-    return isinstance(make_optimizer(config), PopulationBasedAlgorithm)
-
-
-def optimizer_params(config: SearchConfig, bird, **overrides):
-    """The optimiser's default Params (for ``paper_ga`` with the joint-limit bounds; for the
-    evosax ones a first step suited to the unit box), with ``overrides`` (fields of that
-    optimiser's Params, e.g. ``crossover_rate``) replaced.
-
-    Raises ValueError for an unknown field or a rate outside [0, 1].
-    """
-    config.validate()
-    lo, hi = gene_bounds(config, bird)
-    algo = make_optimizer(config, (np.asarray(lo), np.asarray(hi)))
-    params = algo.default_params
-    if config.algorithm == "paper_ga" and config.n_genes != 18:
-        params = params.replace(step_learning_rate=1.0 / np.sqrt(config.n_genes))
-    if config.algorithm != "paper_ga" and hasattr(params, "std_init"):
-        std = POPULATION_STD_INIT if population_based(config) else CMA_ES_STD_INIT
-        params = params.replace(std_init=jnp.asarray(std))
-    names = {f.name for f in dataclasses.fields(params)}
-    unknown = sorted(set(overrides) - names)
-    if unknown:
-        raise ValueError(
-            f"{config.optimizer} has no parameter {', '.join(unknown)}; "
-            f"its parameters are {', '.join(sorted(names))}"
-        )
-    for k, v in overrides.items():
-        if k.endswith("_rate") and not 0.0 <= float(v) <= 1.0:
-            raise ValueError(f"{k} must be in [0, 1], got {v}")
-    params = params.replace(**overrides)
-    if config.algorithm == "paper_ga":
-        check_params(params)
-    return params
-
-
-def decode(config: SearchConfig, bird, solutions: jax.Array) -> jax.Array:
-    """Optimiser solutions -> genes (rad) inside the joint limits.
-
-    ``paper_ga`` already works in radians within the limits (a clip guards only rounding);
-    the evosax optimisers work in the unit box, clipped to it, then scaled to the limits.
-    """
-    lo, hi = gene_bounds(config, bird)
-    if config.algorithm == "paper_ga":
-        return jnp.clip(solutions, lo, hi)
-    return jnp.clip(lo + jnp.clip(solutions, 0.0, 1.0) * (hi - lo), lo, hi)
-
-
-def _initial_solutions(config: SearchConfig, algo, key, params):
-    if config.algorithm == "paper_ga":
-        return algo.sample_population(key, params)
-    return jax.random.uniform(key, (config.population_size, config.n_genes))
-
+from mjx_bird.ga.optimizers import (
+    _initial_solutions,
+    decode,
+    make_optimizer,
+    optimizer_params,
+    population_based,
+)
 
 # ---------------------------------------------------------------------------------------------
 # Jitted pieces: initialisation, one generation, one degree
@@ -453,24 +247,6 @@ reference = jax.jit(cosine_reference, static_argnames=("n_degrees",))
 # Driver: degrees, counters, checkpoints
 # ---------------------------------------------------------------------------------------------
 
-_EXECUTABLES: dict = {}
-
-
-def compiled(fn, static: dict, *args) -> tuple[Callable, float]:
-    """(executable, compile seconds) of the jitted ``fn`` for these arguments' shapes and the
-    ``static`` keyword arguments; compiled once per process (0 s when reused), so a search, its
-    resumption and a second run in the same process share one compilation."""
-    leaves, treedef = jax.tree.flatten(args)
-    avals = tuple((np.shape(x), jnp.result_type(x)) for x in leaves)
-    key = (fn, tuple(sorted(static.items())), treedef, avals)
-    if key in _EXECUTABLES:
-        return _EXECUTABLES[key], 0.0
-    t0 = time.perf_counter()
-    exe = fn.lower(*args, **static).compile()
-    _EXECUTABLES[key] = exe
-    return exe, time.perf_counter() - t0
-
-
 #: Per-step arrays of the committed flight kept by a search (``sim.rollout``'s records).
 RECORD_FIELDS = ("time", "qpos", "qvel", "theta", "com", "ctrl", "xfrc_applied", "q_d")
 
@@ -552,109 +328,6 @@ class SearchResult:
         return {k: v[: self.degrees_done * spd] for k, v in self.records.items()}
 
 
-def _hash_arrays(*arrays) -> str:
-    h = hashlib.sha256()
-    for a in arrays:
-        a = np.ascontiguousarray(np.asarray(a))
-        h.update(str(a.dtype).encode() + str(a.shape).encode() + a.tobytes())
-    return h.hexdigest()[:16]
-
-
-def fingerprint(config: SearchConfig, params, seed: int, start: sim.State, desired) -> dict:
-    """What must match for a checkpoint to be resumed: settings, seed, start state, targets."""
-    p = {f.name: np.asarray(getattr(params, f.name)).tolist() for f in dataclasses.fields(params)}
-    return {
-        "version": CHECKPOINT_VERSION,
-        "config": dataclasses.asdict(config),
-        "params": p,
-        "seed": int(seed),
-        "start": _hash_arrays(start.data.qpos, start.data.qvel, start.data.time, start.theta),
-        "desired": _hash_arrays(desired),
-    }
-
-
-_RESULT_ARRAYS = (
-    "fitness",
-    "genes",
-    "com",
-    "times",
-    "evaluations",
-    "population_evaluations",
-    "degrees",
-    "generations",
-)
-
-
-def save_checkpoint(path: str, fp: dict, degree: int, opt_state, sim_state, key, res: SearchResult):
-    """Atomically write the search after ``degree`` degrees (temp file + fsync + os.replace):
-    optimiser and committed vehicle state arrays, RNG key, per-degree results, the committed
-    flight's records, counters."""
-    leaves = jax.tree.leaves((opt_state, sim_state))
-    arrays = {f"leaf_{i:04d}": np.asarray(x) for i, x in enumerate(leaves)}
-    arrays.update({k: getattr(res, k) for k in _RESULT_ARRAYS})
-    arrays.update({f"record_{k}": v for k, v in res.records.items()})
-    arrays.update(
-        fingerprint=np.asarray(json.dumps(fp, sort_keys=True)),
-        degree=np.asarray(degree, np.int64),
-        key=np.asarray(key),
-        desired=res.desired,
-        failed=np.asarray(res.failed, np.int64),
-        compile_s=np.asarray(res.compile_s),
-        run_s=np.asarray(res.run_s),
-        checkpoint_s=np.asarray(res.checkpoint_s),
-        sessions=np.asarray(res.sessions, np.int64),
-    )
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    tmp = os.path.join(d, f".{os.path.basename(path)}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def load_checkpoint(path: str) -> dict:
-    """The arrays of a checkpoint (``fingerprint`` decoded to a dict). FileNotFoundError if
-    absent; ValueError if it is not a readable checkpoint of this format."""
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"no checkpoint at {path!r}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-        data["fingerprint"] = json.loads(str(data["fingerprint"]))
-        degree = int(data["degree"])
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
-        raise ValueError(
-            f"{path} is not a readable GA checkpoint ({type(e).__name__}: {e})"
-        ) from None
-    version = data["fingerprint"].get("version")
-    if version != CHECKPOINT_VERSION:
-        raise ValueError(
-            f"{path} is a GA checkpoint of format {version}; this version of mjx_bird reads "
-            f"format {CHECKPOINT_VERSION} only: start the run again in a new folder"
-        )
-    if not 0 <= degree <= len(data["fitness"]):
-        raise ValueError(f"{path}: degree {degree} outside [0, {len(data['fitness'])}]")
-    return data
-
-
-def _restore(data: dict, template) -> Any:
-    leaves_t, treedef = jax.tree.flatten(template)
-    n = sum(k.startswith("leaf_") for k in data)
-    if n != len(leaves_t):
-        raise ValueError(f"checkpoint holds {n} state arrays, this search needs {len(leaves_t)}")
-    leaves = []
-    for i, t in enumerate(leaves_t):
-        a = data[f"leaf_{i:04d}"]
-        if a.shape != t.shape or a.dtype != t.dtype:
-            raise ValueError(
-                f"checkpoint state array {i} is {a.dtype}{a.shape}, expected {t.dtype}{t.shape}"
-            )
-        leaves.append(jnp.asarray(a))
-    return jax.tree.unflatten(treedef, leaves)
-
-
 def _why_all_diverged(opt_state) -> str:
     """The likely cause when a whole degree diverged, for the error message."""
     bad = not all(
@@ -731,7 +404,7 @@ def _resume_into(res: SearchResult, data: dict, checkpoint: str, fp: dict) -> in
             f"checkpoint {checkpoint!r} was written with different {', '.join(diff)}; "
             "resume with the settings it was started with"
         )
-    for k in _RESULT_ARRAYS:
+    for k in ckpt.RESULT_ARRAYS:
         getattr(res, k)[:] = data[k]
     for k in res.records:
         res.records[k][:] = data[f"record_{k}"]
@@ -748,7 +421,7 @@ def run_search(
     bird,
     start: sim.State,
     desired,
-    config: SearchConfig = SearchConfig(),
+    config: SearchConfig | None = None,
     params=None,
     seed: int = 0,
     checkpoint: str | None = None,
@@ -762,13 +435,15 @@ def run_search(
     e.g. ``cosine_reference(...).positions``, a recorded flight's (``ga.reference``) or
     waypoints; rows past n_degrees feed only the last degrees' horizons.
 
-    ``params``: the optimiser's (default ``optimizer_params(config, bird)``). ``checkpoint``: npz
+    ``config``: the search (default ``SearchConfig()``); ``params``: the optimiser's (default
+    ``optimizer_params(config, bird)``). ``checkpoint``: npz
     path written after the initialisation and every degree; ``resume``: continue from it (it
     must have been written with the same settings, seed, start and targets; FileNotFoundError
     if absent). ``max_degrees``: stop after that many degrees in this call (the checkpoint lets a
     later call finish). ``callback(degree, info)`` after each degree. Raises
     ``sim.SimulationDiverged`` if every individual of a degree diverged.
     """
+    config = SearchConfig() if config is None else config
     config.validate()
     if params is None:
         params = optimizer_params(config, bird)
@@ -780,7 +455,7 @@ def run_search(
     n = len(desired) if n_degrees is None else int(n_degrees)
     if not 1 <= n <= len(desired):
         raise ValueError(f"n_degrees must be in [1, {len(desired)}] (rows of desired), got {n}")
-    fp = fingerprint(config, params, seed, start, desired)
+    fp = ckpt.fingerprint(config, params, seed, start, desired)
     # Several CPU devices and a population that splits evenly: every input lives on all of them
     # and each generation's evaluation is split across them (``_evaluate``).
     put = parallel.replicate if config.split() else (lambda x: x)
@@ -792,10 +467,10 @@ def run_search(
     if resume:
         if checkpoint is None:
             raise ValueError("resume needs a checkpoint path")
-        data = load_checkpoint(checkpoint)
+        data = ckpt.load_checkpoint(checkpoint)
         done = _resume_into(res, data, checkpoint, fp)
         template = jax.eval_shape(lambda: (init_search(params, k_init, config=config), start))
-        opt_state, sim_state = _restore(data, template)
+        opt_state, sim_state = ckpt.restore(data, template)
     else:
         t0 = time.perf_counter()
         opt_state = jax.block_until_ready(init_search(params, k_init, config=config))
@@ -803,7 +478,7 @@ def run_search(
         sim_state, done = start, 0
         if checkpoint:
             t0 = time.perf_counter()
-            save_checkpoint(checkpoint, fp, 0, opt_state, sim_state, k_run, res)
+            ckpt.save_checkpoint(checkpoint, fp, 0, opt_state, sim_state, k_run, res)
             res.checkpoint_s += time.perf_counter() - t0
 
     stop = n if max_degrees is None else min(n, done + int(max_degrees))
@@ -853,7 +528,7 @@ def run_search(
         sim.check(sim_state, f"the committed flight of GA degree {d}")
         if checkpoint:
             t0 = time.perf_counter()
-            save_checkpoint(checkpoint, fp, d + 1, opt_state, sim_state, k_run, res)
+            ckpt.save_checkpoint(checkpoint, fp, d + 1, opt_state, sim_state, k_run, res)
             res.checkpoint_s += time.perf_counter() - t0
         if callback is not None:
             evals = int(c.generation + c.population)

@@ -116,9 +116,10 @@ def per_degree_search(
     that degree), so its genes change every degree. Evaluations: the GA's own count."""
     from mjx_bird.ga import SearchConfig, optimizer_params, run_search
 
-    config = SearchConfig(
-        population_size=population,
-        generations=generations,
+    # Algorithm 5.1's one-degree fitness, with one elite for the paper's GA.
+    config = SearchConfig.literal(
+        population,
+        generations,
         optimizer=optimizer,
         elitism=1 if optimizer == "paper_ga" else 0,
     )

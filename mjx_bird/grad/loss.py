@@ -220,11 +220,12 @@ def reference(bird, state: sim.State, problem: Problem, n_degrees: int | None = 
     """The cosine reference (``ga.cosine_reference``, jitted): desired positions (n, 3) m.
 
     Returns (positions as NumPy, run seconds, compile seconds)."""
+    from mjx_bird.executables import compiled
     from mjx_bird.ga import search
 
     n = problem.n_degrees if n_degrees is None else n_degrees
     params = problem.cosine_params()
-    fn, compile_s = search.compiled(search.reference, {"n_degrees": n}, bird, state, params)
+    fn, compile_s = compiled(search.reference, {"n_degrees": n}, bird, state, params)
     t0 = time.perf_counter()
     ref = jax.block_until_ready(fn(bird, state, params))
     run_s = time.perf_counter() - t0

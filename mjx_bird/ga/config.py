@@ -1,0 +1,140 @@
+"""Static settings of the per-degree search (``SearchConfig``) and the optimisers' names.
+
+``SearchConfig()`` is the search that traces a flight; ``SearchConfig.literal(P, G)`` is
+Algorithm 5.1 as printed. Optimisers: ``paper_ga`` (``algorithm.PaperGA``), the short aliases
+kept for the command line, or any algorithm of evosax's registry by name
+(``evosax.algorithms.algorithms``), in any letter case.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from evosax.algorithms import algorithms as EVOSAX_ALGORITHMS
+
+from mjx_bird import parallel
+from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS, n_genes
+from mjx_bird.ga.evaluate import SCORES
+
+#: Short names kept for evosax's algorithms that the command line has always offered.
+ALIASES = {"simple_ga": "SimpleGA", "cma_es": "CMA_ES", "de": "DifferentialEvolution"}
+#: Optimisers selectable by name: ``paper_ga``, the aliases, and every evosax registry name.
+OPTIMIZERS = ("paper_ga", *ALIASES, *EVOSAX_ALGORITHMS)
+_MIN_POPULATION = {"DifferentialEvolution": 4, "SV_CMA_ES": 4, "SV_Open_ES": 4}
+SV_POPULATIONS = 2  # Stein-variational ESs: the population is split into this many particles
+
+
+def canonical_optimizer(name: str) -> str:
+    """``paper_ga`` or the evosax registry key of ``name`` (aliases and any letter case)."""
+    if name == "paper_ga":
+        return name
+    if name in ALIASES:
+        return ALIASES[name]
+    for key in EVOSAX_ALGORITHMS:
+        if key.lower() == str(name).lower():
+            return key
+    raise ValueError(
+        f"optimizer must be paper_ga, one of {', '.join(ALIASES)}, or an evosax algorithm "
+        f"({', '.join(EVOSAX_ALGORITHMS)}); got {name!r}"
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchConfig:
+    """Static settings of the search (sizes and switches; hashable, a jit static argument).
+
+    The defaults are the search that traces a flight (measured in experiments/ga_vs_cosine.py);
+    ``literal`` gives Algorithm 5.1 as printed.
+
+    - population_size P, generations G per degree (at most, see ``tolerance``);
+    - optimizer: a name of ``OPTIMIZERS``;
+    - elitism: best individuals kept unchanged (``paper_ga`` only; 0 in the paper);
+    - horizon_degrees H: degrees each individual is flown and scored over (1 = Algorithm 5.1);
+    - score: ``sum``, the mean error over the horizon's degrees, or ``end``, the error after it;
+    - step: ``paper_ga``'s mutation step, ``fixed`` (the paper's) or ``self_adaptive``;
+    - genes: ``mirrored`` (the paper's 18) or ``asymmetric`` (30, each wing its own). The
+      default is ``asymmetric``: from a recorded state with the small asymmetry every real
+      flight has, mirrored wings cannot hold the heading (this vehicle has almost no
+      weathercock stability and the tail twist is weak), and the search drifts sideways within
+      two wingbeats (measured in README's GA section);
+    - reevaluate: re-score the carried population at the start of every degree;
+    - tolerance (m): stop a degree's generations once the best individual's RMS 3D error over the
+      horizon is below it (0: always run G);
+    - shard: split each generation's population across the CPU devices (``parallel``; identical
+      results; used only with several devices and a P that splits evenly). A literal generation
+      is one physics step per individual, too little to pay for the devices' synchronisation
+      (measured P = 100, G = 20, H = 1: 33.6k evaluations/s on one device, 12.5k on two).
+    """
+
+    population_size: int = 32
+    generations: int = 5
+    optimizer: str = "paper_ga"
+    elitism: int = 1
+    horizon_degrees: int = 90
+    score: str = "sum"
+    step: str = "self_adaptive"
+    genes: str = "asymmetric"
+    reevaluate: bool = True
+    tolerance: float = 0.0
+    shard: bool = False
+
+    @classmethod
+    def literal(cls, population_size: int = 100, generations: int = 1000, **kw) -> "SearchConfig":
+        """Algorithm 5.1 as printed: the 18 mirrored genes, horizon 1, the fixed mutation step, no
+        elite, no re-evaluation (the paper's scale by default)."""
+        settings = dict(
+            horizon_degrees=1,
+            score="end",
+            step="fixed",
+            elitism=0,
+            reevaluate=False,
+            genes="mirrored",
+        )
+        return cls(population_size, generations, **{**settings, **kw})
+
+    @property
+    def n_genes(self) -> int:
+        return n_genes(self.genes)
+
+    @property
+    def algorithm(self) -> str:
+        return canonical_optimizer(self.optimizer)
+
+    def split(self) -> bool:
+        """True if the population is split across devices (``shard`` and it splits evenly)."""
+        return self.shard and parallel.can_shard(self.population_size)
+
+    def validate(self) -> None:
+        """Raise ValueError naming the allowed range of the first bad setting."""
+        algo = self.algorithm
+        p_min = _MIN_POPULATION.get(algo, 2)
+        if int(self.population_size) != self.population_size or self.population_size < p_min:
+            raise ValueError(
+                f"population size must be an integer >= {p_min} for {self.optimizer}, "
+                f"got {self.population_size}"
+            )
+        if algo.startswith("SV_") and self.population_size % SV_POPULATIONS:
+            raise ValueError(f"population size must be even for {algo}")
+        if int(self.generations) != self.generations or self.generations < 1:
+            raise ValueError(f"generations must be an integer >= 1, got {self.generations}")
+        if not 0 <= self.elitism < self.population_size:
+            raise ValueError(
+                f"elitism must be in [0, population size - 1 = {self.population_size - 1}], "
+                f"got {self.elitism}"
+            )
+        if (
+            int(self.horizon_degrees) != self.horizon_degrees
+            or not 1 <= self.horizon_degrees <= 360
+        ):
+            raise ValueError(
+                f"horizon_degrees must be an integer in [1, 360], got {self.horizon_degrees}"
+            )
+        for name, value, allowed in (
+            ("score", self.score, SCORES),
+            ("step", self.step, STEP_ADAPTATIONS),
+            ("genes", self.genes, GENE_LAYOUTS),
+        ):
+            if value not in allowed:
+                raise ValueError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
+        if not (0.0 <= float(self.tolerance) < 10.0):
+            raise ValueError(f"tolerance must be in [0, 10) m, got {self.tolerance}")
