@@ -15,18 +15,21 @@ import argparse
 import os
 import sys
 
+import numpy as np
+
 from mjx_bird import cli, ga_runs, plots
 
-#: The compared searches: ``mjx-bird ga`` flags per case (the defaults: P 32, G 5, H 90,
+#: The compared searches: ``mjx-bird ga`` flags per case (the defaults: P 64, G 5, H 90,
 #: the error summed over the horizon, the self-adaptive step, 30 asymmetric genes).
 CASES = {
     "literal_p100_g20": ["--literal", "--population", "100", "--generations", "20"],
-    "default_h30": ["--horizon", "30"],
     "default": [],
-    "default_fixed_step": ["--step", "fixed"],
-    "default_cma_es": ["--optimizer", "CMA_ES"],
-    "mirrored": ["--genes", "mirrored"],
-    "mirrored_p64": ["--genes", "mirrored", "--population", "64"],
+    "p32": ["--population", "32"],
+    "p32_h30": ["--population", "32", "--horizon", "30"],
+    "p32_fixed_step": ["--population", "32", "--step", "fixed"],
+    "p32_cma_es": ["--population", "32", "--optimizer", "CMA_ES"],
+    "mirrored_p32": ["--genes", "mirrored", "--population", "32"],
+    "mirrored_p64": ["--genes", "mirrored"],
 }
 
 
@@ -38,6 +41,10 @@ def main() -> int:
     p.add_argument("--wingbeats", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cases", default=",".join(CASES), help=f"comma-separated of {list(CASES)}")
+    p.add_argument(
+        "--cma-generations", type=int, default=40, help="whole-wingbeat CMA-ES (0: skip)"
+    )
+    p.add_argument("--gradient-steps", type=int, default=50, help="whole-wingbeat Adam (0: skip)")
     args = p.parse_args()
     cases = [c for c in args.cases.split(",") if c]
     unknown = [c for c in cases if c not in CASES]
@@ -75,11 +82,37 @@ def main() -> int:
                 continue
         folders.append(folder)
     rows = [ga_runs.load_run(f) for f in folders]
+    rows += whole_wingbeat(ref, args, rows)
     summary = ga_runs.write_comparison(args.out, rows)
     paths = plots.ga_comparison(args.out, rows, highlight="default")
     print(open(os.path.join(args.out, "comparison.md")).read())
     print("wrote", ", ".join(paths), summary["equal_accuracy"])
     return 0
+
+
+def whole_wingbeat(ref: str, args, rows: list[dict]) -> list[dict]:
+    """The gradient experiment's whole-wingbeat methods (one gene set per wingbeat: CMA-ES and
+    Adam through the simulator, ``mjx_bird.grad``) on the same reference."""
+    from mjx_bird import model, record
+    from mjx_bird.ga import reference
+    from mjx_bird.grad.baselines import CMAConfig, cma_es_wingbeat
+    from mjx_bird.grad.optimize import OptimizeConfig, optimize
+
+    bird = model.build().bird
+    rec, mj = record.load_record(ref)
+    n = 360 * args.wingbeats
+    problem = reference.from_record(bird, rec, mj, args.start_time, n)
+    desired, times = problem.desired[:n], problem.times[:n]
+    per_degree = [r["cosine_run_s"] / r["degrees"] for r in rows] or [float("nan")]
+    cos_s = float(np.median(per_degree))
+    out = []
+    if args.cma_generations > 0:
+        r = cma_es_wingbeat(bird, problem.start, desired, CMAConfig(16, args.cma_generations))
+        out.append(ga_runs.whole_wingbeat_row("wingbeat_cma_es", r, desired, times, cos_s))
+    if args.gradient_steps > 0:
+        r = optimize(bird, problem.start, desired, OptimizeConfig(steps=args.gradient_steps))
+        out.append(ga_runs.whole_wingbeat_row("wingbeat_gradient", r, desired, times, cos_s))
+    return out
 
 
 if __name__ == "__main__":

@@ -53,6 +53,17 @@ OUTPUTS = (
 )
 
 
+def clear_run(out: str) -> list[str]:
+    """Remove the files a GA run writes (``OUTPUTS``) from ``out``; returns those removed."""
+    gone = []
+    for f in OUTPUTS:
+        path = os.path.join(out, f)
+        if os.path.isfile(path):
+            os.remove(path)
+            gone.append(path)
+    return gone
+
+
 def load_waypoints(path: str) -> np.ndarray:
     """(n, 3) desired positions, m, from a .npy or a .csv (x, y, z columns; a header is skipped)."""
     if path.endswith(".npy"):
@@ -413,3 +424,36 @@ def write_comparison(out: str, rows: list[dict], bounds=(0.10, 0.05)) -> dict:
     summary = {"rows": table, "equal_accuracy": ratios}
     writers.write_json(os.path.join(out, "comparison.json"), summary, indent=1)
     return summary
+
+
+def whole_wingbeat_row(case: str, result, desired, times, cosine_s_per_degree: float) -> dict:
+    """A comparison row (``COLUMNS``) of a whole-wingbeat method of ``mjx_bird.grad``
+    (``grad.Result``: CMA-ES or gradient descent over one gene set per wingbeat) on the same
+    desired positions. Its evaluations are vehicles advanced one degree, so they count both
+    units; its wall ratio is against the cosine generator's time per degree."""
+    com = np.asarray(result.com)
+    n = len(com)
+    ref = np.asarray(desired)[:n]
+    err = np.linalg.norm(com - ref, axis=1)
+    traj = np.column_stack([np.arange(n), np.asarray(times)[:n], ref, com, err])
+    return {
+        "case": case,
+        "optimizer": result.method,
+        "genes": "mirrored",
+        "P": result.settings.get("population_size", "-"),
+        "G": result.settings.get("generations", result.settings.get("steps", "-")),
+        "H": "wingbeat",
+        "score": "sum",
+        "step": "-",
+        "degrees": n,
+        "evaluations": int(result.evaluations),
+        "simulated_degrees": int(result.evaluations),
+        "run_s": float(result.run_s),
+        "max_error_m": float(err.max()),
+        "mean_error_m": float(err.mean()),
+        "evaluation_ratio": result.evaluations / n,
+        "degree_ratio": result.evaluations / n,
+        "wall_ratio": result.run_s / max(cosine_s_per_degree * n, 1e-12),
+        "cosine_run_s": cosine_s_per_degree * n,
+        "trajectory": traj,
+    }

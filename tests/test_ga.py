@@ -31,6 +31,7 @@ from mjx_bird.ga import checkpoint, search
 from mjx_bird.ga import config as config_mod
 from mjx_bird.ga import evaluate as E
 from mjx_bird.ga import reference as R
+from mjx_bird.ga.result import RECORD_FIELDS
 
 P, G, N_DEG = 8, 3, 4
 DELTA = 0.3
@@ -204,7 +205,7 @@ def test_commit_flies_one_recorded_degree(bird, start, bounds):
     n_steps = bird.physics.steps_per_degree
     np.testing.assert_allclose(state.data.time, start.data.time + n_steps * bird.dt, rtol=1e-5)
     np.testing.assert_allclose(state.theta, start.theta + np.deg2rad(1.0), atol=1e-6)
-    for k in search.RECORD_FIELDS:
+    for k in RECORD_FIELDS:
         assert recs[k].shape[0] == n_steps, k
     np.testing.assert_array_equal(recs["qpos"][0], start.data.qpos)  # the state it started from
 
@@ -347,12 +348,12 @@ def test_resume_refuses_other_settings(full_run, bird, start, reference):
         )
 
 
-@pytest.mark.parametrize("name", ["simple_ga", "cma_es", "de"])
+@pytest.mark.parametrize("name", ["simple_ga", "cma_es", "de", "SAMR_GA", "xNES", "PSO"])
 def test_other_optimizers_by_name_stay_in_limits(name, bird, bounds):
     """Each evosax optimiser plugs into the same search; its solutions decode inside the limits
     (one ask/tell on a stand-in fitness: the MJX degree is the paper GA's, tested above)."""
     lo, hi = bounds
-    config = search.SearchConfig(population_size=P, generations=G, optimizer=name)
+    config = search.SearchConfig(P, G, optimizer=name, genes="mirrored")
     params = search.optimizer_params(config, bird)
     genes, best = _stand_in_generations(bird, params, jax.random.PRNGKey(0), config=config)
     assert genes.shape == (3, P, NGENE)
@@ -537,6 +538,20 @@ def test_horizon_weights():
     window, w = search.horizon_window(np.arange(15.0).reshape(5, 3), 3, HORIZON)
     assert window.shape == (H, 3) and float(w.sum()) == 2  # degrees 3 and 4 left
     np.testing.assert_array_equal(window[5], [12.0, 13.0, 14.0])  # past the end: the last row
+    # The horizon ends with the wingbeat (355 + 5 = 360), but scores at least 10 degrees.
+    long = np.zeros((40, 3))
+    assert float(search.horizon_window(long, 0, HORIZON, phase=355)[1].sum()) == 10
+    assert float(search.horizon_window(long, 0, HORIZON, phase=340)[1].sum()) == H
+    free = search.SearchConfig(P, G, horizon_degrees=H, wingbeat_horizon=False)
+    assert float(search.horizon_window(long, 0, free, phase=355)[1].sum()) == H
+
+
+def test_wingbeat_phase_tolerates_theta_rounding(bird):
+    """Theta of a long flight carries float32 rounding (359.96 deg where the record's step is
+    the last degree of a wingbeat): the phase is still that degree."""
+    assert search.wingbeat_phase(sim.init(bird, theta=np.radians(359.96))) == 359
+    assert search.wingbeat_phase(sim.init(bird, theta=np.radians(0.96))) == 0
+    assert search.wingbeat_phase(sim.init(bird, theta=np.radians(89.9999))) == 90
 
 
 @pytest.fixture(scope="session")
@@ -597,11 +612,6 @@ def test_every_evosax_algorithm_is_selectable():
         assert search.make_optimizer(config).population_size in (P, P // 2)
     with pytest.raises(ValueError, match="evosax algorithm"):
         config_mod.canonical_optimizer("adam")
-
-
-@pytest.mark.parametrize("name", ["simple_ga", "cma_es", "de", "SAMR_GA", "xNES", "PSO"])
-def test_other_optimizers_by_name_stay_in_limits_2(name, bird, bounds):
-    test_other_optimizers_by_name_stay_in_limits(name, bird, bounds)
 
 
 def test_asymmetric_genes_roundtrip(bird):

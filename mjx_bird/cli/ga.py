@@ -38,6 +38,8 @@ DEFAULTS = {
     "step": _TRACE.step,
     "genes": _TRACE.genes,
     "reevaluate": _TRACE.reevaluate,
+    "wingbeat_horizon": _TRACE.wingbeat_horizon,
+    "wingbeat_generations": _TRACE.wingbeat_generations,
     "tolerance": _TRACE.tolerance,
     "literal": False,
     "crossover_rate": None,  # None: the optimiser's default (PaperGA: 0.8)
@@ -63,6 +65,8 @@ LITERAL = {
     "step": _LITERAL.step,
     "elitism": _LITERAL.elitism,
     "reevaluate": _LITERAL.reevaluate,
+    "wingbeat_horizon": _LITERAL.wingbeat_horizon,
+    "wingbeat_generations": _LITERAL.wingbeat_generations,
 }
 
 
@@ -120,6 +124,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help="re-score the carried population at the start of every degree (default on)",
     )
     a(
+        "--wingbeat-horizon",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="score the horizon only to the end of the current wingbeat, at least "
+        f"{_TRACE.min_horizon_degrees} degrees (default on)",
+    )
+    a(
+        "--wingbeat-generations",
+        type=int,
+        help="generations at the first degree of the run and of every wingbeat, where the "
+        f"mutation steps restart (default {d['wingbeat_generations']}; 0: --generations)",
+    )
+    a(
         "--tolerance",
         type=float,
         help="m: stop a degree's generations once the best RMS error over the horizon is below "
@@ -130,6 +147,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         action="store_const",
         const=True,
         help="Algorithm 5.1 as printed: --genes mirrored --horizon 1 --score end --step fixed "
+        "--no-wingbeat-horizon --wingbeat-generations 0 "
         "--elitism 0 --no-reevaluate (its fitness cannot tell genes apart: see the README)",
     )
     a("--crossover-rate", type=float, help="in [0, 1] (paper_ga default 0.8)")
@@ -247,6 +265,8 @@ def search_config(settings: dict) -> SearchConfig:
         step=settings["step"],
         genes=settings["genes"],
         reevaluate=bool(settings["reevaluate"]),
+        wingbeat_horizon=bool(settings["wingbeat_horizon"]),
+        wingbeat_generations=settings["wingbeat_generations"],
         tolerance=float(settings["tolerance"]),
     )
 
@@ -327,6 +347,7 @@ def run(args) -> int:
     )
     os.makedirs(out, exist_ok=True)
     if not resume:
+        ga_runs.clear_run(out)  # --overwrite: no file of the replaced run stays
         writers.write_json(os.path.join(out, "settings.json"), settings, indent=1)
     cos_params = CosineParams.make(settings["delta"], delta_tail=settings["delta_tail"])
     cosine = ga_runs.cosine_cost(bird, problem, cos_params)

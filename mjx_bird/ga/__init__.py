@@ -10,6 +10,7 @@
   the optimisers' names (``paper_ga`` and every evosax algorithm);
 - ``optimizers``: the optimisers by name, their parameters, the unit box -> genes mapping;
 - ``search``: the per-degree search with its counters and exact resume;
+- ``result``: what a search produced (``SearchResult``) and the committed flight's records;
 - ``checkpoint``: the search's atomic checkpoints and their fingerprint.
 
 Floor 2 of the house (controllers and optimisers): imports the physics core only; may be
@@ -52,11 +53,11 @@ from mjx_bird.ga.evaluate import (
 )
 from mjx_bird.ga.optimizers import decode, make_optimizer, optimizer_params
 from mjx_bird.ga.reference import RecordReference, from_record
+from mjx_bird.ga.result import RECORD_FIELDS, SearchResult
 from mjx_bird.ga.search import (
     Best,
     Counters,
     DegreeResult,
-    SearchResult,
     generation,
     init_search,
     run_search,
@@ -67,6 +68,7 @@ __all__ = [
     "GENE_LAYOUTS",
     "GENE_SOURCE",
     "OPTIMIZERS",
+    "RECORD_FIELDS",
     "SCORES",
     "STEP_ADAPTATIONS",
     "Best",

@@ -57,6 +57,15 @@ class SearchConfig:
       flight has, mirrored wings cannot hold the heading (this vehicle has almost no
       weathercock stability and the tail twist is weak), and the search drifts sideways within
       two wingbeats (measured in README's GA section);
+    - wingbeat_horizon: score the horizon only to the end of the current wingbeat (at least
+      ``min_horizon_degrees``): a wingbeat's genes are its own, and the reference may change
+      its stroke at the boundary (the cosine generator's Delta is set per wingbeat); without it
+      the plans straddling a boundary held the old genes into the new stroke and the search
+      drifted by 0.1-0.15 m near the boundaries (measured, README);
+    - wingbeat_generations: generations at the first degree of the search and of every
+      wingbeat (0: G), where the self-adaptive steps are set back to ``mutation_scale``: the
+      population carried from the last wingbeat has closed in on that stroke's genes, and the
+      reference may fly another stroke from here;
     - reevaluate: re-score the carried population at the start of every degree;
     - tolerance (m): stop a degree's generations once the best individual's RMS 3D error over the
       horizon is below it (0: always run G);
@@ -66,7 +75,7 @@ class SearchConfig:
       (measured P = 100, G = 20, H = 1: 33.6k evaluations/s on one device, 12.5k on two).
     """
 
-    population_size: int = 32
+    population_size: int = 64
     generations: int = 5
     optimizer: str = "paper_ga"
     elitism: int = 1
@@ -74,6 +83,9 @@ class SearchConfig:
     score: str = "sum"
     step: str = "self_adaptive"
     genes: str = "asymmetric"
+    wingbeat_horizon: bool = True
+    min_horizon_degrees: int = 10
+    wingbeat_generations: int = 50
     reevaluate: bool = True
     tolerance: float = 0.0
     shard: bool = False
@@ -89,6 +101,8 @@ class SearchConfig:
             elitism=0,
             reevaluate=False,
             genes="mirrored",
+            wingbeat_horizon=False,
+            wingbeat_generations=0,
         )
         return cls(population_size, generations, **{**settings, **kw})
 
@@ -136,5 +150,18 @@ class SearchConfig:
         ):
             if value not in allowed:
                 raise ValueError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
+        if int(self.min_horizon_degrees) != self.min_horizon_degrees or not (
+            1 <= self.min_horizon_degrees <= 360
+        ):
+            raise ValueError(
+                f"min_horizon_degrees must be an integer in [1, 360], got {self.min_horizon_degrees}"
+            )
+        if int(self.wingbeat_generations) != self.wingbeat_generations or not (
+            0 <= self.wingbeat_generations <= 100_000
+        ):
+            raise ValueError(
+                f"wingbeat_generations must be an integer in [0, 100000], got "
+                f"{self.wingbeat_generations}"
+            )
         if not (0.0 <= float(self.tolerance) < 10.0):
             raise ValueError(f"tolerance must be in [0, 10) m, got {self.tolerance}")

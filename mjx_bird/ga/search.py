@@ -46,11 +46,9 @@ flight's records and the counters, written to a temporary file and moved into pl
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Callable
 from functools import partial
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -75,6 +73,7 @@ from mjx_bird.ga.optimizers import (
     optimizer_params,
     population_based,
 )
+from mjx_bird.ga.result import SearchResult, empty_result, resume_into
 
 # ---------------------------------------------------------------------------------------------
 # Jitted pieces: initialisation, one generation, one degree
@@ -205,35 +204,59 @@ class DegreeResult:
 
 @partial(jax.jit, static_argnames=("config",))
 def search_degree(
-    bird, params, opt_state, sim_state, desired, weights, key, evaluate_first, *, config
+    bird,
+    params,
+    opt_state,
+    sim_state,
+    desired,
+    weights,
+    key,
+    evaluate_first,
+    generations,
+    new_wingbeat,
+    *,
+    config,
 ):
-    """One wingbeat degree (Algorithm 5.1 lines 7-16): up to G generations in a ``lax.scan``.
+    """One wingbeat degree (Algorithm 5.1 lines 7-16): up to ``generations`` generations.
 
     ``desired`` (H, 3) m: the desired mass centre after each degree of the horizon, ``weights``
     (H,) their weights in the fitness (``evaluate.horizon_weights``), ``key`` the degree's key.
     ``evaluate_first`` (traced bool; population-based optimisers): first evaluate the carried
-    population on this degree (lines 2-5 on degree 0; every degree with ``reevaluate``). That
-    evaluation is the scan's step 0, skipped by ``lax.cond`` when not asked for, as are the
-    generations after the best error fell below ``config.tolerance``, so the whole degree
-    compiles a single batched rollout. The best individual is then flown one degree by a
-    recorded single-vehicle rollout, and that flight is committed. Returns (opt_state,
-    committed vehicle state, DegreeResult).
+    population on this degree (lines 2-5 on degree 0; every degree with ``reevaluate``).
+    ``generations`` (traced int): G, or ``config.wingbeat_generations`` at the first degree of
+    a wingbeat; ``new_wingbeat`` (traced bool): that degree, where the self-adaptive steps of
+    ``paper_ga`` are set back to ``mutation_scale`` so the population can move to the new
+    stroke. The generations run in a ``lax.while_loop`` that also stops once the best RMS error
+    is below ``config.tolerance`` (a ``lax.cond`` inside a ``lax.scan`` made XLA copy the
+    carry every generation and halved the literal GA's rate). The best individual is then
+    flown one degree by a recorded single-vehicle rollout, and that flight is committed.
+    Returns (opt_state, committed vehicle state, DegreeResult).
     """
+    if config.algorithm == "paper_ga" and config.step == "self_adaptive":
+        step = jnp.where(new_wingbeat, params.mutation_scale, opt_state.step)
+        opt_state = opt_state.replace(step=step.astype(opt_state.step.dtype))
     carry = (opt_state, empty_best(config, sim_state), Counters.zero())
-    pop_based = population_based(config)
-    steps = jnp.arange(0 if pop_based else 1, config.generations + 1)  # 0: the carried population
-    # fitness is the mean over x, y, z of the squared error: RMS 3D error < tol <=> fitness < tol^2/3
-    good_enough = jnp.asarray(config.tolerance**2 / 3.0, sim_state.data.qpos.dtype)
 
-    def body(carry, g):
-        def run(c):
-            k = jax.random.fold_in(key, g)
-            return _step(bird, config, params, c, sim_state, desired, weights, k, g == 0)
+    def run(c, g, of_population):
+        k = jax.random.fold_in(key, g)
+        return _step(bird, config, params, c, sim_state, desired, weights, k, of_population)
 
-        skip = ((g == 0) & ~evaluate_first) | ((g > 0) & (carry[1].fitness < good_enough))
-        return jax.lax.cond(skip, lambda c: c, run, carry), None
+    if population_based(config):  # generation 0: the carried population, if asked for
+        carry = jax.lax.cond(evaluate_first, lambda c: run(c, 0, True), lambda c: c, carry)
+    # fitness is the mean over x, y, z of the squared error: RMS 3D error < tol <=>
+    # fitness < tol^2 / 3 (no tolerance: -1, never)
+    tol = config.tolerance**2 / 3.0 if config.tolerance > 0 else -1.0
+    good_enough = jnp.asarray(tol, sim_state.data.qpos.dtype)
 
-    (opt_state, best, counts), _ = jax.lax.scan(body, carry, steps)
+    def more(loop):
+        g, (_, best, _) = loop
+        return (g <= generations) & ~(best.fitness < good_enough)
+
+    def body(loop):
+        g, c = loop
+        return g + 1, run(c, g, False)
+
+    _, (opt_state, best, counts) = jax.lax.while_loop(more, body, (jnp.int32(1), carry))
     state, records = commit(bird, sim_state, best.genes)
     com = sim.mass_centre_of(bird, state.data)
     return opt_state, state, DegreeResult(best.fitness, best.genes, com, counts, records)
@@ -246,86 +269,6 @@ reference = jax.jit(cosine_reference, static_argnames=("n_degrees",))
 # ---------------------------------------------------------------------------------------------
 # Driver: degrees, counters, checkpoints
 # ---------------------------------------------------------------------------------------------
-
-#: Per-step arrays of the committed flight kept by a search (``sim.rollout``'s records).
-RECORD_FIELDS = ("time", "qpos", "qvel", "theta", "com", "ctrl", "xfrc_applied", "q_d")
-
-
-@dataclasses.dataclass
-class SearchResult:
-    """Per-degree results (rows 0..degrees_done-1 valid) and counters of a search.
-
-    fitness (n,) m^2; genes (n, n_genes) rad; com (n, 3) m, mass centre of the committed vehicle
-    after each degree; times (n,) s, simulation time then; desired (m >= n, 3) m, the desired
-    positions (those past degree n only feed the last horizons); evaluations (n,) in each
-    degree's generations; population_evaluations (n,) of the initial (degree 0) or re-evaluated
-    population; degrees (n,) simulated by each degree's evaluations; generations (n,) run in each
-    degree; failed (diverged evaluations, +inf fitness); records: the committed flight, per
-    physics step (``RECORD_FIELDS``, n x steps_per_degree rows; the format of ``record.npz``).
-    Wall times (s, summed over resumed sessions): compile_s (XLA compilation), run_s (the
-    degrees' computation), checkpoint_s (writing).
-    """
-
-    config: SearchConfig
-    seed: int
-    degrees_done: int
-    fitness: np.ndarray
-    genes: np.ndarray
-    com: np.ndarray
-    times: np.ndarray
-    desired: np.ndarray
-    evaluations: np.ndarray
-    population_evaluations: np.ndarray
-    degrees: np.ndarray
-    generations: np.ndarray
-    records: dict
-    failed: int
-    compile_s: float
-    run_s: float
-    checkpoint_s: float
-    sessions: int
-    final_state: Any = None
-    opt_state: Any = None
-
-    @property
-    def n_degrees(self) -> int:
-        return len(self.fitness)
-
-    @property
-    def complete(self) -> bool:
-        return self.degrees_done == self.n_degrees
-
-    @property
-    def generation_evaluations(self) -> int:
-        """Evaluations in generations: the paper's P x G x degrees."""
-        return int(np.sum(self.evaluations[: self.degrees_done]))
-
-    @property
-    def init_evaluations(self) -> int:
-        """Evaluations of the initial population (Algorithm 5.1 lines 2-5), P."""
-        return int(self.population_evaluations[0]) if self.degrees_done else 0
-
-    @property
-    def reevaluations(self) -> int:
-        """Evaluations of the carried population on later degrees (``reevaluate``)."""
-        return int(np.sum(self.population_evaluations[1 : self.degrees_done]))
-
-    @property
-    def ga_evaluations(self) -> int:
-        """All evaluations: initial population + generations (+ re-evaluations)."""
-        return self.generation_evaluations + int(
-            np.sum(self.population_evaluations[: self.degrees_done])
-        )
-
-    @property
-    def simulated_degrees(self) -> int:
-        """Degrees simulated: H per evaluation, plus each committed degree once."""
-        return int(np.sum(self.degrees[: self.degrees_done])) + self.degrees_done
-
-    def flight(self) -> dict:
-        """The committed flight's records up to the degrees done (``record.npz`` fields)."""
-        spd = len(self.records["time"]) // max(self.n_degrees, 1)
-        return {k: v[: self.degrees_done * spd] for k, v in self.records.items()}
 
 
 def _why_all_diverged(opt_state) -> str:
@@ -349,72 +292,26 @@ def _why_all_diverged(opt_state) -> str:
     return "Check the start state and the joint limits."
 
 
-def horizon_window(desired: np.ndarray, degree: int, config: SearchConfig):
-    """Desired positions (H, 3) and weights (H,) of the horizon that starts at ``degree``:
-    degrees past the end of ``desired`` repeat its last row with weight 0."""
+def wingbeat_phase(state: sim.State) -> int:
+    """The whole degrees of the wingbeat a state is in (0..359): floor of Theta in degrees
+    (Theta accumulates float32 rounding, 0.04 deg over 30 s of flight, hence the margin)."""
+    return int(np.floor(np.degrees(float(state.theta)) + 1e-3)) % 360
+
+
+def horizon_window(desired: np.ndarray, degree: int, config: SearchConfig, phase: int = 0):
+    """Desired positions (H, 3) and weights (H,) of the horizon that starts at ``degree``
+    (``phase``: the wingbeat degree of the search's start). Degrees past the end of
+    ``desired`` repeat its last row with weight 0; with ``config.wingbeat_horizon`` so do the
+    degrees past the end of the current wingbeat (but at least ``config.min_horizon_degrees``
+    are scored): the genes are the wingbeat's, and a plan that held them into the next wingbeat
+    would be scored on a stroke they will not fly."""
     h, m = config.horizon_degrees, len(desired)
     idx = np.minimum(degree + np.arange(h), m - 1)
     valid = max(0, min(h, m - degree))
+    if config.wingbeat_horizon:
+        left = 360 - (phase + degree) % 360
+        valid = min(valid, max(left, config.min_horizon_degrees))
     return jnp.asarray(desired[idx]), horizon_weights(h, config.score, valid)
-
-
-def _empty_result(config, seed, desired, n, spd, start) -> SearchResult:
-    steps = n * spd
-    d = start.data
-    shapes = {
-        "time": (d.time, ()),
-        "qpos": (d.qpos, d.qpos.shape),
-        "qvel": (d.qvel, d.qvel.shape),
-        "theta": (start.theta, ()),
-        "com": (d.qpos, (3,)),
-        "ctrl": (d.ctrl, d.ctrl.shape),
-        "xfrc_applied": (d.xfrc_applied, d.xfrc_applied.shape),
-        "q_d": (d.ctrl, d.ctrl.shape),
-    }
-    records = {
-        k: np.full((steps,) + shape, np.nan, np.asarray(like).dtype)
-        for k, (like, shape) in shapes.items()
-    }
-    return SearchResult(
-        config=config,
-        seed=int(seed),
-        degrees_done=0,
-        fitness=np.full(n, np.nan, np.float32),
-        genes=np.full((n, config.n_genes), np.nan, np.float32),
-        com=np.full((n, 3), np.nan, np.float32),
-        times=np.full(n, np.nan, np.float32),
-        desired=desired,
-        evaluations=np.zeros(n, np.int64),
-        population_evaluations=np.zeros(n, np.int64),
-        degrees=np.zeros(n, np.int64),
-        generations=np.zeros(n, np.int64),
-        records=records,
-        failed=0,
-        compile_s=0.0,
-        run_s=0.0,
-        checkpoint_s=0.0,
-        sessions=1,
-    )
-
-
-def _resume_into(res: SearchResult, data: dict, checkpoint: str, fp: dict) -> int:
-    if data["fingerprint"] != fp:
-        diff = sorted(k for k in fp if data["fingerprint"].get(k) != fp[k])
-        raise ValueError(
-            f"checkpoint {checkpoint!r} was written with different {', '.join(diff)}; "
-            "resume with the settings it was started with"
-        )
-    for k in ckpt.RESULT_ARRAYS:
-        getattr(res, k)[:] = data[k]
-    for k in res.records:
-        res.records[k][:] = data[f"record_{k}"]
-    res.failed = int(data["failed"])
-    res.compile_s = float(data["compile_s"])
-    res.run_s = float(data["run_s"])
-    res.checkpoint_s = float(data["checkpoint_s"])
-    res.sessions = int(data["sessions"]) + 1
-    res.degrees_done = int(data["degree"])
-    return res.degrees_done
 
 
 def run_search(
@@ -463,12 +360,13 @@ def run_search(
     root = jax.random.PRNGKey(seed)
     k_init, k_run = jax.random.fold_in(root, 0), jax.random.fold_in(root, 1)
     spd = bird.physics.steps_per_degree
-    res = _empty_result(config, seed, desired, n, spd, start)
+    phase = wingbeat_phase(start)
+    res = empty_result(config, seed, desired, n, spd, start)
     if resume:
         if checkpoint is None:
             raise ValueError("resume needs a checkpoint path")
         data = ckpt.load_checkpoint(checkpoint)
-        done = _resume_into(res, data, checkpoint, fp)
+        done = resume_into(res, data, checkpoint, fp)
         template = jax.eval_shape(lambda: (init_search(params, k_init, config=config), start))
         opt_state, sim_state = ckpt.restore(data, template)
     else:
@@ -491,8 +389,10 @@ def run_search(
             params,
             opt_state,
             sim_state,
-            *put(horizon_window(desired, done, config)),
+            *put(horizon_window(desired, done, config, phase)),
             put(k_run),
+            put(jnp.asarray(True)),
+            put(jnp.asarray(config.generations, jnp.int32)),
             put(jnp.asarray(True)),
         )
         res.compile_s += dt
@@ -502,9 +402,11 @@ def run_search(
         t0 = time.perf_counter()
         k_d = jax.random.fold_in(k_run, d)
         first = jnp.asarray(pop_based and (d == 0 or config.reevaluate))
-        window = horizon_window(desired, d, config)
+        window = horizon_window(desired, d, config, phase)
+        new = bool(config.wingbeat_generations) and (d == 0 or (phase + d) % 360 == 0)
+        gens = jnp.asarray(config.wingbeat_generations if new else config.generations, jnp.int32)
         opt_state, sim_state, out = degree_c(
-            bird, params, *put((opt_state, sim_state, *window, k_d, first))
+            bird, params, *put((opt_state, sim_state, *window, k_d, first, gens, jnp.asarray(new)))
         )
         out = jax.device_get(out)
         c = out.counts
