@@ -57,8 +57,17 @@ class State:
 
 def init(bird, qpos=None, qvel=None, theta: float = 0.0, time: float = 0.0) -> State:
     """State at rest at the model's reference pose (the perch), or at the given qpos/qvel,
-    wingbeat angle theta (rad) and time (s)."""
+    wingbeat angle theta (rad) and time (s).
+
+    Raises ValueError for a qpos/qvel of the wrong shape or any non-finite input: a rollout from
+    such a state would only report a NaN one step later.
+    """
     d = mjx.make_data(bird.mx, impl="jax")
+    for name, value, like in (("qpos", qpos, d.qpos), ("qvel", qvel, d.qvel)):
+        if value is not None:
+            _check_input(name, value, like.shape)
+    _check_input("theta", theta, ())
+    _check_input("time", time, ())
     # Inputs are placed like make_data's own arrays, so a jitted rollout sees one signature.
     if qpos is not None:
         d = d.replace(qpos=jax.device_put(jnp.asarray(qpos, d.qpos.dtype), d.qpos.sharding))
@@ -72,6 +81,16 @@ def init(bird, qpos=None, qvel=None, theta: float = 0.0, time: float = 0.0) -> S
         fail=jnp.asarray(OK, jnp.int32),
         fail_time=jnp.asarray(jnp.nan, d.time.dtype),
     )
+
+
+def _check_input(name: str, value, shape: tuple) -> None:
+    if isinstance(value, jax.core.Tracer):
+        return  # traced inside a caller's jit or vmap: its shape is checked by tracing
+    a = np.asarray(value)
+    if a.shape != tuple(shape):
+        raise ValueError(f"sim.init: {name} must have shape {tuple(shape)}, got {a.shape}")
+    if not np.issubdtype(a.dtype, np.number) or not np.all(np.isfinite(a)):
+        raise ValueError(f"sim.init: {name} must be finite numbers")
 
 
 def mass_centre(bird, d) -> jax.Array:
@@ -154,12 +173,16 @@ def rollout(
     aero_on: bool = True,
     record: bool = True,
 ):
-    """``lax.scan`` of ``step`` under a controller for n_steps (static).
+    """``lax.scan`` of ``step`` under a controller for n_steps (static, an int >= 1).
 
     Returns (final_state, final_ctrl_state, records). Records (if ``record``) hold, for every step
     k, the state the step started from (time, qpos, qvel, theta, com) and the ctrl and
     xfrc_applied applied during it, plus the joint targets.
     """
+
+    if isinstance(n_steps, bool) or int(n_steps) != n_steps or n_steps < 1:
+        raise ValueError(f"rollout: n_steps must be an integer >= 1, got {n_steps!r}")
+    n_steps = int(n_steps)
 
     def body(carry, _):
         s, cs = carry
@@ -184,9 +207,15 @@ def rollout(
 
 
 def check(state: State, what: str = "simulation") -> None:
-    """Raise SimulationDiverged (with time and reason) if the state or any batch member failed."""
+    """Raise SimulationDiverged (with time and reason) if the state or any batch member failed,
+    or if its qpos/qvel hold a NaN or inf (a state that never stepped has no failure code)."""
     fail = np.asarray(state.fail)
     if np.all(fail == OK):
+        finite = np.isfinite(np.asarray(state.data.qpos)).all() & np.isfinite(
+            np.asarray(state.data.qvel)
+        ).all()
+        if not finite:
+            raise SimulationDiverged(f"{what}: {FAIL_REASON[FAIL_NAN]} (qpos/qvel not finite)")
         return
     idx = np.argwhere(fail != OK)
     first = tuple(int(i) for i in idx[0]) if fail.ndim else ()

@@ -311,10 +311,42 @@ def test_jitted_vmapped_step_batch_1000_completes(bird, batch_step_run):
 def test_check_raises_on_nan_with_time_and_reason(mj, bird, hold_rollout):
     qvel = np.zeros(mj.nv)
     qvel[bird.dof_adr[3]] = np.nan
-    s, _ = hold_rollout(sim.init(bird, qvel=qvel), jnp.zeros(15, jnp.float32))
+    s0 = sim.init(bird)  # sim.init refuses a NaN: put it in by hand
+    s0 = s0.replace(data=s0.data.replace(qvel=jnp.asarray(qvel, s0.data.qvel.dtype)))
+    with pytest.raises(sim.SimulationDiverged, match="not finite"):
+        sim.check(s0)  # a NaN state that never stepped has no failure code yet
+    s, _ = hold_rollout(s0, jnp.zeros(15, jnp.float32))
     assert int(s.fail) == sim.FAIL_NAN
     with pytest.raises(sim.SimulationDiverged, match=r"diverged at t = 0\.0000 s.*NaN"):
         sim.check(s)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"qpos": np.zeros(3)}, r"qpos must have shape"),
+        ({"qvel": np.zeros((2, 21))}, r"qvel must have shape"),
+        ({"qvel": "fast"}, r"qvel must have shape"),
+        ({"theta": np.inf}, r"theta must be finite"),
+        ({"time": float("nan")}, r"time must be finite"),
+    ],
+)
+def test_init_refuses_wrong_shapes_and_non_finite_values(bird, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        sim.init(bird, **kwargs)
+
+
+def test_init_refuses_a_nan_qpos(mj, bird):
+    qpos = mj.qpos0.copy()
+    qpos[2] = np.nan
+    with pytest.raises(ValueError, match="qpos must be finite"):
+        sim.init(bird, qpos=qpos)
+
+
+@pytest.mark.parametrize("n", [0, -1, 2.5, True])
+def test_rollout_refuses_a_step_count_below_one(bird, helpers, n):
+    with pytest.raises(ValueError, match="n_steps must be an integer >= 1"):
+        sim.rollout(bird, sim.init(bird), helpers.hold_controller, jnp.zeros(15), n)
 
 
 def test_check_raises_on_runaway_qvel(mj, bird, hold_rollout):
