@@ -19,6 +19,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from mjx_bird import writers
 from mjx_bird.constants import JOINT_NAMES, ROOT_JOINT, SITE_NAMES, SURFACES, TAIL_JOINTS
 from mjx_bird.render import pick_wingbeat
 
@@ -34,7 +35,8 @@ def _figure(w_in: float, h_in: float) -> Figure:
 
 def _save(fig: Figure, out: str) -> str:
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    fig.savefig(out, dpi=_DPI, facecolor="white")
+    with writers.atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=_DPI, facecolor="white")
     return out
 
 
@@ -607,7 +609,8 @@ def error_vs_evaluations(out: str, curves, title: str = "") -> str:
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13))
     fig.tight_layout()
     path = os.path.join(out, "error_vs_evaluations.png")
-    fig.savefig(path, dpi=110)
+    with writers.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     return path
 
 

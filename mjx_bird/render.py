@@ -40,6 +40,7 @@ from collections.abc import Iterator  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from mjx_bird import writers  # noqa: E402
 from mjx_bird.constants import ROOT_JOINT, TRUNK_BODY  # noqa: E402
 from mjx_bird.morphology import seagull_vehicle  # noqa: E402
 from mjx_bird.record import read_record  # noqa: E402
@@ -544,7 +545,8 @@ def contact_sheet(
                 th = round(math.degrees(theta[k])) % 360
                 ax.set_title(f"\u0398 = {th}\u00b0  ({_stroke(th)})", fontsize=11, pad=4)
     os.makedirs(os.path.dirname(os.path.abspath(out_png)), exist_ok=True)
-    fig.savefig(out_png, dpi=dpi, facecolor="white")
+    with writers.atomic_path(out_png) as tmp:
+        fig.savefig(tmp, dpi=dpi, facecolor="white")
     return out_png
 
 
@@ -643,7 +645,8 @@ def write_video(frames, out_path: str, fps: float = 30.0) -> str:
         import imageio.v3 as iio3
 
         stack = np.stack(list(frames))
-        iio3.imwrite(out_path, stack, extension=".gif", duration=1000.0 / fps, loop=0)
+        with writers.atomic_path(out_path) as tmp:
+            iio3.imwrite(tmp, stack, extension=".gif", duration=1000.0 / fps, loop=0)
     else:
         h, w = first.shape[:2]
         if h % 2 or w % 2:  # yuv420p needs even sizes
@@ -652,7 +655,8 @@ def write_video(frames, out_path: str, fps: float = 30.0) -> str:
         # apply to a child that execs at once.
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", "os.fork", RuntimeWarning)
-            _write_mp4(frames, out_path, fps)
+            with writers.atomic_path(out_path) as tmp:
+                _write_mp4(frames, tmp, fps)
     return out_path
 
 

@@ -17,6 +17,16 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+#: Mode of a result file: what ``open`` would give (mkstemp makes its files private, 0600).
+FILE_MODE = 0o666 & ~_umask()
+
+
 @contextlib.contextmanager
 def atomic_open(path: str, newline: str | None = None):
     """A text file opened for writing that replaces ``path`` only when the block succeeds."""
@@ -25,11 +35,39 @@ def atomic_open(path: str, newline: str | None = None):
     try:
         with os.fdopen(fd, "w", newline=newline) as f:
             yield f
+        os.chmod(tmp, FILE_MODE)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def atomic_path(path: str):
+    """A temporary name beside ``path`` (same extension, so writers that infer the format from it
+    still do) for a writer that takes a file name; moved over ``path`` when the block succeeds,
+    removed when it fails."""
+    folder = os.path.dirname(os.path.abspath(path))
+    base = os.path.basename(path)
+    stem, ext = os.path.splitext(base)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{stem}.", suffix=f".tmp{ext}")
+    os.close(fd)
+    try:
+        yield tmp
+        os.chmod(tmp, FILE_MODE)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_npz(path: str, arrays: dict) -> str:
+    """A compressed ``.npz`` of ``arrays`` (name -> array), atomic."""
+    with atomic_path(path) as tmp:
+        np.savez_compressed(tmp, **arrays)
+    return path
 
 
 def write_text(path: str, text: str) -> str:
