@@ -6,16 +6,46 @@ to flight speed, then flaps in continuous-vortex gait holding the perch altitude
 
 from __future__ import annotations
 
-import os
 import time
 
 import jax.numpy as jnp
 import numpy as np
 
 from mjx_bird import runinfo, sim, writers
+from mjx_bird.constants import NJOINT
 from mjx_bird.cosine import guidance as G
 from mjx_bird.frames import euler_rpy
 from mjx_bird.record import save_record
+from mjx_bird.runfolder import RunFolder
+
+#: Longest flight the command line runs, s (one hour).
+MAX_SECONDS = 3600.0
+#: Shortest flight, s: a record needs a few wingbeat degrees to be summarised.
+MIN_SECONDS = 0.01
+#: float32 values a record holds per physics step: time, qpos (7 + 15), qvel (6 + 15), ctrl (15),
+#: xfrc_applied (11 bodies x 6), q_d (15), theta, com (3); record.RECORD_KEYS.
+RECORD_FLOATS_PER_STEP = 1 + (7 + NJOINT) + (6 + NJOINT) + NJOINT + 11 * 6 + NJOINT + 1 + 3
+#: Host memory a flight may use for its records before it needs ``force``: 4 GiB (the whole
+#: record is held in memory, then written; about 2 h of flight at 1.5 Hz, 1 step per degree).
+MAX_RECORD_BYTES = 4 * 2**30
+#: Rough speed of one flight on one CPU core (steps/s), for the wall-time estimate only: a
+#: tracked flight measured ~5,000 steps/s on a busy 2-core machine.
+STEPS_PER_WALL_SECOND = 4000.0
+
+
+def plan(physics, seconds: float, force: bool = False) -> dict:
+    """Steps, record memory (bytes) and a rough wall time (s) of a ``seconds`` flight; raises
+    ValueError beyond ``MAX_RECORD_BYTES`` unless ``force``."""
+    n = int(round(seconds / physics.timestep))
+    nbytes = 4 * RECORD_FLOATS_PER_STEP * n
+    est = {"steps": n, "record_bytes": nbytes, "wall_s": n / STEPS_PER_WALL_SECOND}
+    if nbytes > MAX_RECORD_BYTES and not force:
+        raise ValueError(
+            f"{seconds:g} s at dt = {physics.timestep * 1e3:.3g} ms is {n:,} steps, whose record "
+            f"needs {nbytes / 2**30:.1f} GiB of memory (limit {MAX_RECORD_BYTES / 2**30:.0f} GiB); "
+            "shorten --seconds, lower --steps-per-degree, or pass --force"
+        )
+    return est
 
 
 def trajectory_table(records: dict, dt: float) -> dict:
@@ -83,14 +113,23 @@ def flight_summary(bird, records, settle_s: float = 15.0) -> dict:
     }
 
 
-def write_outputs(out_dir: str, bird, records, summary: dict) -> None:
-    """trajectory.csv, record.npz, model.xml and summary.json into out_dir."""
-    os.makedirs(out_dir, exist_ok=True)
-    writers.write_columns(
-        os.path.join(out_dir, "trajectory.csv"), trajectory_table(records, bird.dt)
-    )
-    save_record(out_dir, records, bird.xml)
-    writers.write_json(os.path.join(out_dir, "summary.json"), summary)
+def write_outputs(out, bird, records, summary: dict, finish: bool = True) -> RunFolder:
+    """trajectory.csv, record.npz, model.xml and (if ``finish``) summary.json, with the list of
+    files written, into ``out`` (a folder name or a checked ``RunFolder``)."""
+    folder = out if isinstance(out, RunFolder) else RunFolder(out, summary["command"])
+    writers.write_columns(folder.file("trajectory.csv"), trajectory_table(records, bird.dt))
+    save_record(folder.path, records, bird.xml)
+    folder.file("record.npz")
+    folder.file("model.xml")
+    if finish:
+        folder.finish(summary)
+    return folder
+
+
+def interrupted_summary(e: sim.SimulationInterrupted, summary: dict) -> dict:
+    """``summary`` marked partial: where the interrupted flight stopped."""
+    t = e.records["time"]
+    return {**summary, "partial": True, "simulated_s": float(t[-1] - t[0]), "interrupted": str(e)}
 
 
 def fly(
@@ -98,27 +137,44 @@ def fly(
     seconds: float = 60.0,
     gains: G.GuidanceGains | None = None,
     eq5: str = "range",
-    out_dir: str | None = None,
+    out_dir: str | RunFolder | None = None,
     progress: bool = True,
 ) -> tuple[dict, dict]:
-    """Free flight from rest at the perch; returns (records, summary) and writes out_dir."""
+    """Free flight from rest at the perch; returns (records, summary) and writes out_dir.
+
+    On Ctrl-C the flight simulated so far is written to out_dir as a partial record (summary
+    ``partial: true``) and ``sim.SimulationInterrupted`` is raised again.
+    """
     gains = gains or G.GuidanceGains()
     ref = G.hold_reference(bird.morph.perch_height, 0.0)
     ctrl = G.controller(ref, gains, eq5)
     t0 = time.time()
     state = sim.init(bird)
-    _, _, records = sim.simulate(
-        bird,
-        state,
-        ctrl,
-        (G.init_guidance(), jnp.zeros(())),
-        seconds,
-        controller_key=("fly", eq5, gains),
-        progress=progress,
-        desc="fly",
-    )
+    try:
+        _, _, records = sim.simulate(
+            bird,
+            state,
+            ctrl,
+            (G.init_guidance(), jnp.zeros(())),
+            seconds,
+            controller_key=("fly", eq5, gains),
+            progress=progress,
+            desc="fly",
+        )
+    except sim.SimulationInterrupted as e:
+        if out_dir and e.records is not None:
+            summary = interrupted_summary(e, _fly_summary(bird, e.records, seconds, eq5, gains, t0))
+            write_outputs(out_dir, bird, e.records, summary)
+        raise
+    summary = _fly_summary(bird, records, seconds, eq5, gains, t0)
+    if out_dir:
+        write_outputs(out_dir, bird, records, summary)
+    return records, summary
+
+
+def _fly_summary(bird, records, seconds, eq5, gains, t0) -> dict:
     wall = time.time() - t0
-    summary = {
+    return {
         "command": "fly",
         "settings": {
             "seconds": seconds,
@@ -133,6 +189,3 @@ def fly(
         "sim_seconds_per_wall_second": seconds / wall,
         "versions": runinfo.versions(),
     }
-    if out_dir:
-        write_outputs(out_dir, bird, records, summary)
-    return records, summary

@@ -41,6 +41,16 @@ class SimulationDiverged(RuntimeError):
     """Raised by ``check`` when a rollout diverged."""
 
 
+class SimulationInterrupted(KeyboardInterrupt):
+    """Raised by ``simulate`` on Ctrl-C (or a SIGTERM turned into one): carries what was
+    simulated before it, whole chunks only, as ``records`` (None if no chunk had finished),
+    ``state`` and ``cstate``."""
+
+    def __init__(self, message: str, records=None, state=None, cstate=None):
+        super().__init__(message)
+        self.records, self.state, self.cstate = records, state, cstate
+
+
 @struct.dataclass
 class State:
     """Vehicle state: MJX data, wingbeat angle Theta (rad) and the divergence flag."""
@@ -211,9 +221,10 @@ def check(state: State, what: str = "simulation") -> None:
     or if its qpos/qvel hold a NaN or inf (a state that never stepped has no failure code)."""
     fail = np.asarray(state.fail)
     if np.all(fail == OK):
-        finite = np.isfinite(np.asarray(state.data.qpos)).all() & np.isfinite(
-            np.asarray(state.data.qvel)
-        ).all()
+        finite = (
+            np.isfinite(np.asarray(state.data.qpos)).all()
+            & np.isfinite(np.asarray(state.data.qvel)).all()
+        )
         if not finite:
             raise SimulationDiverged(f"{what}: {FAIL_REASON[FAIL_NAN]} (qpos/qvel not finite)")
         return
@@ -260,6 +271,8 @@ def simulate(
     if not (seconds > 0 and math.isfinite(seconds)):
         raise ValueError(f"seconds must be a positive finite number, got {seconds}")
     n_total = int(round(seconds / bird.dt))
+    if n_total < 1:
+        raise ValueError(f"seconds = {seconds:g} is shorter than one physics step ({bird.dt:g} s)")
     n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
     fn = _chunk_fn(bird, controller_key or id(controller), controller, n_chunk)
     bar = None
@@ -275,19 +288,37 @@ def simulate(
         bar.set_postfix_str("compiling (first chunk, ~10-20 s)")
     out = []
     done = 0
-    while done < n_total:
-        state, cstate, recs = fn(bird, state, cstate)
-        recs = jax.tree.map(np.asarray, recs)
-        take = min(n_chunk, n_total - done)
-        out.append({k: v[:take] for k, v in recs.items()})
-        done += take
+    try:
+        while done < n_total:
+            new_state, new_cstate, recs = fn(bird, state, cstate)
+            recs = jax.tree.map(np.asarray, recs)
+            take = min(n_chunk, n_total - done)
+            # A chunk counts only once it is whole on the host: an interrupt before this line
+            # leaves the records and the state of the previous chunk, consistent with each other.
+            out.append({k: v[:take] for k, v in recs.items()})
+            state, cstate = new_state, new_cstate
+            done += take
+            if bar is not None:
+                bar.set_postfix_str("")
+                bar.update(round(take * bird.dt, 3))
+            if int(state.fail) != OK:
+                break
+    except KeyboardInterrupt:
         if bar is not None:
-            bar.set_postfix_str("")
-            bar.update(round(take * bird.dt, 3))
-        if int(state.fail) != OK:
-            break
+            bar.close()
+        records = _concat(out) if out else None
+        raise SimulationInterrupted(
+            f"{desc} interrupted after {done * bird.dt:.2f} of {n_total * bird.dt:.2f} s",
+            records,
+            state,
+            cstate,
+        ) from None
     if bar is not None:
         bar.close()
-    records = {k: np.concatenate([o[k] for o in out]) for k in out[0]}
+    records = _concat(out)
     check(state, desc)
     return state, cstate, records
+
+
+def _concat(chunks: list[dict]) -> dict:
+    return {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}

@@ -17,11 +17,18 @@ from mjx_bird import flight, paths, runinfo, sim, writers
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine.follower import FollowerGains, path_follower
 from mjx_bird.metrics import path_metrics, stabilisation_time
+from mjx_bird.runfolder import RunFolder
 
 
 def flight_time(bird, points: np.ndarray, v_cruise: float = 7.5, extra_s: float = 8.0) -> float:
     """Simulated time needed to fly the path from the perch at about v_cruise."""
-    start = np.array([0.0, 0.0, bird.morph.perch_height])
+    return path_time(bird.morph.perch_height, points, v_cruise, extra_s)
+
+
+def path_time(perch_height: float, points, v_cruise: float = 7.5, extra_s: float = 8.0) -> float:
+    """``flight_time`` from a perch at ``perch_height`` (m), before any model is built."""
+    points = np.asarray(points, float)
+    start = np.array([0.0, 0.0, perch_height])
     length = np.linalg.norm(points[0] - start) + np.sum(
         np.linalg.norm(np.diff(points, axis=0), axis=1)
     )
@@ -39,24 +46,52 @@ def track(
     name: str = "path",
     state=None,
 ):
-    """Fly the path from rest at the perch (or from ``state``); returns (records, metrics, summary)."""
+    """Fly the path from rest at the perch (or from ``state``); returns (records, metrics, summary).
+
+    On Ctrl-C raises ``sim.SimulationInterrupted`` whose ``summary`` and ``metrics`` describe the
+    flight simulated so far (``partial: true``); ``write_track_outputs`` saves it.
+    """
     points = paths.validate(points, name)
     gains = gains or G.GuidanceGains()
     fgains = fgains or FollowerGains()
-    seconds = seconds or flight_time(bird, points)
+    seconds = seconds or planned_seconds(bird.morph.perch_height, points)
     ctrl = G.controller(path_follower(points, fgains), gains, eq5)
     t0 = time.time()
     cstate = (G.init_guidance(), jnp.asarray(0, jnp.int32))
-    _, _, records = sim.simulate(
-        bird,
-        sim.init(bird) if state is None else state,
-        ctrl,
-        cstate,
-        seconds,
-        controller_key=("track", name, points.tobytes(), gains, fgains, eq5),
-        progress=progress,
-        desc=f"track {name}",
-    )
+    try:
+        _, _, records = sim.simulate(
+            bird,
+            sim.init(bird) if state is None else state,
+            ctrl,
+            cstate,
+            seconds,
+            controller_key=("track", name, points.tobytes(), gains, fgains, eq5),
+            progress=progress,
+            desc=f"track {name}",
+        )
+    except sim.SimulationInterrupted as e:
+        if e.records is not None:
+            e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0)
+            e.summary = flight.interrupted_summary(e, s)
+        raise
+    m, summary = _summary(bird, points, records, seconds, gains, fgains, name, t0)
+    return records, m, summary
+
+
+def planned_seconds(perch_height: float, points: np.ndarray, limit: float | None = None) -> float:
+    """``flight_time`` of the path, refused (ValueError) beyond ``limit`` (default
+    ``flight.MAX_SECONDS``): a longer flight must be asked for with an explicit duration."""
+    limit = flight.MAX_SECONDS if limit is None else limit
+    t = path_time(perch_height, points)
+    if t > limit:
+        raise ValueError(
+            f"the path needs about {t:,.0f} s of flight (at 7.5 m/s), more than {limit:g} s; "
+            "shorten it, or give --seconds to fly only its beginning"
+        )
+    return t
+
+
+def _summary(bird, points, records, seconds, gains, fgains, name, t0) -> tuple[dict, dict]:
     wall = time.time() - t0
     m = path_metrics(records["time"], records["com"], points)
     summary = {
@@ -77,17 +112,19 @@ def track(
         "follower": {k: float(v) for k, v in fgains.__dict__.items()},
         "versions": runinfo.versions(),
     }
-    return records, m, summary
+    return m, summary
 
 
-def write_track_outputs(out_dir, bird, points, records, metrics, summary):
-    os.makedirs(out_dir, exist_ok=True)
-    paths.save_csv(os.path.join(out_dir, "path.csv"), points)
+def write_track_outputs(out, bird, points, records, metrics, summary, finish: bool = True):
+    """path.csv, path_points.csv and the flight's files (``flight.write_outputs``) into ``out``
+    (a folder name or a ``RunFolder``); returns the RunFolder."""
+    folder = out if isinstance(out, RunFolder) else RunFolder(out, "track")
+    paths.save_csv(folder.file("path.csv"), points)
     writers.write_columns(
-        os.path.join(out_dir, "path_points.csv"),
+        folder.file("path_points.csv"),
         {k: metrics[k] for k in ("path_point", "error_x_m", "error_y_m", "error_z_m", "tof_s")},
     )
-    flight.write_outputs(out_dir, bird, records, summary)
+    return flight.write_outputs(folder, bird, records, summary, finish=finish)
 
 
 def via_points(points: np.ndarray, name: str) -> dict:
