@@ -28,6 +28,12 @@ import numpy as np
 # = 12 m. We ask for twice that.
 MIN_TURN_RADIUS_M = 25.0
 MIN_SPACING_M = 1e-6
+#: Bounds of a path (a CSV or an array): the built-in paths have <= 170 points within 500 m of
+#: the perch. 10,000 points keep the per-point metrics (a search per point over the flight) to
+#: seconds; 20 km of extent is over 40 min of flight at 7.5 m/s; a CSV of 10,000 rows is < 1 MB.
+MAX_POINTS = 10_000
+MAX_EXTENT_M = 20_000.0
+MAX_FILE_BYTES = 4 * 2**20
 
 BUILTIN = ("straight_climb", "turn_right", "turn_left", "combined")
 
@@ -106,10 +112,24 @@ def validate(points: np.ndarray, source: str = "path", min_radius: float = MIN_T
         )
     if len(pts) < 2:
         raise ValueError(f"{source}: need at least 2 way-points, got {len(pts)}")
+    if len(pts) > MAX_POINTS:
+        raise ValueError(f"{source}: {len(pts):,} way-points, more than the {MAX_POINTS:,} allowed")
     bad = np.argwhere(~np.isfinite(pts))
     if len(bad):
         r, c = bad[0]
         raise ValueError(f"{source}: row {r + 1} column {'xyz'[c]} is not a finite number")
+    far = np.argwhere(np.abs(pts) > MAX_EXTENT_M)
+    if len(far):
+        r, c = far[0]
+        raise ValueError(
+            f"{source}: row {r + 1} column {'xyz'[c]} = {pts[r, c]:g} m is farther than "
+            f"{MAX_EXTENT_M:g} m from the origin"
+        )
+    low = np.argwhere(pts[:, 2] < 0.0)
+    if len(low):
+        raise ValueError(
+            f"{source}: row {low[0][0] + 1} has z = {pts[low[0][0], 2]:g} m, below the ground"
+        )
     step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     dup = np.argwhere(step < MIN_SPACING_M)
     if len(dup):
@@ -140,8 +160,22 @@ def load_csv(path: str) -> np.ndarray:
     """Way-points from a CSV with header ``x,y,z`` (m, world frame, >= 2 rows), validated."""
     if not os.path.exists(path):
         raise FileNotFoundError(f"path file {path!r} does not exist")
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+    if os.path.isdir(path):
+        raise ValueError(f"path file {path!r} is a folder, not a CSV file")
+    size = os.path.getsize(path)
+    if size > MAX_FILE_BYTES:
+        raise ValueError(
+            f"{path}: {size / 2**20:.1f} MiB, larger than a path file of {MAX_POINTS:,} points "
+            f"may be ({MAX_FILE_BYTES / 2**20:.0f} MiB)"
+        )
+    try:
+        # utf-8-sig: a byte-order mark (spreadsheets write one) is not part of the header.
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            rows = list(csv.reader(f))
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a UTF-8 text file (byte {e.start})") from None
+    except csv.Error as e:
+        raise ValueError(f"{path}: not a CSV file ({e})") from None
     if not rows:
         raise ValueError(f"{path}: empty file; expected a header x,y,z and at least 2 rows")
     header = [h.strip().lower() for h in rows[0]]
@@ -167,12 +201,11 @@ def load_csv(path: str) -> np.ndarray:
     return validate(np.array(pts, float).reshape(-1, 3), path)
 
 
-def save_csv(path: str, points: np.ndarray) -> None:
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["x", "y", "z"])
-        for p in np.asarray(points):
-            w.writerow([f"{v:.6f}" for v in p])
+def save_csv(path: str, points: np.ndarray) -> str:
+    """Way-points as a CSV with header ``x,y,z`` (m), written atomically."""
+    from mjx_bird.writers import write_rows
+
+    return write_rows(path, ["x", "y", "z"], ([f"{v:.6f}" for v in p] for p in np.asarray(points)))
 
 
 def get_path(spec: str, z0: float = 10.0) -> tuple[str, np.ndarray]:

@@ -9,11 +9,12 @@
 from __future__ import annotations
 
 import os
+import zipfile
 
 import mujoco
 import numpy as np
 
-from mjx_bird.writers import write_text
+from mjx_bird.writers import write_npz, write_text
 
 RECORD_KEYS = ("time", "qpos", "qvel", "ctrl", "xfrc_applied", "q_d", "theta", "com")
 
@@ -24,8 +25,7 @@ def save_record(out_dir: str, recs: dict, xml: str, extra: dict | None = None) -
     arrays = {k: np.asarray(recs[k]) for k in RECORD_KEYS if k in recs}
     if extra:
         arrays.update({k: np.asarray(v) for k, v in extra.items()})
-    path = os.path.join(out_dir, "record.npz")
-    np.savez_compressed(path, **arrays)
+    path = write_npz(os.path.join(out_dir, "record.npz"), arrays)
     write_text(os.path.join(out_dir, "model.xml"), xml)
     return path
 
@@ -39,8 +39,18 @@ def read_record(path: str) -> tuple[dict, str, str]:
     if not os.path.exists(path):
         raise FileNotFoundError(f"no flight record at {path!r} (expected record.npz)")
     xml_path = os.path.join(os.path.dirname(path), "model.xml")
-    with np.load(path) as z:
-        rec = {k: z[k] for k in z.files}
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if not hasattr(z, "files"):
+                raise ValueError("a single array, not an .npz archive")
+            rec = {k: z[k] for k in z.files}
+    except (ValueError, EOFError, OSError, zipfile.BadZipFile, KeyError) as e:
+        if isinstance(e, (IsADirectoryError, PermissionError)):
+            raise
+        what = " ".join(str(e).split()) or type(e).__name__
+        raise ValueError(
+            f"{path}: not a readable flight record (empty or truncated?): {what}"
+        ) from None
     if not os.path.exists(xml_path):
         raise FileNotFoundError(f"{xml_path} missing: a record needs the model it was flown with")
     return rec, path, xml_path
@@ -52,7 +62,35 @@ def load_record(path: str) -> tuple[dict, mujoco.MjModel]:
     missing = [k for k in ("time", "qpos", "qvel", "ctrl", "xfrc_applied") if k not in rec]
     if missing:
         raise ValueError(f"{path}: record lacks {missing}")
-    return rec, mujoco.MjModel.from_xml_path(xml_path)
+    mj = mujoco.MjModel.from_xml_path(xml_path)
+    check_record(rec, mj, path)
+    return rec, mj
+
+
+def check_record(rec: dict, mj: mujoco.MjModel, source: str = "record") -> None:
+    """Raise ValueError unless ``rec`` is a flight of model ``mj``: numeric arrays, one row per
+    step (at least 2), the model's qpos/qvel sizes, increasing time, finite states."""
+    t = rec["time"]
+    if t.ndim != 1 or len(t) < 2 or not np.issubdtype(t.dtype, np.number):
+        raise ValueError(f"{source}: 'time' must be a numeric 1-D array of >= 2 steps")
+    sizes = {"qpos": mj.nq, "qvel": mj.nv, "ctrl": mj.nu}
+    for k in ("qpos", "qvel", "ctrl"):
+        a = rec[k]
+        if not np.issubdtype(a.dtype, np.number) or a.shape != (len(t), sizes[k]):
+            raise ValueError(
+                f"{source}: {k!r} has shape {a.shape}, expected ({len(t)}, {sizes[k]}) "
+                f"for model.xml"
+            )
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError(f"{source}: 'time' is not finite and increasing")
+    for k in ("qpos", "qvel"):
+        bad = np.argwhere(~np.isfinite(rec[k]).all(axis=1))
+        if len(bad):
+            k0 = int(bad[0][0])
+            raise ValueError(
+                f"{source}: {k} is not finite from step {k0} (t = {t[k0]:.3f} s): the flight "
+                "diverged there; nothing to draw after it"
+            )
 
 
 def replay_c(mj: mujoco.MjModel, rec: dict, start: int = 0, n: int = 100) -> dict:
