@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 
 #: name -> one line of help; the module ``mjx_bird.cli.<name>`` implements it.
@@ -28,11 +29,15 @@ SUBCOMMANDS = {
 #: Exit codes of every subcommand (``exit_code`` maps an exception to its code).
 EXIT_CODES = (
     (0, "success"),
-    (1, "anything unexpected"),
-    (2, "bad usage or input (argparse, ValueError, a missing input file)"),
+    (1, "anything unexpected (a bug: please report it)"),
+    (
+        2,
+        "bad usage or input (argparse, ValueError: a bad value, a bad or missing input file, "
+        "an --out holding a different run)",
+    ),
     (3, "the simulation diverged (sim.SimulationDiverged)"),
-    (4, "input/output error (OSError: an unwritable output folder, ...)"),
-    (130, "interrupted (Ctrl-C)"),
+    (4, "input/output error (OSError: --out a file or not writable, a full disk, ...)"),
+    (130, "interrupted (Ctrl-C or SIGTERM; fly and track save a partial record first)"),
 )
 
 EPILOG = "exit codes:\n" + "\n".join(f"  {code:>3}  {what}" for code, what in EXIT_CODES)
@@ -78,7 +83,7 @@ def report(cmd: str, e: BaseException) -> int:
     code = exit_code(e)
     what = " ".join(str(e).split()) or type(e).__name__
     if code == 130:
-        what = "interrupted"
+        what = " ".join(str(e).split()) or "interrupted"
     elif code == 1:
         what = f"unexpected {type(e).__name__}: {what}"
     print(f"mjx-bird {cmd}: error: {what}", file=sys.stderr)
@@ -91,7 +96,24 @@ def main(argv=None) -> int:
 
     parallel.use_all_cores(quiet=True)  # one CPU device per core, if JAX has not started
     args = build_parser().parse_args(argv)
+    previous = _sigterm_interrupts()
     try:
         return int(_module(args.cmd).run(args) or 0)
     except (Exception, KeyboardInterrupt) as e:
         return report(args.cmd, e)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt("terminated (SIGTERM)")
+
+
+def _sigterm_interrupts():
+    """Make SIGTERM end a run as Ctrl-C does (partial results saved, exit 130); returns the
+    previous handler (None where signals cannot be set: not the main thread)."""
+    try:
+        return signal.signal(signal.SIGTERM, _raise_interrupt)
+    except ValueError:
+        return None

@@ -32,34 +32,116 @@ def default_of(owner, name: str):
     return p.default
 
 
-def positive(kind=float, upper=None, name="value"):
-    """An argparse type: a finite ``kind`` > 0 (and <= ``upper``)."""
+def positive(kind=float, upper=None, name="value", lower=None):
+    """An argparse type: a finite ``kind`` > 0 (and >= ``lower``, <= ``upper``)."""
 
     def parse(text):
         try:
             v = kind(text)
-        except ValueError:
+        except (ValueError, OverflowError):
             raise argparse.ArgumentTypeError(
                 f"{name} must be a {kind.__name__}, got {text!r}"
             ) from None
-        if not (v > 0 and math.isfinite(v)) or (upper is not None and v > upper):
-            rng = f"(0, {upper}]" if upper is not None else "> 0"
-            raise argparse.ArgumentTypeError(f"{name} must be {rng}, got {text}")
+        low_ok = v > 0 if lower is None else v >= lower
+        if not (low_ok and math.isfinite(v)) or (upper is not None and v > upper):
+            lo = "(0" if lower is None else f"[{lower:g}"
+            hi = f"{upper:g}]" if upper is not None else "inf)"
+            raise argparse.ArgumentTypeError(f"{name} must be in {lo}, {hi}, got {text}")
         return v
 
     return parse
 
 
+def finite(name="value", lower=None, upper=None):
+    """An argparse type: a finite float in [``lower``, ``upper``] (either end optional)."""
+
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if (
+            not math.isfinite(v)
+            or (lower is not None and v < lower)
+            or (upper is not None and v > upper)
+        ):
+            lo = "-inf" if lower is None else f"{lower:g}"
+            hi = "inf" if upper is None else f"{upper:g}"
+            rng = f"[{lo}, {hi}]"
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number in {rng}, got {text}")
+        return v
+
+    return parse
+
+
+def add_out_args(p, default: str | None, what: str = "output folder") -> None:
+    """--out and --overwrite: a folder holding a different run is refused without --overwrite."""
+    p.add_argument(
+        "--out",
+        default=default,
+        help=f"{what} (default {default or 'see above'}); a folder of a different run is refused",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the files of a different run in --out (only files a run wrote there)",
+    )
+
+
+def add_seconds_arg(p, default, help: str) -> None:
+    from mjx_bird.flight import MAX_SECONDS, MIN_SECONDS
+
+    p.add_argument(
+        "--seconds",
+        type=positive(float, MAX_SECONDS, "--seconds", lower=MIN_SECONDS),
+        default=default,
+        help=help,
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="run a flight whose record exceeds the memory bound (flight.MAX_RECORD_BYTES)",
+    )
+
+
+def physics(args):
+    """The ``model.Physics`` of --frequency and --steps-per-degree (nothing compiled)."""
+    from mjx_bird import model
+
+    return model.Physics(
+        flap_frequency_hz=args.frequency, steps_per_degree=int(args.steps_per_degree)
+    )
+
+
+def plan_flight(cmd: str, args, seconds: float) -> dict:
+    """Refuse a flight whose record would not fit the memory bound (unless --force) and print
+    its size and a rough wall time when it is long."""
+    import sys
+
+    from mjx_bird import flight
+
+    est = flight.plan(physics(args), seconds, force=bool(getattr(args, "force", False)))
+    if est["wall_s"] > 120 or est["record_bytes"] > 2**28:
+        print(
+            f"mjx-bird {cmd}: {seconds:g} s = {est['steps']:,} steps, record "
+            f"~{est['record_bytes'] / 2**20:,.0f} MiB in memory, roughly "
+            f"{est['wall_s'] / 60:,.0f} min on one core",
+            file=sys.stderr,
+        )
+    return est
+
+
 def add_model_args(p) -> None:
     """--morphology, --frequency, --steps-per-degree (defaults: ``model.Physics``)."""
     from mjx_bird.model import Physics
-    from mjx_bird.morphology import PRESETS
+    from mjx_bird.morphology import FLYING_PRESETS
 
     p.add_argument(
         "--morphology",
         default="seagull_vehicle",
-        choices=list(PRESETS),
-        help="vehicle preset (default: %(default)s, 2.2 m span, 1.0 kg)",
+        choices=list(FLYING_PRESETS),
+        help="vehicle preset (default: %(default)s, 2.2 m span, 1.0 kg); only presets that fly "
+        "(see mjx-bird info)",
     )
     p.add_argument(
         "--frequency",
@@ -88,7 +170,11 @@ def build_model(args):
     from mjx_bird import model
     from mjx_bird.morphology import preset
 
-    physics = model.Physics(
-        flap_frequency_hz=args.frequency, steps_per_degree=int(args.steps_per_degree)
-    )
-    return model.build(preset(args.morphology), physics)
+    return model.build(preset(args.morphology), physics(args))
+
+
+def interrupted(e, out: str) -> KeyboardInterrupt:
+    """The one line of an interrupted flight: how far it got and whether it was saved."""
+    if e.records is None:
+        return KeyboardInterrupt(f"{e}; nothing was simulated, nothing written")
+    return KeyboardInterrupt(f"{e}; partial record written to {out}/ (summary.json partial: true)")

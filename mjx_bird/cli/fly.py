@@ -5,36 +5,50 @@ from __future__ import annotations
 import json
 import sys
 
-from mjx_bird.cli.common import add_eq5_arg, add_model_args, build_model, default_of, positive
+from mjx_bird.cli.common import (
+    add_eq5_arg,
+    add_model_args,
+    add_out_args,
+    add_seconds_arg,
+    build_model,
+    default_of,
+    interrupted,
+    plan_flight,
+)
 
 
 def add_arguments(p) -> None:
     from mjx_bird import flight
 
     add_model_args(p)
-    p.add_argument(
-        "--seconds",
-        type=positive(float, 3600.0, "--seconds"),
-        default=default_of(flight.fly, "seconds"),
-        help="simulated time, s (default %(default)g)",
+    add_seconds_arg(
+        p,
+        default_of(flight.fly, "seconds"),
+        "simulated time, s (default %(default)g, at most 3600)",
     )
     add_eq5_arg(p, "Eq. (5) variant: 'range' (range-preserving, default) or 'printed'")
-    p.add_argument("--out", default="runs/fly", help="output folder (default %(default)s)")
+    add_out_args(p, "runs/fly")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def run(args) -> int:
-    from mjx_bird import flight
+    from mjx_bird import flight, sim
+    from mjx_bird.runfolder import RunFolder
 
+    plan_flight("fly", args, args.seconds)
+    folder = RunFolder(args.out, "fly", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)
     print(
         f"mjx-bird fly: {args.seconds:g} s from rest at the perch "
         f"({c.bird.morph.perch_height:g} m); compiling the MJX step first (~10-20 s)...",
         file=sys.stderr,
     )
-    _, summary = flight.fly(
-        c.bird, args.seconds, eq5=args.eq5, out_dir=args.out, progress=not args.quiet
-    )
+    try:
+        _, summary = flight.fly(
+            c.bird, args.seconds, eq5=args.eq5, out_dir=folder, progress=not args.quiet
+        )
+    except sim.SimulationInterrupted as e:
+        raise interrupted(e, args.out) from None
     f = summary["flight"]
     print(json.dumps({k: f[k] for k in f if k != "joint_limits"}, indent=2))
     print(

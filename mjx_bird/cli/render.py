@@ -5,56 +5,59 @@ from __future__ import annotations
 import os
 import sys
 
-import numpy as np
+from mjx_bird.cli.common import add_out_args, default_of, finite, positive
 
-from mjx_bird.cli.common import default_of
+#: Bounds of a render: frames of the video (the GIF holds its frames in memory) and image size.
+MAX_FRAMES = 20_000
+MAX_PIXELS = 4096
 
 
 def add_arguments(p) -> None:
     from mjx_bird.render import render_all
 
     p.add_argument("--record", required=True, help="record.npz (or its folder, with model.xml)")
-    p.add_argument("--out", default=None, help="output folder (default: <record folder>/render)")
+    add_out_args(p, None, "output folder (default: <record folder>/render)")
     p.add_argument(
         "--start",
-        type=float,
+        type=finite("--start", lower=0.0),
         default=None,
         help="start of the rendered window, s (default: the last --duration seconds)",
     )
     p.add_argument(
         "--duration",
-        type=float,
+        type=finite("--duration", lower=0.0, upper=3600.0),
         default=8.0,
         help="length of the rendered window, s (default %(default)g; 0 = the whole flight)",
     )
     p.add_argument(
         "--fps",
-        type=float,
+        type=positive(float, 240.0, "--fps"),
         default=default_of(render_all, "fps"),
-        help="video frames per second (default %(default)g)",
+        help="video frames per second, (0, 240] (default %(default)g)",
     )
     p.add_argument(
         "--speed",
-        type=float,
+        type=positive(float, 100.0, "--speed", lower=0.01),
         default=default_of(render_all, "speed"),
-        help="playback speed (default %(default)g = real time)",
+        help="playback speed, [0.01, 100] (default %(default)g = real time)",
     )
     p.add_argument(
         "--width",
-        type=int,
+        type=positive(int, MAX_PIXELS, "--width", lower=16),
         default=default_of(render_all, "width"),
-        help="video width, px (default %(default)s)",
+        help=f"video width, px, [16, {MAX_PIXELS}] (default %(default)s)",
     )
     p.add_argument(
         "--height",
-        type=int,
+        type=positive(int, MAX_PIXELS, "--height", lower=16),
         default=default_of(render_all, "height"),
-        help="video height, px (default %(default)s)",
+        help=f"video height, px, [16, {MAX_PIXELS}] (default %(default)s)",
     )
     p.add_argument(
         "--path",
         default=None,
-        help="desired path CSV (x,y,z) to trace; default path.csv beside the record",
+        help="desired path CSV (x,y,z) to trace; default path.csv beside the record, when the "
+        "run that wrote the record wrote it",
     )
     p.add_argument("--no-video", action="store_true", help="plots and contact sheet only")
 
@@ -65,57 +68,81 @@ def _window(rec: dict, start, duration) -> dict:
         raise ValueError(f"--duration must be >= 0 s, got {duration}")
     if not duration:
         return rec
-    t0 = (t[-1] - duration) if start is None else start
-    if not (t[0] - 1e-9 <= t0 <= t[-1]):
-        raise ValueError(f"--start {t0:.3f} s is outside the record [{t[0]:.3f}, {t[-1]:.3f}] s")
+    if start is None:
+        t0 = max(t[0], t[-1] - duration)  # the last --duration seconds, or all of a short record
+    else:
+        t0 = start
+        if not (t[0] - 1e-9 <= t0 <= t[-1]):
+            raise ValueError(
+                f"--start {t0:.3f} s is outside the record [{t[0]:.3f}, {t[-1]:.3f}] s"
+            )
     keep = (t >= t0) & (t <= t0 + duration)
+    if keep.sum() < 2:
+        raise ValueError(f"the window [{t0:.3f}, {t0 + duration:.3f}] s holds < 2 steps")
     return {
         k: (v[keep] if getattr(v, "shape", ()) and len(v) == len(t) else v) for k, v in rec.items()
     }
 
 
+def _desired_path(args, rdir: str):
+    """The path to draw: --path, or path.csv beside the record if its run wrote it (a path.csv
+    left by another run in a reused folder is not this flight's)."""
+    from mjx_bird import paths
+    from mjx_bird.runfolder import read_manifest
+
+    if args.path:
+        return paths.load_csv(args.path)
+    path_csv = os.path.join(rdir, "path.csv")
+    if not os.path.exists(path_csv):
+        return None
+    _, files = read_manifest(rdir)
+    if files is not None and "path.csv" not in files:
+        return None
+    return paths.load_csv(path_csv)
+
+
 def run(args) -> int:
-    from mjx_bird import paths, plots, record, render, writers
+    from mjx_bird import plots, record, render
+    from mjx_bird.runfolder import RunFolder
 
     rec, mj = record.load_record(args.record)
     rdir = args.record if os.path.isdir(args.record) else os.path.dirname(args.record)
-    out = args.out or os.path.join(rdir or ".", "render")
-    os.makedirs(out, exist_ok=True)
-    desired = None
-    path_csv = args.path or os.path.join(rdir, "path.csv")
-    if os.path.exists(path_csv):
-        desired = (
-            paths.load_csv(path_csv)
-            if args.path
-            else np.loadtxt(path_csv, delimiter=",", skiprows=1)
-        )
+    rdir = rdir or "."
+    desired = _desired_path(args, rdir)
     win = _window(rec, args.start, args.duration)
+    span = float(win["time"][-1] - win["time"][0])
+    n_frames = span * args.fps / args.speed
+    if not args.no_video and n_frames > MAX_FRAMES:
+        raise ValueError(
+            f"{n_frames:,.0f} video frames ({span:.1f} s at {args.fps:g} fps, speed "
+            f"{args.speed:g}) is more than {MAX_FRAMES:,}; shorten --duration or raise --speed"
+        )
+    out = args.out or os.path.join(rdir, "render")
+    folder = RunFolder(out, "render", overwrite=args.overwrite, manifest="render.json")
     files = {}
     print(
         f"mjx-bird render: {len(win['time'])} steps "
         f"({win['time'][0]:.2f}-{win['time'][-1]:.2f} s) -> {out}/",
         file=sys.stderr,
     )
-    files["time_series"] = plots.time_series(rec, os.path.join(out, "time_series.png"), mj)
+    files["time_series"] = plots.time_series(rec, folder.file("time_series.png"), mj)
     files["joints_wingbeat"] = plots.joints_wingbeat(
-        rec, os.path.join(out, "joints_wingbeat.png"), mj_model=mj
+        rec, folder.file("joints_wingbeat.png"), mj_model=mj
     )
-    files["aero_per_surface"] = plots.aero_per_surface(
-        rec, mj, os.path.join(out, "aero_per_surface.png")
-    )
-    files["coefficients"] = plots.coefficients(os.path.join(out, "coefficients.png"))
+    files["aero_per_surface"] = plots.aero_per_surface(rec, mj, folder.file("aero_per_surface.png"))
+    files["coefficients"] = plots.coefficients(folder.file("coefficients.png"))
     if desired is not None:
         files["path_3d"] = plots.path_3d(
-            desired, rec["com"], os.path.join(out, "path_3d.png"), title="desired vs flown"
+            desired, rec["com"], folder.file("path_3d.png"), title="desired vs flown"
         )
     ga_csv = os.path.join(rdir, "per_degree.csv")
     if os.path.exists(ga_csv):
-        files["ga_fitness"] = plots.ga_fitness(ga_csv, os.path.join(out, "ga_fitness.png"))
+        files["ga_fitness"] = plots.ga_fitness(ga_csv, folder.file("ga_fitness.png"))
     if args.no_video:
-        files["contact_sheet"] = render.contact_sheet(
-            (win, mj), os.path.join(out, "contact_sheet.png")
-        )
+        files["contact_sheet"] = render.contact_sheet((win, mj), folder.file("contact_sheet.png"))
     else:
+        for name in ("contact_sheet.png", "flight.mp4", "flight.gif"):
+            folder.file(name)
         files.update(
             render.render_all(
                 (win, mj),
@@ -127,8 +154,11 @@ def run(args) -> int:
                 speed=args.speed,
             )
         )
-    writers.write_json(
-        os.path.join(out, "render.json"), {k: os.path.basename(v) for k, v in files.items()}
+    folder.finish(
+        {
+            "record": os.path.abspath(args.record),
+            **{k: os.path.basename(v) for k, v in files.items()},
+        }
     )
     for k, v in files.items():
         print(f"  {k:18s} {v}")

@@ -7,7 +7,15 @@ import os
 import sys
 
 from mjx_bird import paths
-from mjx_bird.cli.common import add_eq5_arg, add_model_args, build_model, positive
+from mjx_bird.cli.common import (
+    add_eq5_arg,
+    add_model_args,
+    add_out_args,
+    add_seconds_arg,
+    build_model,
+    interrupted,
+    plan_flight,
+)
 
 
 def add_arguments(p) -> None:
@@ -16,43 +24,57 @@ def add_arguments(p) -> None:
         "--path",
         required=True,
         help=f"one of {', '.join(paths.BUILTIN)}, or a CSV file with header x,y,z "
-        "(m, world frame, >= 2 rows)",
+        f"(m, world frame, 2 to {paths.MAX_POINTS:,} rows, |x|, |y|, |z| <= "
+        f"{paths.MAX_EXTENT_M:g} m, z >= 0)",
     )
-    p.add_argument(
-        "--seconds",
-        type=positive(float, 3600.0, "--seconds"),
-        default=None,
-        help="simulated time, s (default: path length / 7.5 m/s + 8 s)",
+    add_seconds_arg(
+        p,
+        None,
+        "simulated time, s (default: path length / 7.5 m/s + 8 s; a path needing more than "
+        "3600 s is refused unless --seconds is given)",
     )
     add_eq5_arg(p, "Eq. (5) variant (default %(default)s)")
-    p.add_argument("--out", default=None, help="output folder (default runs/track_<path>)")
+    add_out_args(p, None, "output folder (default runs/track_<path>)")
     p.add_argument("--no-plot", action="store_true", help="skip the 3D plot")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def run(args) -> int:
-    from mjx_bird import plots, tracking
+    from mjx_bird import plots, sim, tracking
+    from mjx_bird.morphology import preset
+    from mjx_bird.runfolder import RunFolder
 
-    c = build_model(args)
-    name, pts = paths.get_path(args.path, c.bird.morph.perch_height)
+    perch = preset(args.morphology).perch_height
+    name, pts = paths.get_path(args.path, perch)
+    seconds = args.seconds or tracking.planned_seconds(perch, pts)
+    plan_flight("track", args, seconds)
     out = args.out or os.path.join("runs", f"track_{name}")
+    folder = RunFolder(out, "track", overwrite=args.overwrite)  # before anything is simulated
+    c = build_model(args)
     print(
-        f"mjx-bird track: path {name!r}, {len(pts)} points; compiling (~10-20 s)...",
+        f"mjx-bird track: path {name!r}, {len(pts)} points, {seconds:.0f} s; "
+        "compiling (~10-20 s)...",
         file=sys.stderr,
     )
-    rec, m, summary = tracking.track(
-        c.bird, pts, args.seconds, eq5=args.eq5, progress=not args.quiet, name=name
-    )
-    tracking.write_track_outputs(out, c.bird, pts, rec, m, summary)
+    try:
+        rec, m, summary = tracking.track(
+            c.bird, pts, seconds, eq5=args.eq5, progress=not args.quiet, name=name
+        )
+    except sim.SimulationInterrupted as e:
+        if e.records is not None:
+            tracking.write_track_outputs(folder, c.bird, pts, e.records, e.metrics, e.summary)
+        raise interrupted(e, out) from None
+    tracking.write_track_outputs(folder, c.bird, pts, rec, m, summary, finish=False)
     if not args.no_plot:
         plot = plots.path_3d(
             pts,
             rec["com"],
-            os.path.join(out, "path_3d.png"),
+            folder.file("path_3d.png"),
             via_points=tracking.via_points(pts, name),
             title=f"{name}: desired vs flown",
         )
         summary["plot"] = os.path.basename(plot)
+    folder.finish(summary)
     keys = (
         "path",
         "n_points",
