@@ -185,10 +185,10 @@ PRESETS = {"seagull_vehicle": seagull_vehicle, "herring_gull": herring_gull}
 #: Whether each preset flies 60 s from the perch under the guidance (``cosine.guidance``), and
 #: how it was measured. Only presets that fly are offered by the command line.
 FLIES = {
-    "seagull_vehicle": (True, "flies 60 s from the perch at 1.5 Hz (tests/test_flight.py)"),
+    "seagull_vehicle": (True, "60 s from the perch at 1.5 Hz (tests/test_flight.py)"),
     "herring_gull": (
         False,
-        "does not fly: with the default gains it hits the ground 1.85 s after release; a "
+        "with the default gains it hits the ground 1.85 s after release; a "
         "random search of 256 guidance-gain sets per frequency lasted at most 2.4 s at its "
         "own 3.33 Hz, 2.6 s at 2.5 Hz and 4.1 s at 1.5 Hz. Its wing loading (47 N/m^2, 2.5x "
         "the default vehicle's) needs a wingbeat shape of its own, not other gains",

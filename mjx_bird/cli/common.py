@@ -52,6 +52,21 @@ def positive(kind=float, upper=None, name="value", lower=None):
     return parse
 
 
+#: Seeds are unsigned 32-bit integers (jax.random.key and NumPy both take them).
+MAX_SEED = 2**32 - 1
+
+
+def seed_arg(text):
+    """An argparse type: an integer seed in [0, 2**32 - 1]."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed must be an integer, got {text!r}") from None
+    if not 0 <= v <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"--seed must be in [0, {MAX_SEED}], got {text}")
+    return v
+
+
 def finite(name="value", lower=None, upper=None):
     """An argparse type: a finite float in [``lower``, ``upper``] (either end optional)."""
 

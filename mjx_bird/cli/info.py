@@ -14,9 +14,11 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from mjx_bird import model
+    from mjx_bird.morphology import FLIES
 
     c = build_model(args)
     d = model.describe(c)
+    d["presets"] = {name: {"flies": flies, "note": note} for name, (flies, note) in FLIES.items()}
     if args.json:
         print(json.dumps(d, indent=2))
         return 0
@@ -44,4 +46,7 @@ def run(args) -> int:
             f"{j['kp_Nm_per_rad']:8.3f} {j['kd_Nms_per_rad']:7.4f} {j['torque_limit_Nm']:7.2f}"
         )
     print("    (kp N m/rad, kd N m s/rad, tau_max N m)")
+    print("  presets (--morphology offers only those that fly):")
+    for name, p in d["presets"].items():
+        print(f"    {name:16s} {'flies' if p['flies'] else 'does not fly'}: {p['note']}")
     return 0

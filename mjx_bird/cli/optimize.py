@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from collections.abc import Sequence
 
 import numpy as np
 
 from mjx_bird import writers
-from mjx_bird.cli.common import default_of
+from mjx_bird.cli.common import add_out_args, default_of, finite, positive, seed_arg
 from mjx_bird.grad.baselines import CMAConfig
 from mjx_bird.grad.guidance_tuning import TuneConfig
 from mjx_bird.grad.loss import REMAT_MODES, Problem
@@ -39,13 +40,13 @@ def add_arguments(parser):
 
     a(
         "--wingbeats",
-        type=int,
+        type=positive(int, 20, "--wingbeats"),
         default=d(Problem, "wingbeats"),
         help="horizon in wingbeats, 360 degrees each (default %(default)s)",
     )
     a(
         "--steps",
-        type=int,
+        type=positive(int, 100_000, "--steps"),
         default=d(OptimizeConfig, "steps"),
         help="gradient steps (default %(default)s)",
     )
@@ -56,13 +57,13 @@ def add_arguments(parser):
     )
     a(
         "--lr",
-        type=float,
+        type=positive(float, 1e3, "--lr"),
         default=d(OptimizeConfig, "learning_rate"),
         help="learning rate in z units (default %(default)s; lbfgs: 1)",
     )
     a(
         "--clip-norm",
-        type=float,
+        type=positive(float, 1e6, "--clip-norm"),
         default=d(OptimizeConfig, "clip_norm"),
         help="clip_by_global_norm of the gradient of the normalised loss (default %(default)g)",
     )
@@ -76,32 +77,32 @@ def add_arguments(parser):
     )
     a(
         "--segment-degrees",
-        type=int,
+        type=positive(int, 7200, "--segment-degrees"),
         default=d(OptimizeConfig, "segment_degrees"),
         help="segment length of --remat nested",
     )
     a(
         "--init-std",
-        type=float,
+        type=finite("--init-std", 0.0, 10.0),
         default=d(OptimizeConfig, "init_std"),
         help="z0 ~ N(0, std) (default %(default)g: genes at the centre of their ranges)",
     )
     a(
         "--seed",
-        type=int,
+        type=seed_arg,
         default=d(OptimizeConfig, "seed"),
         help="seed of z0 and of the GA / CMA-ES baselines",
     )
-    a("--out", default=os.path.join("runs", "optimize"), help="output folder")
+    add_out_args(parser, os.path.join("runs", "optimize"))
     a(
         "--start-speed",
-        type=float,
+        type=finite("--start-speed", 0.0, 30.0),
         default=d(Problem, "start_speed"),
         help="start state forward speed, m/s (default %(default)g)",
     )
     a(
         "--delta",
-        type=float,
+        type=finite("--delta", 0.0, 1.0),
         default=d(Problem, "delta"),
         help="cosine reference Delta (default %(default)s)",
     )
@@ -112,13 +113,13 @@ def add_arguments(parser):
     )
     a(
         "--cma-population",
-        type=int,
+        type=positive(int, 4096, "--cma-population", lower=2),
         default=d(CMAConfig, "population_size"),
         help="whole-wingbeat CMA-ES P (default %(default)s)",
     )
     a(
         "--cma-generations",
-        type=int,
+        type=positive(int, 10_000, "--cma-generations"),
         default=d(CMAConfig, "generations"),
         help="whole-wingbeat CMA-ES G (default %(default)s)",
     )
@@ -151,25 +152,25 @@ def add_arguments(parser):
     )
     a(
         "--tune-steps",
-        type=int,
+        type=positive(int, 10_000, "--tune-steps"),
         default=d(TuneConfig, "steps"),
         help="Adam steps of --tune-guidance (default %(default)s)",
     )
     a(
         "--tune-seconds",
-        type=float,
+        type=positive(float, 600.0, "--tune-seconds"),
         default=d(TuneConfig, "seconds"),
         help="tuning flight, s (default %(default)g)",
     )
     a(
         "--tune-window",
-        type=float,
+        type=finite("--tune-window", 0.0, 600.0),
         default=d(TuneConfig, "window_s") or 0.0,
         help="truncated back-propagation window, s (default %(default)g = the whole flight)",
     )
     a(
         "--tune-lr",
-        type=float,
+        type=positive(float, 10.0, "--tune-lr"),
         default=d(TuneConfig, "learning_rate"),
         help="Adam rate on log-gains (default %(default)s)",
     )
@@ -183,8 +184,18 @@ def _ga_settings(text: str) -> list[tuple[int, int]]:
         out = [tuple(int(v) for v in x.lower().split("x")) for x in text.split(",") if x]
     except ValueError:
         raise ValueError(f"--ga-settings must look like 16x5,32x10; got {text!r}") from None
-    if any(len(t) != 2 or t[0] < 2 or t[1] < 1 for t in out):
-        raise ValueError("--ga-settings: each PxG needs P >= 2 and G >= 1")
+    if any(len(t) != 2 or not 2 <= t[0] <= 4096 or not 1 <= t[1] <= 10_000 for t in out):
+        raise ValueError("--ga-settings: each PxG needs P in [2, 4096] and G in [1, 10000]")
+    return out
+
+
+def _memory_wingbeats(text: str) -> list[int]:
+    try:
+        out = [int(x) for x in text.split(",") if x]
+    except ValueError:
+        raise ValueError(f"--memory-wingbeats must look like 1,2; got {text!r}") from None
+    if any(not 1 <= w <= 20 for w in out):
+        raise ValueError("--memory-wingbeats: each horizon must be in [1, 20] wingbeats")
     return out
 
 
@@ -229,7 +240,7 @@ def settings(args) -> dict:
         "per_degree": per_degree,
         "ga_settings": _ga_settings(args.ga_settings),
         "tune": tune,
-        "memory_wingbeats": [int(x) for x in args.memory_wingbeats.split(",") if x],
+        "memory_wingbeats": _memory_wingbeats(args.memory_wingbeats),
     }
 
 
@@ -265,10 +276,11 @@ def write_traces(out: str, results: Sequence, desired) -> None:
 class _Run:
     """One ``mjx-bird optimize``: its summary.json, rewritten after every stage."""
 
-    def __init__(self, args, bird, cfg):
+    def __init__(self, args, bird, cfg, folder):
         from mjx_bird import runinfo
 
         self.args, self.bird, self.cfg, self.out = args, bird, cfg, args.out
+        self.folder, self.t0 = folder, time.time() - 1.0  # mtime resolution
         self.summary = {
             "command": "optimize",
             "settings": vars(args).copy(),
@@ -277,7 +289,13 @@ class _Run:
         }
 
     def save(self) -> None:
-        writers.write_json(os.path.join(self.out, "summary.json"), self.summary, indent=1)
+        """summary.json, listing the files this run has written so far (its manifest)."""
+        for name in os.listdir(self.out):
+            path = os.path.join(self.out, name)
+            if not name.startswith(".") and os.path.isfile(path):
+                if os.path.getmtime(path) >= self.t0:
+                    self.folder.file(name)
+        self.folder.finish(self.summary)
 
     def write_results(self, results, desired) -> list[dict]:
         from mjx_bird import plots
@@ -422,10 +440,11 @@ class _Run:
 
 def run(args) -> int:
     from mjx_bird import model
+    from mjx_bird.runfolder import RunFolder
 
     cfg = settings(args)
-    os.makedirs(args.out, exist_ok=True)
-    r = _Run(args, model.build().bird, cfg)
+    folder = RunFolder(args.out, "optimize", overwrite=args.overwrite)
+    r = _Run(args, model.build().bird, cfg, folder)
     if not args.skip_optimize:
         r.wingbeat()
     if args.memory:
