@@ -65,6 +65,10 @@ def test_fly_writes_its_outputs(tmp_path):
         assert os.path.getsize(os.path.join(out, f)) > 0
     s = json.load(open(os.path.join(out, "summary.json")))
     assert s["settings"]["seconds"] == 2.0 and "versions" in s and "jax" in s["versions"]
+    assert s["files"] == sorted(os.listdir(out))
+    # the same command again into the same folder is fine; a different one is refused
+    assert cli.main(["fly", "--seconds", "2", "--out", out, "--quiet"]) == 0
+    assert cli.main(["track", "--path", "straight_climb", "--out", out, "--quiet"]) == 2
 
 
 @pytest.mark.parametrize(
@@ -143,3 +147,18 @@ def test_optimize_flags_take_their_defaults_from_the_configs():
     assert tuple(args.tune_gains.split(",")) == tune.gains
     # --checkpoint is the other spelling of --remat
     assert cli.build_parser().parse_args(["optimize", "--checkpoint", "none"]).remat == "none"
+
+
+def test_readme_documents_the_exit_codes():
+    text = open(os.path.join(os.path.dirname(__file__), "..", "README.md")).read()
+    for code, what in cli.EXIT_CODES:
+        assert f"| {code} | {what} |" in text
+
+
+def test_info_says_which_presets_fly(capsys):
+    from mjx_bird.morphology import FLIES
+
+    assert cli.main(["info", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert {k: v["flies"] for k, v in d["presets"].items()} == {k: v[0] for k, v in FLIES.items()}
+    assert d["presets"]["herring_gull"]["flies"] is False

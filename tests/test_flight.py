@@ -12,8 +12,19 @@ from mjx_bird import flight, record, sim
 @pytest.fixture(scope="module")
 def flown(compiled, tmp_path_factory):
     out = str(tmp_path_factory.mktemp("fly"))
-    rec, summary = flight.fly(compiled.bird, 30.0, out_dir=out, progress=False)
+    rec, summary = flight.fly(compiled.bird, 60.0, out_dir=out, progress=False)
     return out, rec, summary
+
+
+def test_every_offered_preset_flies_60_s(compiled, flown):
+    """The command line offers only presets that fly; each one flies 60 s here."""
+    from mjx_bird.morphology import FLIES, FLYING_PRESETS, PRESETS
+
+    assert FLYING_PRESETS == (compiled.bird.morph.name,)  # a new flying preset needs its flight
+    assert set(FLIES) == set(PRESETS)
+    _, rec, summary = flown
+    assert len(rec["time"]) == round(60.0 / compiled.bird.dt)  # every step of 60 s flown
+    assert summary["flight"]["min_z_m"] > 0.0
 
 
 def test_free_flight_holds_altitude_speed_and_attitude(compiled, flown):
@@ -57,12 +68,21 @@ def test_outputs_written_and_consistent(compiled, flown):
     for f in ("trajectory.csv", "summary.json", "model.xml", "record.npz"):
         assert os.path.getsize(os.path.join(out, f)) > 0, f
     tab = np.genfromtxt(os.path.join(out, "trajectory.csv"), delimiter=",", names=True)
-    assert len(tab) == len(rec["time"]) == int(round(30.0 / compiled.bird.dt))
+    assert len(tab) == len(rec["time"]) == int(round(60.0 / compiled.bird.dt))
     np.testing.assert_allclose(tab["z_m"], rec["com"][:, 2], rtol=1e-5)
     loaded, mj = record.load_record(out)
     assert mj.nq == compiled.mj.nq and loaded["xfrc_applied"].shape[1:] == (compiled.mj.nbody, 6)
     s = json.load(open(os.path.join(out, "summary.json")))
     assert s["flight"]["min_z_after_m"] == pytest.approx(summary["flight"]["min_z_after_m"])
+    # The manifest lists exactly the files the run wrote; no temporary file is left.
+    assert (
+        s["files"]
+        == sorted(os.listdir(out))
+        == sorted(("trajectory.csv", "summary.json", "model.xml", "record.npz"))
+    )
+    # The memory plan counts what a record holds per step.
+    per_step = sum(np.asarray(v[0]).size for k, v in rec.items() if k in record.RECORD_KEYS)
+    assert per_step == flight.RECORD_FLOATS_PER_STEP
     # The only external wrench is the aerodynamics, applied to the 9 surface bodies: the trunk
     # and the world receive none.
     x = rec["xfrc_applied"]
