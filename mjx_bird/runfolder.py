@@ -25,7 +25,8 @@ import tempfile
 
 from mjx_bird import writers
 
-#: The files a run of each command may write into its folder (``ga``: ``ga_runs.OUTPUTS``).
+#: The files a run of each command may write into its folder (``ga``: ``ga_runs.OUTPUTS``,
+#: through ``known_outputs``).
 KNOWN_OUTPUTS = {
     "fly": ("trajectory.csv", "record.npz", "model.xml", "summary.json"),
     "track": (
@@ -61,16 +62,6 @@ KNOWN_OUTPUTS = {
         "tuning_path.csv",
         "tracking_before_after.csv",
         "tracking_before_after.md",
-    ),
-    "ga": (
-        "settings.json",
-        "checkpoint.npz",
-        "per_degree.csv",
-        "trajectory.csv",
-        "trajectory.png",
-        "summary.json",
-        "record.npz",
-        "model.xml",
     ),
 }
 MANIFESTS = ("summary.json", "render.json")
@@ -109,6 +100,15 @@ def read_manifest(folder: str) -> tuple[str | None, list[str] | None]:
     return None, None
 
 
+def known_outputs(command: str | None) -> tuple[str, ...]:
+    """The files a run of ``command`` may write (none for an unknown command)."""
+    if command == "ga":
+        from mjx_bird.ga_runs import OUTPUTS
+
+        return OUTPUTS
+    return KNOWN_OUTPUTS.get(command or "", ())
+
+
 def _safe_name(name: str) -> bool:
     return bool(name) and os.path.basename(name) == name and name not in (".", "..")
 
@@ -143,7 +143,7 @@ class RunFolder:
             raise type(e)(e.errno, f"--out {out} is not writable ({e.strerror})") from None
         command, files = read_manifest(out)
         entries = [e for e in os.listdir(out) if not e.startswith(".")]
-        known = KNOWN_OUTPUTS.get(command or "", ())
+        known = known_outputs(command)
         theirs = files if files is not None else [e for e in entries if e in known]
         if command == self.command:
             self.previous = [f for f in theirs if _safe_name(f)]
@@ -198,7 +198,7 @@ def _remove_run(folder: str, command: str) -> None:
     found, files = read_manifest(folder)
     if found != command:
         return
-    for name in files if files is not None else KNOWN_OUTPUTS[command]:
+    for name in files if files is not None else known_outputs(command):
         if _safe_name(name):
             with contextlib.suppress(FileNotFoundError, IsADirectoryError):
                 os.unlink(os.path.join(folder, name))

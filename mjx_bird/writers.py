@@ -28,22 +28,6 @@ FILE_MODE = 0o666 & ~_umask()
 
 
 @contextlib.contextmanager
-def atomic_open(path: str, newline: str | None = None):
-    """A text file opened for writing that replaces ``path`` only when the block succeeds."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline=newline) as f:
-            yield f
-        os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-@contextlib.contextmanager
 def atomic_path(path: str):
     """A temporary name beside ``path`` (same extension, so writers that infer the format from it
     still do) for a writer that takes a file name; moved over ``path`` when the block succeeds,
@@ -61,6 +45,13 @@ def atomic_path(path: str):
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def atomic_open(path: str, newline: str | None = None):
+    """A text file opened for writing that replaces ``path`` only when the block succeeds."""
+    with atomic_path(path) as tmp, open(tmp, "w", newline=newline) as f:
+        yield f
 
 
 def write_npz(path: str, arrays: dict) -> str:

@@ -10,8 +10,9 @@ import time
 
 import numpy as np
 import pytest
+from records import fake_record
 
-from mjx_bird import cli, record
+from mjx_bird import cli
 
 N_CASES = 200
 SEED = 20240611
@@ -106,21 +107,7 @@ def test_fuzz_cli_and_path_files(tmp_path, accepted, capsys, monkeypatch):
 
     monkeypatch.chdir(tmp_path)
     mj, xml = model.compile_mj()
-    rec_dir = str(tmp_path / "rec")
-    n = 5
-    record.save_record(
-        rec_dir,
-        {
-            "time": np.arange(n) * 0.01,
-            "qpos": np.tile(mj.qpos0, (n, 1)),
-            "qvel": np.zeros((n, mj.nv)),
-            "ctrl": np.zeros((n, mj.nu)),
-            "xfrc_applied": np.zeros((n, mj.nbody, 6)),
-            "theta": np.zeros(n),
-            "com": np.zeros((n, 3)),
-        },
-        xml,
-    )
+    rec_dir = fake_record(tmp_path / "rec", mj, xml)
     rng = np.random.default_rng(SEED)
     outcomes = {"accepted": 0, 2: 0, 4: 0}
     slowest = 0.0

@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 import pytest
+from records import fake_record
 
 from mjx_bird import cli, paths, record, runfolder, sim
 from mjx_bird.cli import common
@@ -164,22 +165,6 @@ def model_xml(tmp_path_factory):
     return mj, xml
 
 
-def _fake_record(folder, mj, xml, n=5, **change):
-    os.makedirs(folder, exist_ok=True)
-    rec = {
-        "time": np.arange(n) * 0.01,
-        "qpos": np.tile(mj.qpos0, (n, 1)),
-        "qvel": np.zeros((n, mj.nv)),
-        "ctrl": np.zeros((n, mj.nu)),
-        "xfrc_applied": np.zeros((n, mj.nbody, 6)),
-        "theta": np.zeros(n),
-        "com": np.zeros((n, 3)),
-    }
-    rec.update(change)
-    record.save_record(str(folder), rec, xml)
-    return str(folder)
-
-
 @pytest.mark.parametrize("case", ["empty", "truncated", "nan", "shape", "pickled"])
 def test_bad_records_are_refused_before_render_writes(tmp_path, capsys, model_xml, case):
     mj, xml = model_xml
@@ -187,13 +172,13 @@ def test_bad_records_are_refused_before_render_writes(tmp_path, capsys, model_xm
     if case == "nan":
         qpos = np.tile(mj.qpos0, (5, 1))
         qpos[3, 2] = np.nan
-        _fake_record(folder, mj, xml, qpos=qpos)
+        fake_record(folder, mj, xml, qpos=qpos)
         match = "qpos is not finite from step 3"
     elif case == "shape":
-        _fake_record(folder, mj, xml, qvel=np.zeros((5, 3)))
+        fake_record(folder, mj, xml, qvel=np.zeros((5, 3)))
         match = "'qvel' has shape (5, 3)"
     else:
-        good = _fake_record(folder, mj, xml)
+        good = fake_record(folder, mj, xml)
         data = open(os.path.join(good, "record.npz"), "rb").read()
         if case == "empty":
             data = b""
@@ -297,7 +282,7 @@ def test_render_traces_only_a_path_its_record_s_run_wrote(tmp_path, model_xml):
     from mjx_bird.cli.render import _desired_path
 
     mj, xml = model_xml
-    folder = _fake_record(tmp_path / "r", mj, xml)
+    folder = fake_record(tmp_path / "r", mj, xml)
     paths.save_csv(os.path.join(folder, "path.csv"), [[100, 0, 10], [200, 0, 10]])
     args = SimpleNamespace(path=None)
     write(os.path.join(folder, "summary.json"), json.dumps({"command": "fly", "files": ["a"]}))
