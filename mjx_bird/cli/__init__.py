@@ -86,21 +86,24 @@ def report(cmd: str, e: BaseException) -> int:
         what = " ".join(str(e).split()) or "interrupted"
     elif code == 1:
         what = f"unexpected {type(e).__name__}: {what}"
-    print(f"mjx-bird {cmd}: error: {what}", file=sys.stderr)
+    print(f"mjx-bird{' ' + cmd if cmd else ''}: error: {what}", file=sys.stderr)
     return code
 
 
 def main(argv=None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from mjx_bird import parallel
-
-    parallel.use_all_cores(quiet=True)  # one CPU device per core, if JAX has not started
-    args = build_parser().parse_args(argv)
     previous = _sigterm_interrupts()
+    cmd = None
     try:
+        # Start-up (imports of JAX and MuJoCo, a few seconds) can be interrupted too.
+        from mjx_bird import parallel
+
+        parallel.use_all_cores(quiet=True)  # one CPU device per core, if JAX has not started
+        args = build_parser().parse_args(argv)
+        cmd = args.cmd
         return int(_module(args.cmd).run(args) or 0)
     except (Exception, KeyboardInterrupt) as e:
-        return report(args.cmd, e)
+        return report(cmd or "", e)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
