@@ -41,6 +41,16 @@ class SimulationDiverged(RuntimeError):
     """Raised by ``check`` when a rollout diverged."""
 
 
+class SimulationInterrupted(KeyboardInterrupt):
+    """Raised by ``simulate`` on Ctrl-C (or a SIGTERM turned into one): carries what was
+    simulated before it, whole chunks only, as ``records`` (None if no chunk had finished),
+    ``state`` and ``cstate``."""
+
+    def __init__(self, message: str, records=None, state=None, cstate=None):
+        super().__init__(message)
+        self.records, self.state, self.cstate = records, state, cstate
+
+
 @struct.dataclass
 class State:
     """Vehicle state: MJX data, wingbeat angle Theta (rad) and the divergence flag."""
@@ -57,8 +67,17 @@ class State:
 
 def init(bird, qpos=None, qvel=None, theta: float = 0.0, time: float = 0.0) -> State:
     """State at rest at the model's reference pose (the perch), or at the given qpos/qvel,
-    wingbeat angle theta (rad) and time (s)."""
+    wingbeat angle theta (rad) and time (s).
+
+    Raises ValueError for a qpos/qvel of the wrong shape or any non-finite input: a rollout from
+    such a state would only report a NaN one step later.
+    """
     d = mjx.make_data(bird.mx, impl="jax")
+    for name, value, like in (("qpos", qpos, d.qpos), ("qvel", qvel, d.qvel)):
+        if value is not None:
+            _check_input(name, value, like.shape)
+    _check_input("theta", theta, ())
+    _check_input("time", time, ())
     # Inputs are placed like make_data's own arrays, so a jitted rollout sees one signature.
     if qpos is not None:
         d = d.replace(qpos=jax.device_put(jnp.asarray(qpos, d.qpos.dtype), d.qpos.sharding))
@@ -72,6 +91,16 @@ def init(bird, qpos=None, qvel=None, theta: float = 0.0, time: float = 0.0) -> S
         fail=jnp.asarray(OK, jnp.int32),
         fail_time=jnp.asarray(jnp.nan, d.time.dtype),
     )
+
+
+def _check_input(name: str, value, shape: tuple) -> None:
+    if isinstance(value, jax.core.Tracer):
+        return  # traced inside a caller's jit or vmap: its shape is checked by tracing
+    a = np.asarray(value)
+    if a.shape != tuple(shape):
+        raise ValueError(f"sim.init: {name} must have shape {tuple(shape)}, got {a.shape}")
+    if not np.issubdtype(a.dtype, np.number) or not np.all(np.isfinite(a)):
+        raise ValueError(f"sim.init: {name} must be finite numbers")
 
 
 def mass_centre(bird, d) -> jax.Array:
@@ -154,12 +183,16 @@ def rollout(
     aero_on: bool = True,
     record: bool = True,
 ):
-    """``lax.scan`` of ``step`` under a controller for n_steps (static).
+    """``lax.scan`` of ``step`` under a controller for n_steps (static, an int >= 1).
 
     Returns (final_state, final_ctrl_state, records). Records (if ``record``) hold, for every step
     k, the state the step started from (time, qpos, qvel, theta, com) and the ctrl and
     xfrc_applied applied during it, plus the joint targets.
     """
+
+    if isinstance(n_steps, bool) or int(n_steps) != n_steps or n_steps < 1:
+        raise ValueError(f"rollout: n_steps must be an integer >= 1, got {n_steps!r}")
+    n_steps = int(n_steps)
 
     def body(carry, _):
         s, cs = carry
@@ -184,9 +217,16 @@ def rollout(
 
 
 def check(state: State, what: str = "simulation") -> None:
-    """Raise SimulationDiverged (with time and reason) if the state or any batch member failed."""
+    """Raise SimulationDiverged (with time and reason) if the state or any batch member failed,
+    or if its qpos/qvel hold a NaN or inf (a state that never stepped has no failure code)."""
     fail = np.asarray(state.fail)
     if np.all(fail == OK):
+        finite = (
+            np.isfinite(np.asarray(state.data.qpos)).all()
+            & np.isfinite(np.asarray(state.data.qvel)).all()
+        )
+        if not finite:
+            raise SimulationDiverged(f"{what}: {FAIL_REASON[FAIL_NAN]} (qpos/qvel not finite)")
         return
     idx = np.argwhere(fail != OK)
     first = tuple(int(i) for i in idx[0]) if fail.ndim else ()
@@ -231,6 +271,8 @@ def simulate(
     if not (seconds > 0 and math.isfinite(seconds)):
         raise ValueError(f"seconds must be a positive finite number, got {seconds}")
     n_total = int(round(seconds / bird.dt))
+    if n_total < 1:
+        raise ValueError(f"seconds = {seconds:g} is shorter than one physics step ({bird.dt:g} s)")
     n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
     fn = _chunk_fn(bird, controller_key or id(controller), controller, n_chunk)
     bar = None
@@ -246,19 +288,37 @@ def simulate(
         bar.set_postfix_str("compiling (first chunk, ~10-20 s)")
     out = []
     done = 0
-    while done < n_total:
-        state, cstate, recs = fn(bird, state, cstate)
-        recs = jax.tree.map(np.asarray, recs)
-        take = min(n_chunk, n_total - done)
-        out.append({k: v[:take] for k, v in recs.items()})
-        done += take
+    try:
+        while done < n_total:
+            new_state, new_cstate, recs = fn(bird, state, cstate)
+            recs = jax.tree.map(np.asarray, recs)
+            take = min(n_chunk, n_total - done)
+            # A chunk counts only once it is whole on the host: an interrupt before this line
+            # leaves the records and the state of the previous chunk, consistent with each other.
+            out.append({k: v[:take] for k, v in recs.items()})
+            state, cstate = new_state, new_cstate
+            done += take
+            if bar is not None:
+                bar.set_postfix_str("")
+                bar.update(round(take * bird.dt, 3))
+            if int(state.fail) != OK:
+                break
+    except KeyboardInterrupt:
         if bar is not None:
-            bar.set_postfix_str("")
-            bar.update(round(take * bird.dt, 3))
-        if int(state.fail) != OK:
-            break
+            bar.close()
+        records = _concat(out) if out else None
+        raise SimulationInterrupted(
+            f"{desc} interrupted after {done * bird.dt:.2f} of {n_total * bird.dt:.2f} s",
+            records,
+            state,
+            cstate,
+        ) from None
     if bar is not None:
         bar.close()
-    records = {k: np.concatenate([o[k] for o in out]) for k in out[0]}
+    records = _concat(out)
     check(state, desc)
     return state, cstate, records
+
+
+def _concat(chunks: list[dict]) -> dict:
+    return {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
