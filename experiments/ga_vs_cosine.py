@@ -19,17 +19,22 @@ import numpy as np
 
 from mjx_bird import cli, ga_runs, plots
 
-#: The compared searches: ``mjx-bird ga`` flags per case (the defaults: P 64, G 5, H 90,
-#: the error summed over the horizon, the self-adaptive step, 30 asymmetric genes).
+#: The compared searches: ``mjx-bird ga`` flags per case (the defaults: P 32, up to G 20
+#: generations per degree stopping at 1 cm, H 90, the error summed over the horizon, the
+#: self-adaptive step, 30 asymmetric genes).
 CASES = {
     "literal_p100_g20": ["--literal", "--population", "100", "--generations", "20"],
     "default": [],
-    "p32": ["--population", "32"],
-    "p32_h30": ["--population", "32", "--horizon", "30"],
-    "p32_fixed_step": ["--population", "32", "--step", "fixed"],
-    "p32_cma_es": ["--population", "32", "--optimizer", "CMA_ES"],
-    "mirrored_p32": ["--genes", "mirrored", "--population", "32"],
-    "mirrored_p64": ["--genes", "mirrored"],
+    "g5_fixed": ["--generations", "5", "--tolerance", "0"],
+    "p64": ["--population", "64"],
+    "h30": ["--horizon", "30"],
+    "score_end": ["--score", "end"],
+    "fixed_step": ["--step", "fixed"],
+    "cma_es": ["--optimizer", "CMA_ES"],
+    "wingbeat_horizon": ["--wingbeat-horizon"],
+    "wingbeat_generations_50": ["--wingbeat-generations", "50"],
+    "mirrored": ["--genes", "mirrored"],
+    "mirrored_p64": ["--genes", "mirrored", "--population", "64"],
 }
 
 

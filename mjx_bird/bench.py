@@ -175,7 +175,7 @@ def ga_rate(bird, population: int, generations: int, degrees: int, horizon: int 
     if horizon == 1:
         config = S.SearchConfig.literal(population, generations, elitism=1)
     else:
-        config = S.SearchConfig(population, generations, horizon_degrees=horizon)
+        config = S.SearchConfig(population, generations, horizon_degrees=horizon, tolerance=0.0)
     res = S.run_search(bird, start, np.asarray(ref.positions), config, seed=0, n_degrees=degrees)
     return {
         "evaluations_per_s": res.ga_evaluations / res.run_s,

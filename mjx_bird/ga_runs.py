@@ -322,15 +322,18 @@ def make_summary(settings: dict, config, params, res, cosine: dict, problem: Pro
 
 
 def write_outputs(out: str, bird, res, problem: Problem, summary: dict, title: str) -> list[str]:
-    """The run's record.npz + model.xml, tables, figure and summary.json; returns the paths."""
+    """The run's record.npz + model.xml, tables, figure and, last, summary.json, whose
+    ``files`` lists every file of the run (the manifest of ``runfolder``); returns the paths."""
     save_record(out, res.flight(), bird.xml)
     write_tables(
         out, res, problem.ref_pos, problem.ref_times, float(np.degrees(problem.start.theta))
     )
     n = res.degrees_done
-    fig = plots.ga_trajectory(out, res.com[:n], problem.ref_pos[:n], res.fitness[:n], title)
+    plots.ga_trajectory(out, res.com[:n], problem.ref_pos[:n], res.fitness[:n], title)
+    files = [f for f in OUTPUTS if f == "summary.json" or os.path.exists(os.path.join(out, f))]
+    summary = {"command": "ga", **summary, "files": files}
     writers.write_json(os.path.join(out, "summary.json"), summary, indent=1)
-    return [os.path.join(out, f) for f in OUTPUTS if os.path.exists(os.path.join(out, f))] + [fig]
+    return [os.path.join(out, f) for f in files]
 
 
 # ---------------------------------------------------------------------------------------------

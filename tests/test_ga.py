@@ -38,7 +38,7 @@ DELTA = 0.3
 # Algorithm 5.1 as printed but with one elite.
 CONFIG = search.SearchConfig.literal(P, G, elitism=1)
 H = 12  # horizon of the receding-horizon tests (degrees)
-HORIZON = search.SearchConfig(population_size=P, generations=G, horizon_degrees=H)
+HORIZON = search.SearchConfig(P, G, horizon_degrees=H, tolerance=0.0)
 
 # Tolerances of the vmapped against the single evaluation: XLA fuses the batched and the
 # unbatched program differently, so float32 positions may differ in the last bits (measured up
@@ -540,10 +540,10 @@ def test_horizon_weights():
     np.testing.assert_array_equal(window[5], [12.0, 13.0, 14.0])  # past the end: the last row
     # The horizon ends with the wingbeat (355 + 5 = 360), but scores at least 10 degrees.
     long = np.zeros((40, 3))
-    assert float(search.horizon_window(long, 0, HORIZON, phase=355)[1].sum()) == 10
-    assert float(search.horizon_window(long, 0, HORIZON, phase=340)[1].sum()) == H
-    free = search.SearchConfig(P, G, horizon_degrees=H, wingbeat_horizon=False)
-    assert float(search.horizon_window(long, 0, free, phase=355)[1].sum()) == H
+    wingbeat = search.SearchConfig(P, G, horizon_degrees=H, wingbeat_horizon=True)
+    assert float(search.horizon_window(long, 0, wingbeat, phase=355)[1].sum()) == 10
+    assert float(search.horizon_window(long, 0, wingbeat, phase=340)[1].sum()) == H
+    assert float(search.horizon_window(long, 0, HORIZON, phase=355)[1].sum()) == H
 
 
 def test_wingbeat_phase_tolerates_theta_rounding(bird):
@@ -757,3 +757,30 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference, bird):
     b, _ = record.load_record(str(whole))
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_checkpoints_of_another_format_or_broken_are_refused(tmp_path):
+    """A checkpoint written by the earlier format, a truncated one and a hand-edited degree are
+    refused with one clear reason (ValueError: exit code 2 on the command line)."""
+    old = tmp_path / "old.npz"
+    np.savez(
+        old,
+        fingerprint=np.asarray(json.dumps({"version": 1})),
+        degree=np.asarray(3),
+        fitness=np.zeros(4),
+    )
+    with pytest.raises(ValueError, match="format 1"):
+        checkpoint.load_checkpoint(str(old))
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(old.read_bytes()[:40])
+    with pytest.raises(ValueError, match="not a readable GA checkpoint"):
+        checkpoint.load_checkpoint(str(bad))
+    edited = tmp_path / "edited.npz"
+    np.savez(
+        edited,
+        fingerprint=np.asarray(json.dumps({"version": checkpoint.CHECKPOINT_VERSION})),
+        degree=np.asarray(9),
+        fitness=np.zeros(4),
+    )
+    with pytest.raises(ValueError, match=r"degree 9 outside \[0, 4\]"):
+        checkpoint.load_checkpoint(str(edited))

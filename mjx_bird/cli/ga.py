@@ -67,6 +67,7 @@ LITERAL = {
     "reevaluate": _LITERAL.reevaluate,
     "wingbeat_horizon": _LITERAL.wingbeat_horizon,
     "wingbeat_generations": _LITERAL.wingbeat_generations,
+    "tolerance": _LITERAL.tolerance,
 }
 
 
@@ -128,7 +129,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="score the horizon only to the end of the current wingbeat, at least "
-        f"{_TRACE.min_horizon_degrees} degrees (default on)",
+        f"{_TRACE.min_horizon_degrees} degrees (default off)",
     )
     a(
         "--wingbeat-generations",
@@ -140,14 +141,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--tolerance",
         type=float,
         help="m: stop a degree's generations once the best RMS error over the horizon is below "
-        "it, in [0, 10) (default 0: always G)",
+        f"it, in [0, 10) (default {d['tolerance']}; 0: always G)",
     )
     a(
         "--literal",
         action="store_const",
         const=True,
         help="Algorithm 5.1 as printed: --genes mirrored --horizon 1 --score end --step fixed "
-        "--no-wingbeat-horizon --wingbeat-generations 0 "
+        "--no-wingbeat-horizon --wingbeat-generations 0 --tolerance 0 "
         "--elitism 0 --no-reevaluate (its fitness cannot tell genes apart: see the README)",
     )
     a("--crossover-rate", type=float, help="in [0, 1] (paper_ga default 0.8)")

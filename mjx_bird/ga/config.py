@@ -58,36 +58,38 @@ class SearchConfig:
       weathercock stability and the tail twist is weak), and the search drifts sideways within
       two wingbeats (measured in README's GA section);
     - wingbeat_horizon: score the horizon only to the end of the current wingbeat (at least
-      ``min_horizon_degrees``): a wingbeat's genes are its own, and the reference may change
-      its stroke at the boundary (the cosine generator's Delta is set per wingbeat); without it
-      the plans straddling a boundary held the old genes into the new stroke and the search
-      drifted by 0.1-0.15 m near the boundaries (measured, README);
+      ``min_horizon_degrees``), since a wingbeat's genes are its own and the reference may
+      change its stroke at the boundary (the cosine generator's Delta is set per wingbeat).
+      Off by default: measured worse, the short horizons at the end of each wingbeat cannot see
+      the velocity they leave, and the error grew to 0.1-0.14 m after each boundary (README);
     - wingbeat_generations: generations at the first degree of the search and of every
-      wingbeat (0: G), where the self-adaptive steps are set back to ``mutation_scale``: the
-      population carried from the last wingbeat has closed in on that stroke's genes, and the
-      reference may fly another stroke from here;
+      wingbeat (0, the default: G), where the self-adaptive steps are also set back to
+      ``mutation_scale``: the population carried from the last wingbeat has closed in on that
+      stroke's genes, and the reference may fly another stroke from there;
     - reevaluate: re-score the carried population at the start of every degree;
     - tolerance (m): stop a degree's generations once the best individual's RMS 3D error over the
-      horizon is below it (0: always run G);
+      horizon is below it (0: always run G). With the default 1 cm a degree runs as many of its
+      up to G = 20 generations as it needs: about one where the flight is easy, all 20 where
+      the reference turns or changes its stroke (a fixed G = 5 lost the turn by 0.17 m);
     - shard: split each generation's population across the CPU devices (``parallel``; identical
       results; used only with several devices and a P that splits evenly). A literal generation
       is one physics step per individual, too little to pay for the devices' synchronisation
       (measured P = 100, G = 20, H = 1: 33.6k evaluations/s on one device, 12.5k on two).
     """
 
-    population_size: int = 64
-    generations: int = 5
+    population_size: int = 32
+    generations: int = 20
     optimizer: str = "paper_ga"
     elitism: int = 1
     horizon_degrees: int = 90
     score: str = "sum"
     step: str = "self_adaptive"
     genes: str = "asymmetric"
-    wingbeat_horizon: bool = True
+    wingbeat_horizon: bool = False
     min_horizon_degrees: int = 10
-    wingbeat_generations: int = 50
+    wingbeat_generations: int = 0
     reevaluate: bool = True
-    tolerance: float = 0.0
+    tolerance: float = 0.01
     shard: bool = False
 
     @classmethod
@@ -103,6 +105,7 @@ class SearchConfig:
             genes="mirrored",
             wingbeat_horizon=False,
             wingbeat_generations=0,
+            tolerance=0.0,
         )
         return cls(population_size, generations, **{**settings, **kw})
 
