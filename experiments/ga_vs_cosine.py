@@ -19,21 +19,21 @@ import numpy as np
 
 from mjx_bird import cli, ga_runs, plots
 
-#: The compared searches: ``mjx-bird ga`` flags per case (the defaults: P 32, up to G 20
-#: generations per degree stopping at 1 cm, H 90, the error summed over the horizon, the
-#: self-adaptive step, 30 asymmetric genes).
+#: Up to 20 generations per degree, stopping once the horizon's RMS error is below 1 cm.
+ADAPTIVE = ["--generations", "20", "--tolerance", "0.01"]
+#: The compared searches: ``mjx-bird ga`` flags per case (the defaults: P 32, G 5, H 90, the
+#: error summed over the horizon, the self-adaptive step, 30 asymmetric genes).
 CASES = {
     "literal_p100_g20": ["--literal", "--population", "100", "--generations", "20"],
     "default": [],
-    "g5_fixed": ["--generations", "5", "--tolerance", "0"],
-    "p64": ["--population", "64"],
+    "default_fixed_step": ["--step", "fixed"],
+    "adaptive": ADAPTIVE,
+    "adaptive_cma_es": [*ADAPTIVE, "--optimizer", "CMA_ES"],
+    "adaptive_mirrored": [*ADAPTIVE, "--genes", "mirrored"],
+    "adaptive_wingbeat_horizon": [*ADAPTIVE, "--wingbeat-horizon"],
+    "adaptive_score_end": [*ADAPTIVE, "--score", "end"],
     "h30": ["--horizon", "30"],
-    "score_end": ["--score", "end"],
-    "fixed_step": ["--step", "fixed"],
-    "cma_es": ["--optimizer", "CMA_ES"],
-    "wingbeat_horizon": ["--wingbeat-horizon"],
-    "wingbeat_generations_50": ["--wingbeat-generations", "50"],
-    "mirrored": ["--genes", "mirrored"],
+    "p64": ["--population", "64"],
     "mirrored_p64": ["--genes", "mirrored", "--population", "64"],
 }
 

@@ -68,9 +68,11 @@ class SearchConfig:
       stroke's genes, and the reference may fly another stroke from there;
     - reevaluate: re-score the carried population at the start of every degree;
     - tolerance (m): stop a degree's generations once the best individual's RMS 3D error over the
-      horizon is below it (0: always run G). With the default 1 cm a degree runs as many of its
-      up to G = 20 generations as it needs: about one where the flight is easy, all 20 where
-      the reference turns or changes its stroke (a fixed G = 5 lost the turn by 0.17 m);
+      horizon is below it (0, the default: always run G). ``generations=20, tolerance=0.01``
+      runs as many of up to 20 generations as a degree needs (about one where the flight is
+      easy, all 20 where the reference turns): it held the turn of the combined flight within
+      0.027 m where G = 5 lost it by 0.17 m, but drifted 0.24 m in cruise where G = 5 held
+      0.021 m (README);
     - shard: split each generation's population across the CPU devices (``parallel``; identical
       results; used only with several devices and a P that splits evenly). A literal generation
       is one physics step per individual, too little to pay for the devices' synchronisation
@@ -78,7 +80,7 @@ class SearchConfig:
     """
 
     population_size: int = 32
-    generations: int = 20
+    generations: int = 5
     optimizer: str = "paper_ga"
     elitism: int = 1
     horizon_degrees: int = 90
@@ -89,7 +91,7 @@ class SearchConfig:
     min_horizon_degrees: int = 10
     wingbeat_generations: int = 0
     reevaluate: bool = True
-    tolerance: float = 0.01
+    tolerance: float = 0.0
     shard: bool = False
 
     @classmethod
