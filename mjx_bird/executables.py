@@ -47,6 +47,15 @@ def jit_compile(fn: Callable, *args) -> tuple[Callable, float]:
     return exe, time.perf_counter() - t0
 
 
+def clear() -> None:
+    """Forget every cached executable and jitted function (and JAX's own caches), so that
+    their compiled code can be freed: a process that compiles hundreds of MJX programs (a test
+    session) otherwise keeps them all mapped and can exceed the kernel's memory-map limit."""
+    _EXECUTABLES.clear()
+    _JITTED.clear()
+    jax.clear_caches()
+
+
 def cached_jit(key: Hashable, make: Callable[[], Callable]) -> Callable:
     """``jax.jit(make())``, made once per ``key``."""
     if key not in _JITTED:

@@ -49,6 +49,20 @@ def forward_velocity_state(bird, speed: float = V0) -> sim.State:
     return sim.init(bird, qvel=qvel)
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """After each test module, drop the module's compiled programs (each XLA CPU executable
+    holds dozens of memory maps; a whole session kept them all and crossed the kernel's default
+    limit of 65,530 maps, which aborts XLA in the middle of a compile)."""
+    yield
+    import gc
+
+    from mjx_bird import executables
+
+    executables.clear()
+    gc.collect()
+
+
 @pytest.fixture(scope="session")
 def compiled() -> model.Compiled:
     return model.build()
