@@ -82,27 +82,24 @@ from mjx_bird.ga.result import SearchResult, empty_result, resume_into
 
 @struct.dataclass
 class Best:
-    """Best individual seen in the current degree: fitness (m^2), genes (rad), and the mass
-    centre (H, 3) m its fitness scored."""
+    """Best individual seen in the current degree: fitness (m^2) and genes (rad). Its mass
+    centre comes from the committed rollout, so the search carries no positions."""
 
     fitness: jax.Array
     genes: jax.Array
-    com: jax.Array
 
 
 def empty_best(config: SearchConfig, sim_state: sim.State) -> Best:
-    """No candidate yet (fitness +inf); positions in the state's float type (x64 or not)."""
-    dtype = sim_state.data.qpos.dtype
+    """No candidate yet (fitness +inf, in the state's float type: x64 or not)."""
     return Best(
-        fitness=jnp.asarray(jnp.inf, dtype),
+        fitness=jnp.asarray(jnp.inf, sim_state.data.qpos.dtype),
         genes=jnp.full((config.n_genes,), jnp.nan, jnp.result_type(float)),
-        com=jnp.full((config.horizon_degrees, 3), jnp.nan, dtype),
     )
 
 
 def _update_best(best: Best, ev: Evaluation, genes: jax.Array) -> Best:
     i = jnp.argmin(ev.fitness)
-    cand = Best(ev.fitness[i], genes[i], ev.com[i])
+    cand = Best(ev.fitness[i], genes[i])
     better = cand.fitness < best.fitness
     return jax.tree.map(lambda a, b: jnp.where(better, a, b).astype(b.dtype), cand, best)
 
