@@ -166,7 +166,10 @@ def herring_gull() -> Morphology:
     """A real herring gull: ~1.0 kg, 1.4 m span, 0.21 m^2; Eq. (1) gives ~3.3 Hz.
 
     Dimensions from Pennycuick (2008) for Larus argentatus, split over the four segments in the same
-    proportions as the default preset.
+    proportions as the default preset. Its wing loading (47 N/m^2, 2.5x the default vehicle's)
+    flies at ~9-10 m/s and flaps at its own 3.33 Hz (``FLIGHT``); what differs from the default
+    vehicle besides the dimensions was found by a batched search of flights from the perch
+    (``FLIES``): a stiffer servo, stronger joints, a smaller twist and wrist fold, a higher perch.
     """
     return Morphology(
         name="herring_gull",
@@ -176,7 +179,23 @@ def herring_gull() -> Morphology:
         seg_chord=(0.20, 0.18, 0.16, 0.13),
         tail_length=0.14,
         tail_root_x=-0.16,
-        wing_torque_limit=(8.0, 4.0, 2.0, 3.0, 1.0, 1.5),
+        # The wingbeat shape: the default vehicle's, with 0.85x its twist ranges and the hand
+        # folding back 45 deg (not 55) in the up-stroke.
+        wing_limits=(
+            _deg(-90.0, 90.0),  # 1 arm dihedral
+            _deg(-15.0, 25.0),  # 2 arm sweep
+            _deg(-25.0, 17.0),  # 3 arm twist
+            _deg(0.0, 10.0),  # 4 elbow bend
+            _deg(-13.0, 13.0),  # 5 forearm twist
+            _deg(0.0, 45.0),  # 6 wrist bend
+        ),
+        # 14 Hz, 4.2x the 3.33 Hz wingbeat (the default vehicle's 8 Hz servo would lag it); the
+        # inertial torques of the stroke grow as f^2, so the torque limits are 1.25x those that
+        # scale the default vehicle's to the gull's size.
+        servo_frequency_hz=14.0,
+        wing_torque_limit=(10.0, 5.0, 2.5, 3.75, 1.25, 1.875),
+        tail_torque_limit=(1.25, 1.25, 0.625),
+        perch_height=16.0,  # a roof or cliff edge: room to dive to its ~9 m/s flight speed
     )
 
 
@@ -187,14 +206,61 @@ PRESETS = {"seagull_vehicle": seagull_vehicle, "herring_gull": herring_gull}
 FLIES = {
     "seagull_vehicle": (True, "60 s from the perch at 1.5 Hz (tests/test_flight.py)"),
     "herring_gull": (
-        False,
-        "with the default gains it hits the ground 1.85 s after release; a "
-        "random search of 256 guidance-gain sets per frequency lasted at most 2.4 s at its "
-        "own 3.33 Hz, 2.6 s at 2.5 Hz and 4.1 s at 1.5 Hz. Its wing loading (47 N/m^2, 2.5x "
-        "the default vehicle's) needs a wingbeat shape of its own, not other gains",
+        True,
+        "60 s from its 16 m perch at 3.33 Hz with its own settings (FLIGHT), 15.81-16.02 m "
+        "after 15 s at 9.98 m/s (mjx-bird fly --morphology herring_gull --seconds 60; "
+        "tests/test_flight.py); found by a batched search of vmapped flights from the perch",
     ),
 }
 FLYING_PRESETS = tuple(name for name, (flies, _) in FLIES.items() if flies)
+
+
+@dataclasses.dataclass(frozen=True)
+class PresetFlight:
+    """What a preset flies with unless told otherwise: its flapping frequency (Hz, the field of
+    ``model.Physics``) and the guidance gains that differ from the defaults of
+    ``cosine.guidance.GuidanceGains`` as (name, value) pairs in its units. Plain numbers: the
+    guidance is a floor above this module; ``cosine.guidance.preset_gains`` makes the gains."""
+
+    flap_frequency_hz: float = 1.5
+    gains: tuple[tuple[str, float], ...] = ()
+
+
+#: The flight settings of each preset (``mjx-bird fly`` and ``track`` use them for the chosen
+#: ``--morphology``; ``--frequency`` overrides the frequency).
+FLIGHT = {
+    "seagull_vehicle": PresetFlight(),
+    # Eq. (1)'s own frequency; gains by the search noted in FLIES (4 significant digits). It
+    # cruises near 10 m/s with Delta ~0.6, its tail spread wide open.
+    "herring_gull": PresetFlight(
+        flap_frequency_hz=3.33,
+        gains=(
+            ("v_ref", 7.895),
+            ("v_flap", 4.497),
+            ("delta_trim", 0.5807),
+            ("delta_max", 0.6209),
+            ("delta_min", 0.06192),
+            ("delta_step", 0.05087),
+            ("k_v", 0.214),
+            ("k_z", 0.04653),
+            ("k_vz", 0.07642),
+            ("theta_trim", -0.1469),
+            ("theta_dive", -0.3764),
+            ("tau_theta", 0.4367),
+            ("k_zt", 0.06367),
+            ("k_vzt", 0.09641),
+            ("k_tb", 3.185),
+            ("k_q", 0.4266),
+            ("k_sw", 0.1471),
+            ("k_phi", 0.06076),
+            ("k_p", 0.0395),
+            ("k_beta", 0.09252),
+            ("k_yr", 0.03268),
+            ("twist_trim", -0.07378),
+            ("spread_trim", 0.69),
+        ),
+    ),
+}
 
 
 def preset(name: str) -> Morphology:
@@ -204,3 +270,9 @@ def preset(name: str) -> Morphology:
         raise ValueError(
             f"unknown morphology preset {name!r}; choose from {sorted(PRESETS)}"
         ) from None
+
+
+def preset_flight(name: str) -> PresetFlight:
+    """The flight settings of preset ``name`` (``FLIGHT``)."""
+    preset(name)  # the same error for an unknown name
+    return FLIGHT[name]

@@ -161,4 +161,13 @@ def test_info_says_which_presets_fly(capsys):
     assert cli.main(["info", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert {k: v["flies"] for k, v in d["presets"].items()} == {k: v[0] for k, v in FLIES.items()}
-    assert d["presets"]["herring_gull"]["flies"] is False
+    assert d["presets"]["herring_gull"]["flies"] is True
+
+
+def test_info_of_a_preset_gives_its_own_flapping_frequency(capsys):
+    assert cli.main(["info", "--morphology", "herring_gull", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["flap_frequency_hz"] == d["presets"]["herring_gull"]["flap_frequency_hz"] == 3.33
+    assert 3.1 <= d["pennycuick_frequency_hz"] <= 3.5
+    assert cli.main(["info", "--morphology", "herring_gull", "--frequency", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["flap_frequency_hz"] == 2.0

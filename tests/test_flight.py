@@ -6,7 +6,9 @@ import os
 import numpy as np
 import pytest
 
-from mjx_bird import flight, record, sim
+from mjx_bird import flight, model, record, sim
+from mjx_bird.cosine import guidance as G
+from mjx_bird.morphology import FLIES, FLYING_PRESETS, PRESETS, preset, preset_flight
 
 
 @pytest.fixture(scope="module")
@@ -16,15 +18,48 @@ def flown(compiled, tmp_path_factory):
     return out, rec, summary
 
 
-def test_every_offered_preset_flies_60_s(compiled, flown):
-    """The command line offers only presets that fly; each one flies 60 s here."""
-    from mjx_bird.morphology import FLIES, FLYING_PRESETS, PRESETS
+@pytest.fixture(scope="module")
+def preset_flights(compiled, flown):
+    """Each flying preset's 60 s flight from the perch with its own frequency and gains (the
+    default preset's is ``flown``)."""
+    flights = {compiled.bird.morph.name: (compiled.bird, flown[1], flown[2])}
+    for name in FLYING_PRESETS:
+        if name not in flights:
+            settings = model.Physics(flap_frequency_hz=preset_flight(name).flap_frequency_hz)
+            bird = model.build(preset(name), settings).bird
+            rec, summary = flight.fly(bird, 60.0, gains=G.preset_gains(name), progress=False)
+            flights[name] = (bird, rec, summary)
+    return flights
 
-    assert FLYING_PRESETS == (compiled.bird.morph.name,)  # a new flying preset needs its flight
+
+def test_every_offered_preset_flies_60_s(compiled, preset_flights):
+    """The command line offers only presets that fly; each one flies 60 s here, with its own
+    settings, holding its height and attitude after the take-off."""
     assert set(FLIES) == set(PRESETS)
-    _, rec, summary = flown
-    assert len(rec["time"]) == round(60.0 / compiled.bird.dt)  # every step of 60 s flown
-    assert summary["flight"]["min_z_m"] > 0.0
+    assert FLYING_PRESETS[0] == compiled.bird.morph.name
+    assert set(preset_flights) == set(FLYING_PRESETS)
+    for name, (bird, rec, summary) in preset_flights.items():
+        f = summary["flight"]
+        assert len(rec["time"]) == round(60.0 / bird.dt), name  # every step of 60 s flown
+        assert f["min_z_m"] > 0.0, name
+        assert f["min_z_after_m"] > bird.morph.perch_height - 1.0, name
+        assert f["max_z_after_m"] < bird.morph.perch_height + 2.0, name
+        assert f["max_abs_roll_after_deg"] < 10.0 and f["max_abs_pitch_after_deg"] < 20.0, name
+        assert f["joint_limits"]["inside_mechanical_stops"], name
+        # the second half holds the first half's height: the altitude is not decaying
+        z = rec["com"][:, 2]
+        late = rec["time"] >= 30.0
+        assert abs(z[late].mean() - z[(rec["time"] >= 15.0) & ~late].mean()) < 0.5, name
+
+
+def test_presets_fly_with_their_own_settings():
+    assert G.preset_gains("seagull_vehicle") == G.GuidanceGains()
+    assert preset_flight("seagull_vehicle").flap_frequency_hz == model.Physics().flap_frequency_hz
+    gull = G.preset_gains("herring_gull")
+    assert gull.v_ref > G.GuidanceGains().v_ref  # its wing loading flies faster
+    assert preset_flight("herring_gull").flap_frequency_hz == 3.33
+    with pytest.raises(ValueError, match="unknown morphology preset"):
+        preset_flight("pigeon")
 
 
 def test_free_flight_holds_altitude_speed_and_attitude(compiled, flown):

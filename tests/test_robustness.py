@@ -68,7 +68,7 @@ def write(path, text: str | bytes):
         (["fly", "--seconds", "1e-6"], "--seconds must be in"),
         (["fly", "--seconds", "inf"], "--seconds must be in"),
         (["fly", "--seconds", "3601"], "--seconds must be in"),
-        (["fly", "--morphology", "herring_gull"], "invalid choice"),
+        (["fly", "--morphology", "pigeon"], "invalid choice"),
         (["fly", "--steps-per-degree", "1e9"], "--steps-per-degree must be"),
         (["optimize", "--seed", str(2**63)], "--seed must be in"),
         (["optimize", "--seed", "-1"], "--seed must be in"),

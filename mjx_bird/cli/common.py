@@ -120,12 +120,22 @@ def add_seconds_arg(p, default, help: str) -> None:
 
 
 def physics(args):
-    """The ``model.Physics`` of --frequency and --steps-per-degree (nothing compiled)."""
+    """The ``model.Physics`` of --frequency (default: the --morphology preset's) and
+    --steps-per-degree (nothing compiled)."""
     from mjx_bird import model
+    from mjx_bird.morphology import preset_flight
 
-    return model.Physics(
-        flap_frequency_hz=args.frequency, steps_per_degree=int(args.steps_per_degree)
-    )
+    f = args.frequency
+    if f is None:
+        f = preset_flight(args.morphology).flap_frequency_hz
+    return model.Physics(flap_frequency_hz=f, steps_per_degree=int(args.steps_per_degree))
+
+
+def preset_gains(args):
+    """The guidance gains of the --morphology preset (``morphology.FLIGHT``)."""
+    from mjx_bird.cosine.guidance import preset_gains
+
+    return preset_gains(args.morphology)
 
 
 def plan_flight(cmd: str, args, seconds: float) -> dict:
@@ -149,26 +159,29 @@ def plan_flight(cmd: str, args, seconds: float) -> dict:
 def add_model_args(p) -> None:
     """--morphology, --frequency, --steps-per-degree (defaults: ``model.Physics``)."""
     from mjx_bird.model import Physics
-    from mjx_bird.morphology import FLYING_PRESETS
+    from mjx_bird.morphology import FLIGHT, FLYING_PRESETS
 
     p.add_argument(
         "--morphology",
         default="seagull_vehicle",
         choices=list(FLYING_PRESETS),
         help="vehicle preset (default: %(default)s, 2.2 m span, 1.0 kg); only presets that fly "
-        "(see mjx-bird info)",
+        "(see mjx-bird info); each flies with its own frequency and guidance gains",
     )
+    own = ", ".join(f"{n} {FLIGHT[n].flap_frequency_hz:g} Hz" for n in FLYING_PRESETS)
     p.add_argument(
         "--frequency",
         type=positive(float, 20.0, "--frequency"),
-        default=default_of(Physics, "flap_frequency_hz"),
-        help="flapping frequency, Hz (default %(default)s, the paper's)",
+        default=None,
+        help=f"flapping frequency, Hz (default: the preset's, {own}; "
+        f"{default_of(Physics, 'flap_frequency_hz'):g} Hz is the paper's)",
     )
     p.add_argument(
         "--steps-per-degree",
         type=positive(int, 64, "--steps-per-degree"),
         default=default_of(Physics, "steps_per_degree"),
-        help="physics steps per degree of wingbeat (default %(default)s: dt = 1.85 ms at 1.5 Hz)",
+        help="physics steps per degree of wingbeat (default %(default)s: dt = 1.85 ms at 1.5 Hz, "
+        "0.83 ms at 3.33 Hz)",
     )
 
 

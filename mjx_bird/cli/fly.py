@@ -14,6 +14,7 @@ from mjx_bird.cli.common import (
     default_of,
     interrupted,
     plan_flight,
+    preset_gains,
 )
 
 
@@ -45,7 +46,12 @@ def run(args) -> int:
     )
     try:
         _, summary = flight.fly(
-            c.bird, args.seconds, eq5=args.eq5, out_dir=folder, progress=not args.quiet
+            c.bird,
+            args.seconds,
+            gains=preset_gains(args),
+            eq5=args.eq5,
+            out_dir=folder,
+            progress=not args.quiet,
         )
     except sim.SimulationInterrupted as e:
         raise interrupted(e, args.out) from None

@@ -14,11 +14,14 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from mjx_bird import model
-    from mjx_bird.morphology import FLIES
+    from mjx_bird.morphology import FLIES, FLIGHT
 
     c = build_model(args)
     d = model.describe(c)
-    d["presets"] = {name: {"flies": flies, "note": note} for name, (flies, note) in FLIES.items()}
+    d["presets"] = {
+        name: {"flies": flies, "flap_frequency_hz": FLIGHT[name].flap_frequency_hz, "note": note}
+        for name, (flies, note) in FLIES.items()
+    }
     if args.json:
         print(json.dumps(d, indent=2))
         return 0
@@ -48,5 +51,6 @@ def run(args) -> int:
     print("    (kp N m/rad, kd N m s/rad, tau_max N m)")
     print("  presets (--morphology offers only those that fly):")
     for name, p in d["presets"].items():
-        print(f"    {name:16s} {'flies' if p['flies'] else 'does not fly'}: {p['note']}")
+        flies = f"flies at {p['flap_frequency_hz']:g} Hz" if p["flies"] else "does not fly"
+        print(f"    {name:16s} {flies}: {p['note']}")
     return 0

@@ -15,6 +15,7 @@ from mjx_bird.cli.common import (
     build_model,
     interrupted,
     plan_flight,
+    preset_gains,
 )
 
 
@@ -58,7 +59,13 @@ def run(args) -> int:
     )
     try:
         rec, m, summary = tracking.track(
-            c.bird, pts, seconds, eq5=args.eq5, progress=not args.quiet, name=name
+            c.bird,
+            pts,
+            seconds,
+            gains=preset_gains(args),
+            eq5=args.eq5,
+            progress=not args.quiet,
+            name=name,
         )
     except sim.SimulationInterrupted as e:
         if e.records is not None:

@@ -22,7 +22,8 @@ Structure (cascaded loops, all gains in ``GuidanceGains``):
             0.06 N m per 10 deg), tail twist = k_tt u + k_r r (0 by default).
 
 Gains were set by hand on the default vehicle (``scripts`` in docs/design.md), and can be tuned
-by gradients (``mjx_bird.grad``). Pure functions; the controller state is a pytree.
+by gradients (``mjx_bird.grad``); other presets fly with their own (``preset_gains``). Pure
+functions; the controller state is a pytree.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from flax import struct
 
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.frames import euler_rpy, wrap_angle
+from mjx_bird.morphology import preset_flight
 
 DEG = math.pi / 180.0
 
@@ -76,6 +78,12 @@ class GuidanceGains:
     k_tt: float = 0.0  # tail twist per unit roll command
     k_r: float = 0.0  # tail twist per rad/s of yaw rate
     spread_trim: float = 0.2698  # tail spread offset: fan 65 deg open (Eq. 12)
+
+
+def preset_gains(name: str) -> GuidanceGains:
+    """The gains morphology preset ``name`` flies with: the defaults above (set on the default
+    vehicle) with the preset's own (``morphology.FLIGHT``)."""
+    return GuidanceGains(**dict(preset_flight(name).gains))
 
 
 @struct.dataclass
