@@ -2,6 +2,7 @@
 
     python experiments/ga_rate.py --population 100 --generations 20 --degrees 4
     python experiments/ga_rate.py --population 32 --generations 5 --degrees 2 --horizon 90
+    python experiments/ga_rate.py --population 100 --generations 20 --degrees 4 --shard
 
 Per repetition: one batched rollout of the population (360 steps, one device) timed beside a
 search of ``--degrees`` degrees (literal with ``--horizon 1``, else the default search with that
@@ -32,15 +33,20 @@ def main() -> None:
     p.add_argument("--degrees", type=int, default=4)
     p.add_argument("--horizon", type=int, default=1)
     p.add_argument("--reps", type=int, default=3)
+    p.add_argument(
+        "--shard", action="store_true", help="split the GA's population across the CPU devices"
+    )
     a = p.parse_args()
     bird = model.build().bird
     start = sim.init(bird, qvel=jnp.zeros(bird.mx.nv).at[0].set(7.0))
     ref = search.reference(bird, start, CosineParams.make(0.3), n_degrees=a.degrees + a.horizon)
     desired = np.asarray(ref.positions)
     if a.horizon == 1:
-        config = search.SearchConfig.literal(a.population, a.generations, elitism=1)
+        config = search.SearchConfig.literal(a.population, a.generations, elitism=1, shard=a.shard)
     else:
-        config = search.SearchConfig(a.population, a.generations, horizon_degrees=a.horizon)
+        config = search.SearchConfig(
+            a.population, a.generations, horizon_degrees=a.horizon, shard=a.shard
+        )
     search.run_search(bird, start, desired, config, seed=0, n_degrees=1)  # compile
     states, params = jax.device_put(bench.make_population(bird, a.population), jax.devices()[0])
     rollout = bench.population_rollout(bird, 360)

@@ -19,21 +19,24 @@ import numpy as np
 
 from mjx_bird import cli, ga_runs, plots
 
+#: The earlier default horizon (90 degrees), with which the variants below were measured.
+H90 = ["--horizon", "90"]
 #: Up to 20 generations per degree, stopping once the horizon's RMS error is below 1 cm.
-ADAPTIVE = ["--generations", "20", "--tolerance", "0.01"]
-#: The compared searches: ``mjx-bird ga`` flags per case (the defaults: P 32, G 5, H 90, the
+ADAPTIVE = [*H90, "--generations", "20", "--tolerance", "0.01"]
+#: The compared searches: ``mjx-bird ga`` flags per case (the defaults: P 32, G 5, H 180, the
 #: error summed over the horizon, the self-adaptive step, 30 asymmetric genes).
 CASES = {
     "literal_p100_g20": ["--literal", "--population", "100", "--generations", "20"],
     "default": [],
-    "default_fixed_step": ["--step", "fixed"],
+    "h90": H90,
+    "h90_fixed_step": [*H90, "--step", "fixed"],
     "adaptive": ADAPTIVE,
     "adaptive_cma_es": [*ADAPTIVE, "--optimizer", "CMA_ES"],
     "adaptive_mirrored": [*ADAPTIVE, "--genes", "mirrored"],
     "adaptive_wingbeat_horizon": [*ADAPTIVE, "--wingbeat-horizon"],
     "adaptive_score_end": [*ADAPTIVE, "--score", "end"],
     "h30": ["--horizon", "30"],
-    "p64": ["--population", "64"],
+    "h90_p64": [*H90, "--population", "64"],
     "mirrored_p64": ["--genes", "mirrored", "--population", "64"],
 }
 

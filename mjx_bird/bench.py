@@ -162,11 +162,15 @@ def ga_generation_compile_s(bird, population: int) -> float:
     return time.perf_counter() - t0
 
 
-def ga_rate(bird, population: int, generations: int, degrees: int, horizon: int = 1) -> dict:
+def ga_rate(
+    bird, population: int, generations: int, degrees: int, horizon: int = 1, reps: int = 3
+) -> dict:
     """Rate of the GA itself (``ga.search.run_search``: ask, evaluation of the population over
     ``horizon`` degrees, tell, per generation; horizon 1 is Algorithm 5.1, otherwise the default
-    search with that horizon) over a few degrees after compilation: evaluations/s and simulated
-    degrees/s (= physics steps/s at one step per degree)."""
+    search with that horizon) over ``degrees`` degrees after compilation and one untimed run (the
+    first run of an executable pays one-time costs, and a literal search of a few degrees lasts
+    a fraction of a second): the median of ``reps`` runs' evaluations/s and
+    simulated degrees/s (= physics steps/s at one step per degree)."""
     from mjx_bird.cosine.generator import CosineParams as P
     from mjx_bird.ga import search as S
 
@@ -176,11 +180,16 @@ def ga_rate(bird, population: int, generations: int, degrees: int, horizon: int 
         config = S.SearchConfig.literal(population, generations, elitism=1)
     else:
         config = S.SearchConfig(population, generations, horizon_degrees=horizon, tolerance=0.0)
-    res = S.run_search(bird, start, np.asarray(ref.positions), config, seed=0, n_degrees=degrees)
+    desired = np.asarray(ref.positions)
+    first = S.run_search(bird, start, desired, config, seed=0, n_degrees=1)  # compile, warm up
+    runs = [
+        S.run_search(bird, start, desired, config, seed=rep, n_degrees=degrees)
+        for rep in range(max(1, reps))
+    ]
     return {
-        "evaluations_per_s": res.ga_evaluations / res.run_s,
-        "simulated_degrees_per_s": res.simulated_degrees / res.run_s,
-        "compile_s": res.compile_s,
+        "evaluations_per_s": float(np.median([r.ga_evaluations / r.run_s for r in runs])),
+        "simulated_degrees_per_s": float(np.median([r.simulated_degrees / r.run_s for r in runs])),
+        "compile_s": first.compile_s,
         "population": population,
         "generations": generations,
         "horizon_degrees": horizon,

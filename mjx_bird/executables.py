@@ -8,13 +8,17 @@ second run in the same process share one compilation, and compile time is measur
   arguments' shapes and the ``static`` keyword arguments, cached;
 - ``jit_compile(fn, *args)``: the same for a closure (not cached: the closure is new each call);
 - ``cached_jit(key, make)``: a ``jax.jit`` function made by ``make()`` once per hashable ``key``
-  (compiled on its first call, as a ``jax.jit`` function is).
+  (compiled on its first call, as a ``jax.jit`` function is);
+- ``use_persistent_cache(directory)``: JAX's persistent compilation cache in ``directory``, so
+  that a later process compiling the same programs loads them from disk (the command line turns
+  it on by default: ``default_cache_dir``).
 
 Part of the physics core's floor: it imports nothing of the package.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Hashable
 
@@ -61,3 +65,42 @@ def cached_jit(key: Hashable, make: Callable[[], Callable]) -> Callable:
     if key not in _JITTED:
         _JITTED[key] = jax.jit(make())
     return _JITTED[key]
+
+
+#: Environment variable naming the command line's compilation cache folder ("off": none).
+CACHE_ENV = "MJX_BIRD_CACHE"
+#: Programs that compile faster than this (s) are not written to the persistent cache (0: every
+#: program is, so that which programs a run caches does not depend on the machine's load).
+CACHE_MIN_COMPILE_S = 0.0
+
+
+def default_cache_dir() -> str | None:
+    """The persistent cache folder: ``$MJX_BIRD_CACHE`` (``off`` or empty: no cache), else
+    ``$XDG_CACHE_HOME/mjx_bird/xla`` (``~/.cache/mjx_bird/xla``)."""
+    env = os.environ.get(CACHE_ENV)
+    if env is not None:
+        return None if env.strip().lower() in ("", "off", "0", "none") else env
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "mjx_bird", "xla")
+
+
+def use_persistent_cache(directory: str | None) -> str | None:
+    """Turn on JAX's persistent compilation cache in ``directory`` (made if missing); None, or
+    a folder that cannot be made or written, leaves it off. Returns the folder used, or None.
+
+    The cache keys every program on its HLO, the compile options, the backend and the JAX
+    version, so a changed program or library compiles anew; a cached program is the same
+    executable (a run loaded from the cache repeats a compiled one bit for bit: tests/test_cli.py).
+    """
+    if not directory:
+        return None
+    try:
+        os.makedirs(directory, exist_ok=True)
+        if not os.access(directory, os.W_OK | os.X_OK):
+            return None
+    except OSError:
+        return None
+    jax.config.update("jax_compilation_cache_dir", os.path.abspath(directory))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return directory

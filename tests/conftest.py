@@ -8,6 +8,7 @@ arguments.
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import textwrap
@@ -24,6 +25,11 @@ from mujoco import mjx
 from mjx_bird import model, sim
 from mjx_bird.aero import aero
 from mjx_bird.cosine.generator import CosineParams, cosine_controller
+
+# The command line's persistent compilation cache stays off in tests (and in the command-line
+# subprocesses they start), so every test compiles what it runs; tests/test_cli.py turns it on
+# in a folder of its own to check it.
+os.environ["MJX_BIRD_CACHE"] = "off"
 
 #: Steps of the aero-off PD rollout (tests 1, 5, 12): 300 steps = 0.56 s at dt = 1/540 s.
 N_HOLD = 300

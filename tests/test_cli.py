@@ -171,3 +171,29 @@ def test_info_of_a_preset_gives_its_own_flapping_frequency(capsys):
     assert 3.1 <= d["pennycuick_frequency_hz"] <= 3.5
     assert cli.main(["info", "--morphology", "herring_gull", "--frequency", "2", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["flap_frequency_hz"] == 2.0
+
+
+def test_the_persistent_compilation_cache_is_filled_once_and_repeats_the_run(tmp_path):
+    """The first run writes its compiled programs to --cache-dir; a second run with the same
+    shapes loads them (writes nothing new) and flies exactly the same flight."""
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    cache = tmp_path / "cache"
+    env = {**os.environ, "MJX_BIRD_CACHE": "off"}  # the flag alone turns it on
+
+    def fly(out):
+        argv = [sys.executable, "-m", "mjx_bird.cli", "--cache-dir", str(cache), "fly"]
+        argv += ["--seconds", "0.2", "--out", str(tmp_path / out), "--quiet"]
+        subprocess.run(argv, check=True, env=env, timeout=600, capture_output=True)
+        return sorted(os.listdir(cache))
+
+    first = fly("a")
+    assert len(first) > 0
+    assert fly("b") == first
+    a, b = (np.load(tmp_path / o / "record.npz") for o in ("a", "b"))
+    assert sorted(a.files) == sorted(b.files)
+    for k in a.files:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)

@@ -9,6 +9,7 @@ reference.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -582,6 +583,16 @@ def test_horizon_search_counts_both_units(horizon_run):
     assert res.ga_evaluations == (P * G + P) * N_DEG
     np.testing.assert_array_equal(res.degrees, (P * G + P) * H)
     assert res.simulated_degrees == (P * G + P) * H * N_DEG + N_DEG
+
+
+def test_tolerance_stops_a_degree_after_min_generations(bird, start, reference):
+    """A tolerance every individual meets (9 m RMS) stops each degree's generations at once,
+    but not before ``min_generations``: 2 of G = 3 here, and the counters say so."""
+    config = dataclasses.replace(HORIZON, tolerance=9.0, min_generations=2)
+    res = search.run_search(bird, start, reference.positions, config, seed=1)
+    np.testing.assert_array_equal(res.generations, 2)
+    np.testing.assert_array_equal(res.evaluations, P * 2)
+    assert res.ga_evaluations == (P * 2 + P) * N_DEG
 
 
 def test_self_adaptive_step_beats_the_fixed_one_on_the_sphere():

@@ -69,6 +69,16 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument(
+        "--cache-dir",
+        metavar="DIR",
+        help="folder of the persistent compilation cache (a second run with the same shapes "
+        "loads its compiled programs instead of compiling them; default $MJX_BIRD_CACHE, else "
+        "~/.cache/mjx_bird/xla)",
+    )
+    parser.add_argument(
+        "--no-cache", action="store_true", help="compile everything anew (no persistent cache)"
+    )
     sub = parser.add_subparsers(dest="cmd", required=True)
     for name, helptext in SUBCOMMANDS.items():
         p = sub.add_parser(
@@ -101,6 +111,10 @@ def main(argv=None) -> int:
         parallel.use_all_cores(quiet=True)  # one CPU device per core, if JAX has not started
         args = build_parser().parse_args(argv)
         cmd = args.cmd
+        from mjx_bird import executables
+
+        cache = None if args.no_cache else (args.cache_dir or executables.default_cache_dir())
+        executables.use_persistent_cache(cache)
         return int(_module(args.cmd).run(args) or 0)
     except (Exception, KeyboardInterrupt) as e:
         return report(cmd or "", e)

@@ -41,6 +41,7 @@ DEFAULTS = {
     "wingbeat_horizon": _TRACE.wingbeat_horizon,
     "wingbeat_generations": _TRACE.wingbeat_generations,
     "tolerance": _TRACE.tolerance,
+    "min_generations": _TRACE.min_generations,
     "literal": False,
     "crossover_rate": None,  # None: the optimiser's default (PaperGA: 0.8)
     "mutation_rate": None,  # PaperGA: 1/18
@@ -68,6 +69,7 @@ LITERAL = {
     "wingbeat_horizon": _LITERAL.wingbeat_horizon,
     "wingbeat_generations": _LITERAL.wingbeat_generations,
     "tolerance": _LITERAL.tolerance,
+    "min_generations": _LITERAL.min_generations,
 }
 
 
@@ -142,6 +144,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         type=float,
         help="m: stop a degree's generations once the best RMS error over the horizon is below "
         f"it, in [0, 10) (default {d['tolerance']}; 0: always G)",
+    )
+    a(
+        "--min-generations",
+        type=int,
+        help="with --tolerance: generations every degree runs before the tolerance may stop it, "
+        f"in [0, --generations] (default {d['min_generations']})",
     )
     a(
         "--literal",
@@ -269,6 +277,7 @@ def search_config(settings: dict) -> SearchConfig:
         wingbeat_horizon=bool(settings["wingbeat_horizon"]),
         wingbeat_generations=settings["wingbeat_generations"],
         tolerance=float(settings["tolerance"]),
+        min_generations=settings["min_generations"],
     )
 
 
@@ -293,6 +302,11 @@ def check_settings(settings: dict) -> None:
         raise ValueError(f"--population must be in [2, 100000], got {settings['population']}")
     if settings["generations"] < 1 or settings["generations"] > 100_000:
         raise ValueError(f"--generations must be in [1, 100000], got {settings['generations']}")
+    if not 0 <= settings["min_generations"] <= settings["generations"]:
+        raise ValueError(
+            f"--min-generations must be in [0, --generations = {settings['generations']}], "
+            f"got {settings['min_generations']}"
+        )
     if not 1 <= settings["wingbeats"] <= 1000:
         raise ValueError(f"--wingbeats must be in [1, 1000], got {settings['wingbeats']}")
     if not 0 <= settings["seed"] < 2**31:

@@ -49,7 +49,10 @@ class SearchConfig:
     - population_size P, generations G per degree (at most, see ``tolerance``);
     - optimizer: a name of ``OPTIMIZERS``;
     - elitism: best individuals kept unchanged (``paper_ga`` only; 0 in the paper);
-    - horizon_degrees H: degrees each individual is flown and scored over (1 = Algorithm 5.1);
+    - horizon_degrees H: degrees each individual is flown and scored over (1 = Algorithm 5.1).
+      The default, half a wingbeat, held cruise and turn of the combined flight within 0.052 m
+      over 3 wingbeats for seeds 0 and 1; at 90 degrees the search lost one of the four (the
+      vehicle's slow speed and height mode does not show in a quarter wingbeat; README);
     - score: ``sum``, the mean error over the horizon's degrees, or ``end``, the error after it;
     - step: ``paper_ga``'s mutation step, ``fixed`` (the paper's) or ``self_adaptive``;
     - genes: ``mirrored`` (the paper's 18) or ``asymmetric`` (30, each wing its own). The
@@ -70,20 +73,22 @@ class SearchConfig:
     - tolerance (m): stop a degree's generations once the best individual's RMS 3D error over the
       horizon is below it (0, the default: always run G). ``generations=20, tolerance=0.01``
       runs as many of up to 20 generations as a degree needs (about one where the flight is
-      easy, all 20 where the reference turns): it held the turn of the combined flight within
+      easy, all 20 where the reference turns): at H = 90 it held the turn of the combined flight within
       0.027 m where G = 5 lost it by 0.17 m, but drifted 0.24 m in cruise where G = 5 held
       0.021 m (README);
+    - min_generations: with ``tolerance``, generations every degree runs before the tolerance
+      may stop it (0, the default);
     - shard: split each generation's population across the CPU devices (``parallel``; identical
       results; used only with several devices and a P that splits evenly). A literal generation
       is one physics step per individual, too little to pay for the devices' synchronisation
-      (measured P = 100, G = 20, H = 1: 33.6k evaluations/s on one device, 12.5k on two).
+      (measured P = 100, G = 20, H = 1: 124-126k evaluations/s on one device, 68-72k on two).
     """
 
     population_size: int = 32
     generations: int = 5
     optimizer: str = "paper_ga"
     elitism: int = 1
-    horizon_degrees: int = 90
+    horizon_degrees: int = 180
     score: str = "sum"
     step: str = "self_adaptive"
     genes: str = "asymmetric"
@@ -92,6 +97,7 @@ class SearchConfig:
     wingbeat_generations: int = 0
     reevaluate: bool = True
     tolerance: float = 0.0
+    min_generations: int = 0
     shard: bool = False
 
     @classmethod
@@ -108,6 +114,7 @@ class SearchConfig:
             wingbeat_horizon=False,
             wingbeat_generations=0,
             tolerance=0.0,
+            min_generations=0,
         )
         return cls(population_size, generations, **{**settings, **kw})
 
@@ -167,6 +174,13 @@ class SearchConfig:
             raise ValueError(
                 f"wingbeat_generations must be an integer in [0, 100000], got "
                 f"{self.wingbeat_generations}"
+            )
+        if int(self.min_generations) != self.min_generations or not (
+            0 <= self.min_generations <= self.generations
+        ):
+            raise ValueError(
+                f"min_generations must be an integer in [0, generations = {self.generations}], "
+                f"got {self.min_generations}"
             )
         if not (0.0 <= float(self.tolerance) < 10.0):
             raise ValueError(f"tolerance must be in [0, 10) m, got {self.tolerance}")

@@ -247,7 +247,7 @@ def search_degree(
 
     def more(loop):
         g, (_, best, _) = loop
-        return (g <= generations) & ~(best.fitness < good_enough)
+        return (g <= generations) & ((g <= config.min_generations) | ~(best.fitness < good_enough))
 
     def body(loop):
         g, c = loop
