@@ -106,7 +106,7 @@ def population_rate(
     if all_devices:
         states, params = parallel.shard((states, params))
     else:
-        states, params = jax.device_put((states, params), jax.devices()[0])
+        states, params = jax.device_put((states, params), jax.local_devices()[0])
     fn = population_rollout(bird, n_steps)
     t0 = time.perf_counter()
     jax.block_until_ready(fn(states, params))

@@ -367,7 +367,8 @@ def build(morph: Morphology | None = None, physics: Physics | None = None, **kw)
     kp, kd = servo_gains(mj, morph)
     lims = np.array(morph.joint_limits)
     bird = BirdModel(
-        mx=mjx.put_model(mj, impl="jax"),
+        # on this process's first device (MJX's default is process 0's in a multi-process job)
+        mx=mjx.put_model(mj, impl="jax", device=jax.local_devices()[0]),
         kp=jnp.asarray(kp, jnp.float32),
         kd=jnp.asarray(kd, jnp.float32),
         torque_limit=jnp.asarray(morph.torque_limit, jnp.float32),

@@ -72,7 +72,9 @@ def init(bird, qpos=None, qvel=None, theta: float = 0.0, time: float = 0.0) -> S
     Raises ValueError for a qpos/qvel of the wrong shape or any non-finite input: a rollout from
     such a state would only report a NaN one step later.
     """
-    d = mjx.make_data(bird.mx, impl="jax")
+    # This process's first device: MJX's default, jax.devices()[0], is process 0's device in a
+    # multi-process job (the same device in a single process).
+    d = mjx.make_data(bird.mx, impl="jax", device=jax.local_devices()[0])
     for name, value, like in (("qpos", qpos, d.qpos), ("qvel", qvel, d.qvel)):
         if value is not None:
             _check_input(name, value, like.shape)
