@@ -63,8 +63,11 @@ KNOWN_OUTPUTS = {
         "tracking_before_after.csv",
         "tracking_before_after.md",
     ),
+    "sweep": ("sweep.json", "results.csv", "results.json", "summary.json"),
 }
-MANIFESTS = ("summary.json", "render.json")
+#: A sweep's ``sweep.json`` lists the files it plans from its start: the manifest of a sweep
+#: that has not finished (``summary.json`` replaces it as the manifest once it has).
+MANIFESTS = ("summary.json", "render.json", "sweep.json")
 #: A folder a run may hold beside its files: renders of a flight go to ``<flight>/render``.
 SUBFOLDERS = ("render",)
 

@@ -7,7 +7,7 @@ import pytest
 
 from mjx_bird import cli
 
-SUBCOMMANDS = ("info", "fly", "track", "ga", "render", "bench", "optimize")
+SUBCOMMANDS = ("info", "fly", "track", "ga", "render", "bench", "optimize", "sweep")
 
 
 @pytest.mark.parametrize("cmd", SUBCOMMANDS)

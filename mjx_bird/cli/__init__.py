@@ -1,5 +1,5 @@
 """``mjx-bird``: the command line. One module per subcommand (``info``, ``fly``, ``track``,
-``ga``, ``optimize``, ``render``, ``bench``), each with ``add_arguments(parser)`` and
+``ga``, ``optimize``, ``render``, ``bench``, ``sweep``), each with ``add_arguments(parser)`` and
 ``run(args) -> int``; ``common`` holds the shared options and the flag helpers.
 
 Floor 4: imports every floor below and is imported by nothing of the package. Each subcommand
@@ -24,7 +24,11 @@ SUBCOMMANDS = {
     "render": "contact sheet, video and plots of a recorded flight",
     "bench": "benchmarks: C MuJoCo vs batched MJX, GA projection, gradients",
     "optimize": "gradient-based wingbeat optimisation vs GA and CMA-ES",
+    "sweep": "a grid or random sample of guidance, gait and path parameters, resumable",
 }
+#: Subcommands that split their work across the processes of a multi-process job
+#: (``parallel.initialize_distributed``: only where the environment names one).
+DISTRIBUTED = ("sweep",)
 
 #: Exit codes of every subcommand (``exit_code`` maps an exception to its code).
 EXIT_CODES = (
@@ -99,6 +103,8 @@ def main(argv=None) -> int:
         from mjx_bird import parallel
 
         parallel.use_all_cores(quiet=True)  # one CPU device per core, if JAX has not started
+        if _subcommand(argv) in DISTRIBUTED:
+            parallel.initialize_distributed()  # before the parser's imports start JAX
         args = build_parser().parse_args(argv)
         cmd = args.cmd
         return int(_module(args.cmd).run(args) or 0)
@@ -107,6 +113,11 @@ def main(argv=None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _subcommand(argv) -> str | None:
+    words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
+    return words[0] if words else None
 
 
 def _raise_interrupt(signum, frame):
