@@ -76,7 +76,7 @@ def main() -> int:
             com=com,
             ga_fitness=res.fitness,
             ga_genes=res.genes,
-            ga_com=res.com,
+            ga_committed_com=res.com,
             ga_evaluations=res.evaluations,
             **{f"ga_{k}": v for k, v in res.records.items()},
         )
