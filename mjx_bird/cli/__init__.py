@@ -130,8 +130,18 @@ def main(argv=None) -> int:
 
 
 def _subcommand(argv) -> str | None:
-    words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
-    return words[0] if words else None
+    """The subcommand's name: the first word that is neither an option nor the value of one of
+    the top-level options that take a value (``--cache-dir DIR``)."""
+    words = list(sys.argv[1:] if argv is None else argv)
+    i = 0
+    while i < len(words):
+        if words[i] == "--cache-dir":
+            i += 2
+        elif words[i].startswith("-"):
+            i += 1
+        else:
+            return words[i]
+    return None
 
 
 def _raise_interrupt(signum, frame):
