@@ -11,6 +11,10 @@ Eqs. 11-12). The force on surface i, with v the air velocity relative to the sur
 - Eq. (8)  F_L = 1/2 c_l(alpha) rho S |v|^2 l,  Eq. (9)  F_D = 1/2 c_d(alpha) rho S |v|^2 d
 - Eq. (10) F_aero = sum_i F_L^i + F_D^i, applied as a wrench on each site's body.
 
+v = w - u, with u the velocity of the surface centre and w the air velocity there: ``Physics.wind``
+plus, when a ``wind.Air`` is given, its steady wind, gusts and turbulence at the step's time and
+that point (``wind.velocity``). With no ``Air`` the wind term is skipped at trace time.
+
 The products are rearranged so no division by |v| or |d x n| appears unguarded: the function and
 its gradient are finite at |v| = 0 and at v parallel to n (tests/test_aero.py).
 """
@@ -24,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_bird.constants import NSURFACE, TAIL_SURFACE
+from mjx_bird.wind import velocity as air_velocity
 
 # Fig. 7 control points, (alpha [deg], coefficient). The printed "x_4 = (-90, 0.5)" duplicates
 # x_0's abscissa; read as (+90, 0.5), the only reading that gives a function of alpha.
@@ -165,16 +170,23 @@ def surface_areas(bird, qpos: jax.Array) -> jax.Array:
     return bird.site_area.at[TAIL_SURFACE].set(st)
 
 
-def aero(bird, d, wind: jax.Array | None = None):
+def aero(bird, d, wind: jax.Array | None = None, air=None):
     """Aerodynamic forces of the current state.
+
+    ``wind``: air velocity (3,) or per surface (9, 3), m/s (default ``Physics.wind``); ``air``: a
+    ``wind.Air`` whose velocity at the state's time and each surface centre is added to it (None:
+    skipped, nothing is evaluated).
 
     Returns a dict with ``xfrc`` (nbody, 6): the wrench [force; torque about the body's centre of
     mass] for ``Data.xfrc_applied``; and per surface ``lift``, ``drag`` (9, 3) N, ``alpha`` (9,)
-    rad, ``pos`` (9, 3) m.
+    rad, ``pos`` (9, 3) m; with ``air``, also ``air_velocity`` (9, 3) m/s, the wind each surface
+    met.
     """
     if wind is None:
         wind = jnp.asarray(bird.physics.wind, jnp.float32)
     pos, normal, vel = surface_state(bird, d)
+    if air is not None:
+        wind = wind + air_velocity(air, d.time, pos).astype(pos.dtype)
     area = surface_areas(bird, d.qpos)
     lift, drag, alpha = surface_forces(wind - vel, normal, area, bird.physics.air_density)
     force = lift + drag
@@ -183,4 +195,7 @@ def aero(bird, d, wind: jax.Array | None = None):
     wrench = jnp.concatenate([force, torque], axis=-1)
     xfrc = jax.ops.segment_sum(wrench, body, num_segments=bird.nbody)
     assert lift.shape[0] == NSURFACE
-    return {"xfrc": xfrc, "lift": lift, "drag": drag, "alpha": alpha, "pos": pos}
+    out = {"xfrc": xfrc, "lift": lift, "drag": drag, "alpha": alpha, "pos": pos}
+    if air is not None:
+        out["air_velocity"] = wind
+    return out

@@ -139,8 +139,10 @@ def fly(
     eq5: str = "range",
     out_dir: str | RunFolder | None = None,
     progress: bool = True,
+    air=None,
 ) -> tuple[dict, dict]:
-    """Free flight from rest at the perch; returns (records, summary) and writes out_dir.
+    """Free flight from rest at the perch, in still air or in the ``wind.AirSpec`` ``air``;
+    returns (records, summary) and writes out_dir.
 
     On Ctrl-C the flight simulated so far is written to out_dir as a partial record (summary
     ``partial: true``) and ``sim.SimulationInterrupted`` is raised again.
@@ -160,19 +162,26 @@ def fly(
             controller_key=("fly", eq5, gains),
             progress=progress,
             desc="fly",
+            air=None if air is None else air.air(),
         )
     except sim.SimulationInterrupted as e:
         if out_dir and e.records is not None:
-            summary = interrupted_summary(e, _fly_summary(bird, e.records, seconds, eq5, gains, t0))
+            summary = _fly_summary(bird, e.records, seconds, eq5, gains, t0, air)
+            summary = interrupted_summary(e, summary)
             write_outputs(out_dir, bird, e.records, summary)
         raise
-    summary = _fly_summary(bird, records, seconds, eq5, gains, t0)
+    summary = _fly_summary(bird, records, seconds, eq5, gains, t0, air)
     if out_dir:
         write_outputs(out_dir, bird, records, summary)
     return records, summary
 
 
-def _fly_summary(bird, records, seconds, eq5, gains, t0) -> dict:
+def air_summary(air) -> dict | None:
+    """The ``summary.json`` entry of a ``wind.AirSpec`` (None: still air)."""
+    return None if air is None else air.to_dict()
+
+
+def _fly_summary(bird, records, seconds, eq5, gains, t0, air=None) -> dict:
     wall = time.time() - t0
     return {
         "command": "fly",
@@ -182,6 +191,7 @@ def _fly_summary(bird, records, seconds, eq5, gains, t0) -> dict:
             "morphology": bird.morph.name,
             "flap_frequency_hz": bird.physics.flap_frequency_hz,
             "steps_per_degree": bird.physics.steps_per_degree,
+            "air": air_summary(air),
         },
         "gains": {k: float(v) for k, v in gains.__dict__.items()},
         "flight": flight_summary(bird, records),

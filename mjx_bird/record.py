@@ -3,7 +3,9 @@
 ``record.npz`` holds, for every physics step k: ``time[k]`` (s), the state the step started from
 ``qpos[k]``, ``qvel[k]`` (the state its aerodynamics were computed from), the ``ctrl[k]`` (N m) and
 ``xfrc_applied[k]`` (nbody x 6, N and N m) applied during it, plus ``q_d[k]`` (rad), ``theta[k]``
-(rad) and ``com[k]`` (m, the mass centre of that state). ``model.xml`` is the exact MJCF used.
+(rad) and ``com[k]`` (m, the mass centre of that state); a flight in moving air (``wind.Air``)
+also holds ``air_velocity[k]`` (9 x 3, m/s), the air velocity at each surface centre that step's
+aerodynamics met (a record without it was flown in still air). ``model.xml`` is the exact MJCF used.
 """
 
 from __future__ import annotations
@@ -14,9 +16,20 @@ import zipfile
 import mujoco
 import numpy as np
 
+from mjx_bird.constants import NSURFACE
 from mjx_bird.writers import write_npz, write_text
 
-RECORD_KEYS = ("time", "qpos", "qvel", "ctrl", "xfrc_applied", "q_d", "theta", "com")
+RECORD_KEYS = (
+    "time",
+    "qpos",
+    "qvel",
+    "ctrl",
+    "xfrc_applied",
+    "q_d",
+    "theta",
+    "com",
+    "air_velocity",
+)
 
 
 def save_record(out_dir: str, recs: dict, xml: str, extra: dict | None = None) -> str:
@@ -80,6 +93,12 @@ def check_record(rec: dict, mj: mujoco.MjModel, source: str = "record") -> None:
             raise ValueError(
                 f"{source}: {k!r} has shape {a.shape}, expected ({len(t)}, {sizes[k]}) "
                 f"for model.xml"
+            )
+    if "air_velocity" in rec:
+        a = rec["air_velocity"]
+        if not np.issubdtype(a.dtype, np.number) or a.shape != (len(t), NSURFACE, 3):
+            raise ValueError(
+                f"{source}: 'air_velocity' has shape {a.shape}, expected ({len(t)}, {NSURFACE}, 3)"
             )
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise ValueError(f"{source}: 'time' is not finite and increasing")

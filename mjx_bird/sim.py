@@ -117,38 +117,44 @@ def mass_centre_of(bird, d) -> jax.Array:
     return d.subtree_com[bird.trunk_id]
 
 
-def _dynamics(bird, d, ctrl, aero_on: bool):
+def _dynamics(bird, d, ctrl, aero_on: bool, air=None):
     m = bird.mx
     tree = bird.physics.dynamics == "tree"
     d = d.replace(ctrl=ctrl)
     d = dynamics.position(m, d) if tree else mjx.fwd_position(m, d)
     d = dynamics.velocity(m, d) if tree else mjx.fwd_velocity(m, d)
+    extra = {}
     if aero_on:
-        a = aero(bird, d)
+        a = aero(bird, d) if air is None else aero(bird, d, air=air)
         xfrc = a["xfrc"]
+        if air is not None:
+            extra["air_velocity"] = a["air_velocity"]
     else:
         xfrc = jnp.zeros_like(d.xfrc_applied)
     d = d.replace(xfrc_applied=xfrc)
     d = mjx.fwd_actuation(m, d)
     com = mass_centre(bird, d)
     if tree:
-        return dynamics.euler(m, d, bird.physics.solve), xfrc, com
+        return dynamics.euler(m, d, bird.physics.solve), xfrc, com, extra
     d = mjx.fwd_acceleration(m, d)
     # No constraint rows (constraint flag disabled): qacc is the unconstrained acceleration.
     d = d.replace(qacc=d.qacc_smooth)
     d = mjx.euler(m, d)
-    return d, xfrc, com
+    return d, xfrc, com, extra
 
 
-def step(bird, state: State, q_d: jax.Array, qd_dot: jax.Array, aero_on: bool = True):
-    """Advance one physics step under joint targets q_d (rad) and their rates (rad/s).
+def step(bird, state: State, q_d: jax.Array, qd_dot: jax.Array, aero_on: bool = True, air=None):
+    """Advance one physics step under joint targets q_d (rad) and their rates (rad/s), in still
+    air or in the ``wind.Air`` ``air`` (which changes only the aerodynamics' relative air
+    velocity).
 
     Returns (new_state, info) with info = {ctrl (15,), xfrc (nbody, 6), com (3,)}: the torque and
-    wrench applied during the step and the mass centre of the state the step started from.
+    wrench applied during the step and the mass centre of the state the step started from; with
+    ``air``, also ``air_velocity`` (9, 3) m/s, the wind at each surface centre.
     """
     d0 = state.data
     ctrl = pd_torque(bird, d0.qpos, d0.qvel, q_d, qd_dot)
-    d, xfrc, com = _dynamics(bird, d0, ctrl, aero_on)
+    d, xfrc, com, extra = _dynamics(bird, d0, ctrl, aero_on, air)
     omega = 2.0 * jnp.pi * bird.physics.flap_frequency_hz
     theta = jnp.mod(state.theta + omega * bird.dt, 2.0 * jnp.pi)
     code = jnp.where(
@@ -167,7 +173,7 @@ def step(bird, state: State, q_d: jax.Array, qd_dot: jax.Array, aero_on: bool = 
         fail=jnp.where(state.fail == OK, code, state.fail),
         fail_time=jnp.where(first, d0.time, state.fail_time),
     )
-    return new, {"ctrl": ctrl, "xfrc": xfrc, "com": com}
+    return new, {"ctrl": ctrl, "xfrc": xfrc, "com": com, **extra}
 
 
 # A controller maps (bird, state, controller_state) -> ((q_d, qd_dot), controller_state).
@@ -182,12 +188,15 @@ def rollout(
     n_steps: int,
     aero_on: bool = True,
     record: bool = True,
+    air=None,
 ):
-    """``lax.scan`` of ``step`` under a controller for n_steps (static, an int >= 1).
+    """``lax.scan`` of ``step`` under a controller for n_steps (static, an int >= 1), in the
+    ``wind.Air`` ``air`` (None: still air, today's program).
 
     Returns (final_state, final_ctrl_state, records). Records (if ``record``) hold, for every step
     k, the state the step started from (time, qpos, qvel, theta, com) and the ctrl and
-    xfrc_applied applied during it, plus the joint targets.
+    xfrc_applied applied during it, plus the joint targets; with ``air``, the ``air_velocity``
+    (9, 3) at every surface.
     """
 
     if isinstance(n_steps, bool) or int(n_steps) != n_steps or n_steps < 1:
@@ -197,7 +206,7 @@ def rollout(
     def body(carry, _):
         s, cs = carry
         (q_d, qd_dot), cs = controller(bird, s, cs)
-        s1, info = step(bird, s, q_d, qd_dot, aero_on)
+        s1, info = step(bird, s, q_d, qd_dot, aero_on, air)
         rec = None
         if record:
             rec = {
@@ -210,6 +219,8 @@ def rollout(
                 "xfrc_applied": info["xfrc"],
                 "q_d": q_d,
             }
+            if "air_velocity" in info:
+                rec["air_velocity"] = info["air_velocity"]
         return (s1, cs), rec
 
     (state, ctrl_state), recs = jax.lax.scan(body, (state, ctrl_state), None, length=n_steps)
@@ -242,8 +253,8 @@ def check(state: State, what: str = "simulation") -> None:
 
 def _chunk_fn(bird, controller_key, controller, n_steps):
     def make():
-        def run(bird, state, cstate):
-            return rollout(bird, state, controller, cstate, n_steps)
+        def run(bird, state, cstate, air=None):
+            return rollout(bird, state, controller, cstate, n_steps, air=air)
 
         return run
 
@@ -260,10 +271,11 @@ def simulate(
     chunk_seconds: float = 2.0,
     progress: bool = True,
     desc: str = "flight",
+    air=None,
 ):
     """Run ``controller`` for ``seconds`` of simulated time in jitted chunks of ``chunk_seconds``
-    (one compile, an optional progress bar on stderr, no giant scan); returns (state, cstate,
-    records).
+    (one compile, an optional progress bar on stderr, no giant scan), in still air or in the
+    ``wind.Air`` ``air``; returns (state, cstate, records).
 
     Records are NumPy arrays concatenated over chunks (see ``sim.rollout``). Raises
     ``sim.SimulationDiverged`` naming the time and reason if the state fails.
@@ -290,7 +302,8 @@ def simulate(
     done = 0
     try:
         while done < n_total:
-            new_state, new_cstate, recs = fn(bird, state, cstate)
+            args = (bird, state, cstate) if air is None else (bird, state, cstate, air)
+            new_state, new_cstate, recs = fn(*args)
             recs = jax.tree.map(np.asarray, recs)
             take = min(n_chunk, n_total - done)
             # A chunk counts only once it is whole on the host: an interrupt before this line

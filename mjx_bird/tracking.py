@@ -45,8 +45,10 @@ def track(
     progress: bool = True,
     name: str = "path",
     state=None,
+    air=None,
 ):
-    """Fly the path from rest at the perch (or from ``state``); returns (records, metrics, summary).
+    """Fly the path from rest at the perch (or from ``state``), in still air or in the
+    ``wind.AirSpec`` ``air``; returns (records, metrics, summary).
 
     On Ctrl-C raises ``sim.SimulationInterrupted`` whose ``summary`` and ``metrics`` describe the
     flight simulated so far (``partial: true``); ``write_track_outputs`` saves it.
@@ -68,13 +70,14 @@ def track(
             controller_key=("track", name, points.tobytes(), gains, fgains, eq5),
             progress=progress,
             desc=f"track {name}",
+            air=None if air is None else air.air(),
         )
     except sim.SimulationInterrupted as e:
         if e.records is not None:
-            e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0)
+            e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0, air)
             e.summary = flight.interrupted_summary(e, s)
         raise
-    m, summary = _summary(bird, points, records, seconds, gains, fgains, name, t0)
+    m, summary = _summary(bird, points, records, seconds, gains, fgains, name, t0, air)
     return records, m, summary
 
 
@@ -91,7 +94,7 @@ def planned_seconds(perch_height: float, points: np.ndarray, limit: float | None
     return t
 
 
-def _summary(bird, points, records, seconds, gains, fgains, name, t0) -> tuple[dict, dict]:
+def _summary(bird, points, records, seconds, gains, fgains, name, t0, air=None) -> tuple:
     wall = time.time() - t0
     m = path_metrics(records["time"], records["com"], points)
     summary = {
@@ -99,6 +102,7 @@ def _summary(bird, points, records, seconds, gains, fgains, name, t0) -> tuple[d
         "path": name,
         "n_points": int(len(points)),
         "seconds": seconds,
+        "air": flight.air_summary(air),
         "wall_time_s": wall,
         "mean_error_3d_m": m["mean_error_3d_m"],
         "max_error_3d_m": m["max_error_3d_m"],

@@ -66,9 +66,11 @@ def site_ids(mj):
 def aero(mj, d, morph, rho, wind=(0.0, 0.0, 0.0)):
     """Forces of the 9 surfaces on C MuJoCo data (after ``mj_forward``), float64.
 
+    ``wind``: the air velocity (3,), or per surface (9, 3) as a record's ``air_velocity`` holds it.
     Returns lift, drag (9, 3) N, alpha (9,) rad, and xfrc (nbody, 6): per body the summed force and
     the torque about the body's mass centre ``xipos`` (the point ``xfrc_applied`` acts at).
     """
+    wind = np.broadcast_to(np.asarray(wind, float), (len(SITE_NAMES), 3))
     sids = site_ids(mj)
     jid = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, "tail_spread")
     q15 = d.qpos[mj.jnt_qposadr[jid]]
@@ -79,7 +81,7 @@ def aero(mj, d, morph, rho, wind=(0.0, 0.0, 0.0)):
     res = np.zeros(6)
     for k, i in enumerate(sids):
         mujoco.mj_objectVelocity(mj, d, mujoco.mjtObj.mjOBJ_SITE, i, res, 0)  # [ang; lin], world
-        v_rel = np.asarray(wind, float) - res[3:]
+        v_rel = wind[k] - res[3:]
         n = d.site_xmat[i].reshape(3, 3)[:, 2]
         if k == TAIL_SURFACE:
             area = tail_area(q15, morph.tail_length, morph.tail_limits[1][1], morph.tail_phi_gain)

@@ -193,3 +193,158 @@ def interrupted(e, out: str) -> KeyboardInterrupt:
     if e.records is None:
         return KeyboardInterrupt(f"{e}; nothing was simulated, nothing written")
     return KeyboardInterrupt(f"{e}; partial record written to {out}/ (summary.json partial: true)")
+
+
+# ----------------------------------------------------------------------------------------------
+# The air: --wind, --gust, --turbulence, --wind-seed, --air FILE.json (``wind.AirSpec``)
+# ----------------------------------------------------------------------------------------------
+
+
+def _wind_vector(text):
+    from mjx_bird.wind import MAX_WIND
+
+    parts = text.split(",")
+    try:
+        v = tuple(float(p) for p in parts)
+    except ValueError:
+        v = ()
+    if len(v) != 3 or not all(math.isfinite(x) and abs(x) <= MAX_WIND for x in v):
+        raise argparse.ArgumentTypeError(
+            f"--wind must be VX,VY,VZ, each in [-{MAX_WIND:g}, {MAX_WIND:g}] m/s, got {text!r}"
+        )
+    return v
+
+
+_GUST_FORM = "U,H,START[,DX,DY,DZ] (START t=SECONDS or x=|y=|z=METRES)"
+
+
+def _gust(text):
+    """--gust U,H,START[,DX,DY,DZ] -> wind.GustSpec: amplitude U (m/s), gradient distance H (m),
+    START ``t=30`` (a gust in time, from 30 s, penetrated at the cruise speed) or ``x=120``
+    (fixed in space, starting at the plane x = 120 m, penetrated along +x; also y=, z=), and the
+    direction of the gust velocity (default 0,0,1: up)."""
+    from mjx_bird.wind import GustSpec
+
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) not in (3, 6):
+        raise argparse.ArgumentTypeError(f"--gust must be {_GUST_FORM}, got {text!r}")
+    try:
+        u, h = float(parts[0]), float(parts[1])
+        direction = tuple(float(p) for p in parts[3:]) or (0.0, 0.0, 1.0)
+        key, _, value = parts[2].rpartition("=")
+        start = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--gust must be {_GUST_FORM}, got {text!r}") from None
+    if key in ("", "t"):
+        spec = GustSpec(u, h, direction, start_time=start)
+    elif key in ("x", "y", "z"):
+        normal = tuple(float(key == a) for a in "xyz")
+        spec = GustSpec(
+            u, h, direction, None, front_point=tuple(start * n for n in normal), front_normal=normal
+        )
+    else:
+        raise argparse.ArgumentTypeError(f"--gust START must be t=, x=, y= or z=, got {parts[2]!r}")
+    try:
+        return spec.validate("--gust")
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _onset(text):
+    from mjx_bird.wind import MAX_TIME
+
+    try:
+        v = tuple(float(p) for p in text.split(","))
+    except ValueError:
+        v = ()
+    if len(v) not in (1, 2) or not all(math.isfinite(x) and 0 <= x <= MAX_TIME for x in v):
+        raise argparse.ArgumentTypeError(
+            f"--wind-onset must be T0[,RAMP], each in [0, {MAX_TIME:g}] s, got {text!r}"
+        )
+    return (v[0], v[1] if len(v) == 2 else 0.0)
+
+
+def add_air_args(p) -> None:
+    """--wind, --gust, --turbulence, --wind-seed, --air: the air the vehicle flies in (default
+    still air). Ranges: ``mjx_bird.wind``."""
+    from mjx_bird import wind
+
+    g = p.add_argument_group("air (default still air; mjx_bird.wind)")
+    g.add_argument(
+        "--wind",
+        type=_wind_vector,
+        metavar="VX,VY,VZ",
+        help=f"steady wind, m/s, world frame, each in [-{wind.MAX_WIND:g}, {wind.MAX_WIND:g}]",
+    )
+    g.add_argument(
+        "--gust",
+        type=_gust,
+        action="append",
+        metavar="U,H,START[,DX,DY,DZ]",
+        help="a 1-cosine gust v = U/2 (1 - cos(pi s/H)), 0 <= s <= 2H (s the distance "
+        f"penetrated): peak U in [-{wind.MAX_GUST:g}, {wind.MAX_GUST:g}] m/s, gradient distance H "
+        f"in [{wind.GUST_H_RANGE[0]:g}, {wind.GUST_H_RANGE[1]:g}] m, START t=SECONDS (penetrated "
+        f"at {wind.CRUISE_SPEED:g} m/s from then) or x=|y=|z=METRES (a front fixed in space, "
+        "penetrated along +axis), direction of the gust velocity (default 0,0,1); repeatable",
+    )
+    g.add_argument(
+        "--turbulence",
+        choices=list(wind.W20_KNOTS),
+        help="Dryden turbulence, MIL-F-8785C low altitude at the perch height (a frozen field)",
+    )
+    g.add_argument(
+        "--wind-seed",
+        type=seed_arg,
+        default=0,
+        help=f"seed of the turbulence, in [0, {MAX_SEED}] (default %(default)s)",
+    )
+    g.add_argument(
+        "--wind-onset",
+        type=_onset,
+        metavar="T0[,RAMP]",
+        help="the steady wind and the turbulence begin at T0 s, ramped in (1 - cosine) over RAMP "
+        f"s (default 0: from release); each in [0, {wind.MAX_TIME:g}]",
+    )
+    g.add_argument(
+        "--air",
+        metavar="FILE.json",
+        help='the air as JSON: {"steady": [vx, vy, vz], "gusts": [{"amplitude", '
+        '"gradient_distance", "direction", "start_time", "speed" | "front_point", '
+        '"front_normal"}], "turbulence": {"intensity", "seed", "altitude", "n_shells" | '
+        '"sigma", "scale"}, "onset", "ramp"}; not with the flags above',
+    )
+
+
+def air_spec(args, altitude: float):
+    """The ``wind.AirSpec`` of the air options (None: still air); ValueError (exit 2) on a bad
+    file or value. ``altitude`` (m): where the turbulence scales are taken."""
+    import json
+
+    from mjx_bird.wind import AirSpec, TurbulenceSpec
+
+    flags = [f for f in ("wind", "gust", "turbulence", "wind_onset") if getattr(args, f, None)]
+    if getattr(args, "air", None):
+        if flags:
+            names = ", ".join("--" + f.replace("_", "-") for f in flags)
+            raise CliError(f"--air cannot be combined with {names}")
+        try:
+            with open(args.air, encoding="utf-8") as f:
+                d = json.load(f)
+        except FileNotFoundError:
+            raise FileNotFoundError(f"air file {args.air!r} does not exist") from None
+        except (UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise CliError(f"{args.air}: not a JSON file ({e})") from None
+        try:
+            spec = AirSpec.from_dict(d)
+        except (TypeError, ValueError) as e:
+            raise CliError(f"{args.air}: {e}") from None
+        return None if spec.still else spec
+    if not flags:
+        return None
+    turb = None
+    if args.turbulence:
+        turb = TurbulenceSpec(args.turbulence, seed=args.wind_seed, altitude=altitude)
+    onset, ramp = args.wind_onset or (0.0, 0.0)
+    spec = AirSpec(args.wind or (0.0, 0.0, 0.0), tuple(args.gust or ()), turb, onset, ramp)
+    spec = spec.validate()
+    return None if spec.still else spec

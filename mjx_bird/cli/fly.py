@@ -6,10 +6,12 @@ import json
 import sys
 
 from mjx_bird.cli.common import (
+    add_air_args,
     add_eq5_arg,
     add_model_args,
     add_out_args,
     add_seconds_arg,
+    air_spec,
     build_model,
     default_of,
     interrupted,
@@ -29,13 +31,16 @@ def add_arguments(p) -> None:
     add_eq5_arg(p, "Eq. (5) variant: 'range' (range-preserving, default) or 'printed'")
     add_out_args(p, "runs/fly")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_air_args(p)
 
 
 def run(args) -> int:
     from mjx_bird import flight, sim
+    from mjx_bird.morphology import preset
     from mjx_bird.runfolder import RunFolder
 
     plan_flight("fly", args, args.seconds)
+    air = air_spec(args, preset(args.morphology).perch_height)
     folder = RunFolder(args.out, "fly", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)
     print(
@@ -45,7 +50,7 @@ def run(args) -> int:
     )
     try:
         _, summary = flight.fly(
-            c.bird, args.seconds, eq5=args.eq5, out_dir=folder, progress=not args.quiet
+            c.bird, args.seconds, eq5=args.eq5, out_dir=folder, progress=not args.quiet, air=air
         )
     except sim.SimulationInterrupted as e:
         raise interrupted(e, args.out) from None

@@ -8,10 +8,12 @@ import sys
 
 from mjx_bird import paths
 from mjx_bird.cli.common import (
+    add_air_args,
     add_eq5_arg,
     add_model_args,
     add_out_args,
     add_seconds_arg,
+    air_spec,
     build_model,
     interrupted,
     plan_flight,
@@ -37,6 +39,7 @@ def add_arguments(p) -> None:
     add_out_args(p, None, "output folder (default runs/track_<path>)")
     p.add_argument("--no-plot", action="store_true", help="skip the 3D plot")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_air_args(p)
 
 
 def run(args) -> int:
@@ -48,6 +51,7 @@ def run(args) -> int:
     name, pts = paths.get_path(args.path, perch)
     seconds = args.seconds or tracking.planned_seconds(perch, pts)
     plan_flight("track", args, seconds)
+    air = air_spec(args, perch)
     out = args.out or os.path.join("runs", f"track_{name}")
     folder = RunFolder(out, "track", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)
@@ -58,7 +62,7 @@ def run(args) -> int:
     )
     try:
         rec, m, summary = tracking.track(
-            c.bird, pts, seconds, eq5=args.eq5, progress=not args.quiet, name=name
+            c.bird, pts, seconds, eq5=args.eq5, progress=not args.quiet, name=name, air=air
         )
     except sim.SimulationInterrupted as e:
         if e.records is not None:
