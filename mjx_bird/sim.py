@@ -178,7 +178,8 @@ def step(bird, state: State, q_d: jax.Array, qd_dot: jax.Array, aero_on: bool = 
     return new, {"ctrl": ctrl, "xfrc": xfrc, "com": com, **extra}
 
 
-# A controller maps (bird, state, controller_state) -> ((q_d, qd_dot), controller_state).
+# A controller maps (bird, state, controller_state) -> ((q_d, qd_dot), controller_state); one
+# with ``senses_air = True`` is also handed the ``wind.Air`` (its own air-data probe reads it).
 Controller = Callable
 
 
@@ -207,7 +208,10 @@ def rollout(
 
     def body(carry, _):
         s, cs = carry
-        (q_d, qd_dot), cs = controller(bird, s, cs)
+        if air is not None and getattr(controller, "senses_air", False):
+            (q_d, qd_dot), cs = controller(bird, s, cs, air)
+        else:
+            (q_d, qd_dot), cs = controller(bird, s, cs)
         s1, info = step(bird, s, q_d, qd_dot, aero_on, air)
         rec = None
         if record:

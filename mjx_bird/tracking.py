@@ -56,7 +56,7 @@ def track(
     points = paths.validate(points, name)
     gains = gains or G.GuidanceGains()
     fgains = fgains or FollowerGains()
-    seconds = seconds or planned_seconds(bird.morph.perch_height, points)
+    seconds = seconds or planned_seconds(bird.morph.perch_height, points, air=air)
     ctrl = G.controller(path_follower(points, fgains), gains, eq5)
     t0 = time.time()
     cstate = (G.init_guidance(), jnp.asarray(0, jnp.int32))
@@ -81,14 +81,21 @@ def track(
     return records, m, summary
 
 
-def planned_seconds(perch_height: float, points: np.ndarray, limit: float | None = None) -> float:
+def planned_seconds(
+    perch_height: float, points: np.ndarray, limit: float | None = None, air=None
+) -> float:
     """``flight_time`` of the path, refused (ValueError) beyond ``limit`` (default
-    ``flight.MAX_SECONDS``): a longer flight must be asked for with an explicit duration."""
+    ``flight.MAX_SECONDS``): a longer flight must be asked for with an explicit duration. In
+    the ``wind.AirSpec`` ``air`` the cruise is taken as 7.5 m/s less the steady wind speed (the
+    ground speed into a headwind of that speed; at least 2.5 m/s)."""
     limit = flight.MAX_SECONDS if limit is None else limit
-    t = path_time(perch_height, points)
+    v = 7.5
+    if air is not None:
+        v = max(v - float(np.linalg.norm(np.asarray(air.steady, float))), 2.5)
+    t = path_time(perch_height, points, v_cruise=v)
     if t > limit:
         raise ValueError(
-            f"the path needs about {t:,.0f} s of flight (at 7.5 m/s), more than {limit:g} s; "
+            f"the path needs about {t:,.0f} s of flight (at {v:g} m/s), more than {limit:g} s; "
             "shorten it, or give --seconds to fly only its beginning"
         )
     return t

@@ -50,9 +50,9 @@ def run(args) -> int:
 
     perch = preset(args.morphology).perch_height
     name, pts = paths.get_path(args.path, perch)
-    seconds = args.seconds or tracking.planned_seconds(perch, pts)
-    plan_flight("track", args, seconds)
     air = air_spec(args, perch)
+    seconds = args.seconds or tracking.planned_seconds(perch, pts, air=air)
+    plan_flight("track", args, seconds)
     out = args.out or os.path.join("runs", f"track_{name}")
     folder = RunFolder(out, "track", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)

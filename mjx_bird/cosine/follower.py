@@ -4,9 +4,11 @@ It keeps the index of the path segment the mass centre is on (advancing when the
 passes the segment's end), projects the mass centre onto it, and aims at the point ``lookahead``
 metres further along the path:
 
-- heading psi_ref = direction from the mass centre to the look-ahead point (pure pursuit);
+- heading psi_ref = direction from the mass centre to the look-ahead point (pure pursuit; past
+  the last point it runs on along the last segment);
 - altitude z_ref  = path altitude at the projection plus ``z_lead`` metres of look-ahead;
-- climb rate vz_ref = path slope there times the speed.
+- climb rate vz_ref = path slope there times the speed;
+- curvature kappa of the path between the two (1/m, left turn +), for the bank feed-forward.
 """
 
 from __future__ import annotations
@@ -44,7 +46,10 @@ def path_follower(points: np.ndarray, fg: FollowerGains | None = None):
         t = jnp.dot(com - a, b - a) / seg_len[i] ** 2
         i = jnp.where((t > 1.0) & (i < nseg - 1), i + 1, i)
         a, b = P[i], P[i + 1]
-        t = jnp.clip(jnp.dot(com - a, b - a) / seg_len[i] ** 2, -10.0, 10.0)
+        # Past the last point the reference runs on along the last segment (it would otherwise
+        # stop, and the vehicle turn back to it).
+        t_max = jnp.where(i == nseg - 1, 1e6, 10.0)
+        t = jnp.clip(jnp.dot(com - a, b - a) / seg_len[i] ** 2, -10.0, t_max)
         s_c = S[i] + t * seg_len[i]
         target, _ = point_at(s_c + fg.lookahead)
         zt, tang = point_at(s_c + fg.z_lead)
@@ -60,7 +65,6 @@ def path_follower(points: np.ndarray, fg: FollowerGains | None = None):
             tang[0] * tang_far[0] + tang[1] * tang_far[1],
         )
         kappa = dpsi / (fg.lookahead - fg.z_lead)
-        phi = -jnp.arctan(speed**2 * kappa / bird.physics.gravity)
-        return G.Reference(z=zt[2], psi=psi, vz=vz, phi=phi), i
+        return G.Reference(z=zt[2], psi=psi, vz=vz, kappa=kappa), i
 
     return ref_fn

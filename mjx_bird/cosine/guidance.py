@@ -12,7 +12,8 @@ Structure (cascaded loops, all gains in ``GuidanceGains``):
             (clipped to +/- theta_max, low-passed with tau_theta);
             tail bend = k_tb (theta_ref - theta) - k_q q;   arm sweep offset = k_sw (theta_ref - theta).
 - heading:  phi_ref = k_psi wrap(psi - psi_ref) + k_ff phi_path (bank toward the reference heading,
-            plus a feed-forward of the path's coordinated-turn bank, clipped); in a bank the pitch
+            plus a feed-forward of the path's coordinated-turn bank
+            phi_path = -atan(V_air V_ground kappa / g), clipped); in a bank the pitch
             reference rises by k_bank (1/cos(phi) - 1) to make up the lift lost;
 - roll:     u = k_phi (phi_ref - phi) - k_p p;  right-wing twist offset +u, left -u (pronating a
             wing unloads it; measured 0.74 N m of roll per degree of differential twist at 7 m/s);
@@ -37,6 +38,7 @@ from flax import struct
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.frames import euler_rpy, wrap_angle
 from mjx_bird.morphology import preset_flight
+from mjx_bird.wind import velocity as air_velocity
 
 DEG = math.pi / 180.0
 
@@ -78,6 +80,12 @@ class GuidanceGains:
     k_tt: float = 0.0  # tail twist per unit roll command
     k_r: float = 0.0  # tail twist per rad/s of yaw rate
     spread_trim: float = 0.2698  # tail spread offset: fan 65 deg open (Eq. 12)
+    tau_wind: float = 0.5  # s, first-order filter on the sensed air velocity (moving air only)
+    k_yaw_now: float = 0.0  # 0: the yaw asymmetry is latched per wingbeat; 1: applied every step
+    k_air_climb: float = 0.0  # 1: the pitch loop holds the climb rate relative to the air
+    # Gain on the extra bank a turn over ground needs in wind (1: the coordinated-turn
+    # difference itself; 2 measured best in a 3 m/s crosswind, docs/results/robustness)
+    k_wff: float = 2.0
 
 
 def preset_gains(name: str) -> GuidanceGains:
@@ -93,7 +101,7 @@ class Reference:
     z: jax.Array
     psi: jax.Array
     vz: jax.Array = 0.0
-    phi: jax.Array = 0.0  # feed-forward bank angle of the path's curvature, rad
+    kappa: jax.Array = 0.0  # horizontal curvature of the path ahead, 1/m (left turn +)
 
 
 @struct.dataclass
@@ -103,6 +111,7 @@ class GuidanceState:
     theta_ref: jax.Array  # filtered pitch reference, rad
     z_int: jax.Array  # integral of the altitude error while flapping, m s
     params: CosineParams  # the last command (for logging)
+    wind: jax.Array  # (3,) m/s, the filtered air velocity sensed at the mass centre
 
 
 def init_guidance(delta0: float = 0.0) -> GuidanceState:
@@ -113,6 +122,7 @@ def init_guidance(delta0: float = 0.0) -> GuidanceState:
         theta_ref=jnp.asarray(0.0),
         z_int=jnp.asarray(0.0),
         params=p,
+        wind=jnp.zeros(3),
     )
 
 
@@ -130,12 +140,31 @@ def body_state(bird, state):
     return com, vel, rpy, rates
 
 
-def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains):
-    """One guidance update: returns the cosine params for this step and the new guidance state."""
+def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains, air=None):
+    """One guidance update: returns the cosine params for this step and the new guidance state.
+
+    In moving air (``air``, a ``wind.Air``; or a nonzero ``Physics.wind``) the vehicle senses the
+    air velocity at its mass centre now (an air-data probe; low-passed with ``tau_wind``), never
+    the air ahead: the energy loop then holds the airspeed, the yaw loop aligns the body with the
+    air-relative velocity, and the heading loop steers the ground course (the body crabs into a
+    crosswind by the difference between ground and air course). In still air every one of these
+    equals its ground-relative form exactly.
+    """
     com, vel, rpy, rates = body_state(bird, state)
     phi, theta, psi = rpy[0], rpy[1], rpy[2]
     p_rate, q_nose_up, r_rate = rates[0], -rates[1], rates[2]
-    speed = jnp.linalg.norm(vel[:2])
+    wind = gstate.wind
+    crab = 0.0
+    vel_air = vel
+    if air is not None or any(bird.physics.wind):
+        w_now = jnp.asarray(bird.physics.wind, vel.dtype)
+        if air is not None:
+            w_now = w_now + air_velocity(air, state.data.time, com).astype(vel.dtype)
+        wind = wind + (w_now - wind) * (bird.dt / g.tau_wind)
+        vel_air = vel - wind
+        # ground course - air course: the crab angle the heading loop must hold
+        crab = wrap_angle(jnp.arctan2(vel[1], vel[0]) - jnp.arctan2(vel_air[1], vel_air[0]))
+    speed = jnp.linalg.norm(vel_air[:2])
     vz = vel[2]
     dz = ref.z - com[2]
 
@@ -145,7 +174,16 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     d_sym = jnp.clip(d_sym, g.delta_min, g.delta_max) * fade
 
     # --- heading -> bank -> roll ---
-    phi_ref = g.k_psi * wrap_angle(psi - ref.psi) + g.k_ff * ref.phi
+    # Coordinated-turn bank of the path's curvature (right-down +): the ground track turns at
+    # V_ground kappa, the body at g tan(phi) / V_air.
+    speed_ground = jnp.linalg.norm(vel[:2])
+    phi_path = -jnp.arctan(speed * speed_ground * ref.kappa / bird.physics.gravity)
+    phi_ref = g.k_psi * wrap_angle(psi + crab - ref.psi) + g.k_ff * phi_path
+    # In wind the ground speed differs from the airspeed, and so does the bank the same ground
+    # turn needs; the loops were set in still air (V_ground = V_air), so the difference is fed
+    # forward (exactly 0 in still air).
+    phi_still = -jnp.arctan(speed * speed * ref.kappa / bird.physics.gravity)
+    phi_ref = phi_ref + g.k_wff * (phi_path - phi_still)
     phi_ref = jnp.clip(phi_ref, -g.phi_max, g.phi_max)
     # Below flight speed the surfaces are stalled and roll control reverses: off until then.
     u_roll = (g.k_phi * (phi_ref - phi) - g.k_p * p_rate) * fade
@@ -153,8 +191,8 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     d_prev = 0.5 * (gstate.delta[0] + gstate.delta[1])
     d_sym = jnp.clip(d_sym, d_prev - g.delta_step, d_prev + g.delta_step)
     # Yaw: more flapping on one wing yaws away from it (differential thrust); aligns the body
-    # with its velocity and damps yaw rate. Sideslip beta = heading - course.
-    course = jnp.arctan2(vel[1], vel[0])
+    # with its air-relative velocity and damps yaw rate. Sideslip beta = heading - air course.
+    course = jnp.arctan2(vel_air[1], vel_air[0])
     beta = wrap_angle(psi - course) * fade
     d_yaw = jnp.clip(g.k_beta * beta + g.k_yr * r_rate, -0.15, 0.15) * fade
     delta_new = jnp.stack([d_sym - d_yaw, d_sym + d_yaw, 0.0])
@@ -162,7 +200,10 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
 
     # --- pitch: tail bend and sweep offsets (continuous) ---
     z_int = jnp.clip(gstate.z_int + fade * dz * bird.dt, -g.zi_max, g.zi_max)
-    theta_ref = g.theta_trim + g.k_zt * dz + g.k_vzt * (ref.vz - vz) + g.k_zi * z_int
+    # (with k_air_climb = 1 the pitch loop does not pitch up to climb out of a downdraft, which
+    # would raise the angle of attack just before the air below the downdraft raises it again)
+    vz_pitch = vz - g.k_air_climb * wind[2]
+    theta_ref = g.theta_trim + g.k_zt * dz + g.k_vzt * (ref.vz - vz_pitch) + g.k_zi * z_int
     theta_ref = theta_ref + g.k_bank * (1.0 / jnp.maximum(jnp.cos(phi), 0.5) - 1.0)
     theta_ref = jnp.clip(theta_ref, -g.theta_max, g.theta_max)
     theta_ref = fade * theta_ref + (1.0 - fade) * g.theta_dive
@@ -175,9 +216,18 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     offset = offset.at[1].set(sweep).at[7].set(sweep)  # arm sweep, both wings
     offset = offset.at[2].set(g.twist_trim + u_roll).at[8].set(g.twist_trim - u_roll)
     offset = offset.at[12].set(tail_bend).at[13].set(tail_twist).at[14].set(g.spread_trim)
-    params = CosineParams(delta=delta, offset=offset)
+    # Yaw asymmetry applied now rather than at the next wingbeat (k_yaw_now = 1): a yaw
+    # departure grows within a wingbeat. The latched Delta stays the controller's state.
+    d_yaw_latched = 0.5 * (delta[1] - delta[0])
+    delta_cmd = delta + g.k_yaw_now * (d_yaw - d_yaw_latched) * jnp.array([-1.0, 1.0, 0.0])
+    params = CosineParams(delta=delta_cmd, offset=offset)
     return params, GuidanceState(
-        delta=delta, theta_prev=state.theta, theta_ref=theta_ref, z_int=z_int, params=params
+        delta=delta,
+        theta_prev=state.theta,
+        theta_ref=theta_ref,
+        z_int=z_int,
+        params=params,
+        wind=wind,
     )
 
 
@@ -188,12 +238,13 @@ def controller(ref_fn, gains: GuidanceGains, eq5: str = "range"):
     or a path follower with its own progress state).
     """
 
-    def ctrl(bird, state, cstate):
+    def ctrl(bird, state, cstate, air=None):
         gstate, rstate = cstate
         ref, rstate = ref_fn(bird, state, rstate)
-        params, gstate = command(bird, state, gstate, ref, gains)
+        params, gstate = command(bird, state, gstate, ref, gains, air)
         return cosine_targets(bird, state.theta, params, eq5), (gstate, rstate)
 
+    ctrl.senses_air = True  # sim.rollout hands it the air (what its probe measures)
     return ctrl
 
 

@@ -1,0 +1,146 @@
+"""The guidance in moving air (``cosine.guidance.command`` with an ``air``) by hand, and the air
+conditions of the tracking-in-moving-air report (``mjx_bird.robustness``)."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_bird import paths, robustness, sim, wind
+from mjx_bird.cosine import guidance as G
+
+V_GROUND = 6.0  # m/s along +x
+W_Y = 3.0  # m/s crosswind along +y
+
+
+def _cruise_state(bird, yaw: float):
+    """A state flying at V_GROUND along +x with the trunk yawed by ``yaw`` (rad), level, no
+    body rates, just past a wingbeat boundary."""
+    qpos = np.asarray(sim.init(bird).data.qpos, float).copy()
+    qpos[3:7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+    qvel = np.zeros(bird.mx.nv)
+    qvel[0] = V_GROUND
+    return sim.init(bird, qpos=qpos, qvel=qvel, theta=0.01)
+
+
+def _command(bird, state, air, wind0):
+    g = G.GuidanceGains()
+    com = np.asarray(state.data.subtree_com[bird.trunk_id])
+    # A reference at the vehicle's own altitude and climb rate, along the ground track (+x).
+    ref = G.Reference(z=jnp.asarray(com[2]), psi=jnp.asarray(0.0), vz=jnp.asarray(0.0))
+    gs = G.init_guidance(0.0).replace(theta_prev=jnp.asarray(6.0), wind=jnp.asarray(wind0))
+    # Delta of the previous wingbeat at this state's value, so the step limit does not bind.
+    v_air = math.hypot(V_GROUND, W_Y if air is not None else 0.0)
+    d = min(max(g.delta_trim + g.k_v * (g.v_ref - v_air), g.delta_min), g.delta_max)
+    gs = gs.replace(delta=jnp.asarray([d, d, 0.0]))
+    params, new = jax.jit(lambda s, gs: G.command(bird, s, gs, ref, g, air))(state, gs)
+    return g, params, new, d
+
+
+def test_crabbed_into_a_crosswind_the_command_is_that_of_straight_flight(bird):
+    """Crabbed by atan(-W/V) with the sensed wind at its steady value, the vehicle's air-relative
+    velocity lies along its body: no sideslip, so no yaw asymmetry; its ground course is the
+    reference, so no bank; and the energy loop sees the airspeed sqrt(V^2 + W^2)."""
+    air = wind.AirSpec(steady=(0.0, W_Y, 0.0)).air()
+    crab = math.atan2(-W_Y, V_GROUND)
+    g, params, new, d = _command(bird, _cruise_state(bird, crab), air, [0.0, W_Y, 0.0])
+    delta = np.asarray(params.delta)
+    fade = 1.0 / (1.0 + math.exp(-(math.hypot(V_GROUND, W_Y) - g.v_flap) / (0.25 * g.v_flap_width)))
+    assert delta[0] == pytest.approx(delta[1], abs=1e-6)
+    assert delta[0] == pytest.approx(d * fade, rel=1e-5)
+    off = np.asarray(params.offset)
+    assert off[2] == pytest.approx(g.twist_trim, abs=1e-6)
+    assert off[8] == pytest.approx(g.twist_trim, abs=1e-6)
+    np.testing.assert_allclose(np.asarray(new.wind), [0.0, W_Y, 0.0], atol=1e-6)
+
+
+def test_the_same_crab_in_still_air_is_a_sideslip_the_guidance_corrects(bird):
+    """The same state in still air: heading off the velocity by the crab angle, so the yaw loop
+    flaps the wings unequally and the heading loop banks (the test above can fail)."""
+    crab = math.atan2(-W_Y, V_GROUND)
+    g, params, _, _ = _command(bird, _cruise_state(bird, crab), None, [0.0, 0.0, 0.0])
+    delta = np.asarray(params.delta)
+    beta = crab  # heading - course
+    fade = 1.0 / (1.0 + math.exp(-(V_GROUND - g.v_flap) / (0.25 * g.v_flap_width)))
+    # (the sideslip and the yaw command are each faded in with airspeed: fade^2)
+    assert delta[1] - delta[0] == pytest.approx(2 * g.k_beta * beta * fade**2, rel=1e-4)
+    off = np.asarray(params.offset)
+    assert abs(off[2] - off[8]) > 0.01
+
+
+def test_the_sensed_wind_follows_the_air_at_the_mass_centre_with_its_time_constant(bird):
+    """One step of the first-order filter: w_new = w + (w_air - w) dt / tau_wind."""
+    air = wind.AirSpec(steady=(1.0, -2.0, 0.5)).air()
+    g, _, new, _ = _command(bird, _cruise_state(bird, 0.0), air, [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(
+        np.asarray(new.wind), np.array([1.0, -2.0, 0.5]) * bird.dt / g.tau_wind, rtol=1e-5
+    )
+
+
+def test_zero_wind_gives_the_still_air_command_exactly(bird):
+    state = _cruise_state(bird, 0.1)
+    zero = wind.AirSpec(steady=(0.0, 0.0, 0.0)).air() or wind.Air(steady=jnp.zeros(3))
+    _, p_air, _, _ = _command(bird, state, zero, [0.0, 0.0, 0.0])
+    _, p_still, _, _ = _command(bird, state, None, [0.0, 0.0, 0.0])
+    # (the Delta of the previous beat differs by construction; compare the new command's
+    # parts that do not depend on it)
+    np.testing.assert_array_equal(np.asarray(p_air.offset), np.asarray(p_still.offset))
+
+
+def test_mid_turn_of_the_combined_path_is_the_middle_of_its_first_arc():
+    """Combined (Fig. 18): the first turn is the quarter circle of radius 50 m about
+    (x0 + 100, 50): its middle is at 45 degrees, (x0 + 100 + 50 sin 45, 50 - 50 cos 45)."""
+    pts = paths.builtin_path("combined")
+    p, t = robustness.mid_turn(pts)
+    r = 50.0 / math.sqrt(2)
+    np.testing.assert_allclose(p[:2], [200.0 + r, 50.0 - r], atol=2.0)
+    np.testing.assert_allclose(t, [math.sqrt(0.5), math.sqrt(0.5), 0.0], atol=0.05)
+    p, t = robustness.mid_turn(paths.builtin_path("straight_climb"))
+    np.testing.assert_allclose(t, [1.0, 0.0, 0.0], atol=1e-6)
+
+
+def test_conditions_crosswind_across_the_first_leg_gust_peaking_mid_turn():
+    pts = paths.builtin_path("turn_left")
+    specs = robustness.conditions(pts, 10.0, seeds=(0, 1))
+    assert list(specs)[:4] == ["still", "crosswind", "vertical_gust", "lateral_gust"]
+    assert {k for k in specs if "turbulence" in k} == {
+        f"{i}_turbulence_s{s}" for i in ("light", "moderate") for s in (0, 1)
+    }
+    cw = np.asarray(specs["crosswind"].steady)
+    assert np.linalg.norm(cw) == pytest.approx(robustness.CROSSWIND_M_S)
+    assert abs(np.dot(cw, pts[1] - pts[0])) < 1e-9  # across the first leg (+x): along y
+    assert cw[1] > 0  # from the right of a vehicle heading +x
+    p_mid, _ = robustness.mid_turn(pts)
+    for name, amp in (("vertical_gust", 2.0), ("lateral_gust", 3.0)):
+        air = specs[name].air()
+        v = np.asarray(wind.velocity(air, 0.0, jnp.asarray(p_mid)))
+        assert np.linalg.norm(v) == pytest.approx(amp, rel=1e-5)  # the peak, s = H
+    assert specs["light_turbulence_s1"].turbulence.seed == 1
+    assert specs["moderate_turbulence_s0"].onset == robustness.ONSET_S
+
+
+def test_case_metrics_on_a_hand_made_flight(bird):
+    """A straight path flown exactly at 2.5 m/s until a crash at 11 s, then wild: the points
+    before the crash are reached with zero error, the last is judged on the flight before it;
+    the airspeed is taken once the air has come in (from ONSET_S + RAMP_S = 10 s)."""
+    pts = np.array([[0.0, 0.0, 10.0], [10.0, 0.0, 10.0], [20.0, 0.0, 10.0], [30.0, 0.0, 10.0]])
+    t = np.arange(0.0, 14.0, 0.01)
+    com = np.column_stack([2.5 * t, np.zeros_like(t), np.full_like(t, 10.0)])
+    com[t >= 11.0] = [5.0, 7.0, -1.0]  # after the crash: must not count
+    qpos = np.tile(np.asarray(sim.init(bird).data.qpos), (len(t), 1))
+    qvel = np.zeros((len(t), bird.mx.nv))
+    qvel[:, 0] = 2.5
+    qvel[t >= 11.0, 0] = 0.1
+    rec = {"time": t, "com": com, "qpos": qpos, "qvel": qvel}
+    m = robustness.case_metrics(bird, pts, rec, sim.FAIL_GROUND, 11.0)
+    assert m["crashed"] and m["crash_time_s"] == 11.0
+    assert m["n_reached"] == 3 and not m["all_reached_in_order"] and not m["ok"]
+    assert m["max_error_3d_m"] == pytest.approx(2.525, abs=0.01)  # closest at x = 27.475
+    assert m["inside_joint_stops"]
+    assert m["min_airspeed_m_s"] == pytest.approx(2.5)
+    ok = robustness.case_metrics(bird, pts[:3], rec, sim.OK, float("nan"))
+    assert ok["ok"] and ok["max_error_3d_m"] == pytest.approx(0.0, abs=1e-9)
