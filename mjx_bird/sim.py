@@ -53,21 +53,33 @@ class SimulationInterrupted(KeyboardInterrupt):
 
 @struct.dataclass
 class State:
-    """Vehicle state: MJX data, wingbeat angle Theta (rad) and the divergence flag."""
+    """Vehicle state: MJX data, wingbeat angle Theta (rad), the divergence flag and the wingbeat
+    frequency.
+
+    Theta advances by 2 pi f h per physics step of h = ``bird.dt`` (s), f = ``freq`` (Hz); a
+    commanded frequency waits in ``freq_cmd`` (Hz) and becomes f at the next wingbeat boundary
+    (the step where Theta wraps through 0). Both start at ``Physics.flap_frequency_hz``, which also
+    sets h; None (a state built by hand) flies at that frequency.
+    """
 
     data: mjx.Data
     theta: jax.Array  # wingbeat angle, rad, in [0, 2 pi)
     fail: jax.Array  # int32, first failure code (0 = fine)
     fail_time: jax.Array  # s, time of the first failure (nan if none)
+    freq: jax.Array | None = None  # Hz, wingbeat frequency of the current wingbeat
+    freq_cmd: jax.Array | None = None  # Hz, frequency of the next wingbeat
 
     @property
     def time(self):
         return self.data.time
 
 
-def init(bird, qpos=None, qvel=None, theta: float = 0.0, time: float = 0.0) -> State:
+def init(
+    bird, qpos=None, qvel=None, theta: float = 0.0, time: float = 0.0, frequency=None
+) -> State:
     """State at rest at the model's reference pose (the perch), or at the given qpos/qvel,
-    wingbeat angle theta (rad) and time (s).
+    wingbeat angle theta (rad), time (s) and wingbeat frequency (Hz; default
+    ``Physics.flap_frequency_hz``).
 
     Raises ValueError for a qpos/qvel of the wrong shape or any non-finite input: a rollout from
     such a state would only report a NaN one step later.
@@ -80,6 +92,8 @@ def init(bird, qpos=None, qvel=None, theta: float = 0.0, time: float = 0.0) -> S
             _check_input(name, value, like.shape)
     _check_input("theta", theta, ())
     _check_input("time", time, ())
+    f0 = bird.physics.flap_frequency_hz
+    _check_input("frequency", f0 if frequency is None else frequency, ())
     # Inputs are placed like make_data's own arrays, so a jitted rollout sees one signature.
     if qpos is not None:
         d = d.replace(qpos=jax.device_put(jnp.asarray(qpos, d.qpos.dtype), d.qpos.sharding))
@@ -92,6 +106,8 @@ def init(bird, qpos=None, qvel=None, theta: float = 0.0, time: float = 0.0) -> S
         theta=jnp.asarray(theta, d.time.dtype),
         fail=jnp.asarray(OK, jnp.int32),
         fail_time=jnp.asarray(jnp.nan, d.time.dtype),
+        freq=jnp.asarray(f0 if frequency is None else frequency, d.time.dtype),
+        freq_cmd=jnp.asarray(f0 if frequency is None else frequency, d.time.dtype),
     )
 
 
@@ -145,10 +161,19 @@ def _dynamics(bird, d, ctrl, aero_on: bool, air=None):
     return d, xfrc, com, extra
 
 
-def step(bird, state: State, q_d: jax.Array, qd_dot: jax.Array, aero_on: bool = True, air=None):
+def step(
+    bird,
+    state: State,
+    q_d: jax.Array,
+    qd_dot: jax.Array,
+    aero_on: bool = True,
+    air=None,
+    freq_cmd=None,
+):
     """Advance one physics step under joint targets q_d (rad) and their rates (rad/s), in still
     air or in the ``wind.Air`` ``air`` (which changes only the aerodynamics' relative air
-    velocity).
+    velocity). ``freq_cmd`` (Hz, None: keep the pending one) is the wingbeat frequency wanted
+    from the next wingbeat boundary on (``wingbeat_advance``).
 
     Returns (new_state, info) with info = {ctrl (15,), xfrc (nbody, 6), com (3,)}: the torque and
     wrench applied during the step and the mass centre of the state the step started from; with
@@ -157,8 +182,7 @@ def step(bird, state: State, q_d: jax.Array, qd_dot: jax.Array, aero_on: bool = 
     d0 = state.data
     ctrl = pd_torque(bird, d0.qpos, d0.qvel, q_d, qd_dot)
     d, xfrc, com, extra = _dynamics(bird, d0, ctrl, aero_on, air)
-    omega = 2.0 * jnp.pi * bird.physics.flap_frequency_hz
-    theta = jnp.mod(state.theta + omega * bird.dt, 2.0 * jnp.pi)
+    theta, freq, pending = wingbeat_advance(bird, state, freq_cmd)
     code = jnp.where(
         ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))),
         FAIL_NAN,
@@ -174,11 +198,38 @@ def step(bird, state: State, q_d: jax.Array, qd_dot: jax.Array, aero_on: bool = 
         theta=theta,
         fail=jnp.where(state.fail == OK, code, state.fail),
         fail_time=jnp.where(first, d0.time, state.fail_time),
+        freq=freq,
+        freq_cmd=pending,
     )
     return new, {"ctrl": ctrl, "xfrc": xfrc, "com": com, **extra}
 
 
-# A controller maps (bird, state, controller_state) -> ((q_d, qd_dot), controller_state).
+def wingbeat_advance(bird, state: State, freq_cmd=None):
+    """Theta (rad), f and the pending frequency (Hz) after one step of h = ``bird.dt``.
+
+    Theta' = (Theta + 2 pi f h) mod 2 pi; at f = f0 = ``Physics.flap_frequency_hz`` the
+    increment is the constant 2 pi f0 h exactly. The step in which Theta wraps (Theta' < Theta:
+    the wingbeat boundary, as the guidance sees it) is flown at the old f; from the next step on
+    f = the pending command.
+    """
+    f0 = bird.physics.flap_frequency_hz
+    dtheta0 = 2.0 * math.pi * f0 * bird.dt
+    if state.freq is None:
+        return jnp.mod(state.theta + dtheta0, 2.0 * jnp.pi), None, None
+    # At f = f0 the fixed-frequency expression itself, bit for bit (a ratio f / f0 becomes
+    # f x (1 / f0) in XLA, not 1 at f = f0; and a selected increment may round differently).
+    theta = jnp.where(
+        state.freq == f0,
+        jnp.mod(state.theta + dtheta0, 2.0 * jnp.pi),
+        jnp.mod(state.theta + (2.0 * math.pi * bird.dt) * state.freq, 2.0 * jnp.pi),
+    )
+    pending = state.freq_cmd if freq_cmd is None else jnp.asarray(freq_cmd, state.freq.dtype)
+    freq = jnp.where(theta < state.theta, pending, state.freq)
+    return theta, freq, pending
+
+
+# A controller maps (bird, state, controller_state) -> ((q_d, qd_dot), controller_state), or to
+# ((q_d, qd_dot, freq_cmd), controller_state) to command the wingbeat frequency (Hz) too.
 Controller = Callable
 
 
@@ -198,7 +249,8 @@ def rollout(
     Returns (final_state, final_ctrl_state, records). Records (if ``record``) hold, for every step
     k, the state the step started from (time, qpos, qvel, theta, com) and the ctrl and
     xfrc_applied applied during it, plus the joint targets; with ``air``, the ``air_velocity``
-    (9, 3) at every surface.
+    (9, 3) at every surface; with a controller that commands the frequency, ``freq`` (Hz), the
+    wingbeat frequency of the step.
     """
 
     if isinstance(n_steps, bool) or int(n_steps) != n_steps or n_steps < 1:
@@ -207,8 +259,9 @@ def rollout(
 
     def body(carry, _):
         s, cs = carry
-        (q_d, qd_dot), cs = controller(bird, s, cs)
-        s1, info = step(bird, s, q_d, qd_dot, aero_on, air)
+        out, cs = controller(bird, s, cs)
+        q_d, qd_dot, *f_cmd = out
+        s1, info = step(bird, s, q_d, qd_dot, aero_on, air, *f_cmd)
         rec = None
         if record:
             rec = {
@@ -223,6 +276,8 @@ def rollout(
             }
             if "air_velocity" in info:
                 rec["air_velocity"] = info["air_velocity"]
+            if f_cmd and s.freq is not None:
+                rec["freq"] = s.freq
         return (s1, cs), rec
 
     (state, ctrl_state), recs = jax.lax.scan(body, (state, ctrl_state), None, length=n_steps)
