@@ -158,7 +158,8 @@ def case_metrics(bird, points, rec: dict, fail: int, fail_time: float) -> dict:
 
 def report(out_dir: str, names=None, generalisation: bool = True, seeds=SEEDS, plot=True) -> list:
     """Fly every path under every condition; write table.csv / table.md / table.json, one JSON
-    air spec per case (airs/), and per path the error vs time and flown vs desired figures."""
+    air spec per case (airs/), the paths that are not built in (paths/NAME.csv), and per path
+    the error vs time and flown vs desired figures."""
     from mjx_bird import model
 
     bird = model.build().bird
@@ -166,9 +167,13 @@ def report(out_dir: str, names=None, generalisation: bool = True, seeds=SEEDS, p
     jobs = [(n, paths.get_path(n, z0)[1]) for n in (names or paths.BUILTIN)]
     if generalisation:
         jobs += list(paths.generalisation_paths(z0).items())
+        jobs += list(paths.held_out_paths(z0).items())
     rows = []
     os.makedirs(os.path.join(out_dir, "airs"), exist_ok=True)
+    os.makedirs(os.path.join(out_dir, "paths"), exist_ok=True)
     for name, pts in jobs:
+        if name not in paths.BUILTIN:  # for ``mjx-bird track --path FILE.csv``
+            paths.save_csv(os.path.join(out_dir, "paths", f"{name}.csv"), pts)
         specs = conditions(pts, z0, seeds)
         seconds = paths_seconds(z0, pts, specs.values())
         t0 = time.time()

@@ -259,6 +259,7 @@ def tracking_report(
     jobs = [(n, paths.get_path(n, bird.morph.perch_height)[1]) for n in names]
     if generalisation:
         jobs += list(paths.generalisation_paths(bird.morph.perch_height).items())
+        jobs += list(paths.held_out_paths(bird.morph.perch_height).items())
     results, table_rows = {}, []
     for name, pts in jobs:
         rec, m, summary = track(bird, pts, progress=progress, name=name)

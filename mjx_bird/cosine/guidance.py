@@ -81,8 +81,6 @@ class GuidanceGains:
     k_r: float = 0.0  # tail twist per rad/s of yaw rate
     spread_trim: float = 0.2698  # tail spread offset: fan 65 deg open (Eq. 12)
     tau_wind: float = 0.5  # s, first-order filter on the sensed air velocity (moving air only)
-    k_yaw_now: float = 0.0  # 0: the yaw asymmetry is latched per wingbeat; 1: applied every step
-    k_air_climb: float = 0.0  # 1: the pitch loop holds the climb rate relative to the air
     # Gain on the extra bank a turn over ground needs in wind (1: the coordinated-turn
     # difference itself; 2 measured best in a 3 m/s crosswind, docs/results/robustness)
     k_wff: float = 2.0
@@ -200,10 +198,7 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
 
     # --- pitch: tail bend and sweep offsets (continuous) ---
     z_int = jnp.clip(gstate.z_int + fade * dz * bird.dt, -g.zi_max, g.zi_max)
-    # (with k_air_climb = 1 the pitch loop does not pitch up to climb out of a downdraft, which
-    # would raise the angle of attack just before the air below the downdraft raises it again)
-    vz_pitch = vz - g.k_air_climb * wind[2]
-    theta_ref = g.theta_trim + g.k_zt * dz + g.k_vzt * (ref.vz - vz_pitch) + g.k_zi * z_int
+    theta_ref = g.theta_trim + g.k_zt * dz + g.k_vzt * (ref.vz - vz) + g.k_zi * z_int
     theta_ref = theta_ref + g.k_bank * (1.0 / jnp.maximum(jnp.cos(phi), 0.5) - 1.0)
     theta_ref = jnp.clip(theta_ref, -g.theta_max, g.theta_max)
     theta_ref = fade * theta_ref + (1.0 - fade) * g.theta_dive
@@ -216,11 +211,7 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     offset = offset.at[1].set(sweep).at[7].set(sweep)  # arm sweep, both wings
     offset = offset.at[2].set(g.twist_trim + u_roll).at[8].set(g.twist_trim - u_roll)
     offset = offset.at[12].set(tail_bend).at[13].set(tail_twist).at[14].set(g.spread_trim)
-    # Yaw asymmetry applied now rather than at the next wingbeat (k_yaw_now = 1): a yaw
-    # departure grows within a wingbeat. The latched Delta stays the controller's state.
-    d_yaw_latched = 0.5 * (delta[1] - delta[0])
-    delta_cmd = delta + g.k_yaw_now * (d_yaw - d_yaw_latched) * jnp.array([-1.0, 1.0, 0.0])
-    params = CosineParams(delta=delta_cmd, offset=offset)
+    params = CosineParams(delta=delta, offset=offset)
     return params, GuidanceState(
         delta=delta,
         theta_prev=state.theta,
