@@ -5,7 +5,9 @@ drivers above it compile their outer function here, so that a search, its resump
 second run in the same process share one compilation, and compile time is measured in one way:
 
 - ``compiled(fn, static, *args)``: ahead-of-time executable of the jitted ``fn`` for these
-  arguments' shapes and the ``static`` keyword arguments, cached;
+  arguments' shapes and the ``static`` keyword arguments, cached; with the persistent cache on,
+  also kept on disk whole (``executable_store``), so that a later process loads it without
+  tracing or lowering ``fn``;
 - ``jit_compile(fn, *args)``: the same for a closure (not cached: the closure is new each call);
 - ``cached_jit(key, make)``: a ``jax.jit`` function made by ``make()`` once per hashable ``key``
   (compiled on its first call, as a ``jax.jit`` function is);
@@ -13,7 +15,7 @@ second run in the same process share one compilation, and compile time is measur
   that a later process compiling the same programs loads them from disk (the command line turns
   it on by default: ``default_cache_dir``).
 
-Part of the physics core's floor: it imports nothing of the package.
+Part of the physics core's floor: it imports only ``executable_store``.
 """
 
 from __future__ import annotations
@@ -26,22 +28,42 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_bird import executable_store
+
 _EXECUTABLES: dict = {}
 _JITTED: dict = {}
 
 
-def compiled(fn, static: dict, *args) -> tuple[Callable, float]:
+def compiled(fn, static: dict, *args, name: str | None = None) -> tuple[Callable, float]:
     """(executable, compile seconds) of the jitted ``fn`` for these arguments' shapes and the
-    ``static`` keyword arguments; compiled once per process (0 s when reused)."""
+    ``static`` keyword arguments; compiled once per process (0 s when reused), or loaded from
+    the executable store (``use_persistent_cache``).
+
+    ``name`` identifies ``fn`` to the store across processes (with ``static`` and the
+    arguments' structure it must determine the program); by default ``fn``'s module and
+    qualified name, and a closure (whose captured values nothing names) is not stored.
+    """
     leaves, treedef = jax.tree.flatten(args)
     avals = tuple((np.shape(x), jnp.result_type(x)) for x in leaves)
     key = (fn, tuple(sorted(static.items())), treedef, avals)
     if key in _EXECUTABLES:
         return _EXECUTABLES[key], 0.0
     t0 = time.perf_counter()
-    exe = fn.lower(*args, **static).compile()
+    name = name or _name_of(fn)
+    if name is None:
+        exe = fn.lower(*args, **static).compile()
+    else:
+        exe = executable_store.load_or_compile(fn, name, static, args)
     _EXECUTABLES[key] = exe
     return exe, time.perf_counter() - t0
+
+
+def _name_of(fn) -> str | None:
+    f = getattr(fn, "__wrapped__", fn)
+    module, qualname = getattr(f, "__module__", None), getattr(f, "__qualname__", None)
+    if not module or not qualname or "<" in qualname:
+        return None
+    return f"{module}.{qualname}"
 
 
 def jit_compile(fn: Callable, *args) -> tuple[Callable, float]:
@@ -72,6 +94,8 @@ CACHE_ENV = "MJX_BIRD_CACHE"
 #: Programs that compile faster than this (s) are not written to the persistent cache (0: every
 #: program is, so that which programs a run caches does not depend on the machine's load).
 CACHE_MIN_COMPILE_S = 0.0
+#: Sub-folder of the cache folder holding whole executables (``executable_store``).
+STORE_SUBDIR = "executables"
 
 
 def default_cache_dir() -> str | None:
@@ -87,11 +111,13 @@ def default_cache_dir() -> str | None:
 def use_persistent_cache(directory: str | None) -> str | None:
     """Turn on JAX's persistent compilation cache in ``directory`` (made if missing); None, or
     a folder that cannot be made or written, leaves it off. Returns the folder used, or None.
+    Whole executables go to its ``STORE_SUBDIR`` (``executable_store``).
 
     The cache keys every program on its HLO, the compile options, the backend and the JAX
     version, so a changed program or library compiles anew; a cached program is the same
     executable (a run loaded from the cache repeats a compiled one bit for bit: tests/test_cli.py).
     """
+    executable_store.set_directory(None)
     if not directory:
         return None
     try:
@@ -103,4 +129,5 @@ def use_persistent_cache(directory: str | None) -> str | None:
     jax.config.update("jax_compilation_cache_dir", os.path.abspath(directory))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    executable_store.set_directory(os.path.join(directory, STORE_SUBDIR))
     return directory

@@ -22,9 +22,9 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from flax import struct
 from mujoco import mjx
 
+from mjx_bird import pytree
 from mjx_bird.constants import (
     JOINT_NAMES,
     NJOINT,
@@ -285,7 +285,7 @@ def build_mjcf(
     )
 
 
-@struct.dataclass
+@pytree.dataclass
 class BirdModel:
     """Everything the JAX functions need: the MJX model plus per-joint and per-site constants.
 
@@ -300,15 +300,15 @@ class BirdModel:
     q_min: jax.Array  # (15,) rad, u_min of Table 2
     q_max: jax.Array  # (15,) rad, u_max
     site_area: jax.Array  # (9,) m^2, 4 sx sy of each aero site
-    qpos_adr: tuple[int, ...] = struct.field(pytree_node=False)
-    dof_adr: tuple[int, ...] = struct.field(pytree_node=False)
-    site_id: tuple[int, ...] = struct.field(pytree_node=False)
-    site_body: tuple[int, ...] = struct.field(pytree_node=False)
-    trunk_id: int = struct.field(pytree_node=False)
-    nbody: int = struct.field(pytree_node=False)
-    morph: Morphology = struct.field(pytree_node=False)
-    physics: Physics = struct.field(pytree_node=False)
-    xml: str = struct.field(pytree_node=False)
+    qpos_adr: tuple[int, ...] = pytree.field(pytree_node=False)
+    dof_adr: tuple[int, ...] = pytree.field(pytree_node=False)
+    site_id: tuple[int, ...] = pytree.field(pytree_node=False)
+    site_body: tuple[int, ...] = pytree.field(pytree_node=False)
+    trunk_id: int = pytree.field(pytree_node=False)
+    nbody: int = pytree.field(pytree_node=False)
+    morph: Morphology = pytree.field(pytree_node=False)
+    physics: Physics = pytree.field(pytree_node=False)
+    xml: str = pytree.field(pytree_node=False)
 
     @property
     def dt(self) -> float:

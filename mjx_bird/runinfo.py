@@ -26,10 +26,10 @@ def versions() -> dict:
         "jax": jax.__version__,
         "mujoco": mujoco.__version__,
     }
-    for mod in ("evosax", "optax", "numpy"):
+    for pkg in ("evosax", "optax", "numpy"):  # read from the installation: no import (0.4 s)
         try:
-            out[mod] = __import__(mod).__version__
-        except Exception:  # pragma: no cover - optional
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:  # pragma: no cover - optional
             pass
     out["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform()}
     return out

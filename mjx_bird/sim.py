@@ -20,13 +20,12 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
 from mujoco import mjx
 
-from mjx_bird import dynamics
+from mjx_bird import dynamics, pytree, timeline
 from mjx_bird.aero import aero
 from mjx_bird.control import pd_torque
-from mjx_bird.executables import cached_jit
+from mjx_bird.executables import cached_jit, compiled
 
 # Failure codes of State.fail
 OK, FAIL_NAN, FAIL_QVEL, FAIL_GROUND = 0, 1, 2, 3
@@ -51,7 +50,7 @@ class SimulationInterrupted(KeyboardInterrupt):
         self.records, self.state, self.cstate = records, state, cstate
 
 
-@struct.dataclass
+@pytree.dataclass
 class State:
     """Vehicle state: MJX data, wingbeat angle Theta (rad) and the divergence flag."""
 
@@ -289,6 +288,9 @@ def simulate(
         raise ValueError(f"seconds = {seconds:g} is shorter than one physics step ({bird.dt:g} s)")
     n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
     fn = _chunk_fn(bird, controller_key or id(controller), controller, n_chunk)
+    # A controller named by its key is the same program in every process: its executable may be
+    # kept on disk (executables.compiled); an unnamed one is compiled by every process.
+    name = None if controller_key is None else repr(("sim.chunk", controller_key, n_chunk))
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -305,7 +307,9 @@ def simulate(
     try:
         while done < n_total:
             args = (bird, state, cstate) if air is None else (bird, state, cstate, air)
-            new_state, new_cstate, recs = fn(*args)
+            exe, _ = compiled(fn, {}, *args, name=name)
+            timeline.note_once("first step starts")
+            new_state, new_cstate, recs = exe(*args)
             recs = jax.tree.map(np.asarray, recs)
             take = min(n_chunk, n_total - done)
             # A chunk counts only once it is whole on the host: an interrupt before this line

@@ -72,7 +72,8 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
+
+from mjx_bird import pytree
 
 #: MIL-F-8785C low altitude: wind speed at 20 ft (knots) of each turbulence intensity.
 W20_KNOTS = {"light": 15.0, "moderate": 30.0, "severe": 45.0}
@@ -105,7 +106,7 @@ MAX_SIGMA = 10.0  # m/s
 SCALE_RANGE = (0.5, 2000.0)  # m
 
 
-@struct.dataclass
+@pytree.dataclass
 class Gusts:
     """G discrete 1 - cosine gusts (leading axis G): s = (x - front) . normal + speed (t - start)."""
 
@@ -118,7 +119,7 @@ class Gusts:
     start: jax.Array  # (G,) s
 
 
-@struct.dataclass
+@pytree.dataclass
 class Turbulence:
     """Random Fourier modes of the three components: component i = sum_n a[i, n] cos(k[i, n] . x
     + phase[i, n]), x in the frame of the air mass."""
@@ -128,7 +129,7 @@ class Turbulence:
     phase: jax.Array  # (3, M) rad
 
 
-@struct.dataclass
+@pytree.dataclass
 class Onset:
     """When the steady wind and the turbulence begin: 0 before ``time``, ramped in as
     1/2 (1 - cos(pi (t - time) / ramp)) over ``ramp`` s, 1 after (a step if ramp = 0)."""
@@ -137,7 +138,7 @@ class Onset:
     ramp: jax.Array  # () s
 
 
-@struct.dataclass
+@pytree.dataclass
 class Air:
     """The air: any of steady wind, gusts, turbulence, and an onset of the steady wind and the
     turbulence (None = absent, skipped at trace time)."""

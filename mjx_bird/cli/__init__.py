@@ -66,7 +66,12 @@ def _module(name: str):
     return importlib.import_module(f"mjx_bird.cli.{name}")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every subcommand; with ``only`` (a subcommand's name), the other
+    subcommands are listed but get no options, so that their modules (and what they import:
+    evosax, optax, matplotlib) are not loaded for a run of ``only``."""
+    if only not in SUBCOMMANDS:
+        only = None
     parser = argparse.ArgumentParser(
         prog="mjx-bird",
         description="15-DOF flexible-wing seagull-like vehicle in MuJoCo MJX (SI units).",
@@ -88,7 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(
             name, help=helptext, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter
         )
-        _module(name).add_arguments(p)
+        if only is None or name == only:
+            _module(name).add_arguments(p)
     return parser
 
 
@@ -113,9 +119,10 @@ def main(argv=None) -> int:
         from mjx_bird import parallel
 
         parallel.use_all_cores(quiet=True)  # one CPU device per core, if JAX has not started
-        if _subcommand(argv) in DISTRIBUTED:
+        name = _subcommand(argv)
+        if name in DISTRIBUTED:
             parallel.initialize_distributed()  # before the parser's imports start JAX
-        args = build_parser().parse_args(argv)
+        args = build_parser(only=name).parse_args(argv)
         cmd = args.cmd
         from mjx_bird import executables
 

@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
+from mjx_bird import pytree
 from mjx_bird.cosine import guidance as G
 
 
-@struct.dataclass
+@pytree.dataclass
 class FollowerGains:
     lookahead: float = 17.28  # m, pure-pursuit distance along the path
     z_lead: float = 3.0  # m of look-ahead for the altitude reference

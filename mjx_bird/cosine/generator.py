@@ -22,8 +22,8 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
+from mjx_bird import pytree
 from mjx_bird.constants import JOINT_SHAPE, NJOINT
 
 EQ5_VARIANTS = ("range", "printed")
@@ -60,7 +60,7 @@ def joint_targets(bird, theta, u_up, u_down, offset=None, eq5: str = "range"):
     return qc, rate
 
 
-@struct.dataclass
+@pytree.dataclass
 class CosineParams:
     """Amplitude scale Delta of Eqs. (2)-(3) per group and additive joint offsets.
 

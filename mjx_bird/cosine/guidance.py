@@ -32,8 +32,8 @@ import math
 
 import jax
 import jax.numpy as jnp
-from flax import struct
 
+from mjx_bird import pytree
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.frames import euler_rpy, wrap_angle
 from mjx_bird.morphology import preset_flight
@@ -41,7 +41,7 @@ from mjx_bird.morphology import preset_flight
 DEG = math.pi / 180.0
 
 
-@struct.dataclass
+@pytree.dataclass
 class GuidanceGains:
     """Gains of the guidance law (SI: rad, m, s). All traced, so they can be differentiated."""
 
@@ -86,7 +86,7 @@ def preset_gains(name: str) -> GuidanceGains:
     return GuidanceGains(**dict(preset_flight(name).gains))
 
 
-@struct.dataclass
+@pytree.dataclass
 class Reference:
     """What the guidance tracks: altitude z (m), heading psi (rad), climb rate vz (m/s)."""
 
@@ -96,7 +96,7 @@ class Reference:
     phi: jax.Array = 0.0  # feed-forward bank angle of the path's curvature, rad
 
 
-@struct.dataclass
+@pytree.dataclass
 class GuidanceState:
     delta: jax.Array  # (3,) Delta latched for the current wingbeat [right, left, tail]
     theta_prev: jax.Array  # wingbeat angle of the previous step, rad
