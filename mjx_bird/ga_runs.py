@@ -26,7 +26,7 @@ import time
 import jax
 import numpy as np
 
-from mjx_bird import plots, sim, writers
+from mjx_bird import plots, sim, timeline, writers
 from mjx_bird.cosine.generator import CosineParams
 from mjx_bird.executables import compiled
 from mjx_bird.ga import reference as ga_reference
@@ -152,6 +152,7 @@ def cosine_cost(bird, problem: Problem, params: CosineParams) -> dict:
     fn, compile_s = compiled(
         cosine_flight, {"n_degrees": problem.n_degrees}, bird, problem.start, params
     )
+    timeline.note_once("first step starts")
     t0 = time.perf_counter()
     ref = jax.block_until_ready(fn(bird, problem.start, params))
     run_s = time.perf_counter() - t0
