@@ -44,7 +44,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from mjx_bird import plots, sim, tracking
+    from mjx_bird import sim, tracking
     from mjx_bird.morphology import preset
     from mjx_bird.runfolder import RunFolder
 
@@ -78,6 +78,8 @@ def run(args) -> int:
         raise interrupted(e, out) from None
     tracking.write_track_outputs(folder, c.bird, pts, rec, m, summary, finish=False)
     if not args.no_plot:
+        from mjx_bird import plots  # matplotlib: after the flight, not before its first step
+
         plot = plots.path_3d(
             pts,
             rec["com"],
