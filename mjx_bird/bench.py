@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from mjx_bird import model, parallel, runinfo, sim, writers
+from mjx_bird.bench_peers import CNumpyAero, CRollout
 from mjx_bird.cosine.generator import CosineParams, cosine_controller
 
 PAPER_GA_EVALS = 100 * 1000 * 360  # P x G x degrees of one wingbeat (paper, Sec. 5.3)
@@ -60,8 +61,9 @@ class CBaseline:
         return self.n_steps / statistics.median(self.times[start:stop])
 
 
-def _interleaved(pop: dict, cb: CBaseline, start: int, reps: int) -> dict:
-    """C MuJoCo's rate during each batch's own repetitions (batches timed in ``pop``'s order)."""
+def _interleaved(pop: dict, cb, start: int, reps: int) -> dict:
+    """A peer's rate (``CBaseline`` or a ``bench_peers`` peer) during each batch's own
+    repetitions (batches timed in ``pop``'s order)."""
     return {k: cb.steps_per_s(start + i * reps, reps) for i, k in enumerate(pop)}
 
 
@@ -234,6 +236,56 @@ def gradient_wingbeat(n_steps: int, checkpoint: bool = False) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _population_and_peers(res, bird, batches, n_steps, reps, cb, cr, ca) -> None:
+    """The population rates (all cores, then one core where there are several devices) with
+    every peer timed between every repetition, and the ratios of each pass; into ``res``."""
+
+    def peers():
+        cb.rep()
+        cr.rep()
+        ca.rep()
+
+    pop = {str(b): population_rate(bird, b, n_steps, reps, between=peers) for b in batches}
+    res["population_env_steps_per_s"] = {k: v["env_steps_per_s"] for k, v in pop.items()}
+    res["population_evaluations_per_s"] = {k: v["evaluations_per_s"] for k, v in pop.items()}
+    # each ratio against the C repetitions interleaved with that batch's own repetitions
+    c_at = _interleaved(pop, cb, 0, reps)
+    res["c_mujoco_steps_per_s_at"] = c_at
+    res["ratio_to_c"] = {k: v["env_steps_per_s"] / c_at[k] for k, v in pop.items()}
+    res["population_devices"] = {k: v["devices"] for k, v in pop.items()}
+    res["compile_s"] = {f"batched_step_{k}": v["compile_s"] for k, v in pop.items()}
+    r_at = _interleaved(pop, cr, 0, reps)
+    res["c_rollout_steps_per_s_at"] = r_at
+    res["ratio_mjx_all_cores_to_c_rollout"] = {
+        k: v["env_steps_per_s"] / r_at[k] for k, v in pop.items()
+    }
+    one, c_one, a_one = pop, c_at, _interleaved(pop, ca, 0, reps)
+    if any(v["devices"] > 1 for v in pop.values()):
+        # the same evaluation on one core, for the per-core comparison with C MuJoCo
+        n0 = len(cb.times)
+        one = {
+            str(b): population_rate(bird, b, n_steps, reps, all_devices=False, between=peers)
+            for b in batches
+        }
+        c_one = _interleaved(one, cb, n0, reps)
+        a_one = _interleaved(one, ca, n0, reps)
+        res["population_env_steps_per_s_one_core"] = {
+            k: v["env_steps_per_s"] for k, v in one.items()
+        }
+        res["ratio_to_c_one_core"] = {k: v["env_steps_per_s"] / c_one[k] for k, v in one.items()}
+    res["ratio_mjx_one_core_to_c_one_core"] = {
+        k: v["env_steps_per_s"] / c_one[k] for k, v in one.items()
+    }
+    res["c_numpy_aero_steps_per_s_at"] = a_one
+    res["ratio_mjx_one_core_to_c_numpy_aero"] = {
+        k: v["env_steps_per_s"] / a_one[k] for k, v in one.items()
+    }
+    res["c_mujoco_steps_per_s"] = cb.steps_per_s()  # median of every repetition
+    res["c_rollout_steps_per_s"] = cr.steps_per_s()
+    res["c_rollout_threads"] = cr.nthread
+    res["c_numpy_aero_steps_per_s"] = ca.steps_per_s()
+
+
 def run(
     out_dir: str,
     batches=(100, 1000),
@@ -245,6 +297,9 @@ def run(
     ga_generations: int = 20,
     ga_degrees: int = 6,
     ga_horizon: int = 90,
+    rollout_vehicles: int = 128,
+    aero_steps: int = 360,
+    roofline: bool = True,
 ) -> dict:
     """All benchmarks; writes out_dir/bench.json and returns the dict.
 
@@ -261,6 +316,18 @@ def run(
     ga_to_population_one_device (both GA rates in simulated degrees/s over the one-device
     population rate at the same batch);
     gradient_wingbeat_s, gradient_peak_rss_mb (and the checkpointed variant); machine.
+
+    The peers (``bench_peers``), each timed between every MJX repetition: c_rollout_steps_per_s
+    (``mujoco.rollout``, ``rollout_vehicles`` x ``n_steps``, c_rollout_threads threads, one per
+    core; c_rollout_steps_per_s_at: during each batch's all-core repetitions);
+    c_numpy_aero_steps_per_s (one vehicle, ``aero_steps`` C steps with NumPy aerodynamics);
+    ratio_mjx_all_cores_to_c_rollout, ratio_mjx_one_core_to_c_one_core and
+    ratio_mjx_one_core_to_c_numpy_aero (objects keyed by batch: the MJX rate over the peer's,
+    both medians of the same interleaved repetitions; "one core" is the all-core figure where
+    there is one device).
+
+    With ``roofline``: roofline (``roofline.roofline``: XLA's flops per env-step, whole and by
+    stage, the achieved flop/s of the largest batch on one core and the core's float32 peak).
     """
     c = model.build()
     bird = c.bird
@@ -272,33 +339,27 @@ def run(
             "c_steps": c_steps,
             "cosine_seconds": cosine_seconds,
             "timestep_s": bird.dt,
+            "rollout_vehicles": rollout_vehicles,
+            "aero_steps": aero_steps,
         }
     }
     cb = CBaseline(c.mj, c_steps)
-    pop = {str(b): population_rate(bird, b, n_steps, reps, between=cb.rep) for b in batches}
-    res["population_env_steps_per_s"] = {k: v["env_steps_per_s"] for k, v in pop.items()}
-    res["population_evaluations_per_s"] = {k: v["evaluations_per_s"] for k, v in pop.items()}
-    # each ratio against the C repetitions interleaved with that batch's own repetitions
-    c_at = _interleaved(pop, cb, 0, reps)
-    res["c_mujoco_steps_per_s_at"] = c_at
-    res["ratio_to_c"] = {k: v["env_steps_per_s"] / c_at[k] for k, v in pop.items()}
-    res["population_devices"] = {k: v["devices"] for k, v in pop.items()}
-    res["compile_s"] = {f"batched_step_{k}": v["compile_s"] for k, v in pop.items()}
-    if any(v["devices"] > 1 for v in pop.values()):
-        # the same evaluation on one core, for the per-core comparison with C MuJoCo
-        n0 = len(cb.times)
-        one = {
-            str(b): population_rate(bird, b, n_steps, reps, all_devices=False, between=cb.rep)
-            for b in batches
-        }
-        c_one = _interleaved(one, cb, n0, reps)
-        res["population_env_steps_per_s_one_core"] = {
-            k: v["env_steps_per_s"] for k, v in one.items()
-        }
-        res["ratio_to_c_one_core"] = {k: v["env_steps_per_s"] / c_one[k] for k, v in one.items()}
-    res["c_mujoco_steps_per_s"] = cb.steps_per_s()  # median of every repetition
+    cr = CRollout(c.mj, rollout_vehicles, n_steps)
+    ca = CNumpyAero(c.mj, bird.morph, bird.physics.air_density, aero_steps)
+    try:
+        _population_and_peers(res, bird, batches, n_steps, reps, cb, cr, ca)
+    finally:
+        cr.close()
+    if roofline:
+        from mjx_bird import roofline as rl
+
+        big = str(max(int(b) for b in batches))
+        one_core = res.get("population_env_steps_per_s_one_core", res["population_env_steps_per_s"])
+        states, params = jax.device_put(make_population(bird, int(big)), jax.local_devices()[0])
+        res["roofline"] = {"batch": int(big), **rl.roofline(bird, states, params, one_core[big])}
     res["compile_s"]["ga_generation"] = ga_generation_compile_s(bird, int(batches[0]))
     res["cosine_sim_seconds_per_wall_second"] = cosine_realtime(bird, cosine_seconds, reps)
+    pop = res["population_env_steps_per_s"]
     ref = str(100) if "100" in pop else str(batches[0])
     res["ga_paper_wingbeat_projected_s"] = PAPER_GA_EVALS / res["population_evaluations_per_s"][ref]
     res["ga_projection_batch"] = int(ref)
@@ -338,6 +399,16 @@ def run(
 
 def table(res: dict) -> str:
     lines = [f"C MuJoCo mj_step (1 core, aero off): {res['c_mujoco_steps_per_s']:,.0f} steps/s"]
+    if "c_rollout_steps_per_s" in res:
+        lines.append(
+            f"C MuJoCo rollout ({res['c_rollout_threads']} threads, "
+            f"{res['settings']['rollout_vehicles']} vehicles, aero off): "
+            f"{res['c_rollout_steps_per_s']:,.0f} steps/s"
+        )
+        lines.append(
+            f"C MuJoCo + NumPy aero each step (1 core): {res['c_numpy_aero_steps_per_s']:,.0f} "
+            "steps/s"
+        )
     for k, v in res["population_env_steps_per_s"].items():
         ndev = res.get("population_devices", {}).get(k, 1)
         lines.append(
@@ -349,6 +420,21 @@ def table(res: dict) -> str:
         lines.append(
             f"MJX population batch {k:>5s} (aero on, 1 core):  {v:,.0f} env-steps/s  "
             f"ratio to C {res['ratio_to_c_one_core'][k]:.2f}"
+        )
+    for k, r in res.get("ratio_mjx_all_cores_to_c_rollout", {}).items():
+        lines.append(
+            f"MJX batch {k:>5s}: all cores / C rollout {r:.2f}, one core / C mj_step "
+            f"{res['ratio_mjx_one_core_to_c_one_core'][k]:.2f}, one core / C + NumPy aero "
+            f"{res['ratio_mjx_one_core_to_c_numpy_aero'][k]:.2f}"
+        )
+    if "roofline" in res:
+        r = res["roofline"]
+        peak = r.get("peak_flops_per_s")
+        frac = f" = {100 * r['fraction_of_peak']:.2f} % of" if peak else ", peak unknown"
+        lines.append(
+            f"roofline: {r['flops_per_env_step']:,.0f} flop per env-step (XLA), batch "
+            f"{r['batch']} on 1 core {r['achieved_flops_per_s'] / 1e9:.2f} GFLOP/s{frac}"
+            + (f" the core's float32 peak {peak / 1e9:.1f} GFLOP/s" if peak else "")
         )
     lines.append(
         f"cosine generator, one vehicle: {res['cosine_sim_seconds_per_wall_second']:.1f} sim s / wall s"

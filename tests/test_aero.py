@@ -9,10 +9,10 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-import numpy_aero as ref
 import pytest
 
 from mjx_bird import aero
+from mjx_bird import numpy_aero as ref
 
 #: JAX vs NumPy force tolerance: rtol 1e-5 per component plus an atol of 1e-5 x the largest
 #: surface force of the state. The JAX side runs the kinematic chain (10 bodies deep) and

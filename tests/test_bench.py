@@ -30,6 +30,10 @@ def test_bench_tiny_writes_well_formed_json(tmp_path):
         "1",
         "--ga-horizon",
         "2",
+        "--rollout-vehicles",
+        "3",
+        "--aero-steps",
+        "4",
     ]
     assert cli.main(argv) == 0
     res = json.load(open(os.path.join(out, "bench.json")))
@@ -56,6 +60,80 @@ def test_bench_tiny_writes_well_formed_json(tmp_path):
     assert res["population_devices"]["2"] >= 1
     g = res["ga_to_population_one_device"]
     assert g["literal_ratio"] > 0 and g["horizon_ratio"] > 0
+    # the C peers: mujoco.rollout on every core, C steps with NumPy aerodynamics; each ratio is
+    # the MJX rate over the peer's rate during the same repetitions
+    assert res["c_rollout_threads"] == (os.cpu_count() or 1)
+    assert res["settings"]["rollout_vehicles"] == 3 and res["settings"]["aero_steps"] == 4
+    assert res["c_rollout_steps_per_s"] > 0 and res["c_numpy_aero_steps_per_s"] > 0
+    pop = res["population_env_steps_per_s"]["2"]
+    one = res.get("population_env_steps_per_s_one_core", res["population_env_steps_per_s"])["2"]
+    r = res["ratio_mjx_all_cores_to_c_rollout"]["2"]
+    assert r == pop / res["c_rollout_steps_per_s_at"]["2"]
+    c_one = res["ratio_mjx_one_core_to_c_one_core"]["2"]
+    assert c_one == res.get("ratio_to_c_one_core", res["ratio_to_c"])["2"]
+    a = res["ratio_mjx_one_core_to_c_numpy_aero"]["2"]
+    assert a == one / res["c_numpy_aero_steps_per_s_at"]["2"]
+    # the roofline: XLA's flops of an env-step at the measured one-core rate
+    rl = res["roofline"]
+    assert rl["batch"] == 2 and rl["env_steps_per_s"] == one
+    assert rl["achieved_flops_per_s"] == rl["flops_per_env_step"] * one
+    stages = rl["flops_per_env_step_by_stage"]
+    assert set(stages) == {
+        "controller_pd",
+        "kinematics",
+        "composite_rigid_body",
+        "velocity_rne",
+        "aero",
+        "solve_integrate",
+    }
+    assert all(v > 0 for v in stages.values())
+    # the stages compiled alone do the work of the step compiled whole, within XLA's rewrites
+    assert 0.5 < sum(stages.values()) / rl["flops_per_env_step"] < 2.0
+
+
+def test_the_core_peak_is_read_from_cpuinfo(tmp_path):
+    from mjx_bird.roofline import cpu_peak
+
+    f = tmp_path / "cpuinfo"
+    f.write_text("processor\t: 0\ncpu MHz\t\t: 2500.000\nflags\t\t: fpu sse avx avx2 fma\n")
+    p = cpu_peak(str(f))
+    assert p["float32_lanes"] == 8 and p["flops_per_cycle"] == 32
+    assert p["peak_flops_per_s"] == 32 * 2.5e9
+    f.write_text("cpu MHz\t: 1000\nflags\t: sse avx512f fma\n")
+    assert cpu_peak(str(f))["peak_flops_per_s"] == 64 * 1e9
+    f.write_text("flags\t: sse\n")
+    assert cpu_peak(str(f)) == {}
+
+
+def test_the_c_peers_step_the_flight_model():
+    """The rollout peer steps every vehicle as C MuJoCo's own mj_step does; the NumPy-aero peer
+    flies the same first step as mj_step with the reference aerodynamics set beforehand."""
+    import mujoco
+    import numpy as np
+
+    from mjx_bird import model, numpy_aero
+    from mjx_bird.bench_peers import CNumpyAero, CRollout, start_states
+
+    c = model.build()
+    mj = c.mj
+    states = start_states(mj, 3)
+    with CRollout(mj, 3, 5, nthread=2) as r:
+        out = r.run().copy()
+    d = mujoco.MjData(mj)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    for i in range(3):
+        mujoco.mj_setState(mj, d, states[i], spec)
+        mujoco.mj_step(mj, d, nstep=5)
+        final = np.empty_like(states[i])
+        mujoco.mj_getState(mj, d, final, spec)
+        np.testing.assert_array_equal(out[i, -1], final)
+    peer = CNumpyAero(mj, c.bird.morph, c.bird.physics.air_density, 1)
+    qpos = peer.run()
+    mujoco.mj_setState(mj, d, states[0], spec)
+    mujoco.mj_forward(mj, d)
+    d.xfrc_applied[:] = numpy_aero.aero(mj, d, c.bird.morph, c.bird.physics.air_density)[3]
+    mujoco.mj_step(mj, d)
+    np.testing.assert_array_equal(qpos, d.qpos)
 
 
 def test_bench_rejects_bad_settings(capsys):

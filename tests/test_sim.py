@@ -10,10 +10,10 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-import numpy_aero as ref
 import pytest
 
 from mjx_bird import model, record, sim
+from mjx_bird import numpy_aero as ref
 from mjx_bird.cosine.generator import CosineParams
 
 #: MJX (float32) vs C MuJoCo (float64), aero off, 300 steps of the same PD law. Positions sit

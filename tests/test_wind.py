@@ -12,11 +12,11 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-import numpy_aero as ref
 import pytest
 from mujoco import mjx
 
 from mjx_bird import aero, cli, model, record, sim, wind
+from mjx_bird import numpy_aero as ref
 from mjx_bird.cosine.generator import CosineParams
 
 #: Galilean check in float64: both sides compute the same quantities from velocities that differ

@@ -38,7 +38,24 @@ def add_arguments(p) -> None:
         default=d("cosine_seconds"),
         help="simulated seconds, one vehicle",
     )
+    p.add_argument(
+        "--rollout-vehicles",
+        type=int,
+        default=d("rollout_vehicles"),
+        help="vehicles of the C MuJoCo rollout on every core (default %(default)s)",
+    )
+    p.add_argument(
+        "--aero-steps",
+        type=int,
+        default=d("aero_steps"),
+        help="C MuJoCo steps with NumPy aerodynamics per repetition (default %(default)s)",
+    )
     p.add_argument("--no-gradient", action="store_true", help="skip the gradient benchmark")
+    p.add_argument(
+        "--no-roofline",
+        action="store_true",
+        help="skip the flops count of an env-step and its comparison with the core's peak",
+    )
     p.add_argument(
         "--ga-generations",
         type=int,
@@ -69,8 +86,12 @@ def run(args) -> int:
         raise ValueError(
             f"--batches must be comma-separated integers, got {args.batches!r}"
         ) from None
-    if any(b < 1 for b in batches) or args.reps < 1 or args.steps < 1 or args.c_steps < 1:
-        raise ValueError("--batches, --reps, --steps and --c-steps must be >= 1")
+    counts = (args.reps, args.steps, args.c_steps, args.rollout_vehicles, args.aero_steps)
+    if any(b < 1 for b in batches) or min(counts) < 1:
+        raise ValueError(
+            "--batches, --reps, --steps, --c-steps, --rollout-vehicles and --aero-steps must "
+            "be >= 1"
+        )
     if args.ga_generations < 1 or args.ga_degrees < 0 or not 2 <= args.ga_horizon <= 360:
         raise ValueError(
             "--ga-generations must be >= 1, --ga-degrees >= 0, --ga-horizon in [2, 360]"
@@ -90,6 +111,9 @@ def run(args) -> int:
         ga_generations=args.ga_generations,
         ga_degrees=args.ga_degrees,
         ga_horizon=args.ga_horizon,
+        rollout_vehicles=args.rollout_vehicles,
+        aero_steps=args.aero_steps,
+        roofline=not args.no_roofline,
     )
     print(bench.table(res))
     print(f"wrote {os.path.join(args.out, 'bench.json')}")

@@ -1,4 +1,5 @@
-"""Independent NumPy (float64) reference of the aerodynamics, Eqs. (6)-(12), for the tests.
+"""Independent NumPy (float64) reference of the aerodynamics, Eqs. (6)-(12), on C MuJoCo data:
+the tests check ``aero.py`` against it, and ``bench_peers`` times C MuJoCo stepping with it.
 
 Written from the paper, not from ``mjx_bird/aero.py``: the directions are the literal Eqs. (6)-(7)
 with ``np.cross``, the coefficient curves are SciPy's PCHIP through the Fig. 7 points, and the site
@@ -6,8 +7,6 @@ velocities come from C MuJoCo (``mj_objectVelocity``), not from MJX's ``cvel``.
 """
 
 from __future__ import annotations
-
-import math
 
 import mujoco
 import numpy as np
@@ -35,20 +34,21 @@ def drag_coefficient(alpha):
 
 
 def surface_force(v, n, area, rho):
-    """Eqs. (6)-(9) for one surface: (lift (3,), drag (3,), alpha) in N, N, rad.
+    """Eqs. (6)-(9) for one surface, or for many along leading axes: (lift (..., 3), drag
+    (..., 3), alpha (...)) in N, N, rad.
 
     v: air velocity relative to the surface (m/s), n: unit normal, area: m^2, rho: kg/m^3.
     """
     v = np.asarray(v, float)
     n = np.asarray(n, float)
-    speed = np.linalg.norm(v)
-    d = v / speed  # Eq. (6)
+    speed = np.linalg.norm(v, axis=-1)
+    d = v / speed[..., None]  # Eq. (6)
     dxn = np.cross(d, n)
-    l = np.cross(dxn, d) / np.linalg.norm(dxn)  # Eq. (7)
-    alpha = math.asin(np.clip(d @ n, -1.0, 1.0))
-    q = 0.5 * rho * area * speed**2
-    lift = q * lift_coefficient(alpha) * l  # Eq. (8)
-    drag = q * drag_coefficient(alpha) * d  # Eq. (9)
+    l = np.cross(dxn, d) / np.linalg.norm(dxn, axis=-1)[..., None]  # Eq. (7)
+    alpha = np.arcsin(np.clip(np.sum(d * n, axis=-1), -1.0, 1.0))
+    q = 0.5 * rho * np.asarray(area, float) * speed**2
+    lift = (q * lift_coefficient(alpha))[..., None] * l  # Eq. (8)
+    drag = (q * drag_coefficient(alpha))[..., None] * d  # Eq. (9)
     return lift, drag, alpha
 
 
@@ -56,7 +56,7 @@ def tail_area(q_spread, tail_length, u_bar_14, gain=1.78):
     """Eq. (11) read as a sector of radius R: S_t = pi R^2 phi / 360, phi in deg; Eq. (12) with
     the spread angle q15 (the package's documented reading): phi = gain q15 + u_bar_14 (deg)."""
     phi = np.clip(gain * np.degrees(q_spread) + np.degrees(u_bar_14), 0.0, 360.0)
-    return math.pi * tail_length**2 * phi / 360.0
+    return np.pi * tail_length**2 * phi / 360.0
 
 
 def site_ids(mj):
@@ -74,22 +74,20 @@ def aero(mj, d, morph, rho, wind=(0.0, 0.0, 0.0)):
     sids = site_ids(mj)
     jid = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, "tail_spread")
     q15 = d.qpos[mj.jnt_qposadr[jid]]
-    lift = np.zeros((len(sids), 3))
-    drag = np.zeros((len(sids), 3))
-    alpha = np.zeros(len(sids))
-    xfrc = np.zeros((mj.nbody, 6))
+    v_rel = np.empty((len(sids), 3))
     res = np.zeros(6)
     for k, i in enumerate(sids):
         mujoco.mj_objectVelocity(mj, d, mujoco.mjtObj.mjOBJ_SITE, i, res, 0)  # [ang; lin], world
-        v_rel = wind[k] - res[3:]
-        n = d.site_xmat[i].reshape(3, 3)[:, 2]
-        if k == TAIL_SURFACE:
-            area = tail_area(q15, morph.tail_length, morph.tail_limits[1][1], morph.tail_phi_gain)
-        else:
-            area = 4.0 * mj.site_size[i, 0] * mj.site_size[i, 1]
-        lift[k], drag[k], alpha[k] = surface_force(v_rel, n, area, rho)
-        f = lift[k] + drag[k]  # Eq. (10), per surface
-        b = mj.site_bodyid[i]
-        xfrc[b, :3] += f
-        xfrc[b, 3:] += np.cross(d.site_xpos[i] - d.xipos[b], f)
+        v_rel[k] = wind[k] - res[3:]
+    normal = d.site_xmat[sids].reshape(-1, 3, 3)[:, :, 2]
+    area = 4.0 * mj.site_size[sids, 0] * mj.site_size[sids, 1]
+    area[TAIL_SURFACE] = tail_area(
+        q15, morph.tail_length, morph.tail_limits[1][1], morph.tail_phi_gain
+    )
+    lift, drag, alpha = surface_force(v_rel, normal, area, rho)
+    f = lift + drag  # Eq. (10), per surface
+    bodies = mj.site_bodyid[sids]
+    xfrc = np.zeros((mj.nbody, 6))
+    np.add.at(xfrc[:, :3], bodies, f)
+    np.add.at(xfrc[:, 3:], bodies, np.cross(d.site_xpos[sids] - d.xipos[bodies], f))
     return lift, drag, alpha, xfrc
