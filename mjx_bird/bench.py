@@ -1,4 +1,6 @@
-"""Benchmarks (``mjx-bird bench``): C MuJoCo baseline vs batched MJX population evaluation.
+"""Benchmarks (``mjx-bird bench``): C MuJoCo baseline vs batched MJX population evaluation, the
+C peers of ``bench_peers`` (``mujoco.rollout`` on every core, C steps with NumPy aerodynamics)
+and the roofline of an env-step (``roofline``).
 
 Every figure is the median of ``reps`` timed repetitions after compilation, on this machine.
 Writes ``bench.json`` (keys documented in ``run``) and prints a table.
