@@ -22,6 +22,9 @@ An entry is ``<sha256 of the key>.jaxexe`` in the store's folder, written to a t
 and renamed into place, with a checksum of its payload. A missing, unreadable, corrupt or
 mismatching entry, or any error while loading or storing, falls back to ``lower().compile()``
 without a word (``stats`` counts what happened). The store is off in a multi-process job.
+Entries are trusted as any file of the user's own cache folder is (loading an executable can
+run code: never point the store at a folder others can write). Entries of older sources or
+libraries are not removed (a few MB each); deleting the folder is always safe.
 
 Part of the physics core's floor: it imports nothing of the package.
 """
