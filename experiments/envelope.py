@@ -3,8 +3,10 @@ vmapped population of free flights, with Pennycuick's power curve beside it.
 
 python experiments/envelope.py --out docs/results/envelope
 
-Two populations: the guidance's speed reference v_ref swept (``envelope_v_ref``), and its pitch
-trim theta_trim swept at the default v_ref (``envelope_pitch_trim``).
+Three populations: the guidance's speed reference v_ref swept (``envelope_v_ref``), its pitch
+trim theta_trim swept at the default v_ref (``envelope_pitch_trim``), and v_ref swept with the
+floor of Delta lowered from 0.15 to 0.05 (``envelope_low_floor``: at the default floor the
+energy loop sits on it in cruise and v_ref does not set the speed).
 """
 
 import argparse
@@ -14,12 +16,14 @@ from mjx_bird import envelope, model
 from mjx_bird.cosine.guidance import GuidanceGains
 
 V_REFS = (4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0)  # m/s
+LOW_FLOOR_V_REFS = (3.0, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0)  # m/s
 PITCH_TRIMS_DEG = (4.0, 2.0, 0.0, -2.0, -5.293, -8.0, -11.0, -14.0)  # -5.293 deg is the default
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="docs/results/envelope")
     p.add_argument("--seconds", type=float, default=envelope.EnvelopeConfig.seconds)
+    p.add_argument("--only", nargs="*", default=None, help="names of the populations to fly")
     a = p.parse_args()
     c = model.build()
     v0 = GuidanceGains().v_ref
@@ -33,6 +37,12 @@ if __name__ == "__main__":
                 seconds=a.seconds,
             ),
         ),
+        (
+            "envelope_low_floor",
+            envelope.EnvelopeConfig(speeds=LOW_FLOOR_V_REFS, seconds=a.seconds, delta_min=0.05),
+        ),
     ):
+        if a.only and name not in a.only:
+            continue
         s = envelope.run(c, cfg, a.out, name)
         print(name, {k: v for k, v in s.items() if k != "rows"})

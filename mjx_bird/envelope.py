@@ -31,6 +31,7 @@ class EnvelopeConfig:
 
     speeds: tuple[float, ...] = (4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0)
     theta_trims: tuple[float, ...] | None = None  # rad, per speed (None: the default gain)
+    delta_min: float | None = None  # floor of Delta for every member (None: the default gain)
     seconds: float = 32.0  # flight per member, s (rounded up to whole chunks)
     measure_wingbeats: int = 3  # wingbeats measured at the end (and per chunk)
     settle_s: float = 15.0  # s: the altitude band is taken after this
@@ -40,6 +41,8 @@ class EnvelopeConfig:
 def population_gains(cfg: EnvelopeConfig, base: G.GuidanceGains | None = None):
     """GuidanceGains with a leading member axis: v_ref (and theta_trim) per member."""
     base = base or G.GuidanceGains()
+    if cfg.delta_min is not None:
+        base = base.replace(delta_min=cfg.delta_min)
     n = len(cfg.speeds)
     g = jax.tree.map(lambda x: jnp.full((n,), x, jnp.float32), base)
     g = g.replace(v_ref=jnp.asarray(cfg.speeds, jnp.float32))

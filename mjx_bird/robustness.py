@@ -15,6 +15,7 @@ alone and writes its replayable record.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 
@@ -84,40 +85,50 @@ def conditions(points: np.ndarray, altitude: float, seeds=SEEDS) -> dict[str, Ai
     return {k: v.validate() for k, v in out.items()}
 
 
-def _batched_chunk(bird, key, ctrl, n_steps: int):
+def _batched_chunk(bird, points, n_steps: int):
+    # The gains are traced arguments: one program flies any gains (and airs) at this batch.
     def make():
-        def run(bird, state, cstate, air):
+        def run(bird, state, cstate, air, gains, fgains):
+            ctrl = G.controller(path_follower(points, fgains), gains)
             return sim.rollout(bird, state, ctrl, cstate, n_steps, air=air)
 
-        return jax.vmap(run, in_axes=(None, 0, 0, 0))
+        return jax.vmap(run, in_axes=(None, 0, 0, 0, 0, 0))
 
-    return cached_jit(("robustness.chunk", id(bird.mx), bird.physics, key, n_steps), make)
+    key = ("robustness.chunk", id(bird.mx), bird.physics, points.tobytes(), n_steps)
+    return cached_jit(key, make)
 
 
-KEEP = ("time", "com", "qpos", "qvel", "air_velocity")
+KEEP = ("time", "com", "qpos", "qvel", "theta", "air_velocity")
+
+
+def _stack(items):
+    return jax.tree.map(lambda *x: jnp.stack([jnp.asarray(v, jnp.float32) for v in x]), *items)
 
 
 def fly_airs(bird, points, specs, seconds, gains=None, fgains=None, chunk_seconds: float = 4.0):
-    """Fly the path from the perch once per ``AirSpec`` in ``specs``, all as one batched program.
+    """Fly the path from the perch once per ``AirSpec`` in ``specs``, all as one batched program;
+    ``gains`` / ``fgains``: one ``GuidanceGains`` / ``FollowerGains`` for all members, or a list
+    with one per member (default: the defaults).
 
-    Returns (records, fail, fail_time): records {time, com, qpos, qvel, air_velocity} with a
-    leading member axis (NumPy), and per member the failure code (``sim.OK`` = 0 if it flew)
-    and time."""
-    gains = gains or G.GuidanceGains()
-    fgains = fgains or FollowerGains()
-    ctrl = G.controller(path_follower(points, fgains), gains)
+    Returns (records, fail, fail_time): records {time, com, qpos, qvel, theta, air_velocity}
+    with a leading member axis (NumPy), and per member the failure code (``sim.OK`` = 0 if it
+    flew) and time."""
     n = len(specs)
+    gains = gains if isinstance(gains, (list, tuple)) else [gains or G.GuidanceGains()] * n
+    fgains = fgains if isinstance(fgains, (list, tuple)) else [fgains or FollowerGains()] * n
+    if not len(gains) == len(fgains) == n:
+        raise ValueError(f"fly_airs: {n} airs, {len(gains)} gains, {len(fgains)} follower gains")
     air = population(specs)
     bcast = lambda x: jnp.broadcast_to(jnp.asarray(x), (n,) + jnp.shape(x))  # noqa: E731
     state = jax.tree.map(bcast, sim.init(bird))
     cstate = jax.tree.map(bcast, (G.init_guidance(), jnp.asarray(0, jnp.int32)))
     n_total = int(round(seconds / bird.dt))
     n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
-    key = ("track", points.tobytes(), gains, fgains)
-    fn = _batched_chunk(bird, key, ctrl, n_chunk)
+    fn = _batched_chunk(bird, np.asarray(points, np.float32), n_chunk)
+    g, fg = _stack(gains), _stack(fgains)
     out, done = [], 0
     while done < n_total:
-        state, cstate, recs = fn(bird, state, cstate, air)
+        state, cstate, recs = fn(bird, state, cstate, air, g, fg)
         take = min(n_chunk, n_total - done)
         out.append({k: np.asarray(recs[k])[:, :take] for k in KEEP if k in recs})
         done += take
@@ -125,6 +136,24 @@ def fly_airs(bird, points, specs, seconds, gains=None, fgains=None, chunk_second
             break
     records = {k: np.concatenate([c[k] for c in out], axis=1) for k in out[0]}
     return records, np.asarray(state.fail), np.asarray(state.fail_time)
+
+
+def gain_trials(bird, points, variants: list[dict], spec: AirSpec | None = None, seconds=None):
+    """Fly the path once per variant (a dict of ``GuidanceGains`` and ``FollowerGains`` fields
+    over the defaults) in the air ``spec`` (default still air), as one batched program; returns
+    one ``case_metrics`` dict per variant."""
+    ffields = {f.name for f in dataclasses.fields(FollowerGains)}
+    gains = [G.GuidanceGains().replace(**{k: v for k, v in d.items() if k not in ffields})
+             for d in variants]
+    fgains = [FollowerGains(**{k: v for k, v in d.items() if k in ffields}) for d in variants]
+    spec = spec or AirSpec()
+    z0 = bird.morph.perch_height
+    seconds = seconds or paths_seconds(z0, points, [spec])
+    rec, fail, ft = fly_airs(bird, points, [spec] * len(variants), seconds, gains, fgains)
+    return [
+        case_metrics(bird, points, {k: v[i] for k, v in rec.items()}, int(fail[i]), float(ft[i]))
+        for i in range(len(variants))
+    ]
 
 
 def case_metrics(bird, points, rec: dict, fail: int, fail_time: float) -> dict:
@@ -273,7 +302,9 @@ def _gust_peak_time(rec: dict, spec: AirSpec) -> float | None:
 
 
 def figure(out: str, name: str, points: np.ndarray, per: dict, specs: dict) -> str:
-    """Distance to the path vs time (gust peaks marked) and the top view of every flight."""
+    """Distance to the path vs time (gust peaks marked) and the top view of every flight, each
+    drawn to its crash or to the end of its batch (the slowest member's time: past its own last
+    point a flight flies on along the last segment, away from the path's end)."""
     from mjx_bird.plots import _figure, _save
 
     fig = _figure(13.0, 5.0)

@@ -144,3 +144,23 @@ def test_case_metrics_on_a_hand_made_flight(bird):
     assert m["min_airspeed_m_s"] == pytest.approx(2.5)
     ok = robustness.case_metrics(bird, pts[:3], rec, sim.OK, float("nan"))
     assert ok["ok"] and ok["max_error_3d_m"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_batched_trials_equal_single_flights(bird):
+    """Members of a batched flight (``fly_airs``: each its own air and gains) equal the same
+    flights flown alone by ``tracking.track``."""
+    from mjx_bird import tracking
+
+    pts = paths.builtin_path("straight_climb")
+    seconds = 0.3
+    cross = wind.AirSpec(steady=(0.0, 2.0, 0.5))
+    variant = G.GuidanceGains(k_psi=0.8, delta_trim=0.42)
+    rec, fail, _ = robustness.fly_airs(
+        bird, pts, [wind.AirSpec(), cross], seconds, gains=[G.GuidanceGains(), variant]
+    )
+    assert np.all(fail == sim.OK)
+    for i, (air, g) in enumerate(((None, None), (cross, variant))):
+        alone, _, _ = tracking.track(bird, pts, seconds, gains=g, progress=False, air=air)
+        np.testing.assert_allclose(rec["qpos"][i], alone["qpos"], rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(rec["com"][i], alone["com"], rtol=1e-5, atol=1e-5)
+    assert np.abs(rec["qvel"][0] - rec["qvel"][1]).max() > 1e-3  # the members differ

@@ -1,0 +1,40 @@
+"""Fly paths under gain variants of the guidance (each variant one member of one batched flight
+per path) in still air or in one of the robustness report's air conditions; print mean / max
+3D error per path and variant ("X": crashed).
+
+    python experiments/guidance_trials.py --variants docs/results/robustness/trials/v9.json \
+        --paths descending_turn s_curve helix turn_left turn_right straight_climb combined
+    python experiments/guidance_trials.py --variants FILE.json --paths combined \
+        --condition light_turbulence_s2
+"""
+
+import argparse
+import json
+
+from mjx_bird import model, paths, robustness
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--variants", required=True, help="JSON list of {gain: value} over defaults")
+    ap.add_argument("--paths", nargs="+", required=True)
+    ap.add_argument("--condition", nargs="*", default=[None], help="robustness condition names")
+    a = ap.parse_args()
+    variants = json.load(open(a.variants))
+    bird = model.build().bird
+    z0 = bird.morph.perch_height
+    known = {
+        **{n: paths.builtin_path(n, z0) for n in paths.BUILTIN},
+        **paths.generalisation_paths(z0),
+        **paths.held_out_paths(z0),
+    }
+    rows = {i: [] for i in range(len(variants))}
+    for name in a.paths:
+        pts = known[name]
+        for cond in a.condition:
+            spec = None if cond is None else robustness.conditions(pts, z0)[cond]
+            for i, m in enumerate(robustness.gain_trials(bird, pts, variants, spec)):
+                tag = name if cond is None else f"{name}/{cond}"
+                crash = "X" if m["crashed"] else ""
+                rows[i].append(f"{tag} {m['mean_error_3d_m']:.3f}/{m['max_error_3d_m']:.3f}{crash}")
+    for i, v in enumerate(variants):
+        print(json.dumps(v), "|", " | ".join(rows[i]))
