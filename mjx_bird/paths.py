@@ -241,15 +241,11 @@ def held_out_paths(z0: float = 10.0, x0: float = 100.0) -> dict:
     """Paths no gain was chosen on (the generalisation paths were looked at while the guidance
     gains were set): a wider climbing S-curve and a descending right-hand circle."""
     t = np.linspace(0, 1, 500)
-    climbing_s = np.column_stack(
-        [x0 + 500 * t, -40.0 * np.sin(2 * math.pi * t), z0 + 3.0 * t]
-    )
+    climbing_s = np.column_stack([x0 + 500 * t, -40.0 * np.sin(2 * math.pi * t), z0 + 3.0 * t])
     R = 80.0
     a = np.linspace(0.0, 2 * math.pi, 600)
     lead = np.column_stack([np.linspace(x0, x0 + 60, 60), np.zeros(60), np.full(60, z0)])
-    circle = np.column_stack(
-        [x0 + 60 + R * np.sin(a), -R + R * np.cos(a), z0 - 3.0 * a / a[-1]]
-    )
+    circle = np.column_stack([x0 + 60 + R * np.sin(a), -R + R * np.cos(a), z0 - 3.0 * a / a[-1]])
     descending_circle = np.concatenate([lead, circle[1:]])
     return {
         "climbing_s": _resample(climbing_s, 170),

@@ -72,7 +72,9 @@ def conditions(points: np.ndarray, altitude: float, seeds=SEEDS) -> dict[str, Ai
         "still": AirSpec(),
         "crosswind": AirSpec(steady=tuple(CROSSWIND_M_S * c for c in left), **on),
         "vertical_gust": AirSpec(
-            gusts=(GustSpec(VERTICAL_GUST_M_S, GUST_H_M, (0.0, 0.0, 1.0), None, 7.85, front, normal),)
+            gusts=(
+                GustSpec(VERTICAL_GUST_M_S, GUST_H_M, (0.0, 0.0, 1.0), None, 7.85, front, normal),
+            )
         ),
         "lateral_gust": AirSpec(
             gusts=(GustSpec(LATERAL_GUST_M_S, GUST_H_M, side, None, 7.85, front, normal),)
@@ -143,8 +145,10 @@ def gain_trials(bird, points, variants: list[dict], spec: AirSpec | None = None,
     over the defaults) in the air ``spec`` (default still air), as one batched program; returns
     one ``case_metrics`` dict per variant."""
     ffields = {f.name for f in dataclasses.fields(FollowerGains)}
-    gains = [G.GuidanceGains().replace(**{k: v for k, v in d.items() if k not in ffields})
-             for d in variants]
+    gains = [
+        G.GuidanceGains().replace(**{k: v for k, v in d.items() if k not in ffields})
+        for d in variants
+    ]
     fgains = [FollowerGains(**{k: v for k, v in d.items() if k in ffields}) for d in variants]
     spec = spec or AirSpec()
     z0 = bird.morph.perch_height
@@ -180,7 +184,9 @@ def case_metrics(bird, points, rec: dict, fail: int, fail_time: float) -> dict:
         "max_joint_violation_deg": joints["max_violation_deg"],
         "min_airspeed_m_s": float(np.min(airspeed)),
         "mean_airspeed_m_s": float(np.mean(airspeed)),
-        "ok": bool(m["all_reached_in_order"] and fail == sim.OK and joints["inside_mechanical_stops"]),
+        "ok": bool(
+            m["all_reached_in_order"] and fail == sim.OK and joints["inside_mechanical_stops"]
+        ),
         "_metrics": m,
     }
 
@@ -213,7 +219,9 @@ def report(out_dir: str, names=None, generalisation: bool = True, seeds=SEEDS, p
             r = {k: v[i] for k, v in rec.items()}
             c = case_metrics(bird, pts, r, int(fail[i]), float(fail_t[i]))
             per[cond] = (r, c)
-            writers.write_json(os.path.join(out_dir, "airs", f"{name}__{cond}.json"), spec.to_dict())
+            writers.write_json(
+                os.path.join(out_dir, "airs", f"{name}__{cond}.json"), spec.to_dict()
+            )
             rows.append(
                 {"path": name, "condition": cond, **{k: v for k, v in c.items() if k[0] != "_"}}
             )
@@ -231,9 +239,10 @@ def paths_seconds(perch_height: float, points, specs=()) -> float:
     (``tracking.planned_seconds``: into the strongest steady wind)."""
     from mjx_bird.tracking import planned_seconds
 
-    return max([planned_seconds(perch_height, points)] + [
-        planned_seconds(perch_height, points, air=s) for s in specs
-    ])
+    return max(
+        [planned_seconds(perch_height, points)]
+        + [planned_seconds(perch_height, points, air=s) for s in specs]
+    )
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -309,8 +318,14 @@ def figure(out: str, name: str, points: np.ndarray, per: dict, specs: dict) -> s
 
     fig = _figure(13.0, 5.0)
     ax, top = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
-    colours = {"still": "k", "crosswind": "tab:blue", "vertical_gust": "tab:green",
-               "lateral_gust": "tab:olive", "light": "tab:orange", "moderate": "tab:red"}
+    colours = {
+        "still": "k",
+        "crosswind": "tab:blue",
+        "vertical_gust": "tab:green",
+        "lateral_gust": "tab:olive",
+        "light": "tab:orange",
+        "moderate": "tab:red",
+    }
     top.plot(points[:, 0], points[:, 1], "--", color="0.5", lw=2.0, label="desired")
     seen = set()
     for cond, (rec, c) in per.items():
@@ -318,11 +333,13 @@ def figure(out: str, name: str, points: np.ndarray, per: dict, specs: dict) -> s
         col = colours.get(fam, "tab:purple")
         label = None if fam in seen else fam.replace("_", " ")
         seen.add(fam)
-        t = rec["time"][:: 20]
-        d = distance_series({"com": rec["com"][:: 20]}, points)
+        t = rec["time"][::20]
+        d = distance_series({"com": rec["com"][::20]}, points)
         alive = t < (c["crash_time_s"] or np.inf)
         ax.plot(t[alive], d[alive], color=col, lw=1.0, alpha=0.85, label=label)
-        top.plot(rec["com"][::20, 0][alive], rec["com"][::20, 1][alive], color=col, lw=0.9, alpha=0.8)
+        top.plot(
+            rec["com"][::20, 0][alive], rec["com"][::20, 1][alive], color=col, lw=0.9, alpha=0.8
+        )
         tg = _gust_peak_time(rec, specs[cond])
         if tg is not None:
             ax.axvline(tg, color=col, ls=":", lw=1.2)

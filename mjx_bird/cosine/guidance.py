@@ -81,7 +81,6 @@ class GuidanceGains:
     k_r: float = 0.0  # tail twist per rad/s of yaw rate
     spread_trim: float = 0.2698  # tail spread offset: fan 65 deg open (Eq. 12)
     tau_wind: float = 0.5  # s, first-order filter on the sensed air velocity (moving air only)
-    k_wz: float = 0.0  # fraction of the sensed vertical air's climb angle taken off the pitch
     # Gain on the extra bank a turn over ground needs in wind (1: the coordinated-turn
     # difference itself; 2 measured best in a 3 m/s crosswind, docs/results/robustness)
     k_wff: float = 2.0
@@ -200,9 +199,6 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     # --- pitch: tail bend and sweep offsets (continuous) ---
     z_int = jnp.clip(gstate.z_int + fade * dz * bird.dt, -g.zi_max, g.zi_max)
     theta_ref = g.theta_trim + g.k_zt * dz + g.k_vzt * (ref.vz - vz) + g.k_zi * z_int
-    # To hold its altitude in rising (sinking) air the vehicle must sink (climb) through the air
-    # at the air's vertical speed: the climb angle it needs relative to the air, fed forward.
-    theta_ref = theta_ref - g.k_wz * jnp.arctan2(wind[2], jnp.maximum(speed, 1.0))
     theta_ref = theta_ref + g.k_bank * (1.0 / jnp.maximum(jnp.cos(phi), 0.5) - 1.0)
     theta_ref = jnp.clip(theta_ref, -g.theta_max, g.theta_max)
     theta_ref = fade * theta_ref + (1.0 - fade) * g.theta_dive
