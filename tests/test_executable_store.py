@@ -146,7 +146,7 @@ def test_the_timeline_notes_only_when_asked(monkeypatch, capsys):
     line = capsys.readouterr().err.strip()
     assert line.startswith("mjx-bird: an event at ") and "s after launch" in line
     t = float(line.split(" at ")[1].split()[0])
-    assert 0 < t <= timeline.since_launch()
+    assert 0 < t <= timeline.since_launch() + 0.001  # printed to the millisecond
 
 
 def test_a_start_up_loads_neither_other_subcommands_nor_mjx_meshes():

@@ -341,6 +341,8 @@ def test_simulate_keeps_the_whole_chunks_on_ctrl_c(monkeypatch):
         return SimpleNamespace(t=t[-1] + 0.1, fail=0), cstate + 1, {"time": t}
 
     monkeypatch.setattr(sim, "_chunk_fn", lambda *a: chunk)
+    # the chunk is called as it is (no compiling of a Python stand-in)
+    monkeypatch.setattr(sim, "compiled", lambda fn, static, *a, name=None: (fn, 0.0))
     bird = SimpleNamespace(dt=0.1)
     with pytest.raises(sim.SimulationInterrupted, match="interrupted after 2.00 of 3.00 s") as e:
         sim.simulate(bird, SimpleNamespace(t=0.0, fail=0), None, 0, 3.0, progress=False)
@@ -365,6 +367,8 @@ def test_ctrl_c_in_fly_saves_a_valid_partial_record(tmp_path, capsys, monkeypatc
         return call
 
     monkeypatch.setattr(sim, "_chunk_fn", interrupted_in_chunk_2)
+    # the wrapper is called as it is; it calls the real jitted chunk
+    monkeypatch.setattr(sim, "compiled", lambda fn, static, *a, name=None: (fn, 0.0))
     out = str(tmp_path / "o")
     rc, err = run_cli(["fly", "--seconds", "4", "--out", out, "--quiet"], capsys)
     line = one_error_line(err)
