@@ -22,11 +22,7 @@ if __name__ == "__main__":
     variants = json.load(open(a.variants))
     bird = model.build().bird
     z0 = bird.morph.perch_height
-    known = {
-        **{n: paths.builtin_path(n, z0) for n in paths.BUILTIN},
-        **paths.generalisation_paths(z0),
-        **paths.held_out_paths(z0),
-    }
+    known = dict(paths.report_paths(z0))
     rows = {i: [] for i in range(len(variants))}
     for name in a.paths:
         pts = known[name]

@@ -251,3 +251,12 @@ def held_out_paths(z0: float = 10.0, x0: float = 100.0) -> dict:
         "climbing_s": _resample(climbing_s, 170),
         "descending_circle": _resample(descending_circle, 190),
     }
+
+
+def report_paths(z0: float = 10.0, names=None, generalisation: bool = True) -> list:
+    """(name, points) of the reports' paths: the built-in ``names`` (default all), then, with
+    ``generalisation``, the generalisation and the held-out paths."""
+    jobs = [(n, get_path(n, z0)[1]) for n in (names or BUILTIN)]
+    if generalisation:
+        jobs += list(generalisation_paths(z0).items()) + list(held_out_paths(z0).items())
+    return jobs

@@ -103,23 +103,24 @@ def _batched_chunk(bird, points, n_steps: int):
 KEEP = ("time", "com", "qpos", "qvel", "theta", "air_velocity")
 
 
-def _stack(items):
-    return jax.tree.map(lambda *x: jnp.stack([jnp.asarray(v, jnp.float32) for v in x]), *items)
-
-
-def fly_airs(bird, points, specs, seconds, gains=None, fgains=None, chunk_seconds: float = 4.0):
+def fly_airs(bird, points, specs, seconds, variants=None, chunk_seconds: float = 4.0):
     """Fly the path from the perch once per ``AirSpec`` in ``specs``, all as one batched program;
-    ``gains`` / ``fgains``: one ``GuidanceGains`` / ``FollowerGains`` for all members, or a list
-    with one per member (default: the defaults).
+    ``variants``: one dict per member of ``GuidanceGains`` and ``FollowerGains`` fields over the
+    defaults (default: the defaults for all).
 
     Returns (records, fail, fail_time): records {time, com, qpos, qvel, theta, air_velocity}
     with a leading member axis (NumPy), and per member the failure code (``sim.OK`` = 0 if it
     flew) and time."""
     n = len(specs)
-    gains = gains if isinstance(gains, (list, tuple)) else [gains or G.GuidanceGains()] * n
-    fgains = fgains if isinstance(fgains, (list, tuple)) else [fgains or FollowerGains()] * n
-    if not len(gains) == len(fgains) == n:
-        raise ValueError(f"fly_airs: {n} airs, {len(gains)} gains, {len(fgains)} follower gains")
+    variants = [{}] * n if variants is None else list(variants)
+    if len(variants) != n:
+        raise ValueError(f"fly_airs: {n} airs but {len(variants)} gain variants")
+    known = {f.name for cls in (G.GuidanceGains, FollowerGains) for f in dataclasses.fields(cls)}
+    unknown = sorted({k for v in variants for k in v} - known)
+    if unknown:
+        raise ValueError(f"fly_airs: unknown gain(s) {unknown}")
+    gains = G.batched_gains(G.GuidanceGains, variants)
+    fgains = G.batched_gains(FollowerGains, variants)
     air = population(specs)
     bcast = lambda x: jnp.broadcast_to(jnp.asarray(x), (n,) + jnp.shape(x))  # noqa: E731
     state = jax.tree.map(bcast, sim.init(bird))
@@ -127,10 +128,9 @@ def fly_airs(bird, points, specs, seconds, gains=None, fgains=None, chunk_second
     n_total = int(round(seconds / bird.dt))
     n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
     fn = _batched_chunk(bird, np.asarray(points, np.float32), n_chunk)
-    g, fg = _stack(gains), _stack(fgains)
     out, done = [], 0
     while done < n_total:
-        state, cstate, recs = fn(bird, state, cstate, air, g, fg)
+        state, cstate, recs = fn(bird, state, cstate, air, gains, fgains)
         take = min(n_chunk, n_total - done)
         out.append({k: np.asarray(recs[k])[:, :take] for k in KEEP if k in recs})
         done += take
@@ -144,16 +144,9 @@ def gain_trials(bird, points, variants: list[dict], spec: AirSpec | None = None,
     """Fly the path once per variant (a dict of ``GuidanceGains`` and ``FollowerGains`` fields
     over the defaults) in the air ``spec`` (default still air), as one batched program; returns
     one ``case_metrics`` dict per variant."""
-    ffields = {f.name for f in dataclasses.fields(FollowerGains)}
-    gains = [
-        G.GuidanceGains().replace(**{k: v for k, v in d.items() if k not in ffields})
-        for d in variants
-    ]
-    fgains = [FollowerGains(**{k: v for k, v in d.items() if k in ffields}) for d in variants]
     spec = spec or AirSpec()
-    z0 = bird.morph.perch_height
-    seconds = seconds or paths_seconds(z0, points, [spec])
-    rec, fail, ft = fly_airs(bird, points, [spec] * len(variants), seconds, gains, fgains)
+    seconds = seconds or paths_seconds(bird.morph.perch_height, points, [spec])
+    rec, fail, ft = fly_airs(bird, points, [spec] * len(variants), seconds, variants)
     return [
         case_metrics(bird, points, {k: v[i] for k, v in rec.items()}, int(fail[i]), float(ft[i]))
         for i in range(len(variants))
@@ -199,10 +192,7 @@ def report(out_dir: str, names=None, generalisation: bool = True, seeds=SEEDS, p
 
     bird = model.build().bird
     z0 = bird.morph.perch_height
-    jobs = [(n, paths.get_path(n, z0)[1]) for n in (names or paths.BUILTIN)]
-    if generalisation:
-        jobs += list(paths.generalisation_paths(z0).items())
-        jobs += list(paths.held_out_paths(z0).items())
+    jobs = paths.report_paths(z0, names, generalisation)
     rows = []
     os.makedirs(os.path.join(out_dir, "airs"), exist_ok=True)
     os.makedirs(os.path.join(out_dir, "paths"), exist_ok=True)
@@ -295,11 +285,6 @@ def _write_markdown(path: str, rows: list[dict]) -> None:
     writers.write_text(path, "\n".join(lines) + "\n")
 
 
-def distance_series(rec: dict, points: np.ndarray) -> np.ndarray:
-    """Distance (m) from the mass centre to the path at every step (for the figures)."""
-    return distance_to_path(rec["com"], points)
-
-
 def _gust_peak_time(rec: dict, spec: AirSpec) -> float | None:
     """When the mass centre was deepest in the gust's peak (s = H), for the figure."""
     if not spec.gusts:
@@ -334,7 +319,7 @@ def figure(out: str, name: str, points: np.ndarray, per: dict, specs: dict) -> s
         label = None if fam in seen else fam.replace("_", " ")
         seen.add(fam)
         t = rec["time"][::20]
-        d = distance_series({"com": rec["com"][::20]}, points)
+        d = distance_to_path(rec["com"][::20], points)
         alive = t < (c["crash_time_s"] or np.inf)
         ax.plot(t[alive], d[alive], color=col, lw=1.0, alpha=0.85, label=label)
         top.plot(

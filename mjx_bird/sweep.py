@@ -355,18 +355,6 @@ def _batch_fn(bird, points: np.ndarray, n_steps: int, eq5: str) -> Callable:
     return cached_jit(key, make)
 
 
-def _batched_gains(cls, rows: list[dict]):
-    """``cls`` (GuidanceGains or FollowerGains) with every field a (B,) float32 array: the
-    case's value where it sets the field, the default otherwise."""
-    default = cls()
-    return cls(
-        **{
-            f.name: np.asarray([r.get(f.name, getattr(default, f.name)) for r in rows], np.float32)
-            for f in dataclasses.fields(cls)
-        }
-    )
-
-
 def _start_states(bird, speeds: np.ndarray):
     """The perch state (at rest, ``sim.init``) of every member, with forward speed ``speeds``."""
     base = jax.tree.map(np.asarray, sim.init(bird))
@@ -387,8 +375,8 @@ def run_chunk(bird, spec: Spec, chunk: Chunk, table: list[dict]) -> list[dict]:
     speeds = np.asarray([r.get("start_speed", 0.0) for r in padded], np.float32)
     inputs = (
         _start_states(bird, speeds),
-        _batched_gains(G.GuidanceGains, padded),
-        _batched_gains(FollowerGains, padded),
+        G.batched_gains(G.GuidanceGains, padded),
+        G.batched_gains(FollowerGains, padded),
     )
     fn = _batch_fn(bird, points, n_steps, spec.eq5)
     fail, fail_time, com, vel = parallel.gather(fn(*parallel.shard(inputs)))

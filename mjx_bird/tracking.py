@@ -255,11 +255,7 @@ def tracking_report(
 
     c = model.build()
     bird = c.bird
-    names = list(names or paths.BUILTIN)
-    jobs = [(n, paths.get_path(n, bird.morph.perch_height)[1]) for n in names]
-    if generalisation:
-        jobs += list(paths.generalisation_paths(bird.morph.perch_height).items())
-        jobs += list(paths.held_out_paths(bird.morph.perch_height).items())
+    jobs = paths.report_paths(bird.morph.perch_height, names, generalisation)
     results, table_rows = {}, []
     for name, pts in jobs:
         rec, m, summary = track(bird, pts, progress=progress, name=name)

@@ -156,7 +156,7 @@ def test_batched_trials_equal_single_flights(bird):
     cross = wind.AirSpec(steady=(0.0, 2.0, 0.5))
     variant = G.GuidanceGains(k_psi=0.8, delta_trim=0.42)
     rec, fail, _ = robustness.fly_airs(
-        bird, pts, [wind.AirSpec(), cross], seconds, gains=[G.GuidanceGains(), variant]
+        bird, pts, [wind.AirSpec(), cross], seconds, [{}, {"k_psi": 0.8, "delta_trim": 0.42}]
     )
     assert np.all(fail == sim.OK)
     for i, (air, g) in enumerate(((None, None), (cross, variant))):

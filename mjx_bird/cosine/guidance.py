@@ -29,10 +29,12 @@ functions; the controller state is a pytree.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from mjx_bird import pytree
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
@@ -84,6 +86,19 @@ class GuidanceGains:
     # Gain on the extra bank a turn over ground needs in wind (1: the coordinated-turn
     # difference itself; 2 measured best in a 3 m/s crosswind, docs/results/robustness)
     k_wff: float = 2.0
+
+
+def batched_gains(cls, rows: list[dict]):
+    """``cls`` (``GuidanceGains`` or ``FollowerGains``) with every field a (B,) float32 array, B =
+    len(rows): row b's value where it sets the field, the default otherwise (keys of other
+    fields are left to the other class)."""
+    default = cls()
+    return cls(
+        **{
+            f.name: np.asarray([r.get(f.name, getattr(default, f.name)) for r in rows], np.float32)
+            for f in dataclasses.fields(cls)
+        }
+    )
 
 
 def preset_gains(name: str) -> GuidanceGains:
@@ -152,16 +167,17 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     phi, theta, psi = rpy[0], rpy[1], rpy[2]
     p_rate, q_nose_up, r_rate = rates[0], -rates[1], rates[2]
     wind = gstate.wind
-    crab = 0.0
     vel_air = vel
-    if air is not None or any(bird.physics.wind):
+    moving = air is not None or any(bird.physics.wind)
+    if moving:
         w_now = jnp.asarray(bird.physics.wind, vel.dtype)
         if air is not None:
             w_now = w_now + air_velocity(air, state.data.time, com).astype(vel.dtype)
         wind = wind + (w_now - wind) * (bird.dt / g.tau_wind)
         vel_air = vel - wind
-        # ground course - air course: the crab angle the heading loop must hold
-        crab = wrap_angle(jnp.arctan2(vel[1], vel[0]) - jnp.arctan2(vel_air[1], vel_air[0]))
+    course = jnp.arctan2(vel_air[1], vel_air[0])  # air course (the ground course in still air)
+    # ground course - air course: the crab angle the heading loop must hold
+    crab = wrap_angle(jnp.arctan2(vel[1], vel[0]) - course) if moving else 0.0
     speed = jnp.linalg.norm(vel_air[:2])
     vz = vel[2]
     dz = ref.z - com[2]
@@ -190,7 +206,6 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     d_sym = jnp.clip(d_sym, d_prev - g.delta_step, d_prev + g.delta_step)
     # Yaw: more flapping on one wing yaws away from it (differential thrust); aligns the body
     # with its air-relative velocity and damps yaw rate. Sideslip beta = heading - air course.
-    course = jnp.arctan2(vel_air[1], vel_air[0])
     beta = wrap_angle(psi - course) * fade
     d_yaw = jnp.clip(g.k_beta * beta + g.k_yr * r_rate, -0.15, 0.15) * fade
     delta_new = jnp.stack([d_sym - d_yaw, d_sym + d_yaw, 0.0])
