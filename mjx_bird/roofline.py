@@ -37,11 +37,17 @@ def step_flops(bird, states, params) -> float:
     return _flops(jax.vmap(one), states, params) / int(jnp.shape(states.theta)[0])
 
 
-def _flops(fn, *args) -> float:
-    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+def _compiled(fn, *args):
+    """The compiled ``fn`` on ``args`` and XLA's flops of it."""
+    exe = jax.jit(fn).lower(*args).compile()
+    cost = exe.cost_analysis()
     if isinstance(cost, (list, tuple)):  # one entry per device program in older JAX
         cost = cost[0]
-    return float(cost.get("flops", 0.0))
+    return exe, float(cost.get("flops", 0.0))
+
+
+def _flops(fn, *args) -> float:
+    return _compiled(fn, *args)[1]
 
 
 def stage_flops(bird, states, params) -> dict:
@@ -83,16 +89,18 @@ def stage_flops(bird, states, params) -> dict:
         return dynamics.euler(m, d, bird.physics.solve)
 
     d0 = states.data
-    out = {"controller_pd": _flops(vm(control), states, params)}
-    ctrl = jax.jit(vm(control))(states, params)
-    out["kinematics"] = _flops(vm(kin), d0)
-    d1 = jax.jit(vm(kin))(d0)
-    out["composite_rigid_body"] = _flops(vm(crb), d1)
-    d2 = jax.jit(vm(crb))(d1)
-    out["velocity_rne"] = _flops(vm(vel), d2)
-    d3 = jax.jit(vm(vel))(d2)
-    out["aero"] = _flops(vm(aer), d3)
-    xfrc = jax.jit(vm(aer))(d3)
+    out = {}
+    # each stage compiled once: its flops, then its outputs for the stages after it
+    exe, out["controller_pd"] = _compiled(vm(control), states, params)
+    ctrl = exe(states, params)
+    exe, out["kinematics"] = _compiled(vm(kin), d0)
+    d1 = exe(d0)
+    exe, out["composite_rigid_body"] = _compiled(vm(crb), d1)
+    d2 = exe(d1)
+    exe, out["velocity_rne"] = _compiled(vm(vel), d2)
+    d3 = exe(d2)
+    exe, out["aero"] = _compiled(vm(aer), d3)
+    xfrc = exe(d3)
     out["solve_integrate"] = _flops(vm(solve), d3, ctrl, xfrc)
     return {k: v / batch for k, v in out.items()}
 

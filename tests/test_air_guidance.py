@@ -164,3 +164,25 @@ def test_batched_trials_equal_single_flights(bird):
         np.testing.assert_allclose(rec["qpos"][i], alone["qpos"], rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(rec["com"][i], alone["com"], rtol=1e-5, atol=1e-5)
     assert np.abs(rec["qvel"][0] - rec["qvel"][1]).max() > 1e-3  # the members differ
+
+
+@pytest.mark.parametrize("vz_ref", [0.5, 0.0, -0.1, -1.0])
+def test_the_delta_floor_drops_with_the_commanded_descent_only(bird, vz_ref):
+    """Fast enough that the energy loop asks for less than the floor: Delta is the floor, which
+    is delta_min for a level or climbing reference and delta_min + k_dmin vz_ref (never below
+    delta_min_descent) for a descending one."""
+    g = G.GuidanceGains()
+    speed = 9.0
+    assert g.delta_trim + g.k_v * (g.v_ref - speed) + g.k_vz * abs(vz_ref) < g.delta_min_descent
+    qvel = np.zeros(bird.mx.nv)
+    qvel[0] = speed
+    state = sim.init(bird, qvel=qvel, theta=0.01)
+    com = np.asarray(state.data.subtree_com[bird.trunk_id])
+    ref = G.Reference(z=jnp.asarray(com[2]), psi=jnp.asarray(0.0), vz=jnp.asarray(vz_ref))
+    gs = G.init_guidance(0.0).replace(theta_prev=jnp.asarray(6.0))
+    gs = gs.replace(delta=jnp.asarray([g.delta_min, g.delta_min, 0.0]))
+    params, _ = G.command(bird, state, gs, ref, g)
+    floor = max(g.delta_min + g.k_dmin * min(vz_ref, 0.0), g.delta_min_descent)
+    fade = 1.0 / (1.0 + math.exp(-(speed - g.v_flap) / (0.25 * g.v_flap_width)))
+    np.testing.assert_allclose(np.asarray(params.delta[:2]), [floor * fade] * 2, rtol=1e-5)
+    assert (floor == g.delta_min) == (vz_ref >= 0.0)

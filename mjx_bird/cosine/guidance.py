@@ -51,6 +51,10 @@ class GuidanceGains:
 
     delta_trim: float = 0.3894  # wingbeat amplitude scale at cruise
     delta_min: float = 0.15
+    # The floor of Delta drops by k_dmin per m/s of commanded descent (a descent needs less
+    # power), never below delta_min_descent; level and climbing references keep delta_min.
+    k_dmin: float = 0.25
+    delta_min_descent: float = 0.10
     delta_max: float = 0.8
     delta_step: float = 0.1397  # largest change of Delta from one wingbeat to the next
     k_v: float = 0.1426  # Delta per m/s of speed deficit
@@ -185,7 +189,8 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     # --- energy: Delta, latched per wingbeat ---
     d_sym = g.delta_trim + g.k_v * (g.v_ref - speed) + g.k_z * dz + g.k_vz * (ref.vz - vz)
     fade = jax.nn.sigmoid((speed - g.v_flap) / (0.25 * g.v_flap_width))
-    d_sym = jnp.clip(d_sym, g.delta_min, g.delta_max) * fade
+    floor = jnp.maximum(g.delta_min + g.k_dmin * jnp.minimum(ref.vz, 0.0), g.delta_min_descent)
+    d_sym = jnp.clip(d_sym, jnp.minimum(floor, g.delta_min), g.delta_max) * fade
 
     # --- heading -> bank -> roll ---
     # Coordinated-turn bank of the path's curvature (right-down +): the ground track turns at
