@@ -51,8 +51,8 @@ def population_gains(cfg: EnvelopeConfig, base: G.GuidanceGains | None = None):
     return g
 
 
-def _chunk_fn(bird, n_steps: int):
-    ref = G.hold_reference(bird.morph.perch_height, 0.0)
+def _chunk_fn(bird, n_steps: int, ref=None):
+    ref = ref or G.hold_reference(bird.morph.perch_height, 0.0)
 
     def one(state, cstate, gains):
         return sim.rollout(bird, state, G.controller(ref, gains), cstate, n_steps)
@@ -60,19 +60,24 @@ def _chunk_fn(bird, n_steps: int):
     return jax.jit(jax.vmap(one))
 
 
-def fly_population(bird, cfg: EnvelopeConfig, gains=None) -> dict:
+def fly_population(bird, cfg: EnvelopeConfig, gains=None, ref=None, rstate=None) -> dict:
     """Fly the population; returns ``com`` (N, T, 3), ``time`` (T,), ``fail``, ``fail_time`` (N,)
     (a failed member's later states mean nothing) and the last
-    chunk's records (``last``: a dict of (N, n, ...) arrays, ``sim.rollout``'s keys)."""
+    chunk's records (``last``: a dict of (N, n, ...) arrays, ``sim.rollout``'s keys).
+
+    ``ref`` (a ``guidance.controller`` reference function; default: hold the perch altitude)
+    with ``rstate``, its state with a leading member axis (default: a zero per member)."""
     gains = population_gains(cfg) if gains is None else gains
     n = len(cfg.speeds)
     n_chunk = int(round(cfg.measure_wingbeats * 360 * bird.physics.steps_per_degree))
     chunks = int(np.ceil(cfg.seconds / (n_chunk * bird.dt)))
-    fn = _chunk_fn(bird, n_chunk)
+    fn = _chunk_fn(bird, n_chunk, ref)
     s0 = sim.init(bird)
     state = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *jnp.shape(x))), s0)
     c0 = (G.init_guidance(), jnp.zeros(()))
     cstate = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *jnp.shape(x))), c0)
+    if rstate is not None:
+        cstate = (cstate[0], rstate)
     com, time = [], []
     for _ in range(chunks):
         state, cstate, rec = fn(state, cstate, gains)

@@ -14,6 +14,7 @@ import numpy as np
 from mjx_bird import runinfo, sim, writers
 from mjx_bird.constants import NJOINT
 from mjx_bird.cosine import guidance as G
+from mjx_bird.cosine.frequency import constant_frequency, with_frequency
 from mjx_bird.frames import euler_rpy
 from mjx_bird.record import save_record
 from mjx_bird.runfolder import RunFolder
@@ -87,7 +88,8 @@ def joint_limit_report(bird, records) -> dict:
 
 
 def flight_summary(bird, records, settle_s: float = 15.0) -> dict:
-    """The free-flight figures: altitude, speed and attitude after ``settle_s`` seconds."""
+    """The free-flight figures: altitude, speed and attitude after ``settle_s`` seconds (and the
+    wingbeat frequency's range, where the record holds it)."""
     tab = trajectory_table(records, bird.dt)
     t = tab["t_s"]
     late = t >= settle_s
@@ -95,7 +97,7 @@ def flight_summary(bird, records, settle_s: float = 15.0) -> dict:
         late = np.ones_like(t, bool)
     speed = np.hypot(tab["vx_m_s"], tab["vy_m_s"])
     z0 = bird.morph.perch_height
-    return {
+    out = {
         "duration_s": float(t[-1] + bird.dt),
         "after_s": settle_s,
         "perch_height_m": z0,
@@ -111,6 +113,17 @@ def flight_summary(bird, records, settle_s: float = 15.0) -> dict:
         ),
         "joint_limits": joint_limit_report(bird, records),
     }
+    if "freq" in records:  # a commanded wingbeat frequency (Hz)
+        f = np.asarray(records["freq"])
+        out["wingbeat_frequency_hz"] = {
+            "min": float(f.min()),
+            "max": float(f.max()),
+            "min_after": float(f[late].min()),
+            "max_after": float(f[late].max()),
+            "mean_after": float(f[late].mean()),
+            "changes": int(np.count_nonzero(np.diff(f))),
+        }
+    return out
 
 
 def write_outputs(out, bird, records, summary: dict, finish: bool = True) -> RunFolder:
@@ -132,6 +145,18 @@ def interrupted_summary(e: sim.SimulationInterrupted, summary: dict) -> dict:
     return {**summary, "partial": True, "simulated_s": float(t[-1] - t[0]), "interrupted": str(e)}
 
 
+def frequency_controller(bird, ctrl, gains: G.GuidanceGains, frequency: float | None):
+    """The guidance controller ``ctrl`` flown from the wingbeat frequency ``frequency`` (Hz):
+    held there (``cosine.frequency``) unless the gains vary it (``guidance.varies_frequency``).
+    Returns (controller, frequency), the frequency None where it is the physics' own and the
+    gains keep it (today's controller, unchanged)."""
+    if frequency is not None and float(frequency) == bird.physics.flap_frequency_hz:
+        frequency = None
+    if frequency is not None and not G.varies_frequency(gains):
+        ctrl = with_frequency(ctrl, constant_frequency(frequency))
+    return ctrl, frequency
+
+
 def fly(
     bird,
     seconds: float = 60.0,
@@ -140,18 +165,20 @@ def fly(
     out_dir: str | RunFolder | None = None,
     progress: bool = True,
     air=None,
+    frequency: float | None = None,
 ) -> tuple[dict, dict]:
-    """Free flight from rest at the perch, in still air or in the ``wind.AirSpec`` ``air``;
-    returns (records, summary) and writes out_dir.
+    """Free flight from rest at the perch, in still air or in the ``wind.AirSpec`` ``air``, at
+    the wingbeat frequency ``frequency`` (Hz; None: ``Physics.flap_frequency_hz``, which sets the
+    physics step either way; ``cosine.frequency``); returns (records, summary) and writes out_dir.
 
     On Ctrl-C the flight simulated so far is written to out_dir as a partial record (summary
     ``partial: true``) and ``sim.SimulationInterrupted`` is raised again.
     """
     gains = gains or G.GuidanceGains()
     ref = G.hold_reference(bird.morph.perch_height, 0.0)
-    ctrl = G.controller(ref, gains, eq5)
+    ctrl, frequency = frequency_controller(bird, G.controller(ref, gains, eq5), gains, frequency)
     t0 = time.time()
-    state = sim.init(bird)
+    state = sim.init(bird, frequency=frequency)
     try:
         _, _, records = sim.simulate(
             bird,
@@ -159,18 +186,18 @@ def fly(
             ctrl,
             (G.init_guidance(), jnp.zeros(())),
             seconds,
-            controller_key=("fly", eq5, gains),
+            controller_key=("fly", eq5, gains) + (() if frequency is None else (frequency,)),
             progress=progress,
             desc="fly",
             air=None if air is None else air.air(),
         )
     except sim.SimulationInterrupted as e:
         if out_dir and e.records is not None:
-            summary = _fly_summary(bird, e.records, seconds, eq5, gains, t0, air)
+            summary = _fly_summary(bird, e.records, seconds, eq5, gains, t0, air, frequency)
             summary = interrupted_summary(e, summary)
             write_outputs(out_dir, bird, e.records, summary)
         raise
-    summary = _fly_summary(bird, records, seconds, eq5, gains, t0, air)
+    summary = _fly_summary(bird, records, seconds, eq5, gains, t0, air, frequency)
     if out_dir:
         write_outputs(out_dir, bird, records, summary)
     return records, summary
@@ -181,7 +208,7 @@ def air_summary(air) -> dict | None:
     return None if air is None else air.to_dict()
 
 
-def _fly_summary(bird, records, seconds, eq5, gains, t0, air=None) -> dict:
+def _fly_summary(bird, records, seconds, eq5, gains, t0, air=None, frequency=None) -> dict:
     wall = time.time() - t0
     return {
         "command": "fly",
@@ -190,6 +217,9 @@ def _fly_summary(bird, records, seconds, eq5, gains, t0, air=None) -> dict:
             "eq5": eq5,
             "morphology": bird.morph.name,
             "flap_frequency_hz": bird.physics.flap_frequency_hz,
+            "wingbeat_frequency_hz": bird.physics.flap_frequency_hz
+            if frequency is None
+            else float(frequency),
             "steps_per_degree": bird.physics.steps_per_degree,
             "air": air_summary(air),
         },

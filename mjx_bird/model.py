@@ -420,6 +420,32 @@ def pennycuick_frequency(mass: float, span: float, area: float, rho=1.225, g=9.8
     return 1.08 / span * (mass / rho) ** (1.0 / 3.0) * (g * g / area) ** 0.25
 
 
+#: The slowest wingbeat allowed, as a fraction of Pennycuick's Eq. (1) frequency f_P: the
+#: default vehicle holds altitude 60 s at 1.2 Hz = 0.71 f_P and hits the ground at 1.0 Hz =
+#: 0.59 f_P (8.75 s) and 0.85 Hz (7.79 s), docs/results/envelope/README.md.
+FREQUENCY_LOW = 0.7
+#: Servo periods per wingbeat at the fastest wingbeat allowed: f <= f_servo / 4.
+SERVO_PERIODS = 4.0
+
+
+def frequency_range(
+    mj: mujoco.MjModel, morph: Morphology, rho=1.225, g=9.81
+) -> tuple[float, float]:
+    """The wingbeat frequencies (Hz) the vehicle may be commanded: [0.7 f_P, f_servo / 4].
+
+    f_P is Eq. (1) on the compiled model: the paper takes it as the most a bird flaps, and it
+    scales the lower end with the vehicle's size (mass, span, area), where the fraction 0.7 is
+    measured (``FREQUENCY_LOW``): slower, the largest Delta no longer makes up the power a slower
+    stroke loses. The upper end is the servo's: each joint's PD loop of Eq. (26), with its rate
+    feed-forward, leaves a tracking error |e / q_d| = r^2 / sqrt((1 - r^2)^2 + (2 zeta r)^2) at
+    r = f / f_servo, 6 % of the stroke at r = 1/4 (zeta = 0.7) and 14 % at r = 3/8, and the
+    inertial torques grow as f^2.
+    """
+    geo = wing_geometry(mj)
+    f_p = pennycuick_frequency(geo["mass_kg"], geo["span_m"], geo["wing_area_m2"], rho, g)
+    return FREQUENCY_LOW * f_p, morph.servo_frequency_hz / SERVO_PERIODS
+
+
 def describe(compiled: Compiled) -> dict:
     """Mass, span, area, aspect ratio, wing loading, Eq. (1) frequency and the 15 joints."""
     mj, bird = compiled.mj, compiled.bird
@@ -428,6 +454,7 @@ def describe(compiled: Compiled) -> dict:
     f = pennycuick_frequency(
         geo["mass_kg"], geo["span_m"], geo["wing_area_m2"], ph.air_density, ph.gravity
     )
+    f_range = frequency_range(mj, bird.morph, ph.air_density, ph.gravity)
     joints = []
     for i, n in enumerate(JOINT_NAMES):
         joints.append(
@@ -447,6 +474,7 @@ def describe(compiled: Compiled) -> dict:
         "wing_loading_N_per_m2": geo["mass_kg"] * ph.gravity / geo["wing_area_m2"],
         "pennycuick_frequency_hz": f,
         "flap_frequency_hz": ph.flap_frequency_hz,
+        "frequency_range_hz": list(f_range),
         "timestep_s": ph.timestep,
         "steps_per_degree": ph.steps_per_degree,
         "nq": mj.nq,

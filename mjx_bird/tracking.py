@@ -46,9 +46,11 @@ def track(
     name: str = "path",
     state=None,
     air=None,
+    frequency: float | None = None,
 ):
     """Fly the path from rest at the perch (or from ``state``), in still air or in the
-    ``wind.AirSpec`` ``air``; returns (records, metrics, summary).
+    ``wind.AirSpec`` ``air``, from the wingbeat frequency ``frequency`` (Hz; None: the physics'
+    own; ``flight.frequency_controller``); returns (records, metrics, summary).
 
     On Ctrl-C raises ``sim.SimulationInterrupted`` whose ``summary`` and ``metrics`` describe the
     flight simulated so far (``partial: true``); ``write_track_outputs`` saves it.
@@ -58,16 +60,23 @@ def track(
     fgains = fgains or FollowerGains()
     seconds = seconds or planned_seconds(bird.morph.perch_height, points, air=air)
     ctrl = G.controller(path_follower(points, fgains), gains, eq5)
+    ctrl, frequency = flight.frequency_controller(bird, ctrl, gains, frequency)
+    if state is None:
+        state = sim.init(bird, frequency=frequency)
+    elif frequency is not None:
+        state = state.replace(freq=jnp.asarray(frequency, state.freq.dtype))
+        state = state.replace(freq_cmd=state.freq)
+    key = ("track", name, points.tobytes(), gains, fgains, eq5)
     t0 = time.time()
     cstate = (G.init_guidance(), jnp.asarray(0, jnp.int32))
     try:
         _, _, records = sim.simulate(
             bird,
-            sim.init(bird) if state is None else state,
+            state,
             ctrl,
             cstate,
             seconds,
-            controller_key=("track", name, points.tobytes(), gains, fgains, eq5),
+            controller_key=key + (() if frequency is None else (frequency,)),
             progress=progress,
             desc=f"track {name}",
             air=None if air is None else air.air(),

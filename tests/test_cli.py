@@ -29,6 +29,7 @@ def test_every_subcommand_is_registered():
     [
         (["fly", "--seconds", "-1"], "--seconds must be"),
         (["fly", "--frequency", "nan"], "--frequency must be"),
+        (["fly", "--frequency", "3"], "--frequency must be in [1.18, 2.00] Hz"),
         (["info", "--morphology", "pigeon"], "invalid choice"),
         (["track", "--path", "no_such_path"], "no_such_path"),
     ],
@@ -169,8 +170,14 @@ def test_info_of_a_preset_gives_its_own_flapping_frequency(capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["flap_frequency_hz"] == d["presets"]["herring_gull"]["flap_frequency_hz"] == 3.33
     assert 3.1 <= d["pennycuick_frequency_hz"] <= 3.5
-    assert cli.main(["info", "--morphology", "herring_gull", "--frequency", "2", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["flap_frequency_hz"] == 2.0
+    # --frequency commands the wingbeat; the physics step stays the preset's (1 / (360 x 3.33) s)
+    assert cli.main(["info", "--morphology", "herring_gull", "--frequency", "3", "--json"]) == 0
+    d2 = json.loads(capsys.readouterr().out)
+    assert d2["wingbeat_frequency_hz"] == 3.0 and d2["flap_frequency_hz"] == 3.33
+    assert d2["timestep_s"] == d["timestep_s"] == pytest.approx(1.0 / (360 * 3.33))
+    # [0.7 f_P, f_servo / 4]: f_P of Eq. (1) on the compiled model, the preset's 14 Hz servo
+    lo, hi = d2["frequency_range_hz"]
+    assert lo == pytest.approx(0.7 * d2["pennycuick_frequency_hz"]) and hi == 14.0 / 4
 
 
 def test_the_persistent_compilation_cache_is_filled_once_and_repeats_the_run(tmp_path):

@@ -90,3 +90,97 @@ def test_a_command_between_boundaries_waits_and_the_rates_follow_f(bird):
     np.testing.assert_allclose(rate, 2.0) and np.testing.assert_allclose(f_cmd, 2.0)
     with pytest.raises(ValueError, match="frequency"):
         sim.init(bird, frequency=float("nan"))
+
+
+def test_frequency_command_by_hand(bird):
+    """f' = clip(f + clip(k_f (D - clip(D, delta_min, delta_max)), +-f_step), f_min, f_max)."""
+    from mjx_bird.cosine import guidance as G
+
+    g = G.GuidanceGains(k_f=1.0, delta_min=0.15, delta_max=0.8, f_step=0.1, f_min=1.2, f_max=2.0)
+    gs = G.init_guidance()
+
+    def cmd(f, demand, gains=g):
+        s = sim.init(bird, frequency=f)
+        return float(G.frequency_command(bird, s, gs.replace(demand=jnp.asarray(demand)), gains))
+
+    assert cmd(1.5, 0.3) == 1.5  # Delta inside its range: f unchanged
+    assert cmd(1.5, 0.85) == pytest.approx(1.55)  # 0.05 above the ceiling: +0.05 Hz
+    assert cmd(1.5, 0.10) == pytest.approx(1.45)  # 0.05 below the floor: -0.05 Hz
+    assert cmd(1.5, 3.0) == pytest.approx(1.6)  # rate limit f_step
+    assert cmd(1.95, 3.0) == pytest.approx(2.0) and cmd(1.25, -3.0) == pytest.approx(1.2)
+    # k_f = 0: the state's frequency, even outside [f_min, f_max]
+    assert cmd(3.0, 3.0, g.replace(k_f=0.0)) == 3.0
+    assert not G.varies_frequency(G.GuidanceGains()) and G.varies_frequency(g)
+    # the wrapper keeps the guidance's air probe
+    ctrl = G.controller(G.hold_reference(10.0), G.GuidanceGains())
+    assert with_frequency(ctrl, constant_frequency(2.0)).senses_air
+
+
+def _float32(gains):
+    """Gains as float32 arrays: one traced signature, one compiled rollout for every test."""
+    return jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), gains)
+
+
+@pytest.fixture(scope="module")
+def guided(bird):
+    """A flapping flight from 6 m/s under the guidance with traced gains, 800 steps."""
+    from mjx_bird.cosine import guidance as G
+    from tests.conftest import forward_velocity_state
+
+    ref = G.hold_reference(bird.morph.perch_height)
+
+    def run(state, gains):
+        ctrl = G.controller(ref, gains)
+        return sim.rollout(bird, state, ctrl, (G.init_guidance(0.4), jnp.zeros(())), 800)[2]
+
+    fn = jax.jit(run)
+    s0 = forward_velocity_state(bird)
+    return lambda gains: jax.tree.map(np.asarray, fn(s0, gains)), s0
+
+
+def test_the_guidance_changes_f_only_at_wingbeat_boundaries_within_its_range(bird, guided):
+    """A floor of Delta above any demand (delta_min = 0.9): the law lowers f by f_step = 0.1 Hz
+    at every wingbeat boundary, 1.5 -> 1.4 -> 1.3 Hz, and never below f_min = 1.3 Hz; in between
+    Theta advances 2 pi f h per step (by hand: 1.4 / 1.5 deg at 1.4 Hz)."""
+    from mjx_bird.cosine import guidance as G
+
+    run, _ = guided
+    g = G.GuidanceGains(k_f=5.0, delta_min=0.9, delta_max=1.0, f_min=1.3, f_step=0.1)
+    rec = run(_float32(g))
+    f, th = rec["freq"], rec["theta"].astype(np.float64)
+    wraps = np.flatnonzero(np.diff(rec["theta"]) < 0) + 1
+    changes = np.flatnonzero(np.diff(f) != 0) + 1
+    np.testing.assert_array_equal(changes, wraps[: len(changes)])  # only at boundaries
+    assert len(changes) >= 2
+    np.testing.assert_allclose(
+        f[changes], [1.4, 1.3][: len(changes)] + [1.3] * (len(changes) - 2), atol=1e-6
+    )
+    assert f.min() >= 1.3 - 1e-6 and f.max() <= 1.5
+    step = np.mod(np.diff(th), 2 * math.pi)
+    np.testing.assert_allclose(step, 2 * math.pi * f[:-1] * bird.dt, rtol=2e-4)
+    b = wraps[0]  # N steps after the first boundary: Theta_b + 2 pi 1.4 h N (mod 2 pi)
+    n = wraps[1] - b - 1
+    np.testing.assert_allclose(
+        th[b + n], np.mod(th[b] + 2 * math.pi * 1.4 * bird.dt * n, 2 * math.pi), atol=2e-5
+    )
+
+
+def test_gains_that_keep_f_fly_the_fixed_frequency_flight_bit_for_bit(bird, guided):
+    """Traced gains with k_f = 0 command f = f0 every step: the same bits as the controller that
+    commands no frequency (``vary_frequency=False``, what concrete default gains get)."""
+    from mjx_bird.cosine import guidance as G
+
+    run, s0 = guided
+    gains = _float32(G.GuidanceGains())
+    a = run(gains)
+    assert np.all(a["freq"] == 1.5)
+    ref = G.hold_reference(bird.morph.perch_height)
+
+    def fixed(s, g):
+        ctrl = G.controller(ref, g, vary_frequency=False)
+        return sim.rollout(bird, s, ctrl, (G.init_guidance(0.4), jnp.zeros(())), 800)[2]
+
+    b = jax.tree.map(np.asarray, jax.jit(fixed)(s0, gains))
+    assert "freq" not in b
+    for k in ("theta", "qpos", "qvel", "ctrl", "q_d"):
+        np.testing.assert_array_equal(a[k], b[k])

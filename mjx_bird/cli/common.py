@@ -120,22 +120,67 @@ def add_seconds_arg(p, default, help: str) -> None:
 
 
 def physics(args):
-    """The ``model.Physics`` of --frequency (default: the --morphology preset's) and
-    --steps-per-degree (nothing compiled)."""
+    """The ``model.Physics`` of the --morphology preset's frequency (which sets the physics step;
+    --frequency commands the wingbeat, ``wingbeat_frequency``) and --steps-per-degree (nothing
+    compiled)."""
     from mjx_bird import model
     from mjx_bird.morphology import preset_flight
 
-    f = args.frequency
-    if f is None:
-        f = preset_flight(args.morphology).flap_frequency_hz
+    f = preset_flight(args.morphology).flap_frequency_hz
     return model.Physics(flap_frequency_hz=f, steps_per_degree=int(args.steps_per_degree))
 
 
-def preset_gains(args):
-    """The guidance gains of the --morphology preset (``morphology.FLIGHT``)."""
-    from mjx_bird.cosine.guidance import preset_gains
+def frequency_range(args) -> tuple[float, float]:
+    """``model.frequency_range`` (Hz) of the --morphology preset: compiles the C MuJoCo model
+    only (milliseconds)."""
+    from mjx_bird import model
+    from mjx_bird.morphology import preset
 
-    return preset_gains(args.morphology)
+    morph = preset(args.morphology)
+    return model.frequency_range(model.compile_mj(morph, physics(args))[0], morph)
+
+
+def wingbeat_frequency(args) -> float | None:
+    """--frequency (Hz, None if not given), refused (CliError, one line) outside the vehicle's
+    range ``frequency_range``."""
+    from mjx_bird.morphology import preset
+
+    f = getattr(args, "frequency", None)
+    if f is None:
+        return None
+    lo, hi = frequency_range(args)
+    morph = preset(args.morphology)
+    if not lo <= f <= hi:
+        raise CliError(
+            f"--frequency must be in [{lo:.2f}, {hi:.2f}] Hz for {args.morphology} (0.7 x "
+            f"Pennycuick's Eq. (1) to a quarter of the {morph.servo_frequency_hz:g} Hz servo "
+            f"bandwidth), got {f:g}"
+        )
+    return f
+
+
+def preset_gains(args):
+    """The guidance gains of the --morphology preset (``morphology.FLIGHT``); with
+    --vary-frequency, its frequency law on (``guidance.FREQUENCY_LAW_GAIN``) over the vehicle's
+    ``model.frequency_range``."""
+    from mjx_bird.cosine.guidance import FREQUENCY_LAW_GAIN, preset_gains
+
+    g = preset_gains(args.morphology)
+    if getattr(args, "vary_frequency", False):
+        lo, hi = frequency_range(args)
+        g = g.replace(k_f=FREQUENCY_LAW_GAIN, f_min=lo, f_max=hi)
+    return g
+
+
+def add_frequency_law_arg(p) -> None:
+    """--vary-frequency: the guidance chooses the wingbeat frequency (``guidance.frequency_command``)."""
+    p.add_argument(
+        "--vary-frequency",
+        action="store_true",
+        help="the guidance varies the wingbeat frequency once a wingbeat (from --frequency or the "
+        "preset's), taking up the energy demand Delta's clip leaves unmet, within the range allowed to "
+        "--frequency (mjx_bird.cosine.guidance.frequency_command)",
+    )
 
 
 def plan_flight(cmd: str, args, seconds: float) -> dict:
@@ -173,15 +218,17 @@ def add_model_args(p) -> None:
         "--frequency",
         type=positive(float, 20.0, "--frequency"),
         default=None,
-        help=f"flapping frequency, Hz (default: the preset's, {own}; "
-        f"{default_of(Physics, 'flap_frequency_hz'):g} Hz is the paper's)",
+        help=f"wingbeat frequency, Hz, commanded from release (default: the preset's, {own}, "
+        "which also sets the physics step, kept at any --frequency); allowed from 0.7 x "
+        "Pennycuick's Eq. (1) frequency to a quarter of the servo bandwidth (seagull_vehicle "
+        "1.18-2.0 Hz; mjx_bird.model.frequency_range)",
     )
     p.add_argument(
         "--steps-per-degree",
         type=positive(int, 64, "--steps-per-degree"),
         default=default_of(Physics, "steps_per_degree"),
-        help="physics steps per degree of wingbeat (default %(default)s: dt = 1.85 ms at 1.5 Hz, "
-        "0.83 ms at 3.33 Hz)",
+        help="physics steps per degree of wingbeat at the preset's frequency (default "
+        "%(default)s: dt = 1.85 ms at 1.5 Hz, 0.83 ms at 3.33 Hz)",
     )
 
 
@@ -194,7 +241,7 @@ def add_eq5_arg(p, help: str) -> None:
 
 
 def build_model(args):
-    """The compiled model of --morphology, --frequency, --steps-per-degree."""
+    """The compiled model of --morphology and --steps-per-degree (at the preset's frequency)."""
     from mjx_bird import model
     from mjx_bird.morphology import preset
 

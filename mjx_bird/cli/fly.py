@@ -8,6 +8,7 @@ import sys
 from mjx_bird.cli.common import (
     add_air_args,
     add_eq5_arg,
+    add_frequency_law_arg,
     add_model_args,
     add_out_args,
     add_seconds_arg,
@@ -17,6 +18,7 @@ from mjx_bird.cli.common import (
     interrupted,
     plan_flight,
     preset_gains,
+    wingbeat_frequency,
 )
 
 
@@ -24,6 +26,7 @@ def add_arguments(p) -> None:
     from mjx_bird import flight
 
     add_model_args(p)
+    add_frequency_law_arg(p)
     add_seconds_arg(
         p,
         default_of(flight.fly, "seconds"),
@@ -41,6 +44,7 @@ def run(args) -> int:
     from mjx_bird.runfolder import RunFolder
 
     plan_flight("fly", args, args.seconds)
+    frequency = wingbeat_frequency(args)
     air = air_spec(args, preset(args.morphology).perch_height)
     folder = RunFolder(args.out, "fly", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)
@@ -57,12 +61,20 @@ def run(args) -> int:
             eq5=args.eq5,
             out_dir=folder,
             progress=not args.quiet,
+            frequency=frequency,
             air=air,
         )
     except sim.SimulationInterrupted as e:
         raise interrupted(e, args.out) from None
     f = summary["flight"]
-    print(json.dumps({k: f[k] for k in f if k != "joint_limits"}, indent=2))
+    skip = ("joint_limits", "wingbeat_frequency_hz")
+    print(json.dumps({k: f[k] for k in f if k not in skip}, indent=2))
+    if "wingbeat_frequency_hz" in f:
+        fh = f["wingbeat_frequency_hz"]
+        print(
+            f"wingbeat frequency: {fh['min']:.3f}-{fh['max']:.3f} Hz "
+            f"({fh['min_after']:.3f}-{fh['max_after']:.3f} Hz after {f['after_s']:g} s)"
+        )
     print(
         f"joint limits: max excursion {f['joint_limits']['max_violation_deg']:.2f} deg "
         f"({f['joint_limits']['worst_joint']}), inside mechanical stops: "

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from mjx_bird.cli.common import add_model_args, build_model
+from mjx_bird.cli.common import add_model_args, build_model, wingbeat_frequency
 
 
 def add_arguments(p) -> None:
@@ -16,8 +16,10 @@ def run(args) -> int:
     from mjx_bird import model
     from mjx_bird.morphology import FLIES, FLIGHT
 
+    f = wingbeat_frequency(args)
     c = build_model(args)
     d = model.describe(c)
+    d["wingbeat_frequency_hz"] = d["flap_frequency_hz"] if f is None else f
     d["presets"] = {
         name: {"flies": flies, "flap_frequency_hz": FLIGHT[name].flap_frequency_hz, "note": note}
         for name, (flies, note) in FLIES.items()
@@ -36,7 +38,9 @@ def run(args) -> int:
     )
     print(
         f"  flapping f      {d['flap_frequency_hz']:.3f} Hz, dt = {d['timestep_s'] * 1e3:.4f} ms "
-        f"({d['steps_per_degree']} step/deg)"
+        f"({d['steps_per_degree']} step/deg); commanded from "
+        f"{d['frequency_range_hz'][0]:.2f} to {d['frequency_range_hz'][1]:.2f} Hz (--frequency: "
+        f"{d['wingbeat_frequency_hz']:.3f} Hz, the step unchanged)"
     )
     print(f"  nq {d['nq']}, nv {d['nv']}, actuators {d['nu']}")
     print("  joints (paper numbering, Table 2):")

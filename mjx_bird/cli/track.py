@@ -10,6 +10,7 @@ from mjx_bird import paths
 from mjx_bird.cli.common import (
     add_air_args,
     add_eq5_arg,
+    add_frequency_law_arg,
     add_model_args,
     add_out_args,
     add_seconds_arg,
@@ -18,11 +19,13 @@ from mjx_bird.cli.common import (
     interrupted,
     plan_flight,
     preset_gains,
+    wingbeat_frequency,
 )
 
 
 def add_arguments(p) -> None:
     add_model_args(p)
+    add_frequency_law_arg(p)
     p.add_argument(
         "--path",
         required=True,
@@ -53,6 +56,7 @@ def run(args) -> int:
     air = air_spec(args, perch)
     seconds = args.seconds or tracking.planned_seconds(perch, pts, air=air)
     plan_flight("track", args, seconds)
+    frequency = wingbeat_frequency(args)
     out = args.out or os.path.join("runs", f"track_{name}")
     folder = RunFolder(out, "track", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)
@@ -69,6 +73,7 @@ def run(args) -> int:
             gains=preset_gains(args),
             eq5=args.eq5,
             progress=not args.quiet,
+            frequency=frequency,
             name=name,
             air=air,
         )

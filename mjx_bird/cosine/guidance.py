@@ -5,10 +5,13 @@ offsets of sweep, twist and tail joints); no force or torque is applied to the b
 
 Structure (cascaded loops, all gains in ``GuidanceGains``):
 
-- energy:   Delta = Delta_trim + k_v (V_ref - V) + k_z (z_ref - z) + k_vz (vz_ref - vz), latched at the start
-            of each wingbeat (Delta changes from wingbeat to wingbeat, as in the paper) and faded
-            in with airspeed during the take-off dive (below ``v_flap`` the wings glide).
+- energy:   Delta = Delta_trim + k_v (V_ref - V) + k_z (z_ref - z) + k_vz (vz_ref - vz)
+            + k_ffz vz_ref, latched at the start of each wingbeat (Delta changes from wingbeat to
+            wingbeat, as in the paper) and faded in with airspeed during the take-off dive (below
+            ``v_flap`` the wings glide).
 - pitch:    theta_ref = theta_trim + k_zt (z_ref - z) + k_vzt (vz_ref - vz) + k_zi int(z_ref - z)
+            + k_ffg atan(vz_ref / V) + k_vt (V - V_ref) (a climb's feed-forward k_ffz, k_ffg and a
+            glider's speed hold, nose down when slow: 0 by default)
             (clipped to +/- theta_max, low-passed with tau_theta);
             tail bend = k_tb (theta_ref - theta) - k_q q;   arm sweep offset = k_sw (theta_ref - theta).
 - heading:  phi_ref = k_psi wrap(psi - psi_ref) + k_ff phi_path (bank toward the reference heading,
@@ -21,6 +24,8 @@ Structure (cascaded loops, all gains in ``GuidanceGains``):
             sideslip): flapping one wing harder yaws away from it (differential thrust; flat-plate
             wings and tail give almost no weathercock stability, and the tail twist is weak:
             0.06 N m per 10 deg), tail twist = k_tt u + k_r r (0 by default).
+- frequency (opt-in, k_f != 0): once a wingbeat, f takes up the energy demand that Delta's clip
+            leaves unmet, rate-limited, within [f_min, f_max] (``frequency_command``).
 
 Gains were set by hand on the default vehicle (``scripts`` in docs/design.md), and can be tuned
 by gradients (``mjx_bird.grad``); other presets fly with their own (``preset_gains``). Pure
@@ -37,6 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_bird import pytree
+from mjx_bird.cosine.frequency import rate_scale
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.frames import euler_rpy, wrap_angle
 from mjx_bird.morphology import preset_flight
@@ -86,6 +92,15 @@ class GuidanceGains:
     # Gain on the extra bank a turn over ground needs in wind (1: the coordinated-turn
     # difference itself; 2 measured best in a 3 m/s crosswind, docs/results/robustness)
     k_wff: float = 2.0
+    # Climb feed-forward (0: none): the power and the pitch a reference climb rate vz_ref needs
+    k_ffz: float = 0.0  # Delta per m/s of vz_ref
+    k_ffg: float = 0.0  # rad of pitch reference per rad of the flight-path angle atan(vz_ref / V)
+    k_vt: float = 0.0  # rad of pitch reference per m/s of speed above v_ref (a glider's speed hold)
+    # Wingbeat frequency law (``frequency_command``), off at k_f = 0: f then stays the state's.
+    k_f: float = 0.0  # Hz per wingbeat per unit of Delta demand beyond [delta_min, delta_max]
+    f_min: float = 1.184  # Hz: model.frequency_range of the default vehicle, [0.7 f_P,
+    f_max: float = 2.0  # Hz   f_servo / 4]
+    f_step: float = 0.1  # Hz, largest change of f from one wingbeat to the next
 
 
 def batched_gains(cls, rows: list[dict]):
@@ -125,6 +140,7 @@ class GuidanceState:
     z_int: jax.Array  # integral of the altitude error while flapping, m s
     params: CosineParams  # the last command (for logging)
     wind: jax.Array  # (3,) m/s, the filtered air velocity sensed at the mass centre
+    demand: jax.Array = 0.0  # the energy loop's Delta before its clip (and fade), this step
 
 
 def init_guidance(delta0: float = 0.0) -> GuidanceState:
@@ -136,6 +152,7 @@ def init_guidance(delta0: float = 0.0) -> GuidanceState:
         z_int=jnp.asarray(0.0),
         params=p,
         wind=jnp.zeros(3),
+        demand=jnp.asarray(0.0),
     )
 
 
@@ -183,9 +200,10 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     dz = ref.z - com[2]
 
     # --- energy: Delta, latched per wingbeat ---
-    d_sym = g.delta_trim + g.k_v * (g.v_ref - speed) + g.k_z * dz + g.k_vz * (ref.vz - vz)
+    demand = g.delta_trim + g.k_v * (g.v_ref - speed) + g.k_z * dz + g.k_vz * (ref.vz - vz)
+    demand = demand + g.k_ffz * ref.vz
     fade = jax.nn.sigmoid((speed - g.v_flap) / (0.25 * g.v_flap_width))
-    d_sym = jnp.clip(d_sym, g.delta_min, g.delta_max) * fade
+    d_sym = jnp.clip(demand, g.delta_min, g.delta_max) * fade
 
     # --- heading -> bank -> roll ---
     # Coordinated-turn bank of the path's curvature (right-down +): the ground track turns at
@@ -214,6 +232,8 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     # --- pitch: tail bend and sweep offsets (continuous) ---
     z_int = jnp.clip(gstate.z_int + fade * dz * bird.dt, -g.zi_max, g.zi_max)
     theta_ref = g.theta_trim + g.k_zt * dz + g.k_vzt * (ref.vz - vz) + g.k_zi * z_int
+    theta_ref = theta_ref + g.k_ffg * jnp.arctan(ref.vz / jnp.maximum(speed, 1.0))
+    theta_ref = theta_ref + g.k_vt * (speed - g.v_ref)
     theta_ref = theta_ref + g.k_bank * (1.0 / jnp.maximum(jnp.cos(phi), 0.5) - 1.0)
     theta_ref = jnp.clip(theta_ref, -g.theta_max, g.theta_max)
     theta_ref = fade * theta_ref + (1.0 - fade) * g.theta_dive
@@ -234,21 +254,58 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
         z_int=z_int,
         params=params,
         wind=wind,
+        demand=demand * fade,
     )
 
 
-def controller(ref_fn, gains: GuidanceGains, eq5: str = "range"):
+#: k_f of ``mjx-bird fly --vary-frequency`` (Hz per wingbeat per unit of unmet Delta demand).
+FREQUENCY_LAW_GAIN = 1.0
+
+
+def varies_frequency(g: GuidanceGains) -> bool:
+    """Whether the gains command the wingbeat frequency: k_f traced (it may be anything) or
+    nonzero. Decided at trace time; with k_f = 0 the controller is today's, bit for bit."""
+    if isinstance(g.k_f, jax.core.Tracer):
+        return True
+    return bool(np.any(np.asarray(g.k_f) != 0.0))
+
+
+def frequency_command(bird, state, gstate: GuidanceState, g: GuidanceGains):
+    """The wingbeat frequency (Hz) wanted for the next wingbeat: the frequency takes up the
+    energy demand the amplitude cannot meet,
+
+        f' = clip(f + clip(k_f (D - clip(D, delta_min, delta_max)), -f_step, f_step), f_min, f_max)
+
+    with f the current wingbeat's (``State.freq``) and D the energy loop's demand this step
+    (``GuidanceState.demand``); ``sim.wingbeat_advance`` takes the command of the step that
+    ends the wingbeat, so f changes once a wingbeat, by at most f_step, and only while Delta is
+    held at a clip (Delta at its floor: slower; at its ceiling: faster). k_f = 0: f unchanged.
+    """
+    d = gstate.demand
+    df = jnp.clip(g.k_f * (d - jnp.clip(d, g.delta_min, g.delta_max)), -g.f_step, g.f_step)
+    f = jnp.clip(state.freq + df, g.f_min, g.f_max)
+    return jnp.where(g.k_f == 0.0, state.freq, f).astype(state.freq.dtype)
+
+
+def controller(ref_fn, gains: GuidanceGains, eq5: str = "range", vary_frequency=None):
     """A ``sim.rollout`` controller over the state (guidance state, reference state).
 
     ``ref_fn(bird, state, rstate) -> (Reference, rstate)`` supplies the reference (a constant hold,
-    or a path follower with its own progress state).
+    or a path follower with its own progress state). Gains that vary the frequency
+    (``vary_frequency``; None: ``varies_frequency(gains)``) also command it
+    (``frequency_command``) and scale the target rates by f / f0 (``cosine.frequency``).
     """
+    law = varies_frequency(gains) if vary_frequency is None else bool(vary_frequency)
 
     def ctrl(bird, state, cstate, air=None):
         gstate, rstate = cstate
         ref, rstate = ref_fn(bird, state, rstate)
         params, gstate = command(bird, state, gstate, ref, gains, air)
-        return cosine_targets(bird, state.theta, params, eq5), (gstate, rstate)
+        q_d, qd_dot = cosine_targets(bird, state.theta, params, eq5)
+        if law:
+            f_cmd = frequency_command(bird, state, gstate, gains)
+            return (q_d, qd_dot * rate_scale(bird, state), f_cmd), (gstate, rstate)
+        return (q_d, qd_dot), (gstate, rstate)
 
     ctrl.senses_air = True  # sim.rollout hands it the air (what its probe measures)
     return ctrl

@@ -90,8 +90,8 @@ def from_record(
     wingbeat's start, Theta = 0) at or after ``start_time`` (s).
 
     ``rec``/``mj``: a loaded record and its model (``record.load_record``). Raises ValueError if
-    the record is of another model, if ``start_time`` is outside it, or if it ends before
-    ``n_degrees`` degrees after the start.
+    the record is of another model or was flown at another wingbeat frequency (``freq``), if
+    ``start_time`` is outside it, or if it ends before ``n_degrees`` degrees after the start.
     """
     if align not in ALIGNMENTS:
         raise ValueError(f"align must be one of {', '.join(ALIGNMENTS)}, got {align!r}")
@@ -114,6 +114,13 @@ def from_record(
     for name in ("qpos", "qvel", "theta", "com"):
         if name not in rec:
             raise ValueError(f"{source} lacks {name!r}: not a flight record of this project")
+    f0 = bird.physics.flap_frequency_hz
+    if "freq" in rec and np.any(np.asarray(rec["freq"]) != np.float32(f0)):
+        f = np.asarray(rec["freq"])
+        raise ValueError(
+            f"{source} was flown at wingbeat frequencies {f.min():.3f}-{f.max():.3f} Hz; the GA "
+            f"steps whole degrees at the physics' own {f0:g} Hz: give a record flown at it"
+        )
     idx = k + spd * np.arange(1, available + 1)
     if not np.all(np.isfinite(rec["com"][k : idx[-1] + 1])):
         raise ValueError(f"{source} holds non-finite positions after t = {t[k]:.3f} s")
