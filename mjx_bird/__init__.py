@@ -4,11 +4,11 @@ See README.md for the tour. Four floors, each importing only from the floors bel
 
 1. physics core (pure JAX, no I/O): morphology, constants, model (MJCF from ``data/vehicle.xml``
    and the morphology, BirdModel), aero (Eqs. 6-12), wind (the air: steady wind, 1 - cosine
-   gusts, Dryden turbulence), control (Eqs. 25-27), dynamics, sim (step, rollout), frames,
-   parallel, executables (compiled functions);
-2. controllers and optimisers: ``cosine`` (Eqs. 2-5, guidance, path follower), paths, ``ga``
+   gusts, Dryden turbulence), control (Eqs. 25-27), dynamics, sim (step, rollout), contact
+   (ground and perch, opt-in), frames, parallel, executables (compiled functions);
+2. controllers and optimisers: ``cosine`` (Eqs. 2-5, guidance, path follower, landing), paths, ``ga``
    (Algorithm 5.1), ``grad`` (gradient optimisation); no printing, plotting or files;
-3. runs and reports: flight, tracking, air_robustness, metrics, record, runinfo, writers, plots,
+3. runs and reports: flight, tracking, landing, air_robustness, metrics, record, runinfo, writers, plots,
    render, bench;
 4. ``cli``: the ``mjx-bird`` command.
 """
@@ -21,7 +21,7 @@ class _DeferMjxMeshes:
     """Load MJX's mesh module (``mujoco.mjx._src.mesh``, which imports ``trimesh`` and
     ``scipy.spatial``: 0.5 s, a quarter of a warm start of the command line) when it is first
     used rather than when MJX is imported. Only collisions with meshes, boxes and height fields
-    use it, and this vehicle has no contacts. Its importers (MJX's ``io`` and
+    use it, and the flying model has no contacts. Its importers (MJX's ``io`` and
     ``collision_convex``, ``from mujoco.mjx._src import mesh``) use it only inside functions,
     where it then loads in full (``importlib.util.LazyLoader``). A finder on ``sys.meta_path``
     for that one name, used once; anything unexpected leaves the ordinary import."""

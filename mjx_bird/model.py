@@ -8,6 +8,10 @@ simulator relies on"): ``jacobian="sparse"``, contacts and constraints disabled.
 but no constraint row enforces them (``limited="false"``): the wingbeat generator never asks for an
 angle outside [u_min, u_max] and the PD loop keeps the joints inside the stops (measured in flight:
 ``flight.joint_limit_report``, tests/test_flight.py).
+
+``Physics(contact=True)`` (opt-in, for landing) turns contact and constraints on, adds explicit
+contact pairs of the ground (and a perch bar) with ``CONTACT_GEOMS`` and the CG solver's
+iterations (``contact_fields``); without it the MJCF is the flying model's, byte for byte.
 """
 
 from __future__ import annotations
@@ -57,6 +61,19 @@ class Physics:
     # the block solve for a free root with serial chains; MJX's sparse LDL where M has another
     # structure) or "ldl" (MJX's sparse LDL always). Same accelerations; "arrow" is faster.
     solve: str = "arrow"
+    # Contact (off by default: the flying model has no constraint rows). On, the ground plane and
+    # the perch (if any) touch the trunk, head and tail geoms only, through MuJoCo's soft
+    # contact; the wings never collide (``contact.wing_clearance`` measures them from geometry).
+    # The step then runs MJX's own pipeline (collision, make_constraint, CG solve), so contact
+    # needs ``dynamics="mjx"``: the "tree" dynamics has no constraint rows.
+    contact: bool = False
+    # Perch bar (with ``contact``): a capsule along the world y axis, (x, y, z, radius,
+    # half_length) in m; None: the ground alone.
+    perch: tuple[float, float, float, float, float] | None = None
+    # CG iterations of the contact solve (MJX's solver, no LAPACK call; tolerance 1e-5, the
+    # float32 floor) and of its line search.
+    contact_iterations: int = 6
+    contact_ls_iterations: int = 6
 
     @property
     def timestep(self) -> float:
@@ -79,6 +96,28 @@ class Physics:
             raise ValueError(f"dynamics must be 'tree' or 'mjx', got {self.dynamics!r}")
         if self.solve not in ("arrow", "ldl"):
             raise ValueError(f"solve must be 'arrow' or 'ldl', got {self.solve!r}")
+        if self.perch is not None:
+            if not self.contact:
+                raise ValueError("a perch needs contact=True")
+            if len(self.perch) != 5 or not all(math.isfinite(float(v)) for v in self.perch):
+                raise ValueError(
+                    f"perch must be 5 finite numbers (x, y, z, radius, half_length) m, "
+                    f"got {self.perch}"
+                )
+            if not (0.005 <= self.perch[3] <= 1.0 and 0.01 <= self.perch[4] <= 50.0):
+                raise ValueError(
+                    f"perch radius must be in [0.005, 1] m and half_length in [0.01, 50] m, "
+                    f"got {self.perch[3]}, {self.perch[4]}"
+                )
+        for name in ("contact_iterations", "contact_ls_iterations"):
+            v = getattr(self, name)
+            if int(v) != v or not 1 <= v <= 100:
+                raise ValueError(f"{name} must be an integer in [1, 100], got {v}")
+        if self.contact and self.dynamics != "mjx":
+            raise ValueError(
+                "contact needs dynamics='mjx' (MJX's collision and constraint solve; the 'tree' "
+                "dynamics has no constraint rows)"
+            )
         if not self.air_density >= 0:
             raise ValueError(f"air_density must be >= 0 kg/m^3, got {self.air_density}")
 
@@ -194,7 +233,7 @@ def _wing_xml(morph: Morphology, side: str) -> str:
     return "".join(open_tags) + "</body>" * len(WING_LINKS)
 
 
-def _tail_xml(morph: Morphology) -> str:
+def _tail_xml(morph: Morphology, contact: bool = False) -> str:
     R = morph.tail_length
     xc = morph.tail_centroid_frac * R
     # Tail box: nominal planform at zero spread (the aero uses Eqs. 11-12 instead, see aero.py).
@@ -202,6 +241,7 @@ def _tail_xml(morph: Morphology) -> str:
     s0 = R * R * phi0 / 2.0  # sector area pi R^2 phi/(2 pi)
     half_w = s0 / (4.0 * R / 2.0)
     inc_t = morph.tail_incidence
+    tail_name = 'name="tail_fan" ' if contact else ""
     tquat = (math.cos(-inc_t / 2), 0.0, math.sin(-inc_t / 2), 0.0)
     return (
         f'<body name="tail" pos="{_fmt((morph.tail_root_x, 0.0, 0.0))}" quat="{_fmt(tquat)}">'
@@ -212,14 +252,15 @@ def _tail_xml(morph: Morphology) -> str:
         + _joint_xml(morph, "tail_spread", (0.0, 0.0, 1.0), pos=(-xc, 0.0, 0.0))
         + f'<inertial pos="{_fmt((-xc, 0, 0))}" mass="{morph.tail_mass:.6g}" '
         f'diaginertia="{_fmt(_plate_inertia(morph.tail_mass, R, 2 * half_w))}"/>'
-        + f'<geom type="box" pos="{_fmt((-R / 2, 0, 0))}" size="{_fmt((R / 2, 0.6 * half_w, 0.003))}" material="feather" mass="0"/>'
+        + f'<geom {tail_name}type="box" pos="{_fmt((-R / 2, 0, 0))}" size="{_fmt((R / 2, 0.6 * half_w, 0.003))}" material="feather" mass="0"/>'
         + f'<site name="aero_tail" type="box" group="4" pos="{_fmt((-xc, 0, 0))}" '
         f'size="{_fmt((R / 2, half_w, 0.002))}" rgba="1 0.3 0.3 0.4"/>' + "</body>"
     )
 
 
-def _trunk_xml(morph: Morphology, free: bool, trunk_pitch: float) -> str:
-    """The trunk (ellipsoid body, head, beak, eyes) carrying both wings and the tail."""
+def _trunk_xml(morph: Morphology, free: bool, trunk_pitch: float, contact: bool = False) -> str:
+    """The trunk (ellipsoid body, head, beak, eyes) carrying both wings and the tail; with
+    ``contact`` its body, head and beak geoms are named (``CONTACT_GEOMS``) for the contact pairs."""
     a, b, c = morph.trunk_semi_axes
     mt = morph.trunk_mass
     trunk_inertia = (mt * (b * b + c * c) / 5, mt * (a * a + c * c) / 5, mt * (a * a + b * b) / 5)
@@ -227,19 +268,23 @@ def _trunk_xml(morph: Morphology, free: bool, trunk_pitch: float) -> str:
     tp = -trunk_pitch / 2
     trunk_quat = "" if free else f'quat="{math.cos(tp):.9g} 0 {math.sin(tp):.9g} 0"'
     eye = (a * 0.95 + 0.41 * b, 0.465 * b, c * 0.6 + 0.225 * b)
+
+    def _name(n):
+        return f'name="{n}" ' if contact else ""
+
     lines = [
         f'<body name="{TRUNK_BODY}" pos="0 0 {morph.perch_height:.6g}" {trunk_quat}>',
         root,
         f'<inertial pos="{morph.trunk_com_x:.6g} 0 0" mass="{mt:.6g}" diaginertia="{_fmt(trunk_inertia)}"/>',
-        f'<geom type="ellipsoid" size="{_fmt((a, b, c))}" material="body" mass="0"/>',
-        f'<geom type="sphere" pos="{a * 0.95:.6g} 0 {c * 0.6:.6g}" size="{b * 0.75:.6g}" material="body" mass="0"/>',
-        f'<geom type="capsule" fromto="{a * 1.2:.6g} 0 {c * 0.55:.6g} {a * 1.45:.6g} 0 {c * 0.45:.6g}" size="0.012" material="beak" mass="0"/>',
+        f'<geom {_name("trunk_body")}type="ellipsoid" size="{_fmt((a, b, c))}" material="body" mass="0"/>',
+        f'<geom {_name("trunk_head")}type="sphere" pos="{a * 0.95:.6g} 0 {c * 0.6:.6g}" size="{b * 0.75:.6g}" material="body" mass="0"/>',
+        f'<geom {_name("trunk_beak")}type="capsule" fromto="{a * 1.2:.6g} 0 {c * 0.55:.6g} {a * 1.45:.6g} 0 {c * 0.45:.6g}" size="0.012" material="beak" mass="0"/>',
         f'<geom type="sphere" pos="{eye[0]:.6g} {eye[1]:.6g} {eye[2]:.6g}" size="{0.12 * b:.6g}" material="eye" mass="0"/>',
         f'<geom type="sphere" pos="{eye[0]:.6g} {-eye[1]:.6g} {eye[2]:.6g}" size="{0.12 * b:.6g}" material="eye" mass="0"/>',
         f'<site name="com_marker" pos="{morph.trunk_com_x:.6g} 0 0" size="0.01" group="5"/>',
         _wing_xml(morph, "r"),
         _wing_xml(morph, "l"),
-        _tail_xml(morph),
+        _tail_xml(morph, contact),
     ]
     return "\n      ".join(lines) + "\n    </body>"
 
@@ -249,6 +294,43 @@ def _actuators_xml(morph: Morphology) -> str:
         f'<motor name="{n}" joint="{n}" gear="1" ctrllimited="true" ctrlrange="{-t:.6g} {t:.6g}"/>'
         for n, t in zip(JOINT_NAMES, morph.torque_limit)
     )
+
+
+#: Geoms that touch the ground and the perch (with ``Physics.contact``): the trunk's body, head
+#: and beak and the tail fan. The wings never collide.
+CONTACT_GEOMS = ("trunk_body", "trunk_head", "trunk_beak", "tail_fan")
+#: The flag element of the flying model: no contact, no constraint rows.
+_FLYING_FLAGS = 'contact="disable" constraint="disable" frictionloss="disable" limit="disable"'
+
+
+def contact_fields(physics: Physics) -> dict:
+    """Template fields of the contact: the solver options, the perch geom and the explicit
+    contact pairs (ground and perch against ``CONTACT_GEOMS``); empty without contact, so the
+    flying model's MJCF is unchanged."""
+    if not physics.contact:
+        return {
+            "iterations": "1",
+            "ls_iterations": "",
+            "flags": _FLYING_FLAGS,
+            "perch": "",
+            "contact": "",
+        }
+    perch, against = "", ["ground"]
+    if physics.perch is not None:
+        x, y, z, r, half = physics.perch
+        perch = (
+            f'\n    <geom name="perch" type="capsule" fromto="{_fmt((x, y - half, z))} '
+            f'{_fmt((x, y + half, z))}" size="{r:.6g}" rgba="0.45 0.3 0.2 1" group="0"/>'
+        )
+        against.append("perch")
+    pairs = "".join(f'<pair geom1="{w}" geom2="{g}"/>' for w in against for g in CONTACT_GEOMS)
+    return {
+        "iterations": str(physics.contact_iterations),
+        "ls_iterations": f' ls_iterations="{physics.contact_ls_iterations}"',
+        "flags": 'frictionloss="disable" limit="disable"',
+        "perch": perch,
+        "contact": f"\n  <contact>{pairs}</contact>",
+    }
 
 
 @functools.lru_cache(maxsize=1)
@@ -276,11 +358,12 @@ def build_mjcf(
     morph.validate()
     physics.validate()
     return _template().substitute(
+        **contact_fields(physics),
         name=morph.name,
         timestep=f"{physics.timestep:.9g}",
         gravity_z=f"{-physics.gravity:.6g}",
         tail_phi=f"{morph.tail_phi_gain:.6g} {morph.tail_limits[1][1]:.9g}",
-        trunk=_trunk_xml(morph, free, trunk_pitch),
+        trunk=_trunk_xml(morph, free, trunk_pitch, physics.contact),
         actuators=_actuators_xml(morph),
     )
 

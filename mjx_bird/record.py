@@ -5,7 +5,9 @@
 ``xfrc_applied[k]`` (nbody x 6, N and N m) applied during it, plus ``q_d[k]`` (rad), ``theta[k]``
 (rad) and ``com[k]`` (m, the mass centre of that state); a flight in moving air (``wind.Air``)
 also holds ``air_velocity[k]`` (9 x 3, m/s), the air velocity at each surface centre that step's
-aerodynamics met (a record without it was flown in still air). ``model.xml`` is the exact MJCF used.
+aerodynamics met (a record without it was flown in still air); a flight with contact
+(``Physics.contact``) holds ``contact_force[k]`` (N) and ``contact_dist[k]`` (m) of its state.
+``model.xml`` is the exact MJCF used.
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ RECORD_KEYS = (
     "theta",
     "com",
     "air_velocity",
+    "contact_force",
+    "contact_dist",
 )
 
 

@@ -154,8 +154,13 @@ def _dynamics(bird, d, ctrl, aero_on: bool, air=None):
     if tree:
         return dynamics.euler(m, d, bird.physics.solve), xfrc, com, extra
     d = mjx.fwd_acceleration(m, d)
-    # No constraint rows (constraint flag disabled): qacc is the unconstrained acceleration.
-    d = d.replace(qacc=d.qacc_smooth)
+    if d._impl.efc_J.size == 0:
+        # No constraint rows (the flying model): qacc is the unconstrained acceleration.
+        d = d.replace(qacc=d.qacc_smooth)
+    else:
+        # Contact (Physics.contact): fwd_position found the contacts and made their rows;
+        # MJX's CG solve gives qacc and the contact forces (efc_force).
+        d = mjx.solve(m, d)
     d = mjx.euler(m, d)
     return d, xfrc, com, extra
 
@@ -176,7 +181,9 @@ def step(
 
     Returns (new_state, info) with info = {ctrl (15,), xfrc (nbody, 6), com (3,)}: the torque and
     wrench applied during the step and the mass centre of the state the step started from; with
-    ``air``, also ``air_velocity`` (9, 3) m/s, the wind at each surface centre.
+    ``air``, also ``air_velocity`` (9, 3) m/s, the wind at each surface centre; with
+    ``Physics.contact``, also ``contact_force`` (N) and ``contact_dist`` (m) of the state the step
+    started from (``contact.step_contact``).
     """
     d0 = state.data
     ctrl = pd_torque(bird, d0.qpos, d0.qvel, q_d, qd_dot)
@@ -200,6 +207,10 @@ def step(
         freq=freq,
         freq_cmd=pending,
     )
+    if bird.physics.contact:
+        from mjx_bird.contact import step_contact
+
+        extra.update(step_contact(d))
     return new, {"ctrl": ctrl, "xfrc": xfrc, "com": com, **extra}
 
 
@@ -249,8 +260,8 @@ def rollout(
     Returns (final_state, final_ctrl_state, records). Records (if ``record``) hold, for every step
     k, the state the step started from (time, qpos, qvel, theta, com) and the ctrl and
     xfrc_applied applied during it, plus the joint targets; with ``air``, the ``air_velocity``
-    (9, 3) at every surface; with a controller that commands the frequency, ``freq`` (Hz), the
-    wingbeat frequency of the step.
+    (9, 3) at every surface; with contact, ``contact_force`` and ``contact_dist``; with a
+    controller that commands the frequency, ``freq`` (Hz), the wingbeat frequency of the step.
     """
 
     if isinstance(n_steps, bool) or int(n_steps) != n_steps or n_steps < 1:
@@ -277,8 +288,9 @@ def rollout(
                 "xfrc_applied": info["xfrc"],
                 "q_d": q_d,
             }
-            if "air_velocity" in info:
-                rec["air_velocity"] = info["air_velocity"]
+            for k in ("air_velocity", "contact_force", "contact_dist"):
+                if k in info:
+                    rec[k] = info[k]
             if f_cmd and s.freq is not None:
                 rec["freq"] = s.freq
         return (s1, cs), rec

@@ -2,8 +2,8 @@
   <compiler angle="radian" autolimits="false"/>
   <option timestep="$timestep" gravity="0 0 $gravity_z" density="0"
           viscosity="0" integrator="Euler" jacobian="sparse" solver="CG" tolerance="1e-5"
-          iterations="1">
-    <flag contact="disable" constraint="disable" frictionloss="disable" limit="disable"/>
+          iterations="$iterations"$ls_iterations>
+    <flag $flags/>
   </option>
   <default>
     <geom contype="0" conaffinity="0" group="1"/>
@@ -34,8 +34,8 @@
   </asset>
   <worldbody>
     <light pos="0 0 30" dir="0 0 -1" directional="true"/>
-    <geom name="ground" type="plane" size="2000 2000 0.1" material="ground" group="0"/>
+    <geom name="ground" type="plane" size="2000 2000 0.1" material="ground" group="0"/>$perch
     $trunk
   </worldbody>
-  <actuator>$actuators</actuator>
+  <actuator>$actuators</actuator>$contact
 </mujoco>

@@ -1,0 +1,70 @@
+"""Landings from level cruise: on the ground 100 m past the approach start, on a perch bar, and
+from start offsets (20 m lateral, 5 m higher, 2 m lower); writes docs/results/landing.
+
+python experiments/landing.py --out docs/results/landing --runs runs/landing
+
+Each case is one ``mjx-bird land`` run (``landing.land``) into ``--runs``/<case>: the record
+(``record.npz`` + ``model.xml``, replayable in C MuJoCo), ``trajectory.csv`` and
+``summary.json``; ``--out`` gets ``README.md`` (the table) and ``summaries.json`` (every case's
+summary).
+"""
+
+import argparse
+import json
+import os
+
+from mjx_bird import landing, model, sim
+from mjx_bird.morphology import seagull_vehicle
+
+#: name -> (target (x, y, z) m, perch, cruise altitude m)
+CASES = {
+    "ground": ((200.0, 0.0, 0.0), False, 10.0),
+    "perch": ((200.0, 0.0, 1.0), True, 10.0),
+    "lateral_20m": ((200.0, 20.0, 0.0), False, 10.0),
+    "higher_5m": ((200.0, 0.0, 0.0), False, 15.0),
+    "lower_2m": ((200.0, 0.0, 0.0), False, 8.0),
+}
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--out", default="docs/results/landing")
+    ap.add_argument("--runs", default="runs/landing")
+    ap.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES))
+    args = ap.parse_args()
+    rows = {}
+    built = {}
+    for name in args.cases:
+        target, perch, cruise_z = CASES[name]
+        bar = landing.perch_geometry(target) if perch else None
+        if bar not in built:
+            built[bar] = model.build(
+                seagull_vehicle(), model.Physics(contact=True, dynamics="mjx", perch=bar)
+            )
+        c = built[bar]
+        try:
+            _, summary = landing.land(
+                c.bird,
+                c.mj,
+                target,
+                perch=perch,
+                cruise_z=cruise_z,
+                out_dir=os.path.join(args.runs, name),
+                progress=False,
+            )
+        except sim.SimulationDiverged as e:
+            summary = {
+                "settings": {"target_m": list(target), "perch": perch, "cruise_z_m": cruise_z},
+                "landing": {"touched_down": False, "failed": str(e)},
+            }
+        rows[name] = summary
+        print(name, summary["landing"], flush=True)
+    # the cases not run this time keep their earlier figures
+    os.makedirs(args.out, exist_ok=True)
+    path = os.path.join(args.out, "summaries.json")
+    if os.path.exists(path):
+        with open(path) as f:
+            rows = {**json.load(f), **rows}
+    rows = {k: rows[k] for k in CASES if k in rows}
+    landing.write_results_table(os.path.join(args.out, "README.md"), rows)
+    with open(path, "w") as f:
+        json.dump(rows, f, indent=1)

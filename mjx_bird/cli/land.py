@@ -1,0 +1,69 @@
+"""``mjx-bird land``: take off, cruise, approach a target on a glide slope, flare and touch down
+(with contact: the ground, or ``--perch`` a bar whose top is at the target)."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from mjx_bird.cli.common import add_out_args, finite
+
+
+def add_arguments(p) -> None:
+    from mjx_bird import landing
+
+    p.add_argument(
+        "--target",
+        nargs=3,
+        type=finite("--target"),
+        metavar=("X", "Y", "Z"),
+        required=True,
+        help=f"touchdown point, m: {landing.MIN_DISTANCE:g}-{landing.MAX_DISTANCE:g} m "
+        f"(horizontally) from the take-off point at the origin, Z in "
+        f"[{landing.MIN_Z:g}, {landing.MAX_Z:g}] m (0: the ground)",
+    )
+    p.add_argument(
+        "--perch",
+        action="store_true",
+        help=f"land on a bar (radius {landing.PERCH_RADIUS:g} m, {2 * landing.PERCH_HALF_LENGTH:g} "
+        "m long, along y) whose top is at the target, instead of the ground",
+    )
+    p.add_argument(
+        "--cruise-z",
+        type=finite("--cruise-z"),
+        default=None,
+        help="altitude held before the approach, m (default: the perch height, 10 m; "
+        "in [Z + 3, 40] m)",
+    )
+    add_out_args(p, "runs/land")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args) -> int:
+    from mjx_bird import landing, model
+    from mjx_bird.morphology import seagull_vehicle
+    from mjx_bird.runfolder import RunFolder
+
+    morph = seagull_vehicle()
+    cruise_z = morph.perch_height if args.cruise_z is None else args.cruise_z
+    landing.check_target(args.target, cruise_z)  # before anything is built
+    folder = RunFolder(args.out, "land", overwrite=args.overwrite)
+    perch = landing.perch_geometry(args.target) if args.perch else None
+    c = model.build(morph, model.Physics(contact=True, dynamics="mjx", perch=perch))
+    print(
+        f"mjx-bird land: target {tuple(args.target)} m{' on a perch bar' if perch else ''}; "
+        "compiling the MJX step with contact first (~1-2 min)...",
+        file=sys.stderr,
+    )
+    _, summary = landing.land(
+        c.bird,
+        c.mj,
+        args.target,
+        perch=bool(perch),
+        cruise_z=cruise_z,
+        out_dir=folder,
+        progress=not args.quiet,
+    )
+    print(json.dumps(summary["landing"], indent=2))
+    print(f"wall {summary['wall_time_s']:.1f} s; wrote {args.out}/")
+    return 0

@@ -1,0 +1,174 @@
+"""Landing guidance: cruise, a glide slope onto a target, a flare, touchdown.
+
+It drives the guidance law of ``guidance.command`` (and so acts only through the joint targets)
+with a reference and gains that change with the phase of the landing:
+
+- cruise:   hold ``cruise_z`` and the heading toward the target, the take-off and cruise gains;
+- approach: from ``approach_distance`` (horizontal, m) before the target, a straight glide slope
+            from the cruise altitude down to the target's height ``lead`` m short of it (the
+            flare floats the vehicle forward), with the approach's own speed reference and
+            energy and pitch gains;
+- flare:    latched once the mass centre is ``flare_height`` above the target: Delta held at
+            ``delta_flare`` (0: the wings glide), the pitch reference ``theta_flare`` plus
+            ``k_zt_flare`` per m below ``hold_height`` (the nose comes up as the speed decays and
+            the vehicle sinks: the flat-plate surfaces at high incidence, lift and drag), sweep and
+            tail doing the pitching as in cruise; both wings raised by ``dihedral_ground``;
+- ground:   below ``ground_height`` above the target the wings stop flapping (Delta 0).
+
+All plan values are traced (a ``LandingPlan`` pytree in the controller state), so one compiled
+flight serves every target and plan. The defaults were found by batched random search (32 flights
+at a time from one simulated cruise state 100 m before a ground target, six rounds, each narrowed
+around the previous best; scored on touchdown error, speeds, roll and wing contact).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+
+from mjx_bird import pytree
+from mjx_bird.cosine import guidance as G
+from mjx_bird.cosine.generator import cosine_targets
+
+DEG = math.pi / 180.0
+
+
+@pytree.dataclass
+class LandingPlan:
+    """Where and how to land (SI: m, m/s, rad). Every field is traced."""
+
+    target: jax.Array  # (3,) m, touchdown point of the mass centre's ground track and its height
+    cruise_z: float = 10.0  # m, altitude held before the approach
+    approach_distance: float = 100.0  # m, horizontal distance to the target where descent starts
+    lead: float = 5.082  # m, the glide slope ends this far short of the target
+    flare_height: float = 2.76  # m above the target where the flare starts
+    ground_height: float = 0.25  # m above the target: the wings stop flapping below it
+    v_approach: float = 6.152  # m/s, speed reference on the glide slope
+    theta_approach: float = 0.01457  # rad, pitch trim on the glide slope
+    k_zt_approach: float = 0.0699  # rad of pitch reference per m of glide-path error
+    k_z_approach: float = 0.04158  # Delta per m of glide-path error
+    k_v_approach: float = 0.1987  # Delta per m/s of speed deficit on the glide slope
+    delta_min_approach: float = 0.0  # smallest Delta on the glide slope (0: the wings may glide)
+    theta_flare: float = 0.5542  # rad, pitch reference in the flare
+    tau_flare: float = 0.268  # s, filter on the pitch reference in the flare
+    delta_flare: float = 0.0  # Delta in the flare
+    hold_height: float = 0.5158  # m above the target the flare's pitch loop holds (the hold-off)
+    k_zt_flare: float = 1.36  # rad of pitch reference per m below the hold-off height
+    dihedral_ground: float = 0.5442  # rad, both wings raised by this in the flare and on the ground
+    roll_flare: float = -0.2977  # the roll loop's gains in the flare, as a fraction of cruise's
+
+
+@pytree.dataclass
+class LandingState:
+    phase: jax.Array  # 0 cruise, 1 approach, 2 flare, 3 ground (never goes back)
+    psi_ref: jax.Array  # rad, heading toward the target (held in the last metres)
+    start: jax.Array  # (2,) m, where the approach began (the glide slope's course starts there)
+
+
+CRUISE, APPROACH, FLARE, GROUND = 0, 1, 2, 3
+
+
+def _phase_gains(g: G.GuidanceGains, plan: LandingPlan, phase) -> G.GuidanceGains:
+    """The guidance gains of each phase (``g``: those of cruise)."""
+    approach = dataclasses.replace(
+        g,
+        v_ref=plan.v_approach,
+        theta_trim=plan.theta_approach,
+        k_zt=plan.k_zt_approach,
+        k_z=plan.k_z_approach,
+        k_v=plan.k_v_approach,
+        delta_min=plan.delta_min_approach,
+    )
+    hold = dict(
+        delta_min=plan.delta_flare,
+        delta_max=plan.delta_flare,
+        delta_trim=plan.delta_flare,
+        delta_step=1.0,
+        theta_trim=plan.theta_flare,
+        theta_dive=plan.theta_flare,
+        theta_max=jnp.maximum(plan.theta_flare, g.theta_max),
+        tau_theta=plan.tau_flare,
+        k_zt=plan.k_zt_flare,
+        k_vzt=0.0,
+        k_zi=0.0,
+        v_flap=0.5,
+        v_flap_width=0.5,
+        # at the flare's incidence differential twist loses (or reverses) its roll authority
+        k_phi=g.k_phi * plan.roll_flare,
+        k_p=g.k_p * plan.roll_flare,
+    )
+    flare = dataclasses.replace(g, **hold)
+    ground = dataclasses.replace(flare, delta_min=0.0, delta_max=0.0, delta_trim=0.0)
+
+    def pick(*vals):
+        return jnp.select([phase == CRUISE, phase == APPROACH, phase == FLARE], vals[:3], vals[3])
+
+    return jax.tree.map(pick, g, approach, flare, ground)
+
+
+def to_go(plan: LandingPlan, lstate: LandingState, com) -> jax.Array:
+    """Horizontal distance (m) still to fly to the target along the approach course (from where
+    the approach began to the target; negative past the target)."""
+    course = plan.target[:2] - lstate.start
+    u = course / jnp.maximum(jnp.linalg.norm(course), 1e-6)
+    return jnp.dot(plan.target[:2] - com[:2], u)
+
+
+def reference(plan: LandingPlan, lstate: LandingState, com, phase):
+    """Altitude, climb-rate and heading reference of the phase.
+
+    The glide slope is the straight line from the cruise altitude ``approach_distance`` before
+    the target down to the target's height ``lead`` m before it (continued below it: the flare,
+    not the line, ends the descent)."""
+    dxy = plan.target[:2] - com[:2]
+    r = jnp.linalg.norm(dxy)
+    psi = jnp.where(r > 8.0, jnp.arctan2(dxy[1], dxy[0]), lstate.psi_ref)
+    run = jnp.maximum(plan.approach_distance - plan.lead, 1.0)
+    slope = (plan.cruise_z - plan.target[2]) / run
+    s = to_go(plan, lstate, com)
+    z_glide = plan.target[2] + slope * jnp.minimum(s - plan.lead, run)
+    z_glide = jnp.maximum(z_glide, plan.target[2] - 1.0)
+    z_ref = jnp.where(phase == CRUISE, plan.cruise_z, z_glide)
+    z_ref = jnp.where(phase >= FLARE, plan.target[2] + plan.hold_height, z_ref)
+    vz_ref = jnp.where(phase == APPROACH, -slope * plan.v_approach, 0.0)
+    return G.Reference(z=z_ref, psi=psi, vz=vz_ref), psi, r
+
+
+def controller(gains: G.GuidanceGains, eq5: str = "range"):
+    """A ``sim.rollout`` controller over (guidance state, landing state, plan)."""
+
+    def ctrl(bird, state, cstate):
+        gstate, lstate, plan = cstate
+        com = state.data.subtree_com[bird.trunk_id]
+        h = com[2] - plan.target[2]
+        r = jnp.linalg.norm(plan.target[:2] - com[:2])
+        phase = lstate.phase
+        begin = (phase == CRUISE) & (r <= plan.approach_distance)
+        lstate = lstate.replace(start=jnp.where(begin, com[:2], lstate.start))
+        phase = jnp.where(begin, APPROACH, phase)
+        phase = jnp.where((phase == APPROACH) & (h <= plan.flare_height), FLARE, phase)
+        phase = jnp.where((phase == FLARE) & (h <= plan.ground_height), GROUND, phase)
+        ref, psi, _ = reference(plan, lstate, com, phase)
+        g = _phase_gains(gains, plan, phase)
+        params, gstate = G.command(bird, state, gstate, ref, g)
+        # Delta is latched per wingbeat: a phase change cuts it at once where the phase asks 0.
+        cut = (phase >= FLARE) & (g.delta_max == 0.0)
+        params = params.replace(delta=jnp.where(cut, 0.0, params.delta))
+        raise_ = jnp.where(phase >= FLARE, plan.dihedral_ground, 0.0)
+        params = params.replace(offset=params.offset.at[0].add(raise_).at[6].add(raise_))
+        gstate = gstate.replace(delta=params.delta, params=params)
+        lstate = LandingState(phase=phase.astype(jnp.int32), psi_ref=psi, start=lstate.start)
+        return cosine_targets(bird, state.theta, params, eq5), (gstate, lstate, plan)
+
+    return ctrl
+
+
+def init_state(plan: LandingPlan):
+    """Controller state at release from the perch (cruise phase)."""
+    lstate = LandingState(
+        phase=jnp.asarray(CRUISE, jnp.int32), psi_ref=jnp.asarray(0.0), start=jnp.zeros(2)
+    )
+    return (G.init_guidance(), lstate, plan)

@@ -1,0 +1,321 @@
+"""Landing on a target: the flight (take-off, cruise, approach, flare, touchdown) with contact, and
+its figures.
+
+The vehicle is released from the perch at the origin (heading +x) as in ``flight.fly``, dives to
+flight speed and cruises at ``cruise_z``; ``approach_distance`` (100 m) before the target it
+follows the landing guidance of ``cosine.landing`` down to the ground or the perch bar. The model
+has contact (``Physics.contact``): the only forces are gravity, the aerodynamics and MuJoCo's
+contact. ``landing_metrics`` reads a record: where and how fast the first contact came, the
+attitude then, the peak contact force and whether a wing touched a surface.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_bird import runinfo, sim, writers
+from mjx_bird.contact import contact_forces_c, wing_clearance
+from mjx_bird.cosine import guidance as G
+from mjx_bird.cosine import landing as L
+from mjx_bird.frames import euler_rpy
+from mjx_bird.record import save_record
+from mjx_bird.runfolder import RunFolder
+
+#: Horizontal distance (m) from the take-off point to the target the command line accepts: the
+#: vehicle reaches cruise ~90 m after release and starts the approach 100 m before the target.
+MIN_DISTANCE, MAX_DISTANCE = 190.0, 2000.0
+#: Target heights (m) accepted: the ground (0) up to a perch 20 m high.
+MIN_Z, MAX_Z = 0.0, 20.0
+#: Perch bar: radius and half length (m), along the world y axis, its top at the target height.
+PERCH_RADIUS, PERCH_HALF_LENGTH = 0.05, 1.0
+#: Simulated time after the expected touchdown (s): the flare, the touchdown and its settling.
+SETTLE_S = 6.0
+#: Goal and resolve of a landing (m, m/s, deg).
+GOAL = {"error_m": 2.0, "v_horizontal_m_s": 3.0, "v_vertical_m_s": 1.0, "roll_deg": 20.0}
+RESOLVE = {"error_m": 5.0, "speed_m_s": 4.5, "roll_deg": 45.0, "pitch_deg": 60.0}
+
+
+def perch_geometry(target) -> tuple[float, float, float, float, float]:
+    """``Physics.perch`` of a bar whose top is at the target: (x, y, z, radius, half_length)."""
+    x, y, z = (float(v) for v in target)
+    return (x, y, z - PERCH_RADIUS, PERCH_RADIUS, PERCH_HALF_LENGTH)
+
+
+def check_target(target, cruise_z: float) -> None:
+    """Raise ValueError (naming the allowed range) for a target the flight cannot reach."""
+    x, y, z = (float(v) for v in target)
+    r = math.hypot(x, y)
+    if not all(math.isfinite(v) for v in (x, y, z)):
+        raise ValueError(f"--target must be finite numbers, got {tuple(target)}")
+    if not MIN_DISTANCE <= r <= MAX_DISTANCE:
+        raise ValueError(
+            f"--target must lie {MIN_DISTANCE:g}-{MAX_DISTANCE:g} m (horizontally) from the "
+            f"take-off point at the origin, got {r:.1f} m"
+        )
+    if not MIN_Z <= z <= MAX_Z:
+        raise ValueError(f"--target Z must be in [{MIN_Z:g}, {MAX_Z:g}] m, got {z:g}")
+    if not z + 3.0 <= cruise_z <= 40.0:
+        raise ValueError(
+            f"--cruise-z must be in [Z + 3, 40] m = [{z + 3.0:g}, 40] m, got {cruise_z:g}"
+        )
+
+
+def flight_seconds(target, speed: float = 7.0) -> float:
+    """Simulated time of a landing flight: the distance at cruise speed plus the take-off dive and
+    ``SETTLE_S``."""
+    return math.hypot(float(target[0]), float(target[1])) / speed + 3.0 + SETTLE_S
+
+
+def fly_landing(
+    bird,
+    plan: L.LandingPlan,
+    gains: G.GuidanceGains | None = None,
+    seconds: float | None = None,
+    progress: bool = True,
+):
+    """Release from the perch and land under ``plan``; returns the records (``sim.rollout``'s,
+    with ``contact_force`` and ``contact_dist``). ``bird`` must have ``Physics.contact``."""
+    if not bird.physics.contact:
+        raise ValueError("fly_landing needs a model with contact (Physics(contact=True))")
+    gains = gains or G.GuidanceGains()
+    seconds = seconds or flight_seconds(np.asarray(plan.target))
+    ctrl = L.controller(gains)
+    plan = jax_plan(plan)
+    _, _, records = sim.simulate(
+        bird,
+        sim.init(bird),
+        ctrl,
+        L.init_state(plan),
+        seconds,
+        controller_key=("land", gains),
+        progress=progress,
+        desc="land",
+    )
+    return records
+
+
+def jax_plan(plan: L.LandingPlan) -> L.LandingPlan:
+    """The plan with every field a float32 array (one compiled flight for every plan)."""
+    return L.LandingPlan(
+        **{
+            f.name: jnp.asarray(getattr(plan, f.name), jnp.float32)
+            for f in dataclasses.fields(plan)
+        }
+    )
+
+
+def first_contact(records: dict) -> int | None:
+    """Index of the first step whose state touches a surface (contact_dist < 0), None if none."""
+    hit = np.flatnonzero(np.asarray(records["contact_dist"]) < 0.0)
+    return int(hit[0]) if len(hit) else None
+
+
+def landing_metrics(mj, records: dict, target, dt: float, weight: float) -> dict:
+    """The landing figures of a record (SI; angles in degrees).
+
+    At the first contact (the first state with a contact distance < 0): touchdown error (the
+    horizontal distance of the mass centre to the target), horizontal and vertical speed of the
+    mass centre (central difference of the recorded mass centre), roll and pitch. Over the rest of
+    the record: the peak total normal contact force in body weights (``weight``, N), the smallest
+    wing clearance to the ground or perch (``contact.wing_clearance``, < 0: a wing touched), and
+    the final speed and attitude. ``goal`` and ``resolve`` compare them with ``GOAL`` and
+    ``RESOLVE``.
+    """
+    com = np.asarray(records["com"], float)
+    k0 = first_contact(records)
+    if k0 is None:
+        return {"touched_down": False}
+    vel = np.gradient(com, dt, axis=0)
+    rpy = np.degrees(np.asarray(euler_rpy(jnp.asarray(records["qpos"][:, 3:7]))))
+    tx, ty = float(target[0]), float(target[1])
+    err = math.hypot(com[k0, 0] - tx, com[k0, 1] - ty)
+    vh = float(np.hypot(vel[k0, 0], vel[k0, 1]))
+    vz = float(vel[k0, 2])
+    # Wing clearance from a little before the first contact to the end (the only part near a
+    # surface), every 2nd pose.
+    start = max(0, k0 - int(round(1.0 / dt)))
+    clear = wing_clearance(mj, records["qpos"][start::2])
+    force = np.asarray(records["contact_force"], float)[k0:]
+    m = {
+        "touched_down": True,
+        "touchdown_time_s": float(records["time"][k0]),
+        "touchdown_point_m": [float(com[k0, 0]), float(com[k0, 1]), float(com[k0, 2])],
+        "touchdown_error_m": float(err),
+        "along_track_error_m": float(_along_track(com[k0], target)),
+        "v_horizontal_m_s": vh,
+        "v_vertical_m_s": vz,
+        "speed_m_s": float(math.hypot(vh, vz)),
+        "roll_deg": float(rpy[k0, 0]),
+        "pitch_deg": float(rpy[k0, 1]),
+        "peak_contact_force_body_weights": float(force.max() / weight),
+        "min_wing_clearance_m": float(clear.min()),
+        "wing_contact": bool(clear.min() < 0.0),
+        "final_speed_m_s": float(np.linalg.norm(vel[-1])),
+        "final_roll_deg": float(rpy[-1, 0]),
+        "final_pitch_deg": float(rpy[-1, 1]),
+        "final_point_m": [float(v) for v in com[-1]],
+    }
+    m["goal"] = bool(
+        err <= GOAL["error_m"]
+        and vh <= GOAL["v_horizontal_m_s"]
+        and abs(vz) <= GOAL["v_vertical_m_s"]
+        and abs(m["roll_deg"]) < GOAL["roll_deg"]
+        and not m["wing_contact"]
+    )
+    m["resolve"] = bool(
+        err <= RESOLVE["error_m"]
+        and m["speed_m_s"] <= RESOLVE["speed_m_s"]
+        and abs(m["roll_deg"]) < RESOLVE["roll_deg"]
+        and abs(m["final_roll_deg"]) < RESOLVE["roll_deg"]
+        and abs(m["final_pitch_deg"]) < RESOLVE["pitch_deg"]
+    )
+    return m
+
+
+def replay_touchdown(mj, records: dict, weight: float, before: int = 20, n: int = 100) -> dict:
+    """Replay the touchdown in C MuJoCo: ``n`` steps from ``before`` steps ahead of the first
+    contact, from the recorded state with the recorded ctrl and xfrc_applied (``mj_step``).
+
+    Returns the largest distance (m) between the C and the recorded trunk positions and the peak
+    total normal contact force in body weights from C's ``mj_contactForce`` beside the record's
+    (``contact_force``, MJX's) over the same steps."""
+    import mujoco
+
+    k0 = first_contact(records)
+    if k0 is None:
+        return {}
+    start = max(0, k0 - before)
+    n = min(n, len(records["time"]) - start - 1)
+    d = mujoco.MjData(mj)
+    d.qpos[:] = records["qpos"][start]
+    d.qvel[:] = records["qvel"][start]
+    dev, force = 0.0, 0.0
+    for k in range(start, start + n):
+        d.ctrl[:] = records["ctrl"][k]
+        d.xfrc_applied[:] = records["xfrc_applied"][k]
+        mujoco.mj_step(mj, d)
+        dev = max(dev, float(np.linalg.norm(d.qpos[:3] - records["qpos"][k + 1, :3])))
+        mujoco.mj_forward(mj, d)
+        force = max(force, contact_forces_c(mj, d))
+    rec_force = float(np.max(records["contact_force"][start + 1 : start + n + 1]))
+    return {
+        "steps": int(n),
+        "max_trunk_deviation_m": dev,
+        "peak_contact_force_c_body_weights": force / weight,
+        "peak_contact_force_mjx_body_weights": rec_force / weight,
+    }
+
+
+def _along_track(p, target) -> float:
+    """Signed distance (m) of point p past the target along the approach course from the origin
+    (+: beyond the target)."""
+    t = np.asarray(target[:2], float)
+    u = t / max(np.linalg.norm(t), 1e-9)
+    return float(np.dot(np.asarray(p[:2]) - t, u))
+
+
+def approach_table(records: dict, dt: float) -> dict:
+    """Columns of trajectory.csv: mass centre, attitude, velocity, contact force and distance."""
+    from mjx_bird.flight import trajectory_table
+
+    tab = trajectory_table(records, dt)
+    tab["contact_force_N"] = np.asarray(records["contact_force"])
+    tab["contact_dist_m"] = np.asarray(records["contact_dist"])
+    return tab
+
+
+def land(
+    bird,
+    mj,
+    target,
+    perch: bool = False,
+    cruise_z: float | None = None,
+    gains: G.GuidanceGains | None = None,
+    plan_overrides: dict | None = None,
+    out_dir: str | RunFolder | None = None,
+    progress: bool = True,
+) -> tuple[dict, dict]:
+    """Fly a landing on ``target`` (x, y, z m) and measure it; returns (records, summary) and
+    writes out_dir (trajectory.csv, record.npz + model.xml replayable in C MuJoCo, summary.json)."""
+    cruise_z = bird.morph.perch_height if cruise_z is None else float(cruise_z)
+    check_target(target, cruise_z)
+    plan = L.LandingPlan(
+        target=np.asarray(target, np.float32), cruise_z=cruise_z, **(plan_overrides or {})
+    )
+    t0 = time.time()
+    records = fly_landing(bird, plan, gains, progress=progress)
+    weight = float(np.sum(mj.body_mass)) * bird.physics.gravity
+    metrics = landing_metrics(mj, records, target, bird.dt, weight)
+    replay = replay_touchdown(mj, records, weight)
+    summary = {
+        "command": "land",
+        "settings": {
+            "target_m": [float(v) for v in target],
+            "perch": bool(perch),
+            "perch_bar": list(bird.physics.perch) if bird.physics.perch else None,
+            "cruise_z_m": cruise_z,
+            "plan": {
+                f.name: np.asarray(getattr(plan, f.name)).tolist() for f in dataclasses.fields(plan)
+            },
+            "contact_iterations": bird.physics.contact_iterations,
+            "dynamics": bird.physics.dynamics,
+        },
+        "landing": metrics,
+        "c_replay_of_touchdown": replay,
+        "goal_thresholds": GOAL,
+        "resolve_thresholds": RESOLVE,
+        "wall_time_s": time.time() - t0,
+        "versions": runinfo.versions(),
+    }
+    if out_dir:
+        folder = out_dir if isinstance(out_dir, RunFolder) else RunFolder(out_dir, "land")
+        writers.write_columns(folder.file("trajectory.csv"), approach_table(records, bird.dt))
+        save_record(folder.path, records, bird.xml)
+        folder.file("record.npz")
+        folder.file("model.xml")
+        folder.finish(summary)
+    return records, summary
+
+
+def results_table(summaries: dict) -> str:
+    """A Markdown table of landing summaries (name -> ``land``'s summary)."""
+    head = (
+        "| case | target (m) | cruise z (m) | touchdown error (m) | v horizontal (m/s) | "
+        "v vertical (m/s) | roll / pitch (deg) | peak force (weights) | wing contact "
+        "(min clearance, m) | final roll / pitch (deg) | goal | resolve |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for name, s in summaries.items():
+        m, st = s["landing"], s["settings"]
+        target = ", ".join(f"{v:g}" for v in st["target_m"]) + (" (perch)" if st["perch"] else "")
+        if not m.get("touched_down"):
+            what = m.get("failed", "no touchdown")
+            lines.append(f"| {name} | {target} | {st['cruise_z_m']:g} | {what} |" + " |" * 8)
+            continue
+        lines.append(
+            f"| {name} | {target} | {st['cruise_z_m']:g} | {m['touchdown_error_m']:.2f} | "
+            f"{m['v_horizontal_m_s']:.2f} | {m['v_vertical_m_s']:.2f} | "
+            f"{m['roll_deg']:.1f} / {m['pitch_deg']:.1f} | "
+            f"{m['peak_contact_force_body_weights']:.1f} | {m['wing_contact']} "
+            f"({m['min_wing_clearance_m']:.3f}) | {m['final_roll_deg']:.1f} / "
+            f"{m['final_pitch_deg']:.1f} | {m['goal']} | {m['resolve']} |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+def write_results_table(path: str, summaries: dict) -> None:
+    """``results_table`` under a heading, written atomically to ``path``."""
+    text = (
+        "# Landings\n\nWritten by `python experiments/landing.py --out docs/results/landing "
+        "--runs runs/landing`; each case's run folder holds its record (replayable in C MuJoCo), "
+        "`summaries.json` here every summary. "
+        f"Goal: {GOAL}; resolve: {RESOLVE}. Speeds are the mass centre's at the first contact "
+        "(vertical: + up).\n\n" + results_table(summaries)
+    )
+    writers.write_text(path, text)

@@ -1,0 +1,239 @@
+"""Contact (``Physics.contact``): the flying model unchanged without it, bodies at rest on the ground
+at the height of a hand calculation and of C MuJoCo, the batched contact step at batch 1000, and
+the landing figures of a hand-made trajectory."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from mjx_bird import contact, landing, model, sim
+from mjx_bird.frames import euler_rpy
+
+#: Rest height of a body on the ground, MJX against C MuJoCo (same MJCF, same CG solver): 10 um
+#: (measured 0.4 um: float32 against float64 and the solver's 1e-5 tolerance).
+REST_VS_C = 1e-5
+#: Rest height against the hand calculation (``contact.rest_penetration``): 10 um (measured
+#: 0.4 um; the depth itself is 0.37 mm).
+REST_VS_HAND = 1e-5
+#: Steps of the drop: 0.56 s at the vehicle's dt, enough for the bodies to come to rest (the
+#: fall from 0.2-0.25 m takes 0.2 s; the contact is critically damped, solref 0.02 s, 1).
+N_DROP = 300
+
+
+def drop_mjcf(physics: model.Physics) -> str:
+    """A small model with the vehicle's contact options (``model.contact_fields``): a frictionless
+    sphere (condim 1) and the vehicle's trunk ellipsoid carrying the vehicle's whole mass (condim 3,
+    as in the vehicle), each dropped from 0.2 m above the ground; they touch the ground only, not
+    each other."""
+    f = model.contact_fields(physics)
+    a, b, c = model.seagull_vehicle().trunk_semi_axes
+    return textwrap.dedent(f"""
+        <mujoco>
+          <option timestep="{physics.timestep:.9g}" gravity="0 0 {-physics.gravity:g}"
+                  integrator="Euler" jacobian="sparse" solver="CG" tolerance="1e-5"
+                  iterations="{f["iterations"]}"{f["ls_iterations"]}>
+            <flag {f["flags"]}/>
+          </option>
+          <worldbody>
+            <geom name="ground" type="plane" size="10 10 0.1" contype="0" conaffinity="1"/>
+            <body name="sphere" pos="0 0 0.25"><freejoint/>
+              <geom type="sphere" size="0.05" mass="1" condim="1" contype="1" conaffinity="0"/></body>
+            <body name="trunk" pos="1 0 0.26"><freejoint/>
+              <geom type="ellipsoid" size="{a} {b} {c}" mass="1.6" contype="1" conaffinity="0"/></body>
+          </worldbody>
+        </mujoco>""")
+
+
+def test_flying_model_unchanged_without_contact():
+    xml = model.build_mjcf()
+    # contact settings do nothing while contact is off: the MJCF is the flying model's
+    assert model.build_mjcf(physics=model.Physics(contact_iterations=9)) == xml
+    assert '<flag contact="disable" constraint="disable"' in xml
+    assert 'iterations="1">' in xml
+    for absent in ("<contact>", "<pair", 'name="perch"', 'name="trunk_body"', "ls_iterations"):
+        assert absent not in xml
+    with_contact = model.build_mjcf(
+        physics=model.Physics(contact=True, dynamics="mjx", perch=(5, 0, 1, 0.05, 1))
+    )
+    pairs = with_contact.count("<pair ")
+    assert pairs == 2 * len(model.CONTACT_GEOMS)  # ground and perch, trunk and tail only
+    mj = mujoco.MjModel.from_xml_string(with_contact)
+    wings = set(contact.wing_geoms(mj).tolist())
+    assert not wings & set(mj.pair_geom1.tolist() + mj.pair_geom2.tolist())
+    with pytest.raises(ValueError, match="dynamics='mjx'"):
+        model.Physics(contact=True).validate()
+
+
+def test_flying_step_takes_the_unconstrained_path(bird):
+    """Without contact the step is today's flying step: the model has no constraint row (so
+    ``sim._dynamics`` takes the unconstrained branch, qacc = qacc_smooth) and the step reports no
+    contact figure."""
+    assert bird.physics == model.Physics() and not bird.physics.contact
+    d = mjx.make_data(bird.mx, impl="jax")
+    assert d._impl.efc_J.size == 0 and d._impl.contact.dist.size == 0
+    state = sim.init(bird)
+    _, info = jax.eval_shape(
+        lambda s: sim.step(bird, s, jnp.zeros(15), jnp.zeros(15), aero_on=False), state
+    )
+    assert set(info) == {"ctrl", "xfrc", "com"}
+
+
+#: Batch of the contact step in the subprocess: the size at which a batched LAPACK Cholesky can
+#: hang on this CPU backend (the CG solve has none).
+BATCH = 1000
+
+DROP_SCRIPT = """
+import sys, jax, jax.numpy as jnp, mujoco, numpy as np
+from mujoco import mjx
+mj = mujoco.MjModel.from_xml_string(sys.argv[1])
+batch, n = int(sys.argv[2]), int(sys.argv[3])
+mx = mjx.put_model(mj, impl="jax")
+d0 = mjx.make_data(mx, impl="jax")
+# every member dropped from its own height, 0 to 5 cm above the model's
+lift = jnp.linspace(0.0, 0.05, batch)
+qpos = jnp.tile(d0.qpos, (batch, 1)).at[:, jnp.array([2, 9])].add(lift[:, None])
+d = jax.vmap(lambda q: d0.replace(qpos=q))(qpos)
+step = jax.vmap(lambda d: mjx.step(mx, d))
+run = jax.jit(lambda d: jax.lax.scan(lambda d, _: (step(d), None), d, None, length=n)[0])
+d = jax.block_until_ready(run(d))
+force = jax.vmap(lambda d: jnp.sum(d._impl.efc_force))(d)
+np.savez(sys.argv[4], qpos=np.asarray(d.qpos), qvel=np.asarray(d.qvel), force=np.asarray(force))
+"""
+
+
+@pytest.fixture(scope="module")
+def drop(tmp_path_factory):
+    """The drop model stepped by MJX at batch ``BATCH`` for ``N_DROP`` steps in a subprocess (a
+    hang fails at the timeout instead of stalling the suite), and by C MuJoCo from the first
+    member's state."""
+    physics = model.Physics(contact=True, dynamics="mjx")
+    xml = drop_mjcf(physics)
+    out = tmp_path_factory.mktemp("drop") / "drop.npz"
+    run = subprocess.run(
+        [sys.executable, "-c", DROP_SCRIPT, xml, str(BATCH), str(N_DROP), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    mj = mujoco.MjModel.from_xml_string(xml)
+    dc = mujoco.MjData(mj)
+    for _ in range(N_DROP):
+        mujoco.mj_step(mj, dc)
+    return physics, mj, dict(np.load(out)), dc
+
+
+def test_batched_contact_step_at_batch_1000_completes(drop):
+    """The contact solve (CG, no LAPACK call) at batch 1000 finishes (within the subprocess's
+    300 s timeout) and every member, whatever its drop height, comes to rest at the same height."""
+    _, _, res, _ = drop
+    z = res["qpos"][:, [2, 9]]
+    assert z.shape == (BATCH, 2) and np.isfinite(res["qpos"]).all()
+    np.testing.assert_allclose(z, np.broadcast_to(z[:1], z.shape), atol=REST_VS_C)
+
+
+def test_rest_height_hand_calculation_and_c_mujoco(drop):
+    physics, mj, res, dc = drop
+    z, zc = res["qpos"][0, [2, 9]], dc.qpos[[2, 9]]
+    c = model.seagull_vehicle().trunk_semi_axes[2]
+    # Hand calculation: the sphere's radius and the ellipsoid's vertical semi-axis less the resting
+    # penetration (one contact each; the frictional pyramid of the ellipsoid sinks as deep as the
+    # frictionless sphere)
+    depth = contact.rest_penetration(physics)
+    assert 3e-4 < depth < 4e-4
+    np.testing.assert_allclose(z, [0.05 - depth, c - depth], atol=REST_VS_HAND)
+    np.testing.assert_allclose(zc, [0.05 - depth, c - depth], atol=REST_VS_HAND)
+    np.testing.assert_allclose(z, zc, atol=REST_VS_C)
+    # at rest: no speed left, the contact carries the weight
+    assert np.abs(res["qvel"][0]).max() < 1e-2
+    weight = float(mj.body_mass.sum()) * physics.gravity
+    assert abs(float(res["force"][0]) / weight - 1.0) < 0.02
+
+
+def _quat_rpy(roll, pitch):
+    """Unit quaternion of roll (about x) then pitch (nose-up +, about -y)."""
+    qr = np.array([math.cos(roll / 2), math.sin(roll / 2), 0, 0])
+    qp = np.array([math.cos(-pitch / 2), 0, math.sin(-pitch / 2), 0])
+    w1, x1, y1, z1 = qp
+    w2, x2, y2, z2 = qr
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def _hand_made(mj, roll_deg: float):
+    """A straight descent at vx = 2.5, vz = -0.8 m/s touching down at step 100 (t = 0.2 s,
+    dt = 2 ms) at x = 201, y = 1 m with a contact force that peaks at 2.5 weights."""
+    n, dt = 200, 0.002
+    t = np.arange(n) * dt
+    com = np.stack([200.75 + 2.5 * t, np.ones(n), 0.3 - 0.8 * (t - 0.2)], axis=1)
+    qpos = np.tile(np.array(mj.qpos0), (n, 1))
+    qpos[:, :3] = com
+    qpos[:, 3:7] = _quat_rpy(math.radians(roll_deg), math.radians(12.0))
+    dist = np.where(np.arange(n) < 100, 0.01, -0.001)
+    weight = float(mj.body_mass.sum()) * 9.81
+    force = np.where(np.arange(n) < 100, 0.0, weight * np.minimum(2.5, 0.05 * (np.arange(n) - 99)))
+    return {"time": t, "com": com, "qpos": qpos, "contact_dist": dist, "contact_force": force}, dt
+
+
+def test_landing_metrics_of_a_hand_made_trajectory():
+    mj = model.build(physics=model.Physics(contact=True, dynamics="mjx")).mj
+    weight = float(mj.body_mass.sum()) * 9.81
+    rec, dt = _hand_made(mj, 4.0)
+    m = landing.landing_metrics(mj, rec, (200.0, 0.0, 0.0), dt, weight)
+    assert m["touchdown_time_s"] == pytest.approx(0.2)
+    assert m["touchdown_error_m"] == pytest.approx(math.hypot(1.25, 1.0), abs=1e-9)
+    assert m["along_track_error_m"] == pytest.approx(1.25, abs=1e-9)
+    assert m["v_horizontal_m_s"] == pytest.approx(2.5, abs=1e-9)
+    assert m["v_vertical_m_s"] == pytest.approx(-0.8, abs=1e-9)
+    rpy = np.degrees(np.asarray(euler_rpy(jnp.asarray(rec["qpos"][100, 3:7]))))
+    assert rpy[0] == pytest.approx(4.0, abs=1e-3) and rpy[1] == pytest.approx(12.0, abs=1e-3)
+    assert m["roll_deg"] == pytest.approx(4.0, abs=1e-3)
+    assert m["pitch_deg"] == pytest.approx(12.0, abs=1e-3)
+    assert m["peak_contact_force_body_weights"] == pytest.approx(2.5)
+    # trunk 0.14-0.3 m up and rolled 4 deg: the wings clear the ground
+    assert not m["wing_contact"] and m["min_wing_clearance_m"] > 0
+    assert m["goal"]
+    # rolled 60 deg at 0.3 m - 0.8 m/s: the low wing tip goes into the ground
+    rolled, _ = _hand_made(mj, 60.0)
+    m = landing.landing_metrics(mj, rolled, (200.0, 0.0, 0.0), dt, weight)
+    assert m["wing_contact"] and m["min_wing_clearance_m"] < 0
+    assert not m["goal"] and not m["resolve"]
+    assert (
+        landing.landing_metrics(mj, {**rec, "contact_dist": np.ones(200)}, (0, 0, 0), dt, 1)[
+            "touched_down"
+        ]
+        is False
+    )
+
+
+@pytest.mark.parametrize(
+    "argv, allowed",
+    [
+        (["--target", "50", "0", "0"], "190-2000 m"),
+        (["--target", "300", "0", "-1"], "[0, 20] m"),
+        (["--target", "300", "0", "9", "--cruise-z", "10"], "[12, 40] m"),
+    ],
+)
+def test_land_command_refuses_bad_targets(argv, allowed, tmp_path, capsys):
+    from mjx_bird import cli
+
+    code = cli.main(["land", *argv, "--out", str(tmp_path / "land")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and allowed in err[0], err
+    assert not (tmp_path / "land").exists()  # refused before anything was built or written
