@@ -7,7 +7,9 @@
 also holds ``air_velocity[k]`` (9 x 3, m/s), the air velocity at each surface centre that step's
 aerodynamics met (a record without it was flown in still air); a flight whose wingbeat frequency was
 commanded (``cosine.frequency``) holds ``freq[k]`` (Hz), the frequency of step k's wingbeat (a record
-without it flapped at ``Physics.flap_frequency_hz``). ``model.xml`` is the exact MJCF used.
+without it flapped at ``Physics.flap_frequency_hz``); a flight with contact (``Physics.contact``)
+holds ``contact_force[k]`` (N) and ``contact_dist[k]`` (m) of its state. ``model.xml`` is the
+exact MJCF used.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ RECORD_KEYS = (
     "com",
     "air_velocity",
     "freq",
+    "contact_force",
+    "contact_dist",
 )
 
 
