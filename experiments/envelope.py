@@ -3,10 +3,12 @@ vmapped population of free flights, with Pennycuick's power curve beside it.
 
 python experiments/envelope.py --out docs/results/envelope
 
-Three populations: the guidance's speed reference v_ref swept (``envelope_v_ref``), its pitch
-trim theta_trim swept at the default v_ref (``envelope_pitch_trim``), and v_ref swept with the
+Four populations: the guidance's speed reference v_ref swept (``envelope_v_ref``), its pitch
+trim theta_trim swept at the default v_ref (``envelope_pitch_trim``), v_ref swept with the
 floor of Delta lowered from 0.15 to 0.05 (``envelope_low_floor``: at the default floor the
-energy loop sits on it in cruise and v_ref does not set the speed).
+energy loop sits on it in cruise and v_ref does not set the speed), and v_ref swept in the
+vortex-ring gait (``envelope_vortex_ring``, ``cosine.gaits``: the slow-flight gait, with its own
+trim).
 """
 
 import argparse
@@ -18,6 +20,7 @@ from mjx_bird.cosine.guidance import GuidanceGains
 V_REFS = (4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0)  # m/s
 LOW_FLOOR_V_REFS = (3.0, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0)  # m/s
 PITCH_TRIMS_DEG = (4.0, 2.0, 0.0, -2.0, -5.293, -8.0, -11.0, -14.0)  # -5.293 deg is the default
+VORTEX_RING_V_REFS = (3.5, 3.75, 4.0, 4.25, 4.5, 4.75, 5.0, 5.25)  # m/s
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -40,6 +43,12 @@ if __name__ == "__main__":
         (
             "envelope_low_floor",
             envelope.EnvelopeConfig(speeds=LOW_FLOOR_V_REFS, seconds=a.seconds, delta_min=0.05),
+        ),
+        (
+            "envelope_vortex_ring",
+            envelope.EnvelopeConfig(
+                speeds=VORTEX_RING_V_REFS, seconds=a.seconds, gait="vortex_ring"
+            ),
         ),
     ):
         if a.only and name not in a.only:

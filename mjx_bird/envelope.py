@@ -36,6 +36,7 @@ class EnvelopeConfig:
     measure_wingbeats: int = 3  # wingbeats measured at the end (and per chunk)
     settle_s: float = 15.0  # s: the altitude band is taken after this
     band_m: tuple[float, float] = (-1.0, 2.0)  # m about the perch: holding altitude
+    gait: str = "continuous"  # or "vortex_ring": every member flies it from the release on
 
 
 def population_gains(cfg: EnvelopeConfig, base: G.GuidanceGains | None = None):
@@ -51,31 +52,52 @@ def population_gains(cfg: EnvelopeConfig, base: G.GuidanceGains | None = None):
     return g
 
 
-def _chunk_fn(bird, n_steps: int):
+def _chunk_fn(bird, n_steps: int, switched: bool = False):
     ref = G.hold_reference(bird.morph.perch_height, 0.0)
 
-    def one(state, cstate, gains):
-        return sim.rollout(bird, state, G.controller(ref, gains), cstate, n_steps)
+    def one(state, cstate, gains, switch):
+        ctrl = G.controller(ref, gains, switch=switch if switched else None)
+        return sim.rollout(bird, state, ctrl, cstate, n_steps)
 
     return jax.jit(jax.vmap(one))
 
 
-def fly_population(bird, cfg: EnvelopeConfig, gains=None) -> dict:
+def population_switch(switch: G.GaitSwitch, n: int) -> G.GaitSwitch:
+    """``switch`` shared by n members: every leaf with a leading member axis of n."""
+    return jax.tree.map(
+        lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float32), (n, *jnp.shape(x))), switch
+    )
+
+
+def fly_population(
+    bird,
+    cfg: EnvelopeConfig,
+    gains=None,
+    switch: G.GaitSwitch | None = None,
+    gait: float = 0.0,
+    per_member: bool = False,
+) -> dict:
     """Fly the population; returns ``com`` (N, T, 3), ``time`` (T,), ``fail``, ``fail_time`` (N,)
     (a failed member's later states mean nothing) and the last
-    chunk's records (``last``: a dict of (N, n, ...) arrays, ``sim.rollout``'s keys)."""
+    chunk's records (``last``: a dict of (N, n, ...) arrays, ``sim.rollout``'s keys).
+
+    With a ``GaitSwitch`` (shared, or ``per_member``: its leaves with a leading member axis, a
+    search over gaits) every member flies it from gait weight ``gait`` (1: the slow gait from
+    the release on).
+    """
     gains = population_gains(cfg) if gains is None else gains
     n = len(cfg.speeds)
     n_chunk = int(round(cfg.measure_wingbeats * 360 * bird.physics.steps_per_degree))
     chunks = int(np.ceil(cfg.seconds / (n_chunk * bird.dt)))
-    fn = _chunk_fn(bird, n_chunk)
+    fn = _chunk_fn(bird, n_chunk, switch is not None)
+    sw = switch if switch is None or per_member else population_switch(switch, n)
     s0 = sim.init(bird)
     state = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *jnp.shape(x))), s0)
-    c0 = (G.init_guidance(), jnp.zeros(()))
+    c0 = G.init_controller(switch, gait)
     cstate = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *jnp.shape(x))), c0)
     com, time = [], []
     for _ in range(chunks):
-        state, cstate, rec = fn(state, cstate, gains)
+        state, cstate, rec = fn(state, cstate, gains, sw)
         rec = jax.tree.map(np.asarray, rec)
         com.append(rec["com"])
         time.append(rec["time"][0])
@@ -203,7 +225,8 @@ def run(compiled, cfg: EnvelopeConfig, out: str, name: str = "envelope") -> dict
     from mjx_bird import writers
 
     mj, bird = compiled.mj, compiled.bird
-    rows = measure(mj, bird, fly_population(bird, cfg), cfg)
+    switch = G.vortex_ring_switch(bird) if cfg.gait == "vortex_ring" else None
+    rows = measure(mj, bird, fly_population(bird, cfg, switch=switch, gait=1.0), cfg)
     th = theory(mj)
     writers.write_table(out, rows_for_table(rows), name)
     power_plot(rows, th, f"{out}/{name}.png")

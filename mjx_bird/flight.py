@@ -1,7 +1,9 @@
 """Flights: release from the perch, fly under the cosine generator and guidance, write results.
 
 ``fly`` is the free flight of Figs. 12-14 / 18a: released at rest from the perch, the vehicle dives
-to flight speed, then flaps in continuous-vortex gait holding the perch altitude and heading.
+to flight speed, then flaps in continuous-vortex gait (or the vortex-ring gait of slow flight,
+``cosine.gaits``) holding the perch altitude and heading. ``slowdown``: cruise, then slow down
+and change gait.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import numpy as np
 
 from mjx_bird import runinfo, sim, writers
 from mjx_bird.constants import NJOINT
+from mjx_bird.cosine import gaits
 from mjx_bird.cosine import guidance as G
 from mjx_bird.frames import euler_rpy
 from mjx_bird.record import save_record
@@ -140,16 +143,41 @@ def fly(
     out_dir: str | RunFolder | None = None,
     progress: bool = True,
     air=None,
+    gait: str = "continuous",
+    speed: float | None = None,
 ) -> tuple[dict, dict]:
     """Free flight from rest at the perch, in still air or in the ``wind.AirSpec`` ``air``;
     returns (records, summary) and writes out_dir.
+
+    ``gait``: ``continuous`` (the default guidance) or ``vortex_ring`` (the slow-flight gait from
+    the release on, with the speed reference ``speed``, default ``gaits.VORTEX_RING_V_REF``,
+    through the guidance's gait switch; the range-preserving Eq. 5).
 
     On Ctrl-C the flight simulated so far is written to out_dir as a partial record (summary
     ``partial: true``) and ``sim.SimulationInterrupted`` is raised again.
     """
     gains = gains or G.GuidanceGains()
+    if gait not in gaits.GAITS:
+        raise ValueError(f"gait must be one of {gaits.GAITS}, got {gait!r}")
     ref = G.hold_reference(bird.morph.perch_height, 0.0)
-    ctrl = G.controller(ref, gains, eq5)
+    switch = None
+    if gait == "vortex_ring":
+        switch = G.vortex_ring_switch(bird)
+        gains = gains.replace(v_ref=gaits.VORTEX_RING_V_REF if speed is None else float(speed))
+    elif speed is not None:
+        gains = gains.replace(v_ref=float(speed))
+    ctrl = G.controller(ref, gains, eq5, switch)
+    key = ("fly", eq5, gains) if switch is None else ("fly", eq5, gains, gait)
+    cstate = G.init_controller(switch, 1.0)
+    return _run_flight(
+        bird, ctrl, cstate, seconds, key, "fly", out_dir, progress, air, eq5, gains, gait
+    )
+
+
+def _run_flight(
+    bird, ctrl, cstate, seconds, key, cmd, out_dir, progress, air, eq5, gains, gait, extra=None
+):
+    """Simulate and summarise a flight (``extra(records)``: more summary entries), write it."""
     t0 = time.time()
     state = sim.init(bird)
     try:
@@ -157,23 +185,104 @@ def fly(
             bird,
             state,
             ctrl,
-            (G.init_guidance(), jnp.zeros(())),
+            cstate,
             seconds,
-            controller_key=("fly", eq5, gains),
+            controller_key=key,
             progress=progress,
-            desc="fly",
+            desc=cmd,
             air=None if air is None else air.air(),
         )
     except sim.SimulationInterrupted as e:
         if out_dir and e.records is not None:
-            summary = _fly_summary(bird, e.records, seconds, eq5, gains, t0, air)
+            summary = _fly_summary(bird, e.records, seconds, eq5, gains, t0, air, gait, cmd)
             summary = interrupted_summary(e, summary)
             write_outputs(out_dir, bird, e.records, summary)
         raise
-    summary = _fly_summary(bird, records, seconds, eq5, gains, t0, air)
+    summary = _fly_summary(bird, records, seconds, eq5, gains, t0, air, gait, cmd)
+    if extra is not None:
+        summary.update(extra(records))
     if out_dir:
         write_outputs(out_dir, bird, records, summary)
     return records, summary
+
+
+def slowdown(
+    bird,
+    cruise_s: float = 30.0,
+    ramp_s: float = 10.0,
+    hold_s: float = 20.0,
+    speed: float | None = None,
+    out_dir: str | RunFolder | None = None,
+    progress: bool = True,
+) -> tuple[dict, dict]:
+    """The slow-down: released from the perch, cruise in the continuous gait at the default speed
+    reference for ``cruise_s``, then the reference ramps down linearly over ``ramp_s`` to
+    ``speed`` (default ``gaits.VORTEX_RING_V_REF``; the guidance changes gait on the way, over
+    one wingbeat) and is held for ``hold_s``. The summary's ``slowdown`` holds the height and speed
+    at the start of the ramp and at the end, the height lost (start - lowest point after it) and
+    when the gait changed."""
+    gains = G.GuidanceGains()
+    v1 = gaits.VORTEX_RING_V_REF if speed is None else float(speed)
+    z0 = bird.morph.perch_height
+    ref = G.slowdown_reference(z0, cruise_s, ramp_s, gains.v_ref, v1)
+    switch = G.vortex_ring_switch(bird)
+    ctrl = G.controller(ref, gains, "range", switch)
+    seconds = cruise_s + ramp_s + hold_s
+    key = ("slowdown", gains, cruise_s, ramp_s, v1)
+
+    def extra(records):
+        return {"slowdown": slowdown_summary(bird, records, cruise_s, ramp_s, gains.v_ref, v1)}
+
+    return _run_flight(
+        bird,
+        ctrl,
+        G.init_controller(switch),
+        seconds,
+        key,
+        "slowdown",
+        out_dir,
+        progress,
+        None,
+        "range",
+        gains,
+        "continuous -> vortex_ring",
+        extra,
+    )
+
+
+def slowdown_summary(bird, records, t_start: float, ramp_s: float, v0: float, v1: float) -> dict:
+    """Height (m) and speed (m/s, mean over the wingbeat before) at the start of the slow-down and
+    at the end of the flight, the lowest point after the start, the height lost, and the time the
+    q_d first left the continuous gait (the switch's wingbeat)."""
+    tab = trajectory_table(records, bird.dt)
+    t, z = tab["t_s"], tab["z_m"]
+    speed = np.hypot(tab["vx_m_s"], tab["vy_m_s"])
+    beat = 1.0 / bird.physics.flap_frequency_hz
+    i0 = int(np.searchsorted(t, t_start))
+    after = slice(i0, None)
+
+    def beat_mean(x, i):
+        return float(x[max(0, i - int(round(beat / bird.dt))) : i + 1].mean())
+
+    z_start, z_end = beat_mean(z, i0), beat_mean(z, len(t) - 1)
+    i_min = i0 + int(np.argmin(z[after]))
+    return {
+        "start_s": t_start,
+        "ramp_s": ramp_s,
+        "v_ref_from_m_s": v0,
+        "v_ref_to_m_s": v1,
+        "z_start_m": z_start,
+        "z_end_m": z_end,
+        "z_min_after_start_m": float(z[i_min]),
+        "t_z_min_s": float(t[i_min]),
+        "height_lost_m": z_start - float(z[i_min]),
+        "height_change_end_m": z_end - z_start,
+        "speed_start_m_s": beat_mean(speed, i0),
+        "speed_end_m_s": beat_mean(speed, len(t) - 1),
+        "switch_v_ref_m_s": gaits.SWITCH_V_ON,
+        # v_ref crosses SWITCH_V_ON here; the blend starts at the next wingbeat boundary
+        "v_ref_at_switch_s": t_start + ramp_s * (v0 - gaits.SWITCH_V_ON) / (v0 - v1),
+    }
 
 
 def air_summary(air) -> dict | None:
@@ -181,19 +290,28 @@ def air_summary(air) -> dict | None:
     return None if air is None else air.to_dict()
 
 
-def _fly_summary(bird, records, seconds, eq5, gains, t0, air=None) -> dict:
+def _fly_summary(bird, records, seconds, eq5, gains, t0, air=None, gait="continuous", cmd="fly"):
     wall = time.time() - t0
     return {
-        "command": "fly",
+        "command": cmd,
         "settings": {
             "seconds": seconds,
             "eq5": eq5,
+            "gait": gait,
             "morphology": bird.morph.name,
             "flap_frequency_hz": bird.physics.flap_frequency_hz,
             "steps_per_degree": bird.physics.steps_per_degree,
             "air": air_summary(air),
         },
         "gains": {k: float(v) for k, v in gains.__dict__.items()},
+        **(
+            {}
+            if gait == "continuous"
+            else {
+                "vortex_ring_gains": dict(gaits.VORTEX_RING_GAINS),
+                "gait_switch_m_s": [gaits.SWITCH_V_ON, gaits.SWITCH_V_OFF],
+            }
+        ),
         "flight": flight_summary(bird, records),
         "wall_time_s": wall,
         "sim_seconds_per_wall_second": seconds / wall,

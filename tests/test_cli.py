@@ -29,6 +29,9 @@ def test_every_subcommand_is_registered():
     [
         (["fly", "--seconds", "-1"], "--seconds must be"),
         (["fly", "--frequency", "nan"], "--frequency must be"),
+        (["fly", "--gait", "hover"], "invalid choice"),
+        (["fly", "--speed", "-2"], "--speed must be"),
+        (["fly", "--gait", "vortex_ring", "--eq5", "printed"], "--eq5 range only"),
         (["info", "--morphology", "pigeon"], "invalid choice"),
         (["track", "--path", "no_such_path"], "no_such_path"),
     ],

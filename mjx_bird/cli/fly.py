@@ -16,6 +16,7 @@ from mjx_bird.cli.common import (
     default_of,
     interrupted,
     plan_flight,
+    positive,
     preset_gains,
 )
 
@@ -32,6 +33,23 @@ def add_arguments(p) -> None:
     add_eq5_arg(p, "Eq. (5) variant: 'range' (range-preserving, default) or 'printed'")
     add_out_args(p, "runs/fly")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from mjx_bird.cosine import gaits
+
+    p.add_argument(
+        "--gait",
+        choices=list(gaits.GAITS),
+        default="continuous",
+        help="wingbeat gait: 'continuous' (continuous-vortex, cruise; default) or 'vortex_ring' "
+        "(slow flight: flexed, feathered up-stroke; Eq. 5 eq5='range' only)",
+    )
+    p.add_argument(
+        "--speed",
+        type=positive(float, 30.0, "--speed"),
+        default=None,
+        help="speed reference v_ref, m/s (default: the guidance's "
+        f"{default_of(flight.G.GuidanceGains, 'v_ref'):g} m/s with the continuous gait, "
+        f"{gaits.VORTEX_RING_V_REF:g} m/s with the vortex-ring gait)",
+    )
     add_air_args(p)
 
 
@@ -40,6 +58,8 @@ def run(args) -> int:
     from mjx_bird.morphology import preset
     from mjx_bird.runfolder import RunFolder
 
+    if args.gait != "continuous" and args.eq5 != "range":
+        raise ValueError(f"--gait {args.gait} flies with --eq5 range only")
     plan_flight("fly", args, args.seconds)
     air = air_spec(args, preset(args.morphology).perch_height)
     folder = RunFolder(args.out, "fly", overwrite=args.overwrite)  # before anything is simulated
@@ -58,6 +78,8 @@ def run(args) -> int:
             out_dir=folder,
             progress=not args.quiet,
             air=air,
+            gait=args.gait,
+            speed=args.speed,
         )
     except sim.SimulationInterrupted as e:
         raise interrupted(e, args.out) from None

@@ -22,6 +22,11 @@ Structure (cascaded loops, all gains in ``GuidanceGains``):
             wings and tail give almost no weathercock stability, and the tail twist is weak:
             0.06 N m per 10 deg), tail twist = k_tt u + k_r r (0 by default).
 
+- gait:     with a ``GaitSwitch`` the vortex-ring gait below a speed reference v_on, the
+            continuous gait above v_off > v_on; a change starts at a wingbeat boundary and blends
+            q_d over that one wingbeat (``gaits.blended_targets``), with the slow gait's own pitch
+            trim and floor of Delta blended alike. Without one (the default) the continuous gait.
+
 Gains were set by hand on the default vehicle (``scripts`` in docs/design.md), and can be tuned
 by gradients (``mjx_bird.grad``); other presets fly with their own (``preset_gains``). Pure
 functions; the controller state is a pytree.
@@ -37,6 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_bird import pytree
+from mjx_bird.cosine import gaits
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.frames import euler_rpy, wrap_angle
 from mjx_bird.morphology import preset_flight
@@ -115,6 +121,7 @@ class Reference:
     psi: jax.Array
     vz: jax.Array = 0.0
     kappa: jax.Array = 0.0  # horizontal curvature of the path ahead, 1/m (left turn +)
+    v: jax.Array | None = None  # speed reference, m/s (None: the gains' v_ref)
 
 
 @pytree.dataclass
@@ -181,9 +188,10 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     speed = jnp.linalg.norm(vel_air[:2])
     vz = vel[2]
     dz = ref.z - com[2]
+    v_ref = g.v_ref if ref.v is None else ref.v
 
     # --- energy: Delta, latched per wingbeat ---
-    d_sym = g.delta_trim + g.k_v * (g.v_ref - speed) + g.k_z * dz + g.k_vz * (ref.vz - vz)
+    d_sym = g.delta_trim + g.k_v * (v_ref - speed) + g.k_z * dz + g.k_vz * (ref.vz - vz)
     fade = jax.nn.sigmoid((speed - g.v_flap) / (0.25 * g.v_flap_width))
     d_sym = jnp.clip(d_sym, g.delta_min, g.delta_max) * fade
 
@@ -237,21 +245,118 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     )
 
 
-def controller(ref_fn, gains: GuidanceGains, eq5: str = "range"):
+@pytree.dataclass
+class GaitSwitch:
+    """Two gaits (``gaits.Gait``) and the speed references (m/s) that pick between them: the
+    second (``slow``, the vortex-ring gait) when v_ref < v_on, the first (``cruise``) again when
+    v_ref > v_off (hysteresis: v_off > v_on). ``gains``: the guidance gains the slow gait flies
+    with where they differ from the cruise gait's (name -> value), blended with the gaits."""
+
+    cruise: object
+    slow: object
+    v_on: float = 5.5
+    v_off: float = 5.8
+    gains: dict = pytree.field(default_factory=dict)
+
+
+@pytree.dataclass
+class GaitState:
+    """Weight of the slow gait at the start (w0) and end (w1) of the current wingbeat."""
+
+    w0: jax.Array
+    w1: jax.Array
+
+
+def vortex_ring_switch(bird) -> GaitSwitch:
+    """The continuous gait in cruise, the vortex-ring gait below ``gaits.SWITCH_V_ON`` (with its
+    own gains, ``gaits.VORTEX_RING_GAINS``)."""
+    return GaitSwitch(
+        gaits.continuous(bird),
+        gaits.vortex_ring(bird),
+        v_on=gaits.SWITCH_V_ON,
+        v_off=gaits.SWITCH_V_OFF,
+        gains=dict(gaits.VORTEX_RING_GAINS),
+    )
+
+
+def init_gait(w: float = 0.0) -> GaitState:
+    """Gait state holding weight ``w`` (0: the cruise gait, 1: the slow gait)."""
+    return GaitState(jnp.asarray(w, jnp.float32), jnp.asarray(w, jnp.float32))
+
+
+def gait_update(state, gstate: GuidanceState, gait: GaitState, v_ref, sw: GaitSwitch):
+    """At a wingbeat boundary the blend restarts from where it ended, toward the gait v_ref picks
+    (with hysteresis); within a wingbeat it is held."""
+    new_beat = state.theta < gstate.theta_prev
+    slow = jnp.where(gait.w1 >= 0.5, v_ref <= sw.v_off, v_ref < sw.v_on).astype(jnp.float32)
+    return GaitState(
+        w0=jnp.where(new_beat, gait.w1, gait.w0), w1=jnp.where(new_beat, slow, gait.w1)
+    )
+
+
+def init_controller(switch: GaitSwitch | None = None, gait: float = 0.0, rstate=None):
+    """Initial state of ``controller``: (guidance, reference[, gait]) with reference state
+    ``rstate`` (default a scalar 0.0) and, with a gait switch, the gait weight ``gait``."""
+    r = jnp.zeros(()) if rstate is None else rstate
+    return (init_guidance(), r) if switch is None else (init_guidance(), r, init_gait(gait))
+
+
+def controller(ref_fn, gains: GuidanceGains, eq5: str = "range", switch: GaitSwitch | None = None):
     """A ``sim.rollout`` controller over the state (guidance state, reference state).
 
     ``ref_fn(bird, state, rstate) -> (Reference, rstate)`` supplies the reference (a constant hold,
-    or a path follower with its own progress state).
+    or a path follower with its own progress state). With a ``GaitSwitch`` the state has a third
+    member, the ``GaitState``, and q_d blends the two gaits (``gaits.blended_targets``; the
+    range-preserving Eq. 5).
     """
 
     def ctrl(bird, state, cstate, air=None):
-        gstate, rstate = cstate
+        if switch is None:
+            gstate, rstate = cstate
+        else:
+            gstate, rstate, gait = cstate
         ref, rstate = ref_fn(bird, state, rstate)
-        params, gstate = command(bird, state, gstate, ref, gains, air)
-        return cosine_targets(bird, state.theta, params, eq5), (gstate, rstate)
+        if switch is None:
+            params, gnew = command(bird, state, gstate, ref, gains, air)
+            return cosine_targets(bird, state.theta, params, eq5), (gnew, rstate)
+        v_ref = gains.v_ref if ref.v is None else ref.v
+        gait = gait_update(state, gstate, gait, v_ref, switch)
+        w, _ = gaits.blend_weight(state.theta, gait.w0, gait.w1)
+        g = gains.replace(
+            **{k: getattr(gains, k) + w * (v - getattr(gains, k)) for k, v in switch.gains.items()}
+        )
+        params, gnew = command(bird, state, gstate, ref, g, air)
+        out = gaits.blended_targets(
+            bird,
+            state.theta,
+            switch.cruise,
+            switch.slow,
+            gait.w0,
+            gait.w1,
+            params.delta,
+            params.offset,
+        )
+        return out, (gnew, rstate, gait)
 
     ctrl.senses_air = True  # sim.rollout hands it the air (what its probe measures)
     return ctrl
+
+
+def slowdown_reference(z: float, t0: float, ramp_s: float, v0: float, v1: float, psi: float = 0.0):
+    """Reference of the slow-down: altitude z (m) and heading psi held; the speed reference v0
+    (m/s) until t0 (s), then linear to v1 over ramp_s (s), then held."""
+
+    def ref_fn(bird, state, rstate):
+        a = jnp.clip((state.data.time - t0) / ramp_s, 0.0, 1.0)
+        ref = Reference(
+            z=jnp.asarray(z, jnp.float32),
+            psi=jnp.asarray(psi, jnp.float32),
+            vz=jnp.asarray(0.0, jnp.float32),
+            v=(v0 + a * (v1 - v0)).astype(jnp.float32),
+        )
+        return ref, rstate
+
+    return ref_fn
 
 
 def hold_reference(z: float, psi: float = 0.0):
