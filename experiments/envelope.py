@@ -8,13 +8,15 @@ trim theta_trim swept at the default v_ref (``envelope_pitch_trim``), v_ref swep
 floor of Delta lowered from 0.15 to 0.05 (``envelope_low_floor``: at the default floor the
 energy loop sits on it in cruise and v_ref does not set the speed), and v_ref swept in the
 vortex-ring gait (``envelope_vortex_ring``, ``cosine.gaits``: the slow-flight gait, with its own
-trim).
+gains), and, as its control, the continuous gait with the vortex-ring gait's gains
+(``envelope_continuous_slow_gains``).
 """
 
 import argparse
 import math
 
 from mjx_bird import envelope, model
+from mjx_bird.cosine import gaits
 from mjx_bird.cosine.guidance import GuidanceGains
 
 V_REFS = (4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0)  # m/s
@@ -48,6 +50,14 @@ if __name__ == "__main__":
             "envelope_vortex_ring",
             envelope.EnvelopeConfig(
                 speeds=VORTEX_RING_V_REFS, seconds=a.seconds, gait="vortex_ring"
+            ),
+        ),
+        (
+            "envelope_continuous_slow_gains",
+            envelope.EnvelopeConfig(
+                speeds=VORTEX_RING_V_REFS[:6],
+                seconds=a.seconds,
+                gains=tuple(gaits.VORTEX_RING_GAINS.items()),
             ),
         ),
     ):

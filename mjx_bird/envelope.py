@@ -37,11 +37,12 @@ class EnvelopeConfig:
     settle_s: float = 15.0  # s: the altitude band is taken after this
     band_m: tuple[float, float] = (-1.0, 2.0)  # m about the perch: holding altitude
     gait: str = "continuous"  # or "vortex_ring": every member flies it from the release on
+    gains: tuple[tuple[str, float], ...] = ()  # (name, value) of other gains, every member
 
 
 def population_gains(cfg: EnvelopeConfig, base: G.GuidanceGains | None = None):
     """GuidanceGains with a leading member axis: v_ref (and theta_trim) per member."""
-    base = base or G.GuidanceGains()
+    base = (base or G.GuidanceGains()).replace(**dict(cfg.gains))
     if cfg.delta_min is not None:
         base = base.replace(delta_min=cfg.delta_min)
     n = len(cfg.speeds)

@@ -10,7 +10,8 @@ bounds lie inside the joint limits, which contain 0, so u_up and u_down do too f
   an up-stroke with the wing flexed (elbow and wrist folded, the hand swept back), which in birds
   carries little load. (Here it does not unload the up-stroke, whose share of the wings'
   vertical force stays ~40 % in either gait: the quasi-steady surfaces keep their area when
-  folded; what the gait changes is the slow, nose-up trim it flies at.) Elbow and
+  folded; and the continuous gait with the vortex-ring gait's gains flies as slowly, within
+  0.02 m/s: docs/results/envelope/README.md.) Elbow and
   wrist follow Eq. (5) in this gait, so that they are extended at mid-down-stroke (Theta = 0) and
   folded at mid-up-stroke (Theta = 180 deg); with Eq. (4) they fold as much in the down-stroke as
   in the up-stroke (folded at the top, Theta = 270 deg, extended at the bottom). Stroke, sweep,
