@@ -315,7 +315,9 @@ def run(compiled, cfg: ClimbConfig, out: str, name: str = "climb") -> dict:
             f"{cfg.perch_height:g} m"
         )
     ecfg, gains, rstate = population(cfg, float(np.sum(mj.body_mass)) * -float(mj.opt.gravity[2]))
-    flown = envelope.fly_population(bird, ecfg, gains, ramp_reference(cfg.perch_height), rstate)
+    flown = envelope.fly_population(
+        bird, ecfg, gains, ref=ramp_reference(cfg.perch_height), rstate=rstate
+    )
     rows = measure(mj, bird, flown, cfg)
     writers.write_table(out, envelope.rows_for_table(rows), name)
     summary = {"config": dataclasses.asdict(cfg), **extremes(rows), "rows": rows}

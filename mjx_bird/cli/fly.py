@@ -17,6 +17,7 @@ from mjx_bird.cli.common import (
     default_of,
     interrupted,
     plan_flight,
+    positive,
     preset_gains,
     wingbeat_frequency,
 )
@@ -35,6 +36,23 @@ def add_arguments(p) -> None:
     add_eq5_arg(p, "Eq. (5) variant: 'range' (range-preserving, default) or 'printed'")
     add_out_args(p, "runs/fly")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from mjx_bird.cosine import gaits
+
+    p.add_argument(
+        "--gait",
+        choices=list(gaits.GAITS),
+        default="continuous",
+        help="wingbeat gait: 'continuous' (continuous-vortex, cruise; default) or 'vortex_ring' "
+        "(slow flight: flexed, feathered up-stroke; Eq. 5 eq5='range' only)",
+    )
+    p.add_argument(
+        "--speed",
+        type=positive(float, 30.0, "--speed"),
+        default=None,
+        help="speed reference v_ref, m/s (default: the guidance's "
+        f"{default_of(flight.G.GuidanceGains, 'v_ref'):g} m/s with the continuous gait, "
+        f"{gaits.VORTEX_RING_V_REF:g} m/s with the vortex-ring gait)",
+    )
     add_air_args(p)
 
 
@@ -43,6 +61,8 @@ def run(args) -> int:
     from mjx_bird.morphology import preset
     from mjx_bird.runfolder import RunFolder
 
+    if args.gait != "continuous" and args.eq5 != "range":
+        raise ValueError(f"--gait {args.gait} flies with --eq5 range only")
     plan_flight("fly", args, args.seconds)
     frequency = wingbeat_frequency(args)
     air = air_spec(args, preset(args.morphology).perch_height)
@@ -63,6 +83,8 @@ def run(args) -> int:
             progress=not args.quiet,
             frequency=frequency,
             air=air,
+            gait=args.gait,
+            speed=args.speed,
         )
     except sim.SimulationInterrupted as e:
         raise interrupted(e, args.out) from None
