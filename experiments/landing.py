@@ -5,15 +5,18 @@ python experiments/landing.py --out docs/results/landing --runs runs/landing
 
 Each case is one ``mjx-bird land`` run (``landing.land``) into ``--runs``/<case>: the record
 (``record.npz`` + ``model.xml``, replayable in C MuJoCo), ``trajectory.csv`` and
-``summary.json``; ``--out`` gets ``README.md`` (the table) and ``summaries.json`` (every case's
-summary).
+``summary.json``; ``--out`` gets ``README.md`` (the table), ``summaries.json`` (every case's
+summary) and ``flare_sheet.png`` (the ground case's flare and touchdown, side and following views;
+render with ``MUJOCO_GL=egl`` on a headless machine).
 """
 
 import argparse
 import json
 import os
 
-from mjx_bird import landing, model, sim
+import numpy as np
+
+from mjx_bird import landing, model, render, sim
 from mjx_bird.morphology import seagull_vehicle
 
 #: name -> (target (x, y, z) m, perch, cruise altitude m)
@@ -68,3 +71,14 @@ if __name__ == "__main__":
     landing.write_results_table(os.path.join(args.out, "README.md"), rows)
     with open(path, "w") as f:
         json.dump(rows, f, indent=1)
+    # the flare to touchdown of the ground case, side and following views
+    ground = rows.get("ground", {}).get("landing", {})
+    if "ground" in args.cases and ground.get("touched_down"):
+        t_td = float(ground["touchdown_time_s"])
+        sheet = render.time_sheet(
+            os.path.join(args.runs, "ground"),
+            os.path.join(args.out, "flare_sheet.png"),
+            np.linspace(t_td - 3.0, t_td + 0.5, 8),
+            header=f"Flare and touchdown (first contact at t = {t_td:.2f} s)",
+        )
+        print("flare:", sheet)

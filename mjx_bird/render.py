@@ -486,8 +486,6 @@ def contact_sheet(
     Theta is nearest to 0, 45, ..., 315 deg; each panel is ``width`` x ``height`` pixels, the
     camera looks at the mass centre. Returns ``out_png``.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
 
     rp = load(record_path_or_dir)
     theta = np.asarray(rp.rec.get("theta", np.zeros(rp.n)))
@@ -506,7 +504,24 @@ def contact_sheet(
     finally:
         p.close()
 
-    ncol, nrow = len(ks), len(views)
+    t = np.asarray(rp.rec.get("time", np.arange(rp.n)))
+    beat = "" if complete else " (no complete wingbeat in the record: nearest angles shown)"
+    titles = []
+    for k in ks:
+        th = round(math.degrees(theta[k])) % 360
+        titles.append(f"\u0398 = {th}\u00b0  ({_stroke(th)})")
+    header = f"Wingbeat at t = {t[a]:.2f}-{t[b - 1]:.2f} s{beat}"
+    _sheet(imgs, [label for label, _ in views], titles, header, out_png, width, height)
+    return out_png
+
+
+def _sheet(imgs, row_labels, titles, header, out_png, width, height) -> str:
+    """Panels ``imgs[row][col]`` (each width x height px) under one header, a label per row and
+    a title per column; written atomically to ``out_png``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    ncol, nrow = len(titles), len(row_labels)
     dpi = 100
     left, top, bottom, gap = 0.32, 0.62, 0.12, 0.04  # inches
     W, H = width / dpi, height / dpi
@@ -514,18 +529,8 @@ def contact_sheet(
     fig_h = top + nrow * H + (nrow - 1) * gap + bottom
     fig = Figure(figsize=(fig_w, fig_h), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
-    t = np.asarray(rp.rec.get("time", np.arange(rp.n)))
-    beat = "" if complete else " (no complete wingbeat in the record: nearest angles shown)"
-    fig.text(
-        0.5,
-        1 - 0.18 / fig_h,
-        f"Wingbeat at t = {t[a]:.2f}-{t[b - 1]:.2f} s{beat}",
-        ha="center",
-        va="center",
-        fontsize=13,
-        weight="bold",
-    )
-    for r, (label, _) in enumerate(views):
+    fig.text(0.5, 1 - 0.18 / fig_h, header, ha="center", va="center", fontsize=13, weight="bold")
+    for r, label in enumerate(row_labels):
         y0 = bottom + (nrow - 1 - r) * (H + gap)
         fig.text(
             0.16 / fig_w,
@@ -536,18 +541,48 @@ def contact_sheet(
             va="center",
             fontsize=12,
         )
-        for c, k in enumerate(ks):
+        for c in range(ncol):
             x0 = left + c * (W + gap)
             ax = fig.add_axes((x0 / fig_w, y0 / fig_h, W / fig_w, H / fig_h))
             ax.imshow(imgs[r][c], interpolation="none")
             ax.set_axis_off()
             if r == 0:
-                th = round(math.degrees(theta[k])) % 360
-                ax.set_title(f"\u0398 = {th}\u00b0  ({_stroke(th)})", fontsize=11, pad=4)
+                ax.set_title(titles[c], fontsize=11, pad=4)
     os.makedirs(os.path.dirname(os.path.abspath(out_png)), exist_ok=True)
     with writers.atomic_path(out_png) as tmp:
         fig.savefig(tmp, dpi=dpi, facecolor="white")
     return out_png
+
+
+def time_sheet(
+    record_path_or_dir,
+    out_png: str,
+    times,
+    width: int = 400,
+    height: int = 320,
+    header: str | None = None,
+    views: dict | None = None,
+) -> str:
+    """The recorded steps nearest ``times`` (s), side view (top row) and following view
+    (bottom), each titled with its time, the mass centre's height and the speed (e.g. a
+    landing's flare to touchdown). Returns ``out_png``."""
+    rp = load(record_path_or_dir)
+    t = np.asarray(rp.rec["time"])
+    ks = [int(np.argmin(np.abs(t - float(x)))) for x in times]
+    views = views or {"side view": SIDE_VIEW, "following view": FOLLOW_VIEW}
+    p = _Painter(rp, width, height)
+    try:
+        com = p.com
+        imgs = [
+            [p.frame(k, _camera(com[k], **v), fovy=v.get("fovy")) for k in ks]
+            for v in views.values()
+        ]
+    finally:
+        p.close()
+    speed = np.linalg.norm(np.asarray(rp.rec["qvel"])[:, 0:3], axis=1)
+    titles = [f"t = {t[k]:.2f} s, z = {com[k][2]:.2f} m, {speed[k]:.1f} m/s" for k in ks]
+    header = header or f"t = {t[ks[0]]:.2f}-{t[ks[-1]]:.2f} s"
+    return _sheet(imgs, list(views), titles, header, out_png, width, height)
 
 
 # ----------------------------------------------------------------------------------------------
