@@ -1,0 +1,68 @@
+"""Per-thunk profile of one batched step of the population evaluation (aero on, one device).
+
+python experiments/profile_step.py [--batch 1000] [--calls 5] [--top 40] [--hlo step_hlo.txt]
+
+Compiles ``sim.step`` under the cosine generator, vmapped over ``bench.make_population``, calls
+it ``calls`` times under ``jax.profiler`` and prints the time of each XLA thunk (fusion, dot,
+library call) per env-step, largest first, with the optimized HLO written to ``--hlo`` to look
+the names up (``kind: __ynn_fusion``: a YNNPACK library fusion). Absolute times depend on the
+machine's load; the shares are what to read.
+"""
+
+import argparse
+import collections
+import glob
+import sys
+import tempfile
+
+import jax
+
+from mjx_bird import bench, model, sim
+from mjx_bird.cosine.generator import cosine_controller
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--batch", type=int, default=1000)
+    ap.add_argument("--calls", type=int, default=5)
+    ap.add_argument("--top", type=int, default=40)
+    ap.add_argument("--hlo", default=None)
+    a = ap.parse_args(argv)
+    bird = model.build().bird
+    states, params = bench.make_population(bird, a.batch)
+
+    def one(state, p):
+        (q_d, qd), _ = cosine_controller(bird, state, p)
+        s = sim.step(bird, state, q_d, qd)[0]
+        return s.data.qpos, s.data.qvel, s.data.time, s.theta
+
+    exe = jax.jit(jax.vmap(one)).lower(states, params).compile()
+    if a.hlo:
+        with open(a.hlo, "w", encoding="utf-8") as f:
+            f.write(exe.as_text())
+    jax.block_until_ready(exe(states, params))
+    from jax._src.lib import _profile_data
+
+    with tempfile.TemporaryDirectory() as tmp:
+        jax.profiler.start_trace(tmp)
+        for _ in range(a.calls):
+            out = exe(states, params)
+        jax.block_until_ready(out)
+        jax.profiler.stop_trace()
+        path = glob.glob(f"{tmp}/**/*.xplane.pb", recursive=True)[-1]
+        prof = _profile_data.ProfileData.from_file(path)
+    total, count = collections.Counter(), collections.Counter()
+    for plane in prof.planes:
+        for line in plane.lines:
+            for ev in line.events:
+                total[ev.name] += ev.duration_ns
+                count[ev.name] += 1
+    per = a.calls * a.batch
+    print(f"{'ns/env-step':>12} {'calls':>5}  thunk")
+    for name, ns in total.most_common(a.top):
+        print(f"{ns / per:12.1f} {count[name] // a.calls:5d}  {name[:100]}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
