@@ -56,27 +56,6 @@ def _defer_mjx_meshes() -> None:
 
 _defer_mjx_meshes()
 
-#: XLA CPU flag set before JAX starts (unless ``XLA_FLAGS`` already names it): no YNNPACK
-#: library fusions. jaxlib 0.10 hands small elementwise/reduce/dot fusions of the batched step
-#: (e.g. the parallel-axis shift of ``dynamics.com_pos``, the ancestry products) to YNNPACK,
-#: whose kernels are slower than XLA's own loops on these (batch, 11, 3)-sized operands
-#: (docs/results/bench). The empty list means XLA's own code generation only; results are the
-#: same up to float32 summation order (tests/test_dynamics.py, tests/test_sim.py).
-XLA_CPU_FLAGS = ("--xla_cpu_experimental_ynn_fusion_type=",)
-
-
-def _set_xla_flags() -> None:
-    import os
-
-    flags = os.environ.get("XLA_FLAGS", "")
-    for flag in XLA_CPU_FLAGS:
-        if flag.split("=")[0] not in flags:
-            flags = f"{flags} {flag}".strip()
-    os.environ["XLA_FLAGS"] = flags
-
-
-_set_xla_flags()
-
 # mujoco.mjx prints "Failed to import warp" to stdout when the optional warp backend is absent;
 # keep stdout clean for JSON output.
 with _contextlib.redirect_stdout(_io.StringIO()):
