@@ -337,7 +337,8 @@ def _batch_fn(bird, points: np.ndarray, n_steps: int, eq5: str) -> Callable:
 
     def make():
         def one(state, gains, fgains):
-            ctrl = G.controller(path_follower(points, fgains), gains, eq5)
+            # the sweep's frequency sets the physics step; the frequency law stays off
+            ctrl = G.controller(path_follower(points, fgains), gains, eq5, vary_frequency=False)
             cstate = (G.init_guidance(), jnp.asarray(0, jnp.int32))
 
             def body(carry, _):

@@ -94,7 +94,7 @@ def test_bad_values_fail_in_one_line_before_any_work(argv, match, capsys, no_bui
 
 
 def test_a_record_too_big_for_memory_needs_force(capsys, no_build, tmp_path):
-    argv = ["fly", "--seconds", "3600", "--frequency", "20", "--steps-per-degree", "64"]
+    argv = ["fly", "--seconds", "3600", "--steps-per-degree", "64"]
     rc, err = run_cli([*argv, "--out", str(tmp_path / "o")], capsys)
     assert rc == 2 and "GiB of memory" in one_error_line(err) and "--force" in err
     assert not (tmp_path / "o").exists()
