@@ -337,8 +337,7 @@ def _batch_fn(bird, points: np.ndarray, n_steps: int, eq5: str) -> Callable:
 
     def make():
         def one(state, gains, fgains):
-            # the sweep's frequency sets the physics step; the frequency law stays off
-            ctrl = G.controller(path_follower(points, fgains), gains, eq5, vary_frequency=False)
+            ctrl = G.controller(path_follower(points, fgains), gains, eq5)
             cstate = (G.init_guidance(), jnp.asarray(0, jnp.int32))
 
             def body(carry, _):

@@ -123,14 +123,15 @@ def _float32(gains):
 
 @pytest.fixture(scope="module")
 def guided(bird):
-    """A flapping flight from 6 m/s under the guidance with traced gains, 800 steps."""
+    """A flapping flight from 6 m/s under the guidance with traced gains and its frequency law
+    on, 800 steps."""
     from mjx_bird.cosine import guidance as G
     from tests.conftest import forward_velocity_state
 
     ref = G.hold_reference(bird.morph.perch_height)
 
     def run(state, gains):
-        ctrl = G.controller(ref, gains)
+        ctrl = G.controller(ref, gains, vary_frequency=True)
         return sim.rollout(bird, state, ctrl, (G.init_guidance(0.4), jnp.zeros(())), 800)[2]
 
     fn = jax.jit(run)
@@ -167,7 +168,7 @@ def test_the_guidance_changes_f_only_at_wingbeat_boundaries_within_its_range(bir
 
 def test_gains_that_keep_f_fly_the_fixed_frequency_flight_bit_for_bit(bird, guided):
     """Traced gains with k_f = 0 command f = f0 every step: the same bits as the controller that
-    commands no frequency (``vary_frequency=False``, what concrete default gains get)."""
+    commands no frequency (``vary_frequency=False``, what default and traced gains get)."""
     from mjx_bird.cosine import guidance as G
 
     run, s0 = guided

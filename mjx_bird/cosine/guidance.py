@@ -276,10 +276,11 @@ FREQUENCY_LAW_GAIN = 1.0
 
 
 def varies_frequency(g: GuidanceGains) -> bool:
-    """Whether the gains command the wingbeat frequency: k_f traced (it may be anything) or
-    nonzero. Decided at trace time; with k_f = 0 the controller is today's, bit for bit."""
+    """Whether concrete gains command the wingbeat frequency (k_f nonzero). Decided at trace
+    time: traced gains (a population's, a gradient's) fly the law only when the controller is
+    asked to (``controller(..., vary_frequency=True)``); otherwise the controller is today's."""
     if isinstance(g.k_f, jax.core.Tracer):
-        return True
+        return False
     return bool(np.any(np.asarray(g.k_f) != 0.0))
 
 
