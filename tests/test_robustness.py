@@ -28,9 +28,11 @@ def no_build(monkeypatch):
     def refuse(*args, **kwargs):
         raise Built
 
-    monkeypatch.setattr(common, "build_model", refuse)
+    # the subcommand modules first: one imported while common's is patched would keep the
+    # stand-in as its own build_model after the test
     for mod in ("fly", "track", "info"):
         monkeypatch.setattr(f"mjx_bird.cli.{mod}.build_model", refuse)
+    monkeypatch.setattr(common, "build_model", refuse)
     monkeypatch.setattr("mjx_bird.model.build", refuse)
 
 
