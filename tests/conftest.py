@@ -7,10 +7,13 @@ arguments.
 
 from __future__ import annotations
 
+import atexit
 import math
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 from types import SimpleNamespace
@@ -26,10 +29,14 @@ from mjx_bird import model, sim
 from mjx_bird.aero import aero
 from mjx_bird.cosine.generator import CosineParams, cosine_controller
 
-# The command line's persistent compilation cache stays off in tests (and in the command-line
-# subprocesses they start), so every test compiles what it runs; tests/test_cli.py turns it on
-# in a folder of its own to check it.
-os.environ["MJX_BIRD_CACHE"] = "off"
+# One persistent compilation cache for the whole test session, in a fresh temporary folder
+# (removed at exit): the command-line subprocesses the tests start, and the modules that compile
+# a program another module compiled before (each module's programs are dropped after it), load
+# it instead of compiling it again, as the command line does for a user. Nothing carries over
+# from one session to the next; tests/test_cli.py checks the cache itself in a folder of its own.
+_SESSION_CACHE = tempfile.mkdtemp(prefix="mjx_bird_test_xla_")
+atexit.register(shutil.rmtree, _SESSION_CACHE, True)
+os.environ["MJX_BIRD_CACHE"] = _SESSION_CACHE
 
 #: Steps of the aero-off PD rollout (tests 1, 5, 12): 300 steps = 0.56 s at dt = 1/540 s.
 N_HOLD = 300
@@ -59,11 +66,13 @@ def forward_velocity_state(bird, speed: float = V0) -> sim.State:
 def _release_compiled_programs():
     """After each test module, drop the module's compiled programs (each XLA CPU executable
     holds dozens of memory maps; a whole session kept them all and crossed the kernel's default
-    limit of 65,530 maps, which aborts XLA in the middle of a compile)."""
+    limit of 65,530 maps, which aborts XLA in the middle of a compile). Each module starts with
+    the session's persistent cache on (a test may have pointed it elsewhere)."""
+    from mjx_bird import executables
+
+    executables.use_persistent_cache(_SESSION_CACHE)
     yield
     import gc
-
-    from mjx_bird import executables
 
     executables.clear()
     gc.collect()
