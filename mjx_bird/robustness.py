@@ -127,12 +127,14 @@ def fly_airs(bird, points, specs, seconds, variants=None, chunk_seconds: float =
     cstate = jax.tree.map(bcast, (G.init_guidance(), jnp.asarray(0, jnp.int32)))
     n_total = int(round(seconds / bird.dt))
     n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
-    fn = _batched_chunk(bird, np.asarray(points, np.float32), n_chunk)
+    pts = np.asarray(points, np.float32)
     out, done = [], 0
     while done < n_total:
-        state, cstate, recs = fn(bird, state, cstate, air, gains, fgains)
+        # a shorter last chunk is a program of its own length: no member flies past `seconds`
         take = min(n_chunk, n_total - done)
-        out.append({k: np.asarray(recs[k])[:, :take] for k in KEEP if k in recs})
+        fn = _batched_chunk(bird, pts, take)
+        state, cstate, recs = fn(bird, state, cstate, air, gains, fgains)
+        out.append({k: np.asarray(recs[k]) for k in KEEP if k in recs})
         done += take
         if np.all(np.asarray(state.fail) != sim.OK):
             break

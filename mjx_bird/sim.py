@@ -358,10 +358,13 @@ def simulate(
     if n_total < 1:
         raise ValueError(f"seconds = {seconds:g} is shorter than one physics step ({bird.dt:g} s)")
     n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
-    fn = _chunk_fn(bird, controller_key or id(controller), controller, n_chunk)
-    # A controller named by its key is the same program in every process: its executable may be
-    # kept on disk (executables.compiled); an unnamed one is compiled by every process.
-    name = None if controller_key is None else repr(("sim.chunk", controller_key, n_chunk))
+
+    def program(n):
+        # A controller named by its key is the same program in every process: its executable
+        # may be kept on disk (executables.compiled); an unnamed one is compiled by every process.
+        fn = _chunk_fn(bird, controller_key or id(controller), controller, n)
+        return fn, None if controller_key is None else repr(("sim.chunk", controller_key, n))
+
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -378,14 +381,17 @@ def simulate(
     try:
         while done < n_total:
             args = (bird, state, cstate) if air is None else (bird, state, cstate, air)
+            # The last chunk, if shorter, is a program of its own length: the state returned is
+            # the state at the end of the seconds asked for, never steps beyond them.
+            take = min(n_chunk, n_total - done)
+            fn, name = program(take)
             exe, _ = compiled(fn, {}, *args, name=name)
             timeline.note_once("first step starts")
             new_state, new_cstate, recs = exe(*args)
             recs = jax.tree.map(np.asarray, recs)
-            take = min(n_chunk, n_total - done)
             # A chunk counts only once it is whole on the host: an interrupt before this line
             # leaves the records and the state of the previous chunk, consistent with each other.
-            out.append({k: v[:take] for k, v in recs.items()})
+            out.append(dict(recs))
             state, cstate = new_state, new_cstate
             done += take
             if bar is not None:

@@ -353,6 +353,40 @@ def test_simulate_keeps_the_whole_chunks_on_ctrl_c(monkeypatch):
     assert e.value.cstate == 1 and e.value.state.t == pytest.approx(2.0)
 
 
+def test_simulate_ends_at_the_seconds_asked_for(monkeypatch):
+    """2.5 s in 1 s chunks: two whole chunks and a last chunk of 0.5 s, a program of its own
+    length, so the state returned is the state at 2.5 s (not after a third whole chunk)."""
+    from types import SimpleNamespace
+
+    lengths = []
+
+    def chunk_fn(bird, key, controller, n):
+        def chunk(bird, state, cstate):
+            lengths.append(n)
+            t = state.t + np.arange(n) * 0.1
+            return SimpleNamespace(t=t[-1] + 0.1, fail=0, data=data), cstate + 1, {"time": t}
+
+        return chunk
+
+    data = SimpleNamespace(qpos=np.zeros(3), qvel=np.zeros(3))  # finite: sim.check passes
+
+    monkeypatch.setattr(sim, "_chunk_fn", chunk_fn)
+    monkeypatch.setattr(sim, "compiled", lambda fn, static, *a, name=None: (fn, 0.0))
+    bird = SimpleNamespace(dt=0.1)
+    state, cstate, rec = sim.simulate(
+        bird,
+        SimpleNamespace(t=0.0, fail=0, data=data),
+        None,
+        0,
+        2.5,
+        chunk_seconds=1.0,
+        progress=False,
+    )
+    assert lengths == [10, 10, 5]
+    assert state.t == pytest.approx(2.5) and cstate == 3
+    np.testing.assert_allclose(rec["time"], np.arange(25) * 0.1)
+
+
 def test_ctrl_c_in_fly_saves_a_valid_partial_record(tmp_path, capsys, monkeypatch):
     """One real flight (one compile): Ctrl-C in the second 2 s chunk of a 4 s flight."""
     real = sim._chunk_fn
