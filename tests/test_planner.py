@@ -1,0 +1,64 @@
+"""The predictive guidance (``mjx_bird.planner``): its adjustment by hand, u = 0 is the cascade's
+command exactly, the path it scores against, and one short planned flight: every plan at least
+as good as the cascade on the planner's own model, inside its bounds, and a record that replays
+in C MuJoCo (the planner adds no force and no state)."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_bird import planner, record
+from mjx_bird.cosine.generator import CosineParams
+
+
+def test_adjustment_by_hand():
+    p = CosineParams.make(0.3, 0.35, 0.1, offset=np.arange(15) * 0.01)
+    same = planner.adjust(p, jnp.zeros(5))
+    np.testing.assert_array_equal(same.delta, p.delta)
+    np.testing.assert_array_equal(same.offset, p.offset)
+    u = jnp.asarray([0.05, 0.02, 0.1, -0.2, 0.03])
+    a = planner.adjust(p, u)
+    # Delta: right 0.3 + 0.05 - 0.02, left 0.35 + 0.05 + 0.02, tail unchanged
+    np.testing.assert_allclose(a.delta, [0.33, 0.42, 0.1], rtol=1e-6)
+    want = np.arange(15) * 0.01
+    want[[1, 7]] += 0.03  # sweep, both arms
+    want[2] += 0.1  # twist: right arm +, left arm -
+    want[8] -= 0.1
+    want[12] -= 0.2  # tail bend
+    np.testing.assert_allclose(a.offset, want, rtol=1e-6, atol=1e-7)
+
+
+def test_the_scored_path_extends_the_first_and_last_segments():
+    pts = np.array([[100.0, 0.0, 10.0], [110.0, 0.0, 10.0], [110.0, 10.0, 11.0]], np.float32)
+    ext = planner.extended(pts, length=50.0)
+    np.testing.assert_allclose(ext[0], [50.0, 0.0, 10.0])
+    np.testing.assert_allclose(ext[1:-1], pts)
+    np.testing.assert_allclose(ext[-1], pts[-1] + 50.0 * (pts[-1] - pts[-2]) / np.sqrt(101.0))
+    # a point behind the first path point is at its distance from the extended segment
+    d2 = planner._distance_sq(jnp.asarray([0.0, 3.0, 14.0]), jnp.asarray(planner.extended(pts)))
+    assert float(d2) == pytest.approx(9.0 + 16.0, rel=1e-5)
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(ValueError, match="population"):
+        planner.PlannerConfig(population=1).validate()
+    with pytest.raises(ValueError, match="horizon_beats"):
+        planner.PlannerConfig(horizon_beats=0).validate()
+
+
+def test_a_short_planned_flight(compiled, tmp_path):
+    bird = compiled.bird
+    pts = np.array([[60.0, 0.0, 10.0], [100.0, 0.0, 10.0], [140.0, 5.0, 10.0]], np.float32)
+    cfg = planner.PlannerConfig(population=3, generations=1, horizon_beats=1, after_s=0.0)
+    rec, log = planner.track(bird, pts, 1.3, cfg)
+    n_beat = round(360 * bird.physics.steps_per_degree)
+    assert len(rec["time"]) == 2 * n_beat and log["fail"] == 0
+    assert len(log["u"]) == 2
+    assert np.all(log["cost"] <= log["cost_cascade"])
+    assert np.all(np.abs(log["u"]) <= np.asarray(cfg.bound) + 1e-6)
+    np.testing.assert_allclose(np.diff(rec["time"]), bird.dt, rtol=1e-3)
+    record.save_record(str(tmp_path), rec, bird.xml)
+    rec_file, mj_file = record.load_record(str(tmp_path))
+    start = n_beat - 50  # across the second plan's boundary
+    out = record.replay_c(mj_file, rec_file, start=start, n=100)
+    np.testing.assert_allclose(out["qpos"], out["qpos_rec"], atol=1e-4)
