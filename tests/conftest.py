@@ -34,8 +34,13 @@ from mjx_bird.cosine.generator import CosineParams, cosine_controller
 # a program another module compiled before (each module's programs are dropped after it), load
 # it instead of compiling it again, as the command line does for a user. Nothing carries over
 # from one session to the next; tests/test_cli.py checks the cache itself in a folder of its own.
-_SESSION_CACHE = tempfile.mkdtemp(prefix="mjx_bird_test_xla_")
-atexit.register(shutil.rmtree, _SESSION_CACHE, True)
+# With pytest-xdist the main process makes the folder and its workers (started after, with its
+# environment) share it; the main process removes it at exit.
+_SESSION_CACHE = os.environ.get("MJX_BIRD_TEST_CACHE")
+if not _SESSION_CACHE:
+    _SESSION_CACHE = tempfile.mkdtemp(prefix="mjx_bird_test_xla_")
+    os.environ["MJX_BIRD_TEST_CACHE"] = _SESSION_CACHE
+    atexit.register(shutil.rmtree, _SESSION_CACHE, True)
 os.environ["MJX_BIRD_CACHE"] = _SESSION_CACHE
 
 #: Steps of the aero-off PD rollout (tests 1, 5, 12): 300 steps = 0.56 s at dt = 1/540 s.
@@ -63,7 +68,7 @@ def forward_velocity_state(bird, speed: float = V0) -> sim.State:
 
 
 @pytest.fixture(autouse=True, scope="module")
-def _release_compiled_programs():
+def _release_compiled_programs(request):
     """After each test module, drop the module's compiled programs (each XLA CPU executable
     holds dozens of memory maps; a whole session kept them all and crossed the kernel's default
     limit of 65,530 maps, which aborts XLA in the middle of a compile). Each module starts with
@@ -71,6 +76,8 @@ def _release_compiled_programs():
     from mjx_bird import executables
 
     executables.use_persistent_cache(_SESSION_CACHE)
+    if hasattr(request.module, BATCH_TEST) and request.config.stash.get(_BATCH_KEY, None) is None:
+        _start_batch_run(request.config)
     yield
     import gc
 
@@ -263,16 +270,25 @@ BATCH_SCRIPT = textwrap.dedent(
 )
 
 
+def _start_batch_run(config) -> None:
+    script = BATCH_SCRIPT.format(n=BATCH_SIZE, steps=BATCH_STEPS)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    config.stash[_BATCH_KEY] = (proc, time.monotonic())
+
+
 def pytest_collection_finish(session):
+    # Under pytest-xdist every worker collects every test, and only one runs it: there the run
+    # starts with the module that holds it instead (``_release_compiled_programs``), so that it
+    # overlaps the module's other tests.
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        return
     if any(item.name == BATCH_TEST for item in session.items):
-        script = BATCH_SCRIPT.format(n=BATCH_SIZE, steps=BATCH_STEPS)
-        proc = subprocess.Popen(
-            [sys.executable, "-c", script],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        session.config.stash[_BATCH_KEY] = (proc, time.monotonic())
+        _start_batch_run(session.config)
 
 
 def pytest_sessionfinish(session):
