@@ -25,10 +25,16 @@ def main():
     ap.add_argument("--population", type=int, default=planner.PlannerConfig.population)
     ap.add_argument("--generations", type=int, default=planner.PlannerConfig.generations)
     ap.add_argument("--horizon", type=int, default=planner.PlannerConfig.horizon_beats)
+    ap.add_argument("--w-rates", type=float, default=planner.PlannerConfig.w_rates)
+    ap.add_argument("--air-samples", type=int, default=planner.PlannerConfig.air_samples)
     ap.add_argument("--seconds", type=float, default=None, help="default: the planned flight")
     a = ap.parse_args()
     cfg = planner.PlannerConfig(
-        population=a.population, generations=a.generations, horizon_beats=a.horizon
+        population=a.population,
+        generations=a.generations,
+        horizon_beats=a.horizon,
+        w_rates=a.w_rates,
+        air_samples=a.air_samples,
     ).validate()
     bird = model.build().bird
     z0 = bird.morph.perch_height
@@ -44,7 +50,7 @@ def main():
             t0 = time.perf_counter()
             casc = robustness.gain_trials(bird, pts, [{}], spec, seconds)[0]
             t_casc = time.perf_counter() - t0
-            rec, log = planner.track(bird, pts, seconds, cfg, air=spec)
+            rec, log = planner.track(bird, pts, seconds, cfg, air=spec, check=False)
             plan = robustness.case_metrics(bird, pts, rec, log["fail"], log["fail_time"])
             case = f"{name}__{cond}"
             record.save_record(

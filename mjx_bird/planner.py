@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import time
 
 import jax
@@ -35,7 +36,7 @@ from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine.follower import FollowerGains, path_follower
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.executables import cached_jit
-from mjx_bird.wind import Air
+from mjx_bird.wind import Air, turbulence_modes
 
 #: The adjustments, in the order of u.
 ADJUSTMENTS = ("delta", "delta_asymmetry", "twist", "tail_bend", "sweep")
@@ -54,17 +55,31 @@ class PlannerConfig:
     v_min: float = 7.0  # m/s: airspeed below it is penalised
     w_speed: float = 1.0  # m^2 per (m/s)^2 of airspeed below v_min
     w_u: float = 0.05  # m^2 per unit (u / scale)^2
+    w_rates: float = 0.0  # m^2 per (rad/s)^2 of the trunk's mean squared angular rate
+    # In turbulence: each proposal flown in this many sampled fields of the turbulence's own
+    # statistics (intensities and scales; fresh fields every wingbeat, never the real one),
+    # its cost the mean; 0: the futures fly in the sensed air held steady
+    air_samples: int = 0
+    sample_shells: int = 32  # wavenumber shells of a sampled field (the real one: its spec's)
     stride: int = 18  # steps between the samples of a future's cost
     after_s: float = 4.0  # s: the take-off is flown by the cascade alone
     seed: int = 0
 
     def validate(self) -> "PlannerConfig":
-        for name in ("horizon_beats", "population", "generations", "stride"):
+        for name in ("horizon_beats", "population", "generations", "stride", "sample_shells"):
             v = getattr(self, name)
             if isinstance(v, bool) or int(v) != v or v < 1:
                 raise ValueError(f"planner {name} must be an integer >= 1, got {v!r}")
         if len(self.scale) != len(ADJUSTMENTS) or len(self.bound) != len(ADJUSTMENTS):
             raise ValueError(f"planner scale and bound need {len(ADJUSTMENTS)} values")
+        if isinstance(self.air_samples, bool) or int(self.air_samples) != self.air_samples:
+            raise ValueError(
+                f"planner air_samples must be an integer >= 0, got {self.air_samples!r}"
+            )
+        if self.air_samples < 0:
+            raise ValueError(
+                f"planner air_samples must be an integer >= 0, got {self.air_samples!r}"
+            )
         if self.population < 2:
             raise ValueError(f"planner population must be >= 2, got {self.population}")
         return self
@@ -119,25 +134,30 @@ def _distance_sq(p, points):
     return jnp.min(jnp.sum(jnp.square(p - (a + t[:, None] * ab)), -1))
 
 
-def future_cost(bird, state, cstate, u, points, wind, cfg: PlannerConfig, ctrl):
+def future_cost(bird, state, cstate, u, points, air: Air, wind, cfg: PlannerConfig, ctrl):
     """Cost of one simulated future: the adjustment u from the next wingbeat boundary on, for
-    ``horizon_beats`` wingbeats, in a steady wind ``wind`` (3,): mean squared distance of the
+    ``horizon_beats`` wingbeats, in the air ``air`` (the airspeed taken against the steady wind
+    ``wind`` (3,)): mean squared distance of the
     mass centre to the path ``points`` (``extended``) + w_speed x mean squared airspeed deficit below v_min + w_u x
-    |u / scale|^2; 1e6 if the future fails (crash, divergence)."""
+    |u / scale|^2 + w_rates x the trunk's mean squared angular rate; 1e6 if the future fails (crash, divergence)."""
     n = int(round(360 * bird.physics.steps_per_degree)) * cfg.horizon_beats
     g, r, u_now, _ = cstate
-    s, _, rec = sim.rollout(bird, state, ctrl, (g, r, u_now, u), n, air=Air(steady=wind))
+    s, _, rec = sim.rollout(bird, state, ctrl, (g, r, u_now, u), n, air=air)
     com = rec["com"][:: cfg.stride]
     d2 = jax.vmap(_distance_sq, in_axes=(0, None))(com, points)
     v_air = jnp.linalg.norm(rec["qvel"][:: cfg.stride, :2] - wind[:2], axis=-1)
     slow = jnp.square(jnp.maximum(cfg.v_min - v_air, 0.0))
     reg = jnp.sum(jnp.square(u / jnp.asarray(cfg.scale, jnp.float32)))
-    cost = jnp.mean(d2) + cfg.w_speed * jnp.mean(slow) + cfg.w_u * reg
+    rates = jnp.mean(jnp.sum(jnp.square(rec["qvel"][:: cfg.stride, 3:6]), -1))
+    cost = jnp.mean(d2) + cfg.w_speed * jnp.mean(slow) + cfg.w_u * reg + cfg.w_rates * rates
     return jnp.where((s.fail == sim.OK) & jnp.isfinite(cost), cost, 1e6)
 
 
-def plan(bird, state, cstate, points, key, cfg: PlannerConfig, ctrl):
+def plan(bird, state, cstate, points, key, cfg: PlannerConfig, ctrl, turbulence=None):
     """The adjustment for the next wingbeat: (u (5,), its cost, the cost of u = 0).
+
+    ``turbulence``: None, or (sigma (3,), scale (3,)) of the flight's turbulence, whose
+    statistics (not its field) the futures then sample (``PlannerConfig.air_samples``).
 
     Generation 0 holds u = 0 (the cascade) among its futures; the best u of all futures flown
     is returned, so the plan is never worse than the cascade on the planner's own model."""
@@ -152,9 +172,37 @@ def plan(bird, state, cstate, points, key, cfg: PlannerConfig, ctrl):
     k0, key = jax.random.split(key)
     es = algo.init(k0, jnp.zeros(dim), params)
 
+    if turbulence is None or cfg.air_samples == 0:
+        fields = None
+    else:
+        k_air, key = jax.random.split(key)
+        sigma, length = (jnp.asarray(x, jnp.float32) for x in turbulence)
+        fields = jax.vmap(lambda k: turbulence_modes(k, sigma, length, cfg.sample_shells))(
+            jax.random.split(k_air, cfg.air_samples)
+        )
+
     def cost(z):
         u = jnp.clip(z * scale, -bound, bound)
-        return future_cost(bird, state, cstate, u, points, wind, cfg, ctrl), u
+        if fields is None:
+            f = future_cost(bird, state, cstate, u, points, Air(steady=wind), wind, cfg, ctrl)
+        else:
+            # the same sampled fields for every proposal (common random numbers)
+            f = jnp.mean(
+                jax.vmap(
+                    lambda t: future_cost(
+                        bird,
+                        state,
+                        cstate,
+                        u,
+                        points,
+                        Air(steady=wind, turbulence=t),
+                        wind,
+                        cfg,
+                        ctrl,
+                    )
+                )(fields)
+            )
+        return f, u
 
     def generation(carry, k):
         es, best_f, best_u, f0, first = carry
@@ -184,10 +232,14 @@ def track(
     fgains: FollowerGains | None = None,
     air=None,
     progress: bool = False,
+    check: bool = True,
 ):
-    """Fly the path from the perch with the predictive guidance, in still air or in the
-    ``wind.AirSpec`` ``air``; returns (records, plan log) like ``tracking.track``'s records
-    (NumPy, one row per step) and {time, u (beats, 5), cost, cost_cascade, wall_s}."""
+    """Fly the path from the perch with the predictive guidance for ``seconds`` rounded up to
+    whole wingbeats, in still air or in the ``wind.AirSpec`` ``air``; returns (records, plan
+    log): records like ``tracking.track``'s (NumPy, one row per step) and the log {time, u
+    (beats, 5), cost, cost_cascade, wall_s, fail, fail_time}. A failed flight raises
+    ``sim.SimulationDiverged`` (``check``; else it ends at the failure and the log says so);
+    Ctrl-C raises ``sim.SimulationInterrupted`` with the records of the whole wingbeats flown."""
     cfg = cfg.validate()
     gains = gains or G.GuidanceGains()
     fgains = fgains or FollowerGains()
@@ -204,37 +256,60 @@ def track(
 
         return fly
 
+    turb = None
+    if cfg.air_samples and air is not None and air.turbulence is not None:
+        turb = tuple(np.asarray(x, np.float32) for x in air.turbulence.parameters())
+
     def make_plan():
-        def run(bird, state, cstate, k):
-            return plan(bird, state, cstate, jnp.asarray(cost_path), k, cfg, ctrl)
+        def run(bird, state, cstate, k, turb):
+            return plan(bird, state, cstate, jnp.asarray(cost_path), k, cfg, ctrl, turb)
 
         return run
 
     fly = cached_jit(key + ("fly", true_air is None), make_fly)
-    planner = cached_jit(key + ("plan",), make_plan)
+    planner = cached_jit(key + ("plan", turb is None), make_plan)
     state, cstate = sim.init(bird), init_state()
     n_beats = int(math.ceil(seconds / (n_beat * bird.dt)))
     rng = jax.random.PRNGKey(cfg.seed)
     out, log = [], {"time": [], "u": [], "cost": [], "cost_cascade": []}
     t0 = time.perf_counter()
-    for k in range(n_beats):
-        t = float(state.data.time)
-        if t >= cfg.after_s:
-            u, f, f0 = planner(bird, state, cstate, jax.random.fold_in(rng, k))
-            cstate = (*cstate[:3], u)
-            log["time"].append(t)
-            log["u"].append(np.asarray(u))
-            log["cost"].append(float(f))
-            log["cost_cascade"].append(float(f0))
-        state, cstate, rec = fly(bird, state, cstate, true_air)
-        out.append(jax.tree.map(np.asarray, rec))
-        if progress and k % 15 == 0:
-            print(f"planner: {t:6.1f} s simulated, {time.perf_counter() - t0:6.1f} s wall")
-        if int(state.fail) != sim.OK:
-            break
+    try:
+        for k in range(n_beats):
+            t = float(state.data.time)
+            if t >= cfg.after_s:
+                u, f, f0 = planner(bird, state, cstate, jax.random.fold_in(rng, k), turb)
+                new_cstate = (*cstate[:3], u)
+            else:
+                u, f, f0, new_cstate = None, None, None, cstate
+            new_state, new_cstate, rec = fly(bird, state, new_cstate, true_air)
+            rec = jax.tree.map(np.asarray, rec)
+            # a wingbeat counts once it is whole on the host (as sim.simulate's chunks)
+            out.append(rec)
+            state, cstate = new_state, new_cstate
+            if u is not None:
+                log["time"].append(t)
+                log["u"].append(np.asarray(u))
+                log["cost"].append(float(f))
+                log["cost_cascade"].append(float(f0))
+            if progress and k % 15 == 0:
+                wall = time.perf_counter() - t0
+                print(f"planner: {t:6.1f} s simulated, {wall:6.1f} s wall", file=sys.stderr)
+            if int(state.fail) != sim.OK:
+                break
+    except KeyboardInterrupt:
+        done = len(out) * n_beat * bird.dt
+        records = {k: np.concatenate([o[k] for o in out]) for k in out[0]} if out else None
+        raise sim.SimulationInterrupted(
+            f"planned flight interrupted after {done:.2f} of {n_beats * n_beat * bird.dt:.2f} s",
+            records,
+            state,
+            cstate,
+        ) from None
     records = {k: np.concatenate([o[k] for o in out]) for k in out[0]}
     log = {k: np.asarray(v) for k, v in log.items()}
     log["wall_s"] = time.perf_counter() - t0
     log["fail"] = int(state.fail)
     log["fail_time"] = float(state.fail_time)
+    if check:
+        sim.check(state, "planned flight")
     return records, log

@@ -19,6 +19,9 @@ from mjx_bird.cosine.follower import FollowerGains, path_follower
 from mjx_bird.metrics import path_metrics, stabilisation_time
 from mjx_bird.runfolder import RunFolder
 
+#: The guidance a path can be tracked with (``track``).
+GUIDANCE = ("cascade", "predictive")
+
 
 def flight_time(bird, points: np.ndarray, v_cruise: float = 7.5, extra_s: float = 8.0) -> float:
     """Simulated time needed to fly the path from the perch at about v_cruise."""
@@ -47,10 +50,16 @@ def track(
     state=None,
     air=None,
     frequency: float | None = None,
+    guidance: str = "cascade",
+    planner_config=None,
 ):
     """Fly the path from rest at the perch (or from ``state``), in still air or in the
     ``wind.AirSpec`` ``air``, from the wingbeat frequency ``frequency`` (Hz; None: the physics'
     own; ``flight.frequency_controller``); returns (records, metrics, summary).
+
+    ``guidance``: ``cascade`` (the guidance law alone) or ``predictive`` (``planner``: the
+    cascade adjusted every wingbeat by a search over simulated futures, with
+    ``planner_config``; from the perch, at the physics' own frequency).
 
     On Ctrl-C raises ``sim.SimulationInterrupted`` whose ``summary`` and ``metrics`` describe the
     flight simulated so far (``partial: true``); ``write_track_outputs`` saves it.
@@ -59,6 +68,23 @@ def track(
     gains = gains or G.GuidanceGains()
     fgains = fgains or FollowerGains()
     seconds = seconds or planned_seconds(bird.morph.perch_height, points, air=air)
+    if guidance not in GUIDANCE:
+        raise ValueError(f"guidance must be one of {GUIDANCE}, got {guidance!r}")
+    if guidance == "predictive":
+        return _track_predictive(
+            bird,
+            points,
+            seconds,
+            gains,
+            fgains,
+            eq5,
+            progress,
+            name,
+            state,
+            air,
+            frequency,
+            planner_config,
+        )
     ctrl = G.controller(path_follower(points, fgains), gains, eq5)
     ctrl, frequency = flight.frequency_controller(bird, ctrl, gains, frequency)
     if state is None:
@@ -87,6 +113,38 @@ def track(
             e.summary = flight.interrupted_summary(e, s)
         raise
     m, summary = _summary(bird, points, records, seconds, gains, fgains, name, t0, air)
+    return records, m, summary
+
+
+def _track_predictive(
+    bird, points, seconds, gains, fgains, eq5, progress, name, state, air, frequency, cfg
+):
+    from mjx_bird import planner
+
+    if state is not None or frequency is not None or eq5 != "range":
+        raise ValueError(
+            "the predictive guidance flies from the perch at the physics' own frequency with "
+            "eq5='range'"
+        )
+    cfg = cfg or planner.PlannerConfig()
+    t0 = time.time()
+    try:
+        records, log = planner.track(bird, points, seconds, cfg, gains, fgains, air, progress)
+    except sim.SimulationInterrupted as e:
+        if e.records is not None:
+            e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0, air)
+            e.summary = flight.interrupted_summary(e, s)
+        raise
+    flown = float(len(records["time"]) * bird.dt)
+    m, summary = _summary(bird, points, records, flown, gains, fgains, name, t0, air)
+    improved = log["cost"] < log["cost_cascade"]
+    summary["guidance"] = "predictive"
+    summary["planner"] = {
+        **{k: (list(v) if isinstance(v, tuple) else v) for k, v in cfg.__dict__.items()},
+        "wall_s_per_simulated_s": summary["wall_time_s"] / flown,
+        "wingbeats_planned": int(len(improved)),
+        "wingbeats_adjusted": int(improved.sum()),
+    }
     return records, m, summary
 
 

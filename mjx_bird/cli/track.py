@@ -41,6 +41,14 @@ def add_arguments(p) -> None:
     )
     add_eq5_arg(p, "Eq. (5) variant (default %(default)s)")
     add_out_args(p, None, "output folder (default runs/track_<path>)")
+    p.add_argument(
+        "--guidance",
+        choices=("cascade", "predictive"),
+        default="cascade",
+        help="cascade: the guidance law alone (default); predictive: the cascade adjusted "
+        "every wingbeat by a CMA-ES search over simulated futures (mjx_bird.planner; slower "
+        "than real time: docs/results/planner)",
+    )
     p.add_argument("--no-plot", action="store_true", help="skip the 3D plot")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_air_args(p)
@@ -76,6 +84,7 @@ def run(args) -> int:
             frequency=frequency,
             name=name,
             air=air,
+            guidance=args.guidance,
         )
     except sim.SimulationInterrupted as e:
         if e.records is not None:
