@@ -29,13 +29,13 @@ from mjx_bird import model, sim
 from mjx_bird.aero import aero
 from mjx_bird.cosine.generator import CosineParams, cosine_controller
 
-# One persistent compilation cache for the whole test session, in a fresh temporary folder
-# (removed at exit): the command-line subprocesses the tests start, and the modules that compile
-# a program another module compiled before (each module's programs are dropped after it), load
-# it instead of compiling it again, as the command line does for a user. Nothing carries over
-# from one session to the next; tests/test_cli.py checks the cache itself in a folder of its own.
-# With pytest-xdist the main process makes the folder and its workers (started after, with its
-# environment) share it; the main process removes it at exit.
+# The command-line subprocesses the tests start share one persistent compilation cache, in a
+# fresh temporary folder (removed at exit; with pytest-xdist the main process makes it and its
+# workers, started after with its environment, share it): a later subprocess loads what an
+# earlier one compiled, as the command line does for a user. The test processes themselves keep
+# it off (``_release_compiled_programs``): an executable serialised by a process that had
+# compiled hundreds of programs before it could lack a kernel it shared with them ("Function ...
+# not found" when run). tests/test_cli.py checks the cache itself in a folder of its own.
 _SESSION_CACHE = os.environ.get("MJX_BIRD_TEST_CACHE")
 if not _SESSION_CACHE:
     _SESSION_CACHE = tempfile.mkdtemp(prefix="mjx_bird_test_xla_")
@@ -71,14 +71,17 @@ def forward_velocity_state(bird, speed: float = V0) -> sim.State:
 def _release_compiled_programs(request):
     """After each test module, drop the module's compiled programs (each XLA CPU executable
     holds dozens of memory maps; a whole session kept them all and crossed the kernel's default
-    limit of 65,530 maps, which aborts XLA in the middle of a compile). Each module starts with
-    the session's persistent cache on (a test may have pointed it elsewhere)."""
+    limit of 65,530 maps, which aborts XLA in the middle of a compile). In the test process
+    the persistent cache stays off: the command line run in-process finds no cache folder."""
     from mjx_bird import executables
 
-    executables.use_persistent_cache(_SESSION_CACHE)
+    executables.use_persistent_cache(None)
+    patch = pytest.MonkeyPatch()
+    patch.setattr(executables, "default_cache_dir", lambda: None)
     if hasattr(request.module, BATCH_TEST) and request.config.stash.get(_BATCH_KEY, None) is None:
         _start_batch_run(request.config)
     yield
+    patch.undo()
     import gc
 
     executables.clear()

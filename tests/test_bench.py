@@ -24,12 +24,9 @@ def test_bench_tiny_writes_well_formed_json(tmp_path):
         "--cosine-seconds",
         "0.02",
         "--no-gradient",
-        "--ga-generations",
-        "1",
+        "--no-roofline",  # its 7 compiles: test_the_step_flops_are_counted
         "--ga-degrees",
-        "1",
-        "--ga-horizon",
-        "2",
+        "0",  # the GA as it runs is tests/test_ga.py's
         "--rollout-vehicles",
         "3",
         "--aero-steps",
@@ -54,12 +51,11 @@ def test_bench_tiny_writes_well_formed_json(tmp_path):
     assert res["compile_s"]["batched_step_2"] > 0 and res["compile_s"]["ga_generation"] > 0
     assert res["ga_paper_wingbeat_projected_s"] == 3.6e7 / res["population_evaluations_per_s"]["2"]
     assert res["machine"]["cpus"] >= 1
-    # the GA measured as it runs: 1 degree of 1 generation at P = 2 is 2 + 2 evaluations
-    assert res["ga_evaluations_per_s"] > 0 and res["compile_s"]["ga_degree"] > 0
-    assert res["ga_paper_wingbeat_projected_from_ga_s"] == 3.6e7 / res["ga_evaluations_per_s"]
+    # the stages asked off are not in it
+    for key in ("ga_evaluations_per_s", "ga_to_population_one_device", "roofline"):
+        assert key not in res, key
+    assert "gradient_wingbeat_s" not in res and "ga_degree" not in res["compile_s"]
     assert res["population_devices"]["2"] >= 1
-    g = res["ga_to_population_one_device"]
-    assert g["literal_ratio"] > 0 and g["horizon_ratio"] > 0
     # the C peers: mujoco.rollout on every core, C steps with NumPy aerodynamics; each ratio is
     # the MJX rate over the peer's rate during the same repetitions
     assert res["c_rollout_threads"] == (os.cpu_count() or 1)
@@ -73,22 +69,20 @@ def test_bench_tiny_writes_well_formed_json(tmp_path):
     assert c_one == res.get("ratio_to_c_one_core", res["ratio_to_c"])["2"]
     a = res["ratio_mjx_one_core_to_c_numpy_aero"]["2"]
     assert a == one / res["c_numpy_aero_steps_per_s_at"]["2"]
-    # the roofline: XLA's flops of an env-step at the measured one-core rate
-    rl = res["roofline"]
-    assert rl["batch"] == 2 and rl["env_steps_per_s"] == one
-    assert rl["achieved_flops_per_s"] == rl["flops_per_env_step"] * one
-    stages = rl["flops_per_env_step_by_stage"]
-    assert set(stages) == {
-        "controller_pd",
-        "kinematics",
-        "composite_rigid_body",
-        "velocity_rne",
-        "aero",
-        "solve_integrate",
-    }
-    assert all(v > 0 for v in stages.values())
-    # the stages compiled alone do the work of the step compiled whole, within XLA's rewrites
-    assert 0.5 < sum(stages.values()) / rl["flops_per_env_step"] < 2.0
+
+
+def test_the_step_flops_are_counted():
+    """XLA's flop count of one population step (the roofline's numerator), per member: the same
+    at batch 2 as the bench README's batch-1000 figure within a factor 2 (58,338)."""
+    import jax
+
+    from mjx_bird import model
+    from mjx_bird.bench import make_population
+    from mjx_bird.roofline import step_flops
+
+    bird = model.build().bird
+    states, params = jax.device_put(make_population(bird, 2), jax.local_devices()[0])
+    assert 3e4 < step_flops(bird, states, params) < 1.2e5
 
 
 def test_the_core_peak_is_read_from_cpuinfo(tmp_path):

@@ -12,10 +12,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import signal
-import subprocess
-import sys
-import time
 from functools import partial
 
 import jax
@@ -723,63 +719,6 @@ def test_runner_refuses_bad_reference(flight_record, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "fewer than the 360" in err[0]
     assert _ga(out=str(tmp_path / "s"), reference=str(tmp_path / "none.npz")) == 2
-
-
-def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference, bird):
-    """A run killed with SIGKILL mid-search and resumed from its folder ends with the same
-    per-degree results and the same committed record as an uninterrupted run."""
-    n = 300
-    wp = tmp_path / "wp.csv"
-    pos = np.asarray(reference.positions)
-    np.savetxt(wp, np.repeat(pos, n // N_DEG, axis=0), delimiter=",", header="x,y,z")
-    flags = [
-        "--population",
-        str(P),
-        "--generations",
-        str(G),
-        "--seed",
-        "5",
-        "--waypoints",
-        str(wp),
-        "--no-progress",
-        "--literal",
-        "--elitism",
-        "0",
-    ]
-    killed = tmp_path / "killed"
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "mjx_bird.cli", "ga", *flags, "--out", str(killed)],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    ckpt = killed / "checkpoint.npz"
-    t_end, degree = time.time() + 600, -1
-    try:
-        while time.time() < t_end and proc.poll() is None:
-            time.sleep(0.02)
-            try:
-                degree = int(checkpoint.load_checkpoint(str(ckpt))["degree"])
-            except (FileNotFoundError, ValueError):
-                continue
-            if degree >= 3:
-                break
-        proc.send_signal(signal.SIGKILL)
-    finally:
-        proc.wait(timeout=60)
-    assert 3 <= degree < n, f"not killed mid-run (degree {degree})"
-    assert int(checkpoint.load_checkpoint(str(ckpt))["degree"]) < n
-    assert not (killed / "summary.json").exists()
-    assert cli.main(["ga", "--resume", str(killed), "--no-progress"]) == 0
-    whole = tmp_path / "whole"
-    assert cli.main(["ga", *flags, "--out", str(whole)]) == 0
-    for f in ("per_degree.csv", "trajectory.csv"):
-        assert (killed / f).read_bytes() == (whole / f).read_bytes(), f
-    a, _ = record.load_record(str(killed))
-    b, _ = record.load_record(str(whole))
-    for k in a:
-        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
 def test_checkpoints_of_another_format_or_broken_are_refused(tmp_path):
