@@ -359,11 +359,18 @@ def simulate(
         raise ValueError(f"seconds = {seconds:g} is shorter than one physics step ({bird.dt:g} s)")
     n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
 
+    programs = {}
+
     def program(n):
         # A controller named by its key is the same program in every process: its executable
         # may be kept on disk (executables.compiled); an unnamed one is compiled by every process.
-        fn = _chunk_fn(bird, controller_key or id(controller), controller, n)
-        return fn, None if controller_key is None else repr(("sim.chunk", controller_key, n))
+        if n not in programs:
+            fn = _chunk_fn(bird, controller_key or id(controller), controller, n)
+            programs[n] = (
+                fn,
+                None if controller_key is None else repr(("sim.chunk", controller_key, n)),
+            )
+        return programs[n]
 
     bar = None
     if progress:
