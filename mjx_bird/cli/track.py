@@ -46,8 +46,8 @@ def add_arguments(p) -> None:
         choices=("cascade", "predictive"),
         default="cascade",
         help="cascade: the guidance law alone (default); predictive: the cascade adjusted "
-        "every wingbeat by a CMA-ES search over simulated futures (mjx_bird.planner; slower "
-        "than real time: docs/results/planner)",
+        "every wingbeat by a CMA-ES search over simulated futures (mjx_bird.planner; about "
+        "2.6 s of wall time per simulated second on 2 cores: docs/results/planner)",
     )
     p.add_argument("--no-plot", action="store_true", help="skip the 3D plot")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
