@@ -72,14 +72,9 @@ class PlannerConfig:
                 raise ValueError(f"planner {name} must be an integer >= 1, got {v!r}")
         if len(self.scale) != len(ADJUSTMENTS) or len(self.bound) != len(ADJUSTMENTS):
             raise ValueError(f"planner scale and bound need {len(ADJUSTMENTS)} values")
-        if isinstance(self.air_samples, bool) or int(self.air_samples) != self.air_samples:
-            raise ValueError(
-                f"planner air_samples must be an integer >= 0, got {self.air_samples!r}"
-            )
-        if self.air_samples < 0:
-            raise ValueError(
-                f"planner air_samples must be an integer >= 0, got {self.air_samples!r}"
-            )
+        a = self.air_samples
+        if isinstance(a, bool) or int(a) != a or a < 0:
+            raise ValueError(f"planner air_samples must be an integer >= 0, got {a!r}")
         if self.population < 2:
             raise ValueError(f"planner population must be >= 2, got {self.population}")
         return self
@@ -298,14 +293,14 @@ def track(
                 break
     except KeyboardInterrupt:
         done = len(out) * n_beat * bird.dt
-        records = {k: np.concatenate([o[k] for o in out]) for k in out[0]} if out else None
+        records = sim._concat(out) if out else None
         raise sim.SimulationInterrupted(
             f"planned flight interrupted after {done:.2f} of {n_beats * n_beat * bird.dt:.2f} s",
             records,
             state,
             cstate,
         ) from None
-    records = {k: np.concatenate([o[k] for o in out]) for k in out[0]}
+    records = sim._concat(out)
     log = {k: np.asarray(v) for k, v in log.items()}
     log["wall_s"] = time.perf_counter() - t0
     log["fail"] = int(state.fail)
