@@ -284,6 +284,37 @@ def _start_batch_run(config) -> None:
     config.stash[_BATCH_KEY] = (proc, time.monotonic())
 
 
+#: Test files by their worker time in a full run under two workers, longest first (measured with
+#: ``--durations``; the rest follow in name order). pytest-xdist hands whole files to its
+#: workers in collection order (``--no-loadscope-reorder``): the long files start at once and the
+#: short ones fill the end, where otherwise one worker would finish minutes before the other.
+LONGEST_FIRST = (
+    "test_ga.py",
+    "test_distributed.py",
+    "test_grad.py",
+    "test_planner.py",
+    "test_bench.py",
+    "test_sim.py",
+    "test_dynamics.py",
+    "test_ga_resume.py",
+    "test_flight.py",
+    "test_wind.py",
+    "test_cli.py",
+    "test_sweep.py",
+    "test_air_guidance.py",
+    "test_power.py",
+    "test_robustness.py",
+    "test_frequency.py",
+    "test_readme.py",
+    "test_executable_store.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: file order kept
+
+
 def pytest_collection_finish(session):
     # Under pytest-xdist every worker collects every test, and only one runs it: there the run
     # starts with the module that holds it instead (``_release_compiled_programs``), so that it

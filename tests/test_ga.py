@@ -581,10 +581,12 @@ def test_horizon_search_counts_both_units(horizon_run):
     assert res.simulated_degrees == (P * G + P) * H * N_DEG + N_DEG
 
 
-def test_tolerance_stops_a_degree_after_min_generations(bird, start, reference):
+def test_tolerance_stops_a_degree_after_min_generations(bird, start, reference, horizon_run):
     """A tolerance every individual meets (9 m RMS) stops each degree's generations at once,
-    but not before ``min_generations``: 2 of G = 3 here, and the counters say so."""
+    but not before ``min_generations``: 2 of G = 3 here, and the counters say so. Both are
+    run-time inputs of the degree: this search runs horizon_run's compiled program."""
     config = dataclasses.replace(HORIZON, tolerance=9.0, min_generations=2)
+    assert search.program_config(config) == HORIZON
     res = search.run_search(bird, start, reference.positions, config, seed=1)
     np.testing.assert_array_equal(res.generations, 2)
     np.testing.assert_array_equal(res.evaluations, P * 2)

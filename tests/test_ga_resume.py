@@ -1,4 +1,4 @@
-"""A ``mjx-bird ga`` run killed with SIGKILL and resumed from its folder ends as an
+"""A ``mjx-bird ga`` process killed with SIGKILL and resumed from its folder ends as an
 uninterrupted run (in a file of its own, so that pytest-xdist runs it beside tests/test_ga.py)."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from mjx_bird import cli, model, record, sim
+from mjx_bird import model, record, sim
 from mjx_bird.cosine.generator import CosineParams
 from mjx_bird.executables import compiled
 from mjx_bird.ga import checkpoint, search
@@ -81,9 +81,18 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference, bird):
     assert 3 <= degree < n, f"not killed mid-run (degree {degree})"
     assert int(checkpoint.load_checkpoint(str(ckpt))["degree"]) < n
     assert not (killed / "summary.json").exists()
-    assert cli.main(["ga", "--resume", str(killed), "--no-progress"]) == 0
+    # The resumed and the whole run are command-line processes too: they load the degree the
+    # killed one compiled from the session's compilation cache (tests/conftest.py).
     whole = tmp_path / "whole"
-    assert cli.main(["ga", *flags, "--out", str(whole)]) == 0
+    for args in (["--resume", str(killed), "--no-progress"], [*flags, "--out", str(whole)]):
+        run = subprocess.run(
+            [sys.executable, "-m", "mjx_bird.cli", "ga", *args],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=900,
+        )
+        assert run.returncode == 0, run.stderr[-3000:]
     for f in ("per_degree.csv", "trajectory.csv"):
         assert (killed / f).read_bytes() == (whole / f).read_bytes(), f
     a, _ = record.load_record(str(killed))

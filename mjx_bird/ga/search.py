@@ -46,6 +46,7 @@ flight's records and the counters, written to a temporary file and moved into pl
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from functools import partial
@@ -211,6 +212,8 @@ def search_degree(
     evaluate_first,
     generations,
     new_wingbeat,
+    good_enough=None,
+    min_generations=None,
     *,
     config,
 ):
@@ -223,9 +226,10 @@ def search_degree(
     ``generations`` (traced int): G, or ``config.wingbeat_generations`` at the first degree of
     a wingbeat; ``new_wingbeat`` (traced bool): that degree, where the self-adaptive steps of
     ``paper_ga`` are set back to ``mutation_scale`` so the population can move to the new
-    stroke. The generations run in a ``lax.while_loop`` that also stops once the best RMS error
-    is below ``config.tolerance`` (a ``lax.cond`` inside a ``lax.scan`` made XLA copy the
-    carry every generation and halved the literal GA's rate). The best individual is then
+    stroke. The generations run in a ``lax.while_loop`` (a ``lax.cond`` inside a ``lax.scan``
+    made XLA copy the carry every generation and halved the literal GA's rate) that also stops,
+    after ``min_generations``, once the best fitness is below ``good_enough`` (both traced;
+    by default ``stop_rule(config)``). The best individual is then
     flown one degree by a recorded single-vehicle rollout, and that flight is committed.
     Returns (opt_state, committed vehicle state, DegreeResult).
     """
@@ -240,14 +244,13 @@ def search_degree(
 
     if population_based(config):  # generation 0: the carried population, if asked for
         carry = jax.lax.cond(evaluate_first, lambda c: run(c, 0, True), lambda c: c, carry)
-    # fitness is the mean over x, y, z of the squared error: RMS 3D error < tol <=>
-    # fitness < tol^2 / 3 (no tolerance: -1, never)
-    tol = config.tolerance**2 / 3.0 if config.tolerance > 0 else -1.0
-    good_enough = jnp.asarray(tol, sim_state.data.qpos.dtype)
+    rule = stop_rule(config)
+    good_enough = jnp.asarray(rule[0] if good_enough is None else good_enough, jnp.float32)
+    min_generations = jnp.asarray(rule[1] if min_generations is None else min_generations)
 
     def more(loop):
         g, (_, best, _) = loop
-        return (g <= generations) & ((g <= config.min_generations) | ~(best.fitness < good_enough))
+        return (g <= generations) & ((g <= min_generations) | ~(best.fitness < good_enough))
 
     def body(loop):
         g, c = loop
@@ -257,6 +260,20 @@ def search_degree(
     state, records = commit(bird, sim_state, best.genes)
     com = sim.mass_centre_of(bird, state.data)
     return opt_state, state, DegreeResult(best.fitness, best.genes, com, counts, records)
+
+
+def stop_rule(config: SearchConfig) -> tuple[float, int]:
+    """(fitness below which a degree may stop, generations it runs first) of ``config``: the
+    fitness is the mean over x, y, z of the squared error, so RMS 3D error < tolerance <=>
+    fitness < tolerance^2 / 3; no tolerance: -1, never."""
+    tol = config.tolerance**2 / 3.0 if config.tolerance > 0 else -1.0
+    return tol, int(config.min_generations)
+
+
+def program_config(config: SearchConfig) -> SearchConfig:
+    """``config`` with the fields that ``search_degree`` takes at run time cleared: searches
+    that differ only in their tolerance share one compiled degree."""
+    return dataclasses.replace(config, tolerance=0.0, min_generations=0)
 
 
 #: The cosine reference flight (``evaluate.cosine_reference``), jitted once for ``compiled``.
@@ -379,9 +396,11 @@ def run_search(
     stop = n if max_degrees is None else min(n, done + int(max_degrees))
     if done < stop:
         opt_state, sim_state = put((opt_state, sim_state))
+        tol, min_gen = stop_rule(config)
+        tol, min_gen = put((jnp.asarray(tol, jnp.float32), jnp.asarray(min_gen, jnp.int32)))
         degree_c, dt = compiled(
             search_degree,
-            {"config": config},
+            {"config": program_config(config)},
             bird,
             params,
             opt_state,
@@ -391,6 +410,8 @@ def run_search(
             put(jnp.asarray(True)),
             put(jnp.asarray(config.generations, jnp.int32)),
             put(jnp.asarray(True)),
+            tol,
+            min_gen,
         )
         res.compile_s += dt
 
@@ -403,7 +424,11 @@ def run_search(
         new = bool(config.wingbeat_generations) and (d == 0 or (phase + d) % 360 == 0)
         gens = jnp.asarray(config.wingbeat_generations if new else config.generations, jnp.int32)
         opt_state, sim_state, out = degree_c(
-            bird, params, *put((opt_state, sim_state, *window, k_d, first, gens, jnp.asarray(new)))
+            bird,
+            params,
+            *put((opt_state, sim_state, *window, k_d, first, gens, jnp.asarray(new))),
+            tol,
+            min_gen,
         )
         out = jax.device_get(out)
         c = out.counts
