@@ -18,6 +18,11 @@ tracing:
 - the versions of Python, jax, jaxlib, mujoco, mujoco-mjx, flax and numpy, the devices
   (platform, kind, count), ``XLA_FLAGS`` and the JAX settings that change a program.
 
+Only a program this process compiled is stored. One that JAX's persistent cache supplied instead
+(its HLO was in that cache, our key not, e.g. after a change of this package's source) is used
+but not stored: re-serialised, it lacks kernels ("NOT_FOUND: Function compare_reduce_fusion not
+found" when a later process runs it; measured with jaxlib 0.10.2 on CPU).
+
 An entry is ``<sha256 of the key>.jaxexe`` in the store's folder, written to a temporary file
 and renamed into place, with a checksum of its payload. A missing, unreadable, corrupt or
 mismatching entry, or any error while loading or storing, falls back to ``lower().compile()``
@@ -40,8 +45,8 @@ from importlib import metadata
 
 import jax
 
-#: Format of an entry; a different one is a mismatch.
-FORMAT = 1
+#: Format of an entry; a different one is a mismatch (2: entries from JAX's cache never stored).
+FORMAT = 2
 _MAGIC = b"mjx_bird executable\n"
 _PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "flax", "numpy")
 _CONFIG = (
@@ -55,8 +60,23 @@ _CONFIG = (
 _DIR: list[str | None] = [None]
 _ENVIRONMENT: list[str] = []
 #: What the store did in this process: loaded, stored, compiled (not found), failed (an entry
-#: that could not be read or written), unkeyed (no stable key: compiled, not stored).
-stats = {"loaded": 0, "stored": 0, "compiled": 0, "failed": 0, "unkeyed": 0}
+#: that could not be read or written), unkeyed (no stable key: compiled, not stored),
+#: from_jax_cache (not found here, supplied by JAX's persistent cache: not stored).
+stats = {"loaded": 0, "stored": 0, "compiled": 0, "failed": 0, "unkeyed": 0, "from_jax_cache": 0}
+#: Hits of JAX's persistent compilation cache in this process (``jax.monitoring``).
+_JAX_CACHE_HITS = [0]
+_LISTENING = [False]
+
+
+def _count_jax_cache_hits(event: str, **_) -> None:
+    if event == "/jax/compilation_cache/cache_hits":
+        _JAX_CACHE_HITS[0] += 1
+
+
+def _listen() -> None:
+    if not _LISTENING[0]:
+        jax.monitoring.register_event_listener(_count_jax_cache_hits)
+        _LISTENING[0] = True
 
 
 def set_directory(directory: str | None) -> None:
@@ -254,8 +274,13 @@ def load_or_compile(jitted, name: str, static: dict, args: tuple):
             exe = load(k, args)
             if exe is not None:
                 return exe
+    _listen()
+    hits = _JAX_CACHE_HITS[0]
     exe = jitted.lower(*args, **static).compile()
-    stats["compiled"] += 1
-    if k is not None:
-        save(k, exe)
+    if _JAX_CACHE_HITS[0] != hits:
+        stats["from_jax_cache"] += 1  # re-serialised it would lack kernels: not stored
+    else:
+        stats["compiled"] += 1
+        if k is not None:
+            save(k, exe)
     return exe

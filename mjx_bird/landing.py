@@ -12,9 +12,11 @@ attitude then, the peak contact force and whether a wing touched a surface.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -97,6 +99,60 @@ def fly_landing(
         desc="land",
     )
     return records
+
+
+#: Record fields a population of landings keeps (what ``landing_metrics`` reads).
+KEEP = ("time", "com", "qpos", "contact_force", "contact_dist")
+
+
+@functools.lru_cache(maxsize=8)
+def _landings_chunk(n_steps: int, gains: G.GuidanceGains):
+    ctrl = L.controller(gains)
+
+    def member(bird, state, cstate):
+        state, cstate, recs = sim.rollout(bird, state, ctrl, cstate, n_steps)
+        return state, cstate, {k: recs[k] for k in KEEP}
+
+    return jax.jit(jax.vmap(member, in_axes=(None, 0, 0)))
+
+
+def fly_landings(
+    bird,
+    plans: L.LandingPlan,
+    gains: G.GuidanceGains | None = None,
+    seconds: float | None = None,
+    chunk_seconds: float = 4.0,
+):
+    """A population of landings in one vmapped flight, one member per plan (``plans``: every
+    field with a leading member axis; ``stack_plans``), all released from the perch.
+
+    Returns (records, fail, fail_time): records ``KEEP`` with a leading member axis (NumPy; a
+    member's records after its failure mean nothing), each member's failure code (``sim.OK``)
+    and time. ``seconds``: default the longest ``flight_seconds`` of the targets."""
+    if not bird.physics.contact:
+        raise ValueError("fly_landings needs a model with contact (Physics(contact=True))")
+    gains = gains or G.GuidanceGains()
+    targets = np.asarray(plans.target)
+    n = len(targets)
+    seconds = seconds or max(flight_seconds(t) for t in targets)
+    bcast = lambda x: jnp.broadcast_to(jnp.asarray(x), (n,) + jnp.shape(x))  # noqa: E731
+    state = jax.tree.map(bcast, sim.init(bird))
+    cstate = jax.vmap(L.init_state)(jax_plan(plans))
+    n_total = int(round(seconds / bird.dt))
+    n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
+    out, done = [], 0
+    while done < n_total:
+        take = min(n_chunk, n_total - done)  # a shorter last chunk: its own program
+        state, cstate, recs = _landings_chunk(take, gains)(bird, state, cstate)
+        out.append(jax.tree.map(np.asarray, recs))
+        done += take
+    records = {k: np.concatenate([c[k] for c in out], axis=1) for k in KEEP}
+    return records, np.asarray(state.fail), np.asarray(state.fail_time)
+
+
+def stack_plans(plans: list[L.LandingPlan]) -> L.LandingPlan:
+    """One LandingPlan whose fields hold the plans' values along a leading member axis."""
+    return jax.tree.map(lambda *v: np.stack([np.asarray(x, np.float32) for x in v]), *plans)
 
 
 def jax_plan(plan: L.LandingPlan) -> L.LandingPlan:
@@ -245,7 +301,10 @@ def land(
     cruise_z = bird.morph.perch_height if cruise_z is None else float(cruise_z)
     check_target(target, cruise_z)
     plan = L.LandingPlan(
-        target=np.asarray(target, np.float32), cruise_z=cruise_z, **(plan_overrides or {})
+        target=np.asarray(target, np.float32),
+        cruise_z=cruise_z,
+        release_z=bird.morph.perch_height,
+        **(plan_overrides or {}),
     )
     t0 = time.time()
     records = fly_landing(bird, plan, gains, progress=progress)

@@ -237,3 +237,23 @@ def test_land_command_refuses_bad_targets(argv, allowed, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and allowed in err[0], err
     assert not (tmp_path / "land").exists()  # refused before anything was built or written
+
+
+def test_cruise_altitude_ramps_from_the_release_height_by_hand():
+    from mjx_bird.cosine import landing as L
+
+    def at(cruise_z, t):
+        plan = L.LandingPlan(target=jnp.zeros(3), cruise_z=cruise_z, release_z=10.0)
+        z, vz = L.cruise_altitude(plan, jnp.asarray(t, jnp.float32))
+        return float(z), float(vz)
+
+    # equal heights: the release height and no climb rate, at every time
+    for t in (0.0, 4.0, 30.0):
+        assert at(10.0, t) == (10.0, 0.0)
+    # 5 m up at 0.5 m/s from t = 4 s: 1 m by t = 6 s, capped at 15 m from t = 14 s
+    assert at(15.0, 2.0) == (10.0, 0.0)
+    assert at(15.0, 6.0) == pytest.approx((11.0, 0.5), abs=1e-6)
+    assert at(15.0, 20.0) == pytest.approx((15.0, 0.0), abs=1e-6)
+    # 2 m down: -0.5 m/s until 8 m at t = 8 s
+    assert at(8.0, 6.0) == pytest.approx((9.0, -0.5), abs=1e-6)
+    assert at(8.0, 9.0) == pytest.approx((8.0, 0.0), abs=1e-6)

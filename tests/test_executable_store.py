@@ -167,3 +167,44 @@ def test_a_start_up_loads_neither_other_subcommands_nor_mjx_meshes():
     out = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().endswith("heavy []")
+
+
+_FROM_JAX_CACHE = """
+import json, sys
+import jax, jax.numpy as jnp
+from mjx_bird import executable_store as store, executables
+executables.use_persistent_cache(sys.argv[1])
+f = jax.jit(lambda x: jnp.sort(x)[::-1] * 2.0)
+exe, _ = executables.compiled(f, {}, jnp.arange(7.0), name="tests.sorted_twice")
+out = exe(jnp.arange(7.0))
+print(json.dumps({**store.stats, "out": [float(v) for v in out]}))
+"""
+
+
+def test_a_program_from_jax_s_cache_is_used_but_not_stored(tmp_path):
+    """Our store misses and JAX's persistent cache holds the program (e.g. after a change of the
+    package's source): the executable JAX supplies is used, not stored (re-serialised it lacks
+    kernels and a later process could not run it)."""
+
+    def child():
+        run = subprocess.run(
+            [sys.executable, "-c", _FROM_JAX_CACHE, str(tmp_path)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert run.returncode == 0, run.stderr[-2000:]
+        import json
+
+        return json.loads(run.stdout.strip().splitlines()[-1])
+
+    entries = lambda: sorted((tmp_path / executables.STORE_SUBDIR).glob("*.jaxexe"))  # noqa: E731
+    first = child()
+    assert (first["compiled"], first["stored"], first["from_jax_cache"]) == (1, 1, 0)
+    assert len(entries()) == 1
+    entries()[0].unlink()  # our entry gone, JAX's cache entry kept
+    for _ in range(2):
+        again = child()
+        assert (again["compiled"], again["stored"], again["from_jax_cache"]) == (0, 0, 1)
+        assert again["out"] == first["out"] == [12.0, 10.0, 8.0, 6.0, 4.0, 2.0, 0.0]
+        assert entries() == []

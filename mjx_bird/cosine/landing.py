@@ -3,7 +3,9 @@
 It drives the guidance law of ``guidance.command`` (and so acts only through the joint targets)
 with a reference and gains that change with the phase of the landing:
 
-- cruise:   hold ``cruise_z`` and the heading toward the target, the take-off and cruise gains;
+- cruise:   the heading toward the target and the altitude ``cruise_z``, reached from the
+            release height ``release_z`` at ``climb_rate`` from ``climb_after`` s on (after the
+            take-off dive), with the take-off and cruise gains;
 - approach: from ``approach_distance`` (horizontal, m) before the target, a straight glide slope
             from the cruise altitude down to the target's height ``lead`` m short of it (the
             flare floats the vehicle forward), with the approach's own speed reference and
@@ -42,6 +44,9 @@ class LandingPlan:
 
     target: jax.Array  # (3,) m, touchdown point of the mass centre's ground track and its height
     cruise_z: float = 10.0  # m, altitude held before the approach
+    release_z: float = 10.0  # m, height of the release (the perch)
+    climb_rate: float = 0.5  # m/s, rate of the cruise reference from release_z to cruise_z
+    climb_after: float = 4.0  # s, when that ramp starts (after the take-off dive)
     approach_distance: float = 100.0  # m, horizontal distance to the target where descent starts
     lead: float = 5.082  # m, the glide slope ends this far short of the target
     flare_height: float = 2.76  # m above the target where the flare starts
@@ -117,8 +122,18 @@ def to_go(plan: LandingPlan, lstate: LandingState, com) -> jax.Array:
     return jnp.dot(plan.target[:2] - com[:2], u)
 
 
-def reference(plan: LandingPlan, lstate: LandingState, com, phase):
-    """Altitude, climb-rate and heading reference of the phase.
+def cruise_altitude(plan: LandingPlan, t):
+    """(z_ref, vz_ref) of the cruise phase at time t: from ``release_z`` toward ``cruise_z`` at
+    ``climb_rate`` from ``climb_after`` on (equal heights: release_z and 0 throughout)."""
+    tau = jnp.maximum(t - plan.climb_after, 0.0)
+    gap = plan.cruise_z - plan.release_z
+    dz = jnp.clip(gap, -plan.climb_rate * tau, plan.climb_rate * tau)
+    moving = (jnp.abs(dz) < jnp.abs(gap)) & (tau > 0.0)
+    return plan.release_z + dz, jnp.where(moving, jnp.sign(gap) * plan.climb_rate, 0.0)
+
+
+def reference(plan: LandingPlan, lstate: LandingState, com, phase, t=0.0):
+    """Altitude, climb-rate and heading reference of the phase at time t.
 
     The glide slope is the straight line from the cruise altitude ``approach_distance`` before
     the target down to the target's height ``lead`` m before it (continued below it: the flare,
@@ -131,9 +146,11 @@ def reference(plan: LandingPlan, lstate: LandingState, com, phase):
     s = to_go(plan, lstate, com)
     z_glide = plan.target[2] + slope * jnp.minimum(s - plan.lead, run)
     z_glide = jnp.maximum(z_glide, plan.target[2] - 1.0)
-    z_ref = jnp.where(phase == CRUISE, plan.cruise_z, z_glide)
+    z_cruise, vz_cruise = cruise_altitude(plan, t)
+    z_ref = jnp.where(phase == CRUISE, z_cruise, z_glide)
     z_ref = jnp.where(phase >= FLARE, plan.target[2] + plan.hold_height, z_ref)
     vz_ref = jnp.where(phase == APPROACH, -slope * plan.v_approach, 0.0)
+    vz_ref = jnp.where(phase == CRUISE, vz_cruise, vz_ref)
     return G.Reference(z=z_ref, psi=psi, vz=vz_ref), psi, r
 
 
@@ -151,7 +168,7 @@ def controller(gains: G.GuidanceGains, eq5: str = "range"):
         phase = jnp.where(begin, APPROACH, phase)
         phase = jnp.where((phase == APPROACH) & (h <= plan.flare_height), FLARE, phase)
         phase = jnp.where((phase == FLARE) & (h <= plan.ground_height), GROUND, phase)
-        ref, psi, _ = reference(plan, lstate, com, phase)
+        ref, psi, _ = reference(plan, lstate, com, phase, state.data.time)
         g = _phase_gains(gains, plan, phase)
         params, gstate = G.command(bird, state, gstate, ref, g)
         # Delta is latched per wingbeat: a phase change cuts it at once where the phase asks 0.

@@ -1,0 +1,142 @@
+"""Batched random search of the landing plan (``cosine.landing.LandingPlan``) over several start
+cases at once: every candidate plan is flown on every case as one member of one vmapped MJX
+flight with contact (``landing.fly_landings``), scored on the landing figures of
+``landing.landing_metrics``, and the next round samples around the best so far with a smaller
+spread.
+
+python experiments/landing_search.py --out runs/landing_search --rounds 8 --candidates 16
+
+Writes ``rounds.json`` (every candidate's plan fields, per-case figures and cost) and prints the
+best plan. The cost of a case is the largest of its figures over the goal's bounds (touchdown
+error / 2 m, horizontal speed / 3 m/s, vertical speed / 1 m/s, roll at contact / 20 deg, final
+roll / 20 deg), plus 1 if a wing touched; a case that never touched down or went below the ground
+costs 10. A candidate's cost is its worst case plus the mean of its cases.
+"""
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+
+from mjx_bird import landing, model, writers
+from mjx_bird.cosine import landing as L
+from mjx_bird.morphology import seagull_vehicle
+
+#: name -> (target (x, y, z) m, cruise altitude m), as experiments/landing.py (ground targets)
+CASES = {
+    "ground": ((200.0, 0.0, 0.0), 10.0),
+    "lateral_20m": ((200.0, 20.0, 0.0), 10.0),
+    "higher_5m": ((200.0, 0.0, 0.0), 15.0),
+    "lower_2m": ((200.0, 0.0, 0.0), 8.0),
+}
+#: Searched plan fields: (low, high) bounds; the spread of a round is a fraction of the range.
+SPACE = {
+    "lead": (0.0, 15.0),
+    "flare_height": (1.0, 5.0),
+    "ground_height": (0.05, 0.6),
+    "v_approach": (5.0, 7.5),
+    "theta_approach": (-0.15, 0.15),
+    "k_zt_approach": (0.0, 0.2),
+    "k_z_approach": (0.0, 0.15),
+    "k_v_approach": (0.0, 0.4),
+    "theta_flare": (0.1, 0.9),
+    "tau_flare": (0.05, 1.0),
+    "hold_height": (0.1, 1.5),
+    "k_zt_flare": (0.0, 3.0),
+    "dihedral_ground": (0.0, 0.8),
+    "roll_flare": (-1.0, 1.0),
+    "climb_rate": (0.2, 1.5),
+    "climb_after": (2.0, 10.0),
+}
+
+
+def case_cost(m: dict, failed: bool) -> float:
+    if failed or not m.get("touched_down"):
+        return 10.0
+    c = max(
+        m["touchdown_error_m"] / landing.GOAL["error_m"],
+        m["v_horizontal_m_s"] / landing.GOAL["v_horizontal_m_s"],
+        abs(m["v_vertical_m_s"]) / landing.GOAL["v_vertical_m_s"],
+        abs(m["roll_deg"]) / landing.GOAL["roll_deg"],
+        abs(m["final_roll_deg"]) / landing.GOAL["roll_deg"],
+    )
+    return float(c + (1.0 if m["wing_contact"] else 0.0))
+
+
+def evaluate(bird, mj, plans: list[dict]) -> list[dict]:
+    """Fly every plan on every case (one batched flight); per plan its cases' figures and cost."""
+    members, keys = [], []
+    for i, p in enumerate(plans):
+        for name, (target, cruise_z) in CASES.items():
+            members.append(
+                L.LandingPlan(
+                    target=np.asarray(target, np.float32),
+                    cruise_z=cruise_z,
+                    release_z=bird.morph.perch_height,
+                    **p,
+                )
+            )
+            keys.append((i, name))
+    rec, fail, _ = landing.fly_landings(bird, landing.stack_plans(members))
+    weight = float(np.sum(mj.body_mass)) * bird.physics.gravity
+    out = [{"plan": p, "cases": {}} for p in plans]
+    for j, (i, name) in enumerate(keys):
+        r = {k: v[j] for k, v in rec.items()}
+        failed = int(fail[j]) != 0
+        m = {} if failed else landing.landing_metrics(mj, r, CASES[name][0], bird.dt, weight)
+        m = {k: v for k, v in m.items() if not isinstance(v, list)}
+        m["failed"] = failed
+        m["cost"] = case_cost(m, failed)
+        out[i]["cases"][name] = m
+    for o in out:
+        costs = [c["cost"] for c in o["cases"].values()]
+        o["cost"] = float(max(costs) + np.mean(costs))
+    return out
+
+
+def sample(rng, best: dict, spread: float) -> dict:
+    p = {}
+    for k, (lo, hi) in SPACE.items():
+        p[k] = float(np.clip(best[k] + spread * (hi - lo) * rng.normal(), lo, hi))
+    return p
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--out", default="runs/landing_search")
+    ap.add_argument("--rounds", type=int, default=8)
+    ap.add_argument("--candidates", type=int, default=16)
+    ap.add_argument("--spread", type=float, default=0.15, help="first round's spread (of range)")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+    c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
+    defaults = L.LandingPlan(target=np.zeros(3, np.float32))
+    best = {k: float(getattr(defaults, k)) for k in SPACE}
+    rng = np.random.default_rng(args.seed)
+    history = []
+    t0 = time.time()
+    best_row = None
+    for r in range(args.rounds):
+        spread = args.spread * 0.7**r
+        plans = [best] + [sample(rng, best, spread) for _ in range(args.candidates - 1)]
+        rows = evaluate(c.bird, c.mj, plans)
+        for row in rows:
+            row["round"] = r
+        history += rows
+        top = min(rows, key=lambda row: row["cost"])
+        if best_row is None or top["cost"] < best_row["cost"]:
+            best_row, best = top, top["plan"]
+        summary = {
+            n: f"{m.get('touchdown_error_m', float('nan')):.2f} m, "
+            f"{m.get('speed_m_s', float('nan')):.2f} m/s, roll {m.get('roll_deg', float('nan')):.1f}"
+            for n, m in best_row["cases"].items()
+        }
+        print(f"round {r}: best cost {best_row['cost']:.3f} ({time.time() - t0:.0f} s) {summary}")
+        writers.write_json(
+            os.path.join(args.out, "rounds.json"),
+            {"cases": CASES, "space": SPACE, "rounds": history, "best": best_row},
+        )
+    print(json.dumps(best, indent=1))
