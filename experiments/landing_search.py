@@ -41,6 +41,8 @@ SPACE = {
     "k_zt_approach": (0.0, 0.2),
     "k_z_approach": (0.0, 0.15),
     "k_v_approach": (0.0, 0.4),
+    "delta_min_approach": (0.0, 0.4),
+    "delta_flare": (0.0, 0.3),
     "theta_flare": (0.1, 0.9),
     "tau_flare": (0.05, 1.0),
     "hold_height": (0.1, 1.5),
@@ -110,11 +112,19 @@ if __name__ == "__main__":
     ap.add_argument("--candidates", type=int, default=16)
     ap.add_argument("--spread", type=float, default=0.15, help="first round's spread (of range)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--start",
+        default="{}",
+        help="JSON of plan fields to start from instead of the defaults, e.g. "
+        "'{\"delta_min_approach\": 0.15}' (the wings keep flapping, and the yaw loop its "
+        "authority, on the glide slope)",
+    )
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
     defaults = L.LandingPlan(target=np.zeros(3, np.float32))
     best = {k: float(getattr(defaults, k)) for k in SPACE}
+    best.update(json.loads(args.start))
     rng = np.random.default_rng(args.seed)
     history = []
     t0 = time.time()
