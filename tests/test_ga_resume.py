@@ -10,38 +10,25 @@ import sys
 import time
 
 import numpy as np
-import pytest
 
-from mjx_bird import model, record, sim
-from mjx_bird.cosine.generator import CosineParams
-from mjx_bird.executables import compiled
-from mjx_bird.ga import checkpoint, search
+from mjx_bird import record
+from mjx_bird.ga import checkpoint
 
-P, G, N_DEG = 8, 3, 4  # as tests/test_ga.py
-DELTA = 0.3
-
-
-@pytest.fixture(scope="module")
-def bird():
-    return model.build().bird
+P, G = 8, 3  # as tests/test_ga.py
+#: The targets: the perch height, straight ahead at the start speed of ``mjx-bird ga`` (7 m/s),
+#: one per degree (1/540 s at 1.5 Hz). The test compares two runs of the same search; any
+#: reachable targets serve, and these need no compilation in the test process.
+SPEED, DT, Z0 = 7.0, 1.0 / 540.0, 10.0
 
 
-@pytest.fixture(scope="module")
-def reference(bird):
-    qvel = np.zeros(bird.mx.nv)
-    qvel[0] = 7.0
-    start = sim.init(bird, qvel=qvel)
-    exe, _ = compiled(search.reference, {"n_degrees": N_DEG}, bird, start, CosineParams.make(DELTA))
-    return exe(bird, start, CosineParams.make(DELTA))
-
-
-def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference, bird):
+def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     """A run killed with SIGKILL mid-search and resumed from its folder ends with the same
     per-degree results and the same committed record as an uninterrupted run."""
     n = 300
     wp = tmp_path / "wp.csv"
-    pos = np.asarray(reference.positions)
-    np.savetxt(wp, np.repeat(pos, n // N_DEG, axis=0), delimiter=",", header="x,y,z")
+    k = np.arange(1, n + 1)
+    pos = np.stack([SPEED * DT * k, np.zeros(n), np.full(n, Z0)], axis=1)
+    np.savetxt(wp, pos, delimiter=",", header="x,y,z")
     flags = [
         "--population",
         str(P),
