@@ -29,19 +29,34 @@ from mjx_bird import model, sim
 from mjx_bird.aero import aero
 from mjx_bird.cosine.generator import CosineParams, cosine_controller
 
-# The command-line subprocesses the tests start share one persistent compilation cache, in a
-# fresh temporary folder (removed at exit; with pytest-xdist the main process makes it and its
-# workers, started after with its environment, share it): a later subprocess loads what an
-# earlier one compiled, as the command line does for a user. The test processes themselves keep
-# it off (``_release_compiled_programs``): an executable serialised by a process that had
-# compiled hundreds of programs before it could lack a kernel it shared with them ("Function ...
-# not found" when run). tests/test_cli.py checks the cache itself in a folder of its own.
+# Every process of the session shares one persistent compilation cache, in a fresh temporary
+# folder (removed at exit; with pytest-xdist the main process makes it and its workers, started
+# after with its environment, share it): a program one test module or worker compiled is loaded,
+# not compiled again, by a later module, by the other worker, and by the command-line
+# subprocesses the tests start (which also keep whole executables there, as the command line does
+# for a user). The test processes use JAX's cache only, never the executable store
+# (``_release_compiled_programs``): a program is written once, by the process that compiled it.
+# tests/test_cli.py and tests/test_executable_store.py check both in folders of their own.
 _SESSION_CACHE = os.environ.get("MJX_BIRD_TEST_CACHE")
 if not _SESSION_CACHE:
     _SESSION_CACHE = tempfile.mkdtemp(prefix="mjx_bird_test_xla_")
     os.environ["MJX_BIRD_TEST_CACHE"] = _SESSION_CACHE
     atexit.register(shutil.rmtree, _SESSION_CACHE, True)
 os.environ["MJX_BIRD_CACHE"] = _SESSION_CACHE
+# Before the first compilation: JAX decides once per process whether it uses the cache.
+jax.config.update("jax_compilation_cache_dir", _SESSION_CACHE)
+#: What the cache saved the test processes: one line per hit, "seconds" (``jax.monitoring``),
+#: summed in the terminal summary.
+_SAVED_LOG = os.path.join(_SESSION_CACHE, f"saved-{os.getpid()}.txt")
+
+
+def _log_saved_compile_time(event: str, seconds: float, **_) -> None:
+    if event == "/jax/compilation_cache/compile_time_saved_sec":
+        with open(_SAVED_LOG, "a") as f:
+            f.write(f"{seconds:.3f}\n")
+
+
+jax.monitoring.register_event_duration_secs_listener(_log_saved_compile_time)
 
 #: Steps of the aero-off PD rollout (tests 1, 5, 12): 300 steps = 0.56 s at dt = 1/540 s.
 N_HOLD = 300
@@ -71,8 +86,9 @@ def forward_velocity_state(bird, speed: float = V0) -> sim.State:
 def _release_compiled_programs(request):
     """After each test module, drop the module's compiled programs (each XLA CPU executable
     holds dozens of memory maps; a whole session kept them all and crossed the kernel's default
-    limit of 65,530 maps, which aborts XLA in the middle of a compile). In the test process
-    the persistent cache stays off: the command line run in-process finds no cache folder."""
+    limit of 65,530 maps, which aborts XLA in the middle of a compile); a later module loads
+    them from the session's cache. The command line run in-process finds no cache folder of its
+    own: its programs go through JAX's session cache, not the executable store."""
     from mjx_bird import executables
 
     executables.use_persistent_cache(None)
@@ -336,6 +352,21 @@ def pytest_sessionfinish(session):
 
 
 _BATCH_KEY = pytest.StashKey[tuple]()
+
+
+def pytest_terminal_summary(terminalreporter):
+    """How many compilations the session's cache spared the test processes, and their time."""
+    import glob
+
+    saved = []
+    for path in glob.glob(os.path.join(_SESSION_CACHE, "saved-*.txt")):
+        with open(path) as f:
+            saved += [float(line) for line in f if line.strip()]
+    if saved:
+        terminalreporter.write_line(
+            f"compilation cache: {len(saved)} programs loaded in the test processes, "
+            f"{sum(saved):.0f} s of compilation saved"
+        )
 
 
 @pytest.fixture

@@ -238,15 +238,14 @@ def search_degree(
         opt_state = opt_state.replace(step=step.astype(opt_state.step.dtype))
     carry = (opt_state, empty_best(config, sim_state), Counters.zero())
 
-    def run(c, g, of_population):
-        k = jax.random.fold_in(key, g)
-        return _step(bird, config, params, c, sim_state, desired, weights, k, of_population)
-
-    if population_based(config):  # generation 0: the carried population, if asked for
-        carry = jax.lax.cond(evaluate_first, lambda c: run(c, 0, True), lambda c: c, carry)
     rule = stop_rule(config)
     good_enough = jnp.asarray(rule[0] if good_enough is None else good_enough, jnp.float32)
     min_generations = jnp.asarray(rule[1] if min_generations is None else min_generations)
+    # Generation 0 evaluates the carried population (population-based optimisers, if asked
+    # for); it is the loop's first pass rather than a ``lax.cond`` of its own, so the degree
+    # holds one copy of the batched population step, not two (half its compile time).
+    first = jnp.int32(0) if population_based(config) else jnp.int32(1)
+    g0 = jnp.where(evaluate_first, first, jnp.int32(1))
 
     def more(loop):
         g, (_, best, _) = loop
@@ -254,9 +253,11 @@ def search_degree(
 
     def body(loop):
         g, c = loop
-        return g + 1, run(c, g, False)
+        k = jax.random.fold_in(key, g)
+        c = _step(bird, config, params, c, sim_state, desired, weights, k, g == 0)
+        return g + 1, c
 
-    _, (opt_state, best, counts) = jax.lax.while_loop(more, body, (jnp.int32(1), carry))
+    _, (opt_state, best, counts) = jax.lax.while_loop(more, body, (g0, carry))
     state, records = commit(bird, sim_state, best.genes)
     com = sim.mass_centre_of(bird, state.data)
     return opt_state, state, DegreeResult(best.fitness, best.genes, com, counts, records)
