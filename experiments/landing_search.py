@@ -51,12 +51,24 @@ SPACE = {
     "roll_flare": (-1.0, 1.0),
     "climb_rate": (0.2, 1.5),
     "climb_after": (2.0, 10.0),
+    "level_run": (0.0, 60.0),
+    "heading_approach": (0.2, 1.5),
+    "floor_height": (0.0, 3.0),
+    "flare_to_go": (0.0, 25.0),
 }
 
 
-def case_cost(m: dict, failed: bool) -> float:
+def case_cost(m: dict, failed: bool, bounds: str = "goal") -> float:
     if failed or not m.get("touched_down"):
         return 10.0
+    if bounds == "resolve":  # within 5 m, at most 4.5 m/s, |roll| < 20 deg at contact
+        return float(
+            max(
+                m["touchdown_error_m"] / landing.RESOLVE["error_m"],
+                m["speed_m_s"] / landing.RESOLVE["speed_m_s"],
+                abs(m["roll_deg"]) / landing.GOAL["roll_deg"],
+            )
+        )
     c = max(
         m["touchdown_error_m"] / landing.GOAL["error_m"],
         m["v_horizontal_m_s"] / landing.GOAL["v_horizontal_m_s"],
@@ -67,7 +79,7 @@ def case_cost(m: dict, failed: bool) -> float:
     return float(c + (1.0 if m["wing_contact"] else 0.0))
 
 
-def evaluate(bird, mj, plans: list[dict]) -> list[dict]:
+def evaluate(bird, mj, plans: list[dict], fixed: dict, bounds: str = "goal") -> list[dict]:
     """Fly every plan on every case (one batched flight); per plan its cases' figures and cost."""
     members, keys = [], []
     for i, p in enumerate(plans):
@@ -77,7 +89,7 @@ def evaluate(bird, mj, plans: list[dict]) -> list[dict]:
                     target=np.asarray(target, np.float32),
                     cruise_z=cruise_z,
                     release_z=bird.morph.perch_height,
-                    **p,
+                    **{**fixed, **p},
                 )
             )
             keys.append((i, name))
@@ -90,7 +102,7 @@ def evaluate(bird, mj, plans: list[dict]) -> list[dict]:
         m = {} if failed else landing.landing_metrics(mj, r, CASES[name][0], bird.dt, weight)
         m = {k: v for k, v in m.items() if not isinstance(v, list)}
         m["failed"] = failed
-        m["cost"] = case_cost(m, failed)
+        m["cost"] = case_cost(m, failed, bounds)
         out[i]["cases"][name] = m
     for o in out:
         costs = [c["cost"] for c in o["cases"].values()]
@@ -98,9 +110,9 @@ def evaluate(bird, mj, plans: list[dict]) -> list[dict]:
     return out
 
 
-def sample(rng, best: dict, spread: float) -> dict:
+def sample(rng, best: dict, spread: float, space: dict) -> dict:
     p = {}
-    for k, (lo, hi) in SPACE.items():
+    for k, (lo, hi) in space.items():
         p[k] = float(np.clip(best[k] + spread * (hi - lo) * rng.normal(), lo, hi))
     return p
 
@@ -119,20 +131,35 @@ if __name__ == "__main__":
         "'{\"delta_min_approach\": 0.15}' (the wings keep flapping, and the yaw loop its "
         "authority, on the glide slope)",
     )
+    ap.add_argument(
+        "--fix",
+        default="{}",
+        help="JSON of plan fields held at these values and not searched, e.g. "
+        "'{\"floor_height\": 0.0}'",
+    )
+    ap.add_argument(
+        "--cost",
+        choices=("goal", "resolve"),
+        default="goal",
+        help="bounds the figures are scored against: the goal's or the resolve's (5 m, "
+        "4.5 m/s total, roll 20 deg)",
+    )
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
     defaults = L.LandingPlan(target=np.zeros(3, np.float32))
-    best = {k: float(getattr(defaults, k)) for k in SPACE}
-    best.update(json.loads(args.start))
+    fixed = json.loads(args.fix)
+    space = {k: v for k, v in SPACE.items() if k not in fixed}
+    best = {k: float(getattr(defaults, k)) for k in space}
+    best.update({k: v for k, v in json.loads(args.start).items() if k in space})
     rng = np.random.default_rng(args.seed)
     history = []
     t0 = time.time()
     best_row = None
     for r in range(args.rounds):
         spread = args.spread * 0.7**r
-        plans = [best] + [sample(rng, best, spread) for _ in range(args.candidates - 1)]
-        rows = evaluate(c.bird, c.mj, plans)
+        plans = [best] + [sample(rng, best, spread, space) for _ in range(args.candidates - 1)]
+        rows = evaluate(c.bird, c.mj, plans, fixed, args.cost)
         for row in rows:
             row["round"] = r
         history += rows
@@ -147,6 +174,13 @@ if __name__ == "__main__":
         print(f"round {r}: best cost {best_row['cost']:.3f} ({time.time() - t0:.0f} s) {summary}")
         writers.write_json(
             os.path.join(args.out, "rounds.json"),
-            {"cases": CASES, "space": SPACE, "rounds": history, "best": best_row},
+            {
+                "cases": CASES,
+                "space": space,
+                "fixed": fixed,
+                "cost": args.cost,
+                "rounds": history,
+                "best": best_row,
+            },
         )
-    print(json.dumps(best, indent=1))
+    print(json.dumps({**fixed, **best}, indent=1))

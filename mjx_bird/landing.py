@@ -127,8 +127,9 @@ def fly_landings(
     field with a leading member axis; ``stack_plans``), all released from the perch.
 
     Returns (records, fail, fail_time): records ``KEEP`` with a leading member axis (NumPy; a
-    member's records after its failure mean nothing), each member's failure code (``sim.OK``)
-    and time. ``seconds``: default the longest ``flight_seconds`` of the targets."""
+    member's records after its failure mean nothing; the flight stops early once every member
+    failed), each member's failure code (``sim.OK``) and time. ``seconds``: default the longest
+    ``flight_seconds`` of the targets."""
     if not bird.physics.contact:
         raise ValueError("fly_landings needs a model with contact (Physics(contact=True))")
     gains = gains or G.GuidanceGains()
@@ -138,15 +139,13 @@ def fly_landings(
     bcast = lambda x: jnp.broadcast_to(jnp.asarray(x), (n,) + jnp.shape(x))  # noqa: E731
     state = jax.tree.map(bcast, sim.init(bird))
     cstate = jax.vmap(L.init_state)(jax_plan(plans))
+
+    def run(take, state, cstate):
+        return _landings_chunk(take, gains)(bird, state, cstate)
+
     n_total = int(round(seconds / bird.dt))
-    n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
-    out, done = [], 0
-    while done < n_total:
-        take = min(n_chunk, n_total - done)  # a shorter last chunk: its own program
-        state, cstate, recs = _landings_chunk(take, gains)(bird, state, cstate)
-        out.append(jax.tree.map(np.asarray, recs))
-        done += take
-    records = {k: np.concatenate([c[k] for c in out], axis=1) for k in KEEP}
+    n_chunk = int(round(chunk_seconds / bird.dt))
+    records, state, _ = sim.population_chunks(run, state, cstate, n_total, n_chunk, KEEP)
     return records, np.asarray(state.fail), np.asarray(state.fail_time)
 
 

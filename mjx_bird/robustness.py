@@ -125,20 +125,14 @@ def fly_airs(bird, points, specs, seconds, variants=None, chunk_seconds: float =
     bcast = lambda x: jnp.broadcast_to(jnp.asarray(x), (n,) + jnp.shape(x))  # noqa: E731
     state = jax.tree.map(bcast, sim.init(bird))
     cstate = jax.tree.map(bcast, (G.init_guidance(), jnp.asarray(0, jnp.int32)))
-    n_total = int(round(seconds / bird.dt))
-    n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
     pts = np.asarray(points, np.float32)
-    out, done = [], 0
-    while done < n_total:
-        # a shorter last chunk is a program of its own length: no member flies past `seconds`
-        take = min(n_chunk, n_total - done)
-        fn = _batched_chunk(bird, pts, take)
-        state, cstate, recs = fn(bird, state, cstate, air, gains, fgains)
-        out.append({k: np.asarray(recs[k]) for k in KEEP if k in recs})
-        done += take
-        if np.all(np.asarray(state.fail) != sim.OK):
-            break
-    records = {k: np.concatenate([c[k] for c in out], axis=1) for k in out[0]}
+
+    def run(take, state, cstate):
+        return _batched_chunk(bird, pts, take)(bird, state, cstate, air, gains, fgains)
+
+    n_total = int(round(seconds / bird.dt))
+    n_chunk = int(round(chunk_seconds / bird.dt))
+    records, state, _ = sim.population_chunks(run, state, cstate, n_total, n_chunk, KEEP)
     return records, np.asarray(state.fail), np.asarray(state.fail_time)
 
 

@@ -423,5 +423,26 @@ def simulate(
     return state, cstate, records
 
 
+def population_chunks(run_chunk, state, cstate, n_steps: int, chunk_steps: int, keep=None):
+    """Advance a population (every leaf of ``state`` and ``cstate`` with a leading member axis)
+    ``n_steps`` steps by ``run_chunk(n, state, cstate) -> (state, cstate, records)`` in chunks of
+    ``chunk_steps`` (the last, if shorter, a program of its own length: no member flies past
+    ``n_steps``), stopping early once every member has failed.
+
+    Returns (records, state, cstate): the records named in ``keep`` (default all) as NumPy
+    arrays (member, step, ...) concatenated over the chunks flown."""
+    chunk_steps = max(1, min(n_steps, int(chunk_steps)))
+    out, done = [], 0
+    while done < n_steps:
+        take = min(chunk_steps, n_steps - done)
+        state, cstate, recs = run_chunk(take, state, cstate)
+        out.append({k: np.asarray(v) for k, v in recs.items() if keep is None or k in keep})
+        done += take
+        if np.all(np.asarray(state.fail) != OK):
+            break
+    records = {k: np.concatenate([c[k] for c in out], axis=1) for k in out[0]}
+    return records, state, cstate
+
+
 def _concat(chunks: list[dict]) -> dict:
     return {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}

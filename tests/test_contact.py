@@ -257,3 +257,35 @@ def test_cruise_altitude_ramps_from_the_release_height_by_hand():
     # 2 m down: -0.5 m/s until 8 m at t = 8 s
     assert at(8.0, 6.0) == pytest.approx((9.0, -0.5), abs=1e-6)
     assert at(8.0, 9.0) == pytest.approx((8.0, 0.0), abs=1e-6)
+
+
+def test_approach_level_run_and_floor_by_hand():
+    """The approach's altitude reference (``cosine.landing.reference``) on a ground target at
+    x = 200 m from a 10 m cruise, the approach begun at x = 100 m with lead 5 m: the default
+    slope, a 35 m level run before it, and a 1 m floor under it."""
+    from mjx_bird.cosine import landing as L
+
+    lstate = L.LandingState(
+        phase=jnp.asarray(L.APPROACH), psi_ref=jnp.asarray(0.0), start=jnp.asarray([100.0, 0.0])
+    )
+
+    def ref(x, **kw):
+        plan = L.LandingPlan(
+            target=jnp.asarray([200.0, 0.0, 0.0]), cruise_z=10.0, lead=5.0, v_approach=6.0, **kw
+        )
+        com = jnp.asarray([x, 0.0, 9.0])
+        r, _, _ = L.reference(plan, lstate, com, L.APPROACH)
+        return float(r.z), float(r.vz)
+
+    # default: 10 m over the 95 m from x = 100 to x = 195, at 6 m/s along it
+    slope = 10.0 / 95.0
+    assert ref(100.0) == pytest.approx((10.0, -6.0 * slope), rel=1e-5)
+    assert ref(147.5) == pytest.approx((5.0, -6.0 * slope), abs=1e-4)
+    # a level run of 35 m: 10 m and no descent to x = 135, then 10 m over the 60 m left
+    assert ref(120.0, level_run=35.0) == pytest.approx((10.0, 0.0), abs=1e-5)
+    assert ref(165.0, level_run=35.0) == pytest.approx((5.0, -1.0), abs=1e-4)
+    # a floor 1 m up: the default slope above it, level at 1 m (no descent) once the slope is
+    # below it (x > 185.5), and the flare by distance, not height, is the controller's
+    assert ref(147.5, floor_height=1.0) == pytest.approx(ref(147.5), abs=1e-6)
+    assert ref(190.0, floor_height=1.0) == pytest.approx((1.0, 0.0), abs=1e-6)
+    assert ref(190.0)[0] == pytest.approx(5.0 * slope, abs=1e-4)

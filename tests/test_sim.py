@@ -458,3 +458,31 @@ def test_step_keeps_state_dtypes_under_x64():
         in_dtypes = [x.dtype for x in jax.tree.leaves(s0)]
         out_dtypes = [x.dtype for x in jax.tree.leaves(out)]
     assert in_dtypes == out_dtypes
+
+
+def test_population_chunks_fly_exactly_the_steps_and_stop_when_all_failed():
+    """``sim.population_chunks``: chunks of the asked length and a shorter last one, records in
+    step order along axis 1, only the kept fields, and no chunk after every member failed."""
+    from types import SimpleNamespace
+
+    calls = []
+
+    def run(n, state, cstate, fail_at=None):
+        start = cstate
+        calls.append(n)
+        steps = np.arange(start, start + n)
+        recs = {"step": np.tile(steps, (2, 1)), "other": np.zeros((2, n))}
+        failed = fail_at is not None and start + n >= fail_at
+        fail = np.full(2, 1 if failed else sim.OK)
+        return SimpleNamespace(fail=fail), start + n, recs
+
+    state0 = SimpleNamespace(fail=np.zeros(2, int))
+    recs, state, cstate = sim.population_chunks(run, state0, 0, 10, 4, keep=("step",))
+    assert calls == [4, 4, 2] and cstate == 10 and set(recs) == {"step"}
+    np.testing.assert_array_equal(recs["step"], np.tile(np.arange(10), (2, 1)))
+    calls.clear()
+    recs, _, cstate = sim.population_chunks(
+        lambda n, s, c: run(n, s, c, fail_at=6), state0, 0, 10, 4
+    )
+    assert calls == [4, 4] and cstate == 8 and recs["step"].shape == (2, 8)
+    assert set(recs) == {"step", "other"}

@@ -6,11 +6,14 @@ with a reference and gains that change with the phase of the landing:
 - cruise:   the heading toward the target and the altitude ``cruise_z``, reached from the
             release height ``release_z`` at ``climb_rate`` from ``climb_after`` s on (after the
             take-off dive), with the take-off and cruise gains;
-- approach: from ``approach_distance`` (horizontal, m) before the target, a straight glide slope
-            from the cruise altitude down to the target's height ``lead`` m short of it (the
-            flare floats the vehicle forward), with the approach's own speed reference and
-            energy and pitch gains;
-- flare:    latched once the mass centre is ``flare_height`` above the target: Delta held at
+- approach: from ``approach_distance`` (horizontal, m) before the target, ``level_run`` m at
+            the cruise altitude (default 0), then a straight glide slope down to the target's
+            height ``lead`` m short of it (the flare floats the vehicle forward), with the
+            approach's own speed reference and energy, pitch and heading gains; with
+            ``floor_height`` > 0 the slope levels off that high above the target and the
+            vehicle flies level, slowing, until the flare;
+- flare:    latched once the mass centre is ``flare_height`` above the target (with a floor,
+            ``flare_to_go`` m before it, horizontally): Delta held at
             ``delta_flare`` (0: the wings glide), the pitch reference ``theta_flare`` plus
             ``k_zt_flare`` per m below ``hold_height`` (the nose comes up as the speed decays and
             the vehicle sinks: the flat-plate surfaces at high incidence, lift and drag), sweep and
@@ -57,6 +60,10 @@ class LandingPlan:
     k_z_approach: float = 0.04158  # Delta per m of glide-path error
     k_v_approach: float = 0.1987  # Delta per m/s of speed deficit on the glide slope
     delta_min_approach: float = 0.0  # smallest Delta on the glide slope (0: the wings may glide)
+    level_run: float = 0.0  # m, the approach holds the cruise altitude this far before descending
+    heading_approach: float = 1.0  # the heading gain k_psi in the approach, a fraction of cruise's
+    floor_height: float = 0.0  # m above the target: > 0, the glide slope levels off there ...
+    flare_to_go: float = 0.0  # m: ... and the flare starts this far before the target
     theta_flare: float = 0.5542  # rad, pitch reference in the flare
     tau_flare: float = 0.268  # s, filter on the pitch reference in the flare
     delta_flare: float = 0.0  # Delta in the flare
@@ -86,6 +93,7 @@ def _phase_gains(g: G.GuidanceGains, plan: LandingPlan, phase) -> G.GuidanceGain
         k_z=plan.k_z_approach,
         k_v=plan.k_v_approach,
         delta_min=plan.delta_min_approach,
+        k_psi=g.k_psi * plan.heading_approach,
     )
     hold = dict(
         delta_min=plan.delta_flare,
@@ -141,15 +149,23 @@ def reference(plan: LandingPlan, lstate: LandingState, com, phase, t=0.0):
     dxy = plan.target[:2] - com[:2]
     r = jnp.linalg.norm(dxy)
     psi = jnp.where(r > 8.0, jnp.arctan2(dxy[1], dxy[0]), lstate.psi_ref)
-    run = jnp.maximum(plan.approach_distance - plan.lead, 1.0)
+    run = jnp.maximum(plan.approach_distance - plan.lead - plan.level_run, 1.0)
     slope = (plan.cruise_z - plan.target[2]) / run
     s = to_go(plan, lstate, com)
     z_glide = plan.target[2] + slope * jnp.minimum(s - plan.lead, run)
     z_glide = jnp.maximum(z_glide, plan.target[2] - 1.0)
+    # A floor (``floor_height`` > 0): the slope levels off there and the vehicle flies level,
+    # at the approach's speed, until the flare (started by distance, ``flare_to_go``).
+    floor = plan.target[2] + plan.floor_height
+    on_floor = (plan.floor_height > 0.0) & (z_glide <= floor)
+    z_glide = jnp.where(on_floor, floor, z_glide)
+    # The level part of the approach (``level_run`` > 0): the cruise altitude at the approach's
+    # speed and gains, where the vehicle slows before it descends.
+    level = (plan.level_run > 0.0) & (s - plan.lead > run)
     z_cruise, vz_cruise = cruise_altitude(plan, t)
     z_ref = jnp.where(phase == CRUISE, z_cruise, z_glide)
     z_ref = jnp.where(phase >= FLARE, plan.target[2] + plan.hold_height, z_ref)
-    vz_ref = jnp.where(phase == APPROACH, -slope * plan.v_approach, 0.0)
+    vz_ref = jnp.where((phase == APPROACH) & ~level & ~on_floor, -slope * plan.v_approach, 0.0)
     vz_ref = jnp.where(phase == CRUISE, vz_cruise, vz_ref)
     return G.Reference(z=z_ref, psi=psi, vz=vz_ref), psi, r
 
@@ -166,7 +182,12 @@ def controller(gains: G.GuidanceGains, eq5: str = "range"):
         begin = (phase == CRUISE) & (r <= plan.approach_distance)
         lstate = lstate.replace(start=jnp.where(begin, com[:2], lstate.start))
         phase = jnp.where(begin, APPROACH, phase)
-        phase = jnp.where((phase == APPROACH) & (h <= plan.flare_height), FLARE, phase)
+        flare = jnp.where(
+            plan.floor_height > 0.0,
+            to_go(plan, lstate, com) <= plan.flare_to_go,
+            h <= plan.flare_height,
+        )
+        phase = jnp.where((phase == APPROACH) & flare, FLARE, phase)
         phase = jnp.where((phase == FLARE) & (h <= plan.ground_height), GROUND, phase)
         ref, psi, _ = reference(plan, lstate, com, phase, state.data.time)
         g = _phase_gains(gains, plan, phase)
