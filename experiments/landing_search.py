@@ -53,6 +53,7 @@ SPACE = {
     "climb_after": (2.0, 10.0),
     "level_run": (0.0, 60.0),
     "heading_approach": (0.2, 1.5),
+    "k_vt_approach": (0.0, 0.4),
     "floor_height": (0.0, 3.0),
     "flare_to_go": (0.0, 25.0),
 }

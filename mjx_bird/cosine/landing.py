@@ -62,6 +62,7 @@ class LandingPlan:
     delta_min_approach: float = 0.0  # smallest Delta on the glide slope (0: the wings may glide)
     level_run: float = 0.0  # m, the approach holds the cruise altitude this far before descending
     heading_approach: float = 1.0  # the heading gain k_psi in the approach, a fraction of cruise's
+    k_vt_approach: float = 0.0  # rad of pitch reference per m/s over v_approach, added to k_vt
     floor_height: float = 0.0  # m above the target: > 0, the glide slope levels off there ...
     flare_to_go: float = 0.0  # m: ... and the flare starts this far before the target
     theta_flare: float = 0.5542  # rad, pitch reference in the flare
@@ -94,6 +95,7 @@ def _phase_gains(g: G.GuidanceGains, plan: LandingPlan, phase) -> G.GuidanceGain
         k_v=plan.k_v_approach,
         delta_min=plan.delta_min_approach,
         k_psi=g.k_psi * plan.heading_approach,
+        k_vt=g.k_vt + plan.k_vt_approach,  # a glider's speed hold: nose up when fast
     )
     hold = dict(
         delta_min=plan.delta_flare,
