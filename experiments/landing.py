@@ -33,7 +33,14 @@ if __name__ == "__main__":
     ap.add_argument("--out", default="docs/results/landing")
     ap.add_argument("--runs", default="runs/landing")
     ap.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES))
+    ap.add_argument(
+        "--plan",
+        default="{}",
+        help="JSON of LandingPlan fields over the defaults (e.g. a plan experiments/"
+        "landing_search.py found), flown on every case",
+    )
     args = ap.parse_args()
+    overrides = json.loads(args.plan)
     rows = {}
     built = {}
     for name in args.cases:
@@ -51,6 +58,7 @@ if __name__ == "__main__":
                 target,
                 perch=perch,
                 cruise_z=cruise_z,
+                plan_overrides=overrides or None,
                 out_dir=os.path.join(args.runs, name),
                 progress=False,
             )
