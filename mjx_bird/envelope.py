@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import pennycuick, power, sim
+from mjx_bird import pennycuick, power, pytree, sim
 from mjx_bird.cosine import guidance as G
 from mjx_bird.frames import euler_rpy
 from mjx_bird.model import wing_geometry
@@ -65,9 +65,7 @@ def _chunk_fn(bird, n_steps: int, switched: bool = False, ref=None):
 
 def population_switch(switch: G.GaitSwitch, n: int) -> G.GaitSwitch:
     """``switch`` shared by n members: every leaf with a leading member axis of n."""
-    return jax.tree.map(
-        lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float32), (n, *jnp.shape(x))), switch
-    )
+    return pytree.broadcast(jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), switch), n)
 
 
 def fly_population(
@@ -96,10 +94,8 @@ def fly_population(
     chunks = int(np.ceil(cfg.seconds / (n_chunk * bird.dt)))
     fn = _chunk_fn(bird, n_chunk, switch is not None, ref)
     sw = switch if switch is None or per_member else population_switch(switch, n)
-    s0 = sim.init(bird)
-    state = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *jnp.shape(x))), s0)
-    c0 = G.init_controller(switch, gait)
-    cstate = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *jnp.shape(x))), c0)
+    state = pytree.broadcast(sim.init(bird), n)
+    cstate = pytree.broadcast(G.init_controller(switch, gait), n)
     if rstate is not None:
         cstate = (cstate[0], rstate, *cstate[2:])
     com, time = [], []

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import runinfo, sim, writers
+from mjx_bird import pytree, runinfo, sim, writers
 from mjx_bird.contact import contact_forces_c, wing_clearance
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine import landing as L
@@ -136,8 +136,7 @@ def fly_landings(
     targets = np.asarray(plans.target)
     n = len(targets)
     seconds = seconds or max(flight_seconds(t) for t in targets)
-    bcast = lambda x: jnp.broadcast_to(jnp.asarray(x), (n,) + jnp.shape(x))  # noqa: E731
-    state = jax.tree.map(bcast, sim.init(bird))
+    state = pytree.broadcast(sim.init(bird), n)
     cstate = jax.vmap(L.init_state)(jax_plan(plans))
 
     def run(take, state, cstate):

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import flight, paths, sim, writers
+from mjx_bird import flight, paths, pytree, sim, writers
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine.follower import FollowerGains, path_follower
 from mjx_bird.executables import cached_jit
@@ -122,9 +122,8 @@ def fly_airs(bird, points, specs, seconds, variants=None, chunk_seconds: float =
     gains = G.batched_gains(G.GuidanceGains, variants)
     fgains = G.batched_gains(FollowerGains, variants)
     air = population(specs)
-    bcast = lambda x: jnp.broadcast_to(jnp.asarray(x), (n,) + jnp.shape(x))  # noqa: E731
-    state = jax.tree.map(bcast, sim.init(bird))
-    cstate = jax.tree.map(bcast, (G.init_guidance(), jnp.asarray(0, jnp.int32)))
+    state = pytree.broadcast(sim.init(bird), n)
+    cstate = pytree.broadcast((G.init_guidance(), jnp.asarray(0, jnp.int32)), n)
     pts = np.asarray(points, np.float32)
 
     def run(take, state, cstate):
