@@ -1,11 +1,15 @@
-"""Fly paths under gain variants of the guidance (each variant one member of one batched flight
-per path) in still air or in one of the robustness report's air conditions; print mean / max
-3D error per path and variant ("X": crashed).
+"""Fly paths under gain variants of the guidance in still air or in the robustness report's air
+conditions: per path, every variant under every condition is one member of one batched flight.
+Prints mean / max 3D error and points reached per path, condition and variant ("X" and the
+time: crashed; "ok": every point reached in order, no crash, joints inside their stops).
+
+A variant is a dict of ``GuidanceGains`` and ``FollowerGains`` fields over the defaults, and
+optionally ``frequency`` (the wingbeat frequency, Hz, from the release).
 
     python experiments/guidance_trials.py --variants docs/results/robustness/trials/v9.json \
         --paths descending_turn s_curve helix turn_left turn_right straight_climb combined
     python experiments/guidance_trials.py --variants FILE.json --paths combined \
-        --condition light_turbulence_s2 still
+        --condition still light_turbulence_s3 light_turbulence_s4 --seeds 3 4
 """
 
 import argparse
@@ -20,20 +24,40 @@ if __name__ == "__main__":
     ap.add_argument(
         "--condition", nargs="*", default=["still"], help="robustness condition names or 'still'"
     )
+    ap.add_argument(
+        "--seeds", type=int, nargs="*", default=list(robustness.SEEDS), help="turbulence seeds"
+    )
+    ap.add_argument("--json", default=None, help="also write every case's metrics here")
     a = ap.parse_args()
     variants = json.load(open(a.variants))
     bird = model.build().bird
     z0 = bird.morph.perch_height
     known = dict(paths.report_paths(z0))
     rows = {i: [] for i in range(len(variants))}
+    cases = []
     for name in a.paths:
         pts = known[name]
-        for cond in a.condition:
-            still = cond == "still"
-            spec = None if still else robustness.conditions(pts, z0)[cond]
-            for i, m in enumerate(robustness.gain_trials(bird, pts, variants, spec)):
-                tag = name if still else f"{name}/{cond}"
-                crash = "X" if m["crashed"] else ""
-                rows[i].append(f"{tag} {m['mean_error_3d_m']:.3f}/{m['max_error_3d_m']:.3f}{crash}")
+        conds = robustness.conditions(pts, z0, tuple(a.seeds))
+        members = [(i, c) for i in range(len(variants)) for c in a.condition]
+        specs = [conds[c] for _, c in members]
+        seconds = robustness.paths_seconds(z0, pts, specs)
+        rec, fail, ft = robustness.fly_airs(
+            bird, pts, specs, seconds, [variants[i] for i, _ in members]
+        )
+        for j, (i, cond) in enumerate(members):
+            r = {k: v[j] for k, v in rec.items()}
+            m = robustness.case_metrics(bird, pts, r, int(fail[j]), float(ft[j]))
+            m.pop("_metrics")
+            tag = name if cond == "still" else f"{name}/{cond}"
+            crash = f"X{m['crash_time_s']:.0f}" if m["crashed"] else ""
+            ok = " ok" if m["ok"] else ""
+            rows[i].append(
+                f"{tag} {m['mean_error_3d_m']:.3f}/{m['max_error_3d_m']:.3f} "
+                f"{m['n_reached']}/{m['n_points']}{crash}{ok}"
+            )
+            cases.append({"path": name, "condition": cond, "variant": variants[i], **m})
     for i, v in enumerate(variants):
         print(json.dumps(v), "|", " | ".join(rows[i]))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(cases, f, indent=1)

@@ -2,9 +2,12 @@
 (still air, a 3 m/s crosswind, a 2 m/s vertical and a 3 m/s lateral 1 - cosine gust met mid-turn,
 light and moderate Dryden turbulence at three seeds), every condition of a path one member of
 one batched flight; write table.md / table.csv / table.json, one figure per path and the air of
-every case (airs/PATH__CONDITION.json, for ``mjx-bird track --path PATH --air FILE``).
+every case (airs/PATH__CONDITION.json, for ``mjx-bird track --path PATH --air FILE``). In
+turbulence the vehicle flies its rough-air setting (``tracking.rough_air``), as ``mjx-bird track``
+does there; ``--calm`` flies the calm-air setting everywhere.
 
     python experiments/robustness.py --out runs/robustness
+    python experiments/robustness.py --out runs/calm --calm --only light_turbulence_s0 ...
 """
 
 import argparse
@@ -17,11 +20,16 @@ if __name__ == "__main__":
     ap.add_argument("--paths", nargs="*", default=None, help="subset of built-in paths")
     ap.add_argument("--no-generalisation", action="store_true")
     ap.add_argument("--seeds", type=int, nargs="*", default=list(robustness.SEEDS))
+    ap.add_argument("--calm", action="store_true", help="the calm-air setting in turbulence too")
+    ap.add_argument("--only", nargs="*", default=None, help="fly only these conditions")
     a = ap.parse_args()
-    rows = robustness.report(a.out, a.paths, not a.no_generalisation, tuple(a.seeds))
+    rows = robustness.report(
+        a.out, a.paths, not a.no_generalisation, tuple(a.seeds), rough=not a.calm, only=a.only
+    )
     for k, s in robustness.summarise(rows).items():
         print(
-            f"{k:20s} ok {s['ok']}/{s['cases']}  mean of mean {s['mean_of_mean_error_m']:.3f} m  "
+            f"{k:20s} flown {s['flown']}/{s['cases']}  ok {s['ok']}/{s['cases']}  "
+            f"mean of mean {s['mean_of_mean_error_m']:.3f} m  "
             f"worst max {s['worst_max_error_m']:.3f} m"
         )
     print(f"report: {a.out}/table.md")

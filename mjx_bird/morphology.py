@@ -224,12 +224,35 @@ class PresetFlight:
 
     flap_frequency_hz: float = 1.5
     gains: tuple[tuple[str, float], ...] = ()
+    #: What it flies with in turbulence (None: the same as in calm air).
+    rough_air: RoughAir | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class RoughAir:
+    """A preset's setting for turbulent air: a wingbeat frequency (Hz) and the guidance and path
+    follower gains (``cosine.follower.FollowerGains``) that differ from its calm-air ones, as
+    (name, value) pairs. Faster wingbeats fly faster, so a vertical gust changes the wings'
+    angle of attack less and the hands stay further from the lift's saturation."""
+
+    frequency_hz: float
+    gains: tuple[tuple[str, float], ...] = ()
+    follower: tuple[tuple[str, float], ...] = ()
 
 
 #: The flight settings of each preset (``mjx-bird fly`` and ``track`` use them for the chosen
 #: ``--morphology``; ``--frequency`` overrides the frequency).
 FLIGHT = {
-    "seagull_vehicle": PresetFlight(),
+    # In turbulence: 2 Hz (the top of the allowed range, about 10 m/s instead of 7.85 m/s), the
+    # pitch trim that holds the path's altitude at that speed, a firmer heading gain and a
+    # look-ahead scaled with the speed (docs/results/robustness: rough air).
+    "seagull_vehicle": PresetFlight(
+        rough_air=RoughAir(
+            frequency_hz=2.0,
+            gains=(("theta_trim", -0.12), ("k_psi", 0.65)),
+            follower=(("lookahead", 22.0),),
+        )
+    ),
     # Eq. (1)'s own frequency; gains by the search noted in FLIES (4 significant digits). It
     # cruises near 10 m/s with Delta ~0.6, its tail spread wide open.
     "herring_gull": PresetFlight(

@@ -87,16 +87,19 @@ def conditions(points: np.ndarray, altitude: float, seeds=SEEDS) -> dict[str, Ai
     return {k: v.validate() for k, v in out.items()}
 
 
-def _batched_chunk(bird, points, n_steps: int):
+def _batched_chunk(bird, points, n_steps: int, frequencies: bool = False):
     # The gains are traced arguments: one program flies any gains (and airs) at this batch.
+    # With ``frequencies`` each member holds the wingbeat frequency of its own state (the
+    # frequency law at k_f = 0 keeps ``State.freq``, target rates scaled by f / f0).
     def make():
         def run(bird, state, cstate, air, gains, fgains):
-            ctrl = G.controller(path_follower(points, fgains), gains)
+            law = True if frequencies else None
+            ctrl = G.controller(path_follower(points, fgains), gains, vary_frequency=law)
             return sim.rollout(bird, state, ctrl, cstate, n_steps, air=air)
 
         return jax.vmap(run, in_axes=(None, 0, 0, 0, 0, 0))
 
-    key = ("robustness.chunk", id(bird.mx), bird.physics, points.tobytes(), n_steps)
+    key = ("robustness.chunk", id(bird.mx), bird.physics, points.tobytes(), n_steps, frequencies)
     return cached_jit(key, make)
 
 
@@ -106,7 +109,8 @@ KEEP = ("time", "com", "qpos", "qvel", "theta", "air_velocity")
 def fly_airs(bird, points, specs, seconds, variants=None, chunk_seconds: float = 4.0):
     """Fly the path from the perch once per ``AirSpec`` in ``specs``, all as one batched program;
     ``variants``: one dict per member of ``GuidanceGains`` and ``FollowerGains`` fields over the
-    defaults (default: the defaults for all).
+    defaults (default: the defaults for all), and optionally ``frequency``: the member's wingbeat
+    frequency (Hz, from the release; within ``model.frequency_range``).
 
     Returns (records, fail, fail_time): records {time, com, qpos, qvel, theta, air_velocity}
     with a leading member axis (NumPy), and per member the failure code (``sim.OK`` = 0 if it
@@ -116,18 +120,25 @@ def fly_airs(bird, points, specs, seconds, variants=None, chunk_seconds: float =
     if len(variants) != n:
         raise ValueError(f"fly_airs: {n} airs but {len(variants)} gain variants")
     known = {f.name for cls in (G.GuidanceGains, FollowerGains) for f in dataclasses.fields(cls)}
-    unknown = sorted({k for v in variants for k in v} - known)
+    unknown = sorted({k for v in variants for k in v} - known - {"frequency"})
     if unknown:
         raise ValueError(f"fly_airs: unknown gain(s) {unknown}")
     gains = G.batched_gains(G.GuidanceGains, variants)
     fgains = G.batched_gains(FollowerGains, variants)
     air = population(specs)
     state = pytree.broadcast(sim.init(bird), n)
+    f0 = bird.physics.flap_frequency_hz
+    freqs = [v.get("frequency", f0) for v in variants]
+    per_member = any(f != f0 for f in freqs)
+    if per_member:
+        f = jnp.asarray(freqs, state.freq.dtype)
+        state = state.replace(freq=f, freq_cmd=f)
     cstate = pytree.broadcast((G.init_guidance(), jnp.asarray(0, jnp.int32)), n)
     pts = np.asarray(points, np.float32)
 
     def run(take, state, cstate):
-        return _batched_chunk(bird, pts, take)(bird, state, cstate, air, gains, fgains)
+        chunk = _batched_chunk(bird, pts, take, per_member)
+        return chunk(bird, state, cstate, air, gains, fgains)
 
     n_total = int(round(seconds / bird.dt))
     n_chunk = int(round(chunk_seconds / bird.dt))
@@ -179,13 +190,27 @@ def case_metrics(bird, points, rec: dict, fail: int, fail_time: float) -> dict:
     }
 
 
-def report(out_dir: str, names=None, generalisation: bool = True, seeds=SEEDS, plot=True) -> list:
-    """Fly every path under every condition; write table.csv / table.md / table.json, one JSON
-    air spec per case (airs/), the paths that are not built in (paths/NAME.csv), and per path
-    the error vs time and flown vs desired figures."""
+def report(
+    out_dir: str,
+    names=None,
+    generalisation: bool = True,
+    seeds=SEEDS,
+    plot=True,
+    rough: bool = True,
+    only=None,
+) -> list:
+    """Fly every path under every condition (or the conditions named in ``only``); write
+    table.csv / table.md / table.json, one JSON air spec per case (airs/), the paths that are
+    not built in (paths/NAME.csv), and per path the error vs time and flown vs desired figures.
+
+    In turbulence the vehicle flies its preset's rough-air setting (``tracking.rough_air``: what
+    ``mjx-bird track --air case.json`` flies there too); ``rough=False``: the calm-air setting
+    everywhere."""
     from mjx_bird import model
+    from mjx_bird.tracking import is_rough, rough_variant
 
     bird = model.build().bird
+    setting = rough_variant(bird.morph.name) if rough else {}
     z0 = bird.morph.perch_height
     jobs = paths.report_paths(z0, names, generalisation)
     rows = []
@@ -195,9 +220,12 @@ def report(out_dir: str, names=None, generalisation: bool = True, seeds=SEEDS, p
         if name not in paths.BUILTIN:  # for ``mjx-bird track --path FILE.csv``
             paths.save_csv(os.path.join(out_dir, "paths", f"{name}.csv"), pts)
         specs = conditions(pts, z0, seeds)
+        if only is not None:
+            specs = {k: v for k, v in specs.items() if k in only}
+        variants = [setting if is_rough(s) else {} for s in specs.values()]
         seconds = paths_seconds(z0, pts, specs.values())
         t0 = time.time()
-        rec, fail, fail_t = fly_airs(bird, pts, list(specs.values()), seconds)
+        rec, fail, fail_t = fly_airs(bird, pts, list(specs.values()), seconds, variants)
         wall = time.time() - t0
         per = {}
         for i, (cond, spec) in enumerate(specs.items()):
@@ -208,7 +236,12 @@ def report(out_dir: str, names=None, generalisation: bool = True, seeds=SEEDS, p
                 os.path.join(out_dir, "airs", f"{name}__{cond}.json"), spec.to_dict()
             )
             rows.append(
-                {"path": name, "condition": cond, **{k: v for k, v in c.items() if k[0] != "_"}}
+                {
+                    "path": name,
+                    "condition": cond,
+                    "setting": "rough air" if variants[i] else "calm air",
+                    **{k: v for k, v in c.items() if k[0] != "_"},
+                }
             )
         rows[-1]["batch_wall_s"] = wall
         if plot:
@@ -231,8 +264,9 @@ def paths_seconds(perch_height: float, points, specs=()) -> float:
 
 
 def summarise(rows: list[dict]) -> dict:
-    """Per condition family: cases flown, cases with every point reached in order, no crash and
-    every joint inside its stops, and the mean / worst of the mean and max errors."""
+    """Per condition family: cases, cases flown without a crash, cases with every point reached
+    in order, no crash and every joint inside its stops, and the mean / worst of the mean and
+    max errors."""
     fam: dict[str, list] = {}
     for r in rows:
         key = r["condition"].split("_s")[0] if "turbulence" in r["condition"] else r["condition"]
@@ -241,6 +275,7 @@ def summarise(rows: list[dict]) -> dict:
     for k, rs in fam.items():
         out[k] = {
             "cases": len(rs),
+            "flown": sum(not r["crashed"] for r in rs),
             "ok": sum(r["ok"] for r in rs),
             "mean_of_mean_error_m": float(np.mean([r["mean_error_3d_m"] for r in rs])),
             "worst_max_error_m": float(max(r["max_error_3d_m"] for r in rs)),
@@ -256,24 +291,26 @@ def _write_markdown(path: str, rows: list[dict]) -> None:
         "minus path point (m); ok = every point reached in order (within 1 m), no crash, every "
         "joint inside its stops.",
         "",
-        "| condition | cases ok | mean of mean error (m) | worst max error (m) |",
-        "|---|---|---|---|",
+        "| condition | flown (no crash) | cases ok | mean of mean error (m) | worst max error (m) |",
+        "|---|---|---|---|---|",
     ]
     for k, s in summarise(rows).items():
         lines.append(
-            f"| {k} | {s['ok']}/{s['cases']} | {s['mean_of_mean_error_m']:.3f} "
+            f"| {k} | {s['flown']}/{s['cases']} | {s['ok']}/{s['cases']} "
+            f"| {s['mean_of_mean_error_m']:.3f} "
             f"| {s['worst_max_error_m']:.3f} |"
         )
     lines += [
         "",
-        "| path | condition | mean (m) | max (m) | reached | crashed | joints inside stops | "
-        "min airspeed (m/s) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| path | condition | setting | mean (m) | max (m) | reached | crashed | joints inside "
+        "stops | min airspeed (m/s) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         crash = f"{r['crash_reason']} at {r['crash_time_s']:.1f} s" if r["crashed"] else "no"
         lines.append(
-            f"| {r['path']} | {r['condition']} | {r['mean_error_3d_m']:.3f} | "
+            f"| {r['path']} | {r['condition']} | {r.get('setting', 'calm air')} | "
+            f"{r['mean_error_3d_m']:.3f} | "
             f"{r['max_error_3d_m']:.3f} | {r['n_reached']}/{r['n_points']} | {crash} | "
             f"{r['inside_joint_stops']} | {r['min_airspeed_m_s']:.2f} |"
         )

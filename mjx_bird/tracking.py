@@ -23,6 +23,37 @@ from mjx_bird.runfolder import RunFolder
 GUIDANCE = ("cascade", "predictive")
 
 
+def is_rough(air) -> bool:
+    """Whether the ``wind.AirSpec`` ``air`` holds turbulence (the air a rough-air setting is
+    for; gusts and steady wind alone are not)."""
+    return air is not None and air.turbulence is not None
+
+
+def rough_air(preset: str, gains: G.GuidanceGains | None = None, fgains=None):
+    """The rough-air setting of morphology preset ``preset`` (``morphology.RoughAir``) applied
+    over ``gains`` (default the preset's) and ``fgains`` (default ``FollowerGains()``):
+    (frequency Hz, GuidanceGains, FollowerGains), or None where the preset has none."""
+    from mjx_bird.morphology import preset_flight
+
+    rough = preset_flight(preset).rough_air
+    if rough is None:
+        return None
+    gains = (gains or G.preset_gains(preset)).replace(**dict(rough.gains))
+    fgains = (fgains or FollowerGains()).replace(**dict(rough.follower))
+    return rough.frequency_hz, gains, fgains
+
+
+def rough_variant(preset: str) -> dict:
+    """The rough-air setting as a gain variant of ``robustness.fly_airs`` (fields that differ
+    from the defaults, and ``frequency``); {} where the preset has none."""
+    from mjx_bird.morphology import preset_flight
+
+    rough = preset_flight(preset).rough_air
+    if rough is None:
+        return {}
+    return {"frequency": rough.frequency_hz, **dict(rough.gains), **dict(rough.follower)}
+
+
 def flight_time(bird, points: np.ndarray, v_cruise: float = 7.5, extra_s: float = 8.0) -> float:
     """Simulated time needed to fly the path from the perch at about v_cruise."""
     return path_time(bird.morph.perch_height, points, v_cruise, extra_s)

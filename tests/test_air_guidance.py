@@ -147,23 +147,46 @@ def test_case_metrics_on_a_hand_made_flight(bird):
 
 
 def test_batched_trials_equal_single_flights(bird):
-    """Members of a batched flight (``fly_airs``: each its own air and gains) equal the same
-    flights flown alone by ``tracking.track``."""
+    """Members of a batched flight (``fly_airs``: each its own air, gains and wingbeat
+    frequency) equal the same flights flown alone by ``tracking.track``: one in still air with
+    the defaults, one in a crosswind with other gains, one with the rough-air setting
+    (``tracking.rough_variant`` in the batch, ``tracking.rough_air`` alone: 2 Hz, guidance and
+    follower gains)."""
     from mjx_bird import tracking
 
     pts = paths.builtin_path("straight_climb")
-    seconds = 0.3
+    seconds = 0.4
     cross = wind.AirSpec(steady=(0.0, 2.0, 0.5))
     variant = G.GuidanceGains(k_psi=0.8, delta_trim=0.42)
+    rough = tracking.rough_variant(bird.morph.name)
+    assert rough["frequency"] != bird.physics.flap_frequency_hz
     rec, fail, _ = robustness.fly_airs(
-        bird, pts, [wind.AirSpec(), cross], seconds, [{}, {"k_psi": 0.8, "delta_trim": 0.42}]
+        bird,
+        pts,
+        [wind.AirSpec(), cross, cross],
+        seconds,
+        [{}, {"k_psi": 0.8, "delta_trim": 0.42}, rough],
     )
     assert np.all(fail == sim.OK)
-    for i, (air, g) in enumerate(((None, None), (cross, variant))):
-        alone, _, _ = tracking.track(bird, pts, seconds, gains=g, progress=False, air=air)
+    f, g_rough, fg_rough = tracking.rough_air(bird.morph.name)
+    flights = (
+        (None, None, None, None),
+        (cross, variant, None, None),
+        (cross, g_rough, fg_rough, f),
+    )
+    for i, (air, g, fg, freq) in enumerate(flights):
+        alone, _, _ = tracking.track(
+            bird, pts, seconds, gains=g, fgains=fg, progress=False, air=air, frequency=freq
+        )
         np.testing.assert_allclose(rec["qpos"][i], alone["qpos"], rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(rec["com"][i], alone["com"], rtol=1e-5, atol=1e-5)
     assert np.abs(rec["qvel"][0] - rec["qvel"][1]).max() > 1e-3  # the members differ
+    # The rough-air member's wingbeat advanced at its own frequency: 2 pi f per second.
+    dtheta = np.diff(np.unwrap(rec["theta"][2]))
+    np.testing.assert_allclose(dtheta, 2 * np.pi * f * bird.dt, rtol=1e-4)
+    np.testing.assert_allclose(
+        np.diff(np.unwrap(rec["theta"][1])), 2 * np.pi * 1.5 * bird.dt, rtol=1e-4
+    )
 
 
 @pytest.mark.parametrize("vz_ref", [0.5, 0.0, -0.1, -1.0])

@@ -35,6 +35,15 @@ def test_every_subcommand_is_registered():
         (["fly", "--gait", "vortex_ring", "--eq5", "printed"], "--eq5 range only"),
         (["info", "--morphology", "pigeon"], "invalid choice"),
         (["track", "--path", "no_such_path"], "no_such_path"),
+        (["track", "--path", "combined", "--rough-air", "sometimes"], "invalid choice"),
+        (
+            ["track", "--path", "combined", "--rough-air", "on", "--guidance", "predictive"],
+            "--rough-air on: the predictive guidance has no rough-air setting",
+        ),
+        (
+            ["track", "--path", "combined", "--rough-air", "on", "--morphology", "herring_gull"],
+            "--rough-air on: herring_gull has no rough-air setting",
+        ),
     ],
 )
 def test_bad_arguments_fail_with_a_message(argv, match, capsys):
@@ -207,3 +216,43 @@ def test_the_persistent_compilation_cache_is_filled_once_and_repeats_the_run(tmp
     assert sorted(a.files) == sorted(b.files)
     for k in a.files:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+@pytest.mark.parametrize(
+    "extra, frequency, rough",
+    [
+        ([], None, False),
+        (["--turbulence", "light"], 2.0, True),
+        (["--turbulence", "light", "--frequency", "1.8"], 1.8, True),
+        (["--turbulence", "light", "--rough-air", "off"], None, False),
+        (["--gust", "2,25,5", "--rough-air", "auto"], None, False),
+        (["--rough-air", "on"], 2.0, True),
+    ],
+)
+def test_track_flies_the_rough_air_setting_in_turbulence(
+    extra, frequency, rough, tmp_path, monkeypatch
+):
+    """``mjx-bird track`` hands ``tracking.track`` the preset's rough-air setting
+    (``morphology.RoughAir``) in turbulence (or when asked), the calm-air one otherwise."""
+    from mjx_bird import tracking
+    from mjx_bird.cosine.guidance import GuidanceGains
+    from mjx_bird.morphology import preset_flight
+
+    seen = {}
+
+    def fake_track(bird, pts, seconds, **kw):
+        seen.update(kw)
+        raise RuntimeError("stop before flying")
+
+    monkeypatch.setattr(tracking, "track", fake_track)
+    argv = ["track", "--path", "straight_climb", "--out", str(tmp_path / "t"), "--quiet"]
+    assert cli.main(argv + extra) == 1
+    setting = preset_flight("seagull_vehicle").rough_air
+    assert seen["frequency"] == frequency
+    want = dict(setting.gains) if rough else {"k_psi": GuidanceGains().k_psi}
+    for k, v in want.items():
+        assert getattr(seen["gains"], k) == pytest.approx(v)
+    if rough:
+        assert seen["fgains"].lookahead == dict(setting.follower)["lookahead"]
+    else:
+        assert seen["fgains"] is None

@@ -8,6 +8,7 @@ import sys
 
 from mjx_bird import paths
 from mjx_bird.cli.common import (
+    CliError,
     add_air_args,
     add_eq5_arg,
     add_frequency_law_arg,
@@ -49,6 +50,14 @@ def add_arguments(p) -> None:
         "every wingbeat by a CMA-ES search over simulated futures (mjx_bird.planner; about "
         "2.6 s of wall time per simulated second on 2 cores: docs/results/planner)",
     )
+    p.add_argument(
+        "--rough-air",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="the preset's rough-air setting (seagull_vehicle: 2 Hz, about 10 m/s, with its "
+        "gains; morphology.RoughAir): auto (default) flies it in turbulence only, on always, "
+        "off never; --frequency still sets the frequency",
+    )
     p.add_argument("--no-plot", action="store_true", help="skip the 3D plot")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_air_args(p)
@@ -65,6 +74,17 @@ def run(args) -> int:
     seconds = args.seconds or tracking.planned_seconds(perch, pts, air=air)
     plan_flight("track", args, seconds)
     frequency = wingbeat_frequency(args)
+    gains, fgains = preset_gains(args), None
+    rough = args.rough_air == "on" or (
+        args.rough_air == "auto" and args.guidance == "cascade" and tracking.is_rough(air)
+    )
+    setting = tracking.rough_air(args.morphology, gains) if rough else None
+    if args.rough_air == "on" and (setting is None or args.guidance != "cascade"):
+        why = "the predictive guidance" if setting else args.morphology
+        raise CliError(f"--rough-air on: {why} has no rough-air setting (use --rough-air off)")
+    if setting is not None:
+        f_rough, gains, fgains = setting
+        frequency = f_rough if frequency is None else frequency
     out = args.out or os.path.join("runs", f"track_{name}")
     folder = RunFolder(out, "track", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)
@@ -78,7 +98,8 @@ def run(args) -> int:
             c.bird,
             pts,
             seconds,
-            gains=preset_gains(args),
+            gains=gains,
+            fgains=fgains,
             eq5=args.eq5,
             progress=not args.quiet,
             frequency=frequency,
@@ -88,8 +109,10 @@ def run(args) -> int:
         )
     except sim.SimulationInterrupted as e:
         if e.records is not None:
+            e.summary["rough_air"] = setting is not None
             tracking.write_track_outputs(folder, c.bird, pts, e.records, e.metrics, e.summary)
         raise interrupted(e, out) from None
+    summary["rough_air"] = setting is not None
     tracking.write_track_outputs(folder, c.bird, pts, rec, m, summary, finish=False)
     if not args.no_plot:
         from mjx_bird import plots  # matplotlib: after the flight, not before its first step
