@@ -110,7 +110,7 @@ def fly_airs(bird, points, specs, seconds, variants=None, chunk_seconds: float =
     """Fly the path from the perch once per ``AirSpec`` in ``specs``, all as one batched program;
     ``variants``: one dict per member of ``GuidanceGains`` and ``FollowerGains`` fields over the
     defaults (default: the defaults for all), and optionally ``frequency``: the member's wingbeat
-    frequency (Hz, from the release; within ``model.frequency_range``).
+    frequency (Hz, from the release; ``model.frequency_range`` says which the vehicle may fly).
 
     Returns (records, fail, fail_time): records {time, com, qpos, qvel, theta, air_velocity}
     with a leading member axis (NumPy), and per member the failure code (``sim.OK`` = 0 if it
@@ -129,6 +129,8 @@ def fly_airs(bird, points, specs, seconds, variants=None, chunk_seconds: float =
     state = pytree.broadcast(sim.init(bird), n)
     f0 = bird.physics.flap_frequency_hz
     freqs = [v.get("frequency", f0) for v in variants]
+    if not all(np.isfinite(f) and f > 0 for f in freqs):
+        raise ValueError(f"fly_airs: wingbeat frequencies must be finite and > 0 Hz, got {freqs}")
     per_member = any(f != f0 for f in freqs)
     if per_member:
         f = jnp.asarray(freqs, state.freq.dtype)

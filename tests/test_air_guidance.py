@@ -209,3 +209,18 @@ def test_the_delta_floor_drops_with_the_commanded_descent_only(bird, vz_ref):
     fade = 1.0 / (1.0 + math.exp(-(speed - g.v_flap) / (0.25 * g.v_flap_width)))
     np.testing.assert_allclose(np.asarray(params.delta[:2]), [floor * fade] * 2, rtol=1e-5)
     assert (floor == g.delta_min) == (vz_ref >= 0.0)
+
+
+@pytest.mark.parametrize(
+    "variant, match",
+    [
+        ({"k_nonsense": 1.0}, "unknown gain"),
+        ({"frequency": -1.0}, "finite and > 0"),
+        ({"frequency": float("nan")}, "finite and > 0"),
+    ],
+)
+def test_fly_airs_refuses_bad_variants_before_flying(bird, variant, match):
+    with pytest.raises(ValueError, match=match):
+        robustness.fly_airs(
+            bird, paths.builtin_path("straight_climb"), [wind.AirSpec()], 0.1, [variant]
+        )
