@@ -40,13 +40,8 @@ if __name__ == "__main__":
         conds = robustness.conditions(pts, z0, tuple(a.seeds))
         members = [(i, c) for i in range(len(variants)) for c in a.condition]
         specs = [conds[c] for _, c in members]
-        seconds = robustness.paths_seconds(z0, pts, specs)
-        rec, fail, ft = robustness.fly_airs(
-            bird, pts, specs, seconds, [variants[i] for i, _ in members]
-        )
-        for j, (i, cond) in enumerate(members):
-            r = {k: v[j] for k, v in rec.items()}
-            m = robustness.case_metrics(bird, pts, r, int(fail[j]), float(ft[j]))
+        trials = robustness.gain_trials(bird, pts, [variants[i] for i, _ in members], specs)
+        for (i, cond), m in zip(members, trials):
             m.pop("_metrics")
             tag = name if cond == "still" else f"{name}/{cond}"
             crash = f"X{m['crash_time_s']:.0f}" if m["crashed"] else ""

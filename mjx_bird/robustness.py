@@ -93,7 +93,7 @@ def _batched_chunk(bird, points, n_steps: int, frequencies: bool = False):
     # frequency law at k_f = 0 keeps ``State.freq``, target rates scaled by f / f0).
     def make():
         def run(bird, state, cstate, air, gains, fgains):
-            law = True if frequencies else None
+            law = frequencies or None  # None: the controller decides from the gains, as before
             ctrl = G.controller(path_follower(points, fgains), gains, vary_frequency=law)
             return sim.rollout(bird, state, ctrl, cstate, n_steps, air=air)
 
@@ -148,13 +148,14 @@ def fly_airs(bird, points, specs, seconds, variants=None, chunk_seconds: float =
     return records, np.asarray(state.fail), np.asarray(state.fail_time)
 
 
-def gain_trials(bird, points, variants: list[dict], spec: AirSpec | None = None, seconds=None):
+def gain_trials(bird, points, variants: list[dict], spec=None, seconds=None):
     """Fly the path once per variant (a dict of ``GuidanceGains`` and ``FollowerGains`` fields
-    over the defaults) in the air ``spec`` (default still air), as one batched program; returns
-    one ``case_metrics`` dict per variant."""
-    spec = spec or AirSpec()
-    seconds = seconds or paths_seconds(bird.morph.perch_height, points, [spec])
-    rec, fail, ft = fly_airs(bird, points, [spec] * len(variants), seconds, variants)
+    over the defaults, and optionally ``frequency``; ``fly_airs``) in the air ``spec``: one
+    ``AirSpec`` for all (default still air) or a list of one per variant; as one batched
+    program. Returns one ``case_metrics`` dict per variant."""
+    specs = list(spec) if isinstance(spec, (list, tuple)) else [spec or AirSpec()] * len(variants)
+    seconds = seconds or paths_seconds(bird.morph.perch_height, points, specs)
+    rec, fail, ft = fly_airs(bird, points, specs, seconds, variants)
     return [
         case_metrics(bird, points, {k: v[i] for k, v in rec.items()}, int(fail[i]), float(ft[i]))
         for i in range(len(variants))
