@@ -8,6 +8,13 @@ median and best env-steps/s and the ratio to the median C MuJoCo rate of the sam
 MJX's own rigid-body functions vs ``dynamics.py`` ('tree'), the tree path with MJX's sparse LDL
 instead of the arrow block solve, and the population on one device vs split across one device
 per core.
+
+python experiments/bench_levers.py --fusions --out runs/bench_fusions [--batches 100,1000]
+
+instead times the package's XLA setting (``mjx_bird.XLA_CPU_FLAGS``: YNNPACK library fusions
+for dots only) against jaxlib's own choice of fusions, the same rollout compiled both ways in
+this one process (the process starts with XLA's defaults, ``MJX_BIRD_XLA_DEFAULTS=1``, and
+the package's setting is passed to the compiler per executable), one core and all cores.
 """
 
 import argparse
@@ -16,7 +23,11 @@ import statistics
 import sys
 import time
 
-from mjx_bird import parallel
+if "--fusions" in sys.argv[1:]:
+    # jaxlib's own fusions for the process; the package's setting is compiled in per executable
+    os.environ["MJX_BIRD_XLA_DEFAULTS"] = "1"
+
+from mjx_bird import parallel  # noqa: E402
 
 parallel.use_all_cores()  # before JAX starts
 
@@ -31,6 +42,11 @@ def main(argv=None) -> int:
     ap.add_argument("--batches", default="100,1000")
     ap.add_argument("--reps", type=int, default=7)
     ap.add_argument("--steps", type=int, default=360)
+    ap.add_argument(
+        "--fusions",
+        action="store_true",
+        help="the package's XLA fusion setting against jaxlib's own (tree dynamics)",
+    )
     a = ap.parse_args(argv)
     batches = [int(b) for b in a.batches.split(",")]
     if a.reps < 1 or a.steps < 1 or min(batches) < 1:
@@ -42,20 +58,32 @@ def main(argv=None) -> int:
         "tree": c.bird,
         "tree_ldl": model.build(physics=model.Physics(solve="ldl")).bird,
     }
+    # the package's setting as a per-executable compiler option (``mjx_bird.XLA_CPU_FLAGS``)
+    dots = {"xla_cpu_experimental_ynn_fusion_type": "LIBRARY_FUSION_TYPE_DOT"}
+    if a.fusions:
+        levers = (
+            ("XLA's own fusions, 1 core", "tree", False, None),
+            ("YNNPACK for dots only, 1 core", "tree", False, dots),
+            ("XLA's own fusions, all cores", "tree", True, None),
+            ("YNNPACK for dots only, all cores", "tree", True, dots),
+        )
+    else:
+        levers = (
+            ("MJX functions, 1 core", "mjx", False, None),
+            ("tree, sparse LDL, 1 core", "tree_ldl", False, None),
+            ("tree, arrow solve, 1 core", "tree", False, None),
+            ("tree, arrow solve, all cores", "tree", True, None),
+        )
     configs = {}
     for b in batches:
-        for name, bird_key, split in (
-            ("MJX functions, 1 core", "mjx", False),
-            ("tree, sparse LDL, 1 core", "tree_ldl", False),
-            ("tree, arrow solve, 1 core", "tree", False),
-            ("tree, arrow solve, all cores", "tree", True),
-        ):
+        for name, bird_key, split, options in levers:
             bird = birds[bird_key]
             states, params = bench.make_population(bird, b)
             inputs = parallel.shard((states, params)) if split else (states, params)
-            fn = bench.population_rollout(bird, a.steps)
             t0 = time.perf_counter()
-            jax.block_until_ready(fn(*inputs))  # traced and compiled
+            lowered = bench.population_rollout(bird, a.steps).lower(*inputs)
+            fn = lowered.compile(options) if options else lowered.compile()
+            jax.block_until_ready(fn(*inputs))
             configs[(b, name)] = {
                 "fn": fn,
                 "inputs": inputs,
@@ -95,7 +123,8 @@ def main(argv=None) -> int:
         "rows": rows,
         "machine": runinfo.machine(),
     }
-    writers.write_json(os.path.join(a.out, "levers.json"), res, default=None)
+    name = "fusions.json" if a.fusions else "levers.json"
+    writers.write_json(os.path.join(a.out, name), res, default=None)
     print(f"C MuJoCo mj_step, one core: {c_rate:,.0f} steps/s")
     print(
         f"{'batch':>5}  {'configuration':32s} {'median':>9} {'best':>9} {'x C':>5} {'compile':>8}"

@@ -56,6 +56,39 @@ def _defer_mjx_meshes() -> None:
 
 _defer_mjx_meshes()
 
+#: XLA CPU flags set before JAX starts its backend (``_set_xla_flags``): YNNPACK library fusions
+#: for dot products only. jaxlib 0.10 also hands the batched step's small elementwise and reduce
+#: fusions (the parallel-axis shift of ``dynamics.com_pos``, over (batch, 11, 3, 3); the
+#: velocity terms' 3-wide sums) to YNNPACK, whose kernels on such operands run slower than XLA's
+#: own loops: measured 1.26-1.30x faster per env-step at batch 100-1000 with this setting, the
+#: same speed for one vehicle (docs/results/bench). Results change only by float32 rounding.
+XLA_CPU_FLAGS = ("--xla_cpu_experimental_ynn_fusion_type=dot",)
+#: Set to 1 to keep jaxlib's own fusion choice (the setting the figures measured before this
+#: one ran with: they reproduce to the bit with it).
+XLA_DEFAULTS_ENV = "MJX_BIRD_XLA_DEFAULTS"
+
+
+def _set_xla_flags() -> None:
+    """Add ``XLA_CPU_FLAGS`` to ``XLA_FLAGS`` unless the user's flags already name them, the
+    user asked for XLA's defaults (``XLA_DEFAULTS_ENV``), or JAX's backend has started (a flag
+    read then would not apply; the run records the flags it has: ``runinfo``)."""
+    import os
+    import sys
+
+    if os.environ.get(XLA_DEFAULTS_ENV, "") == "1":
+        return
+    bridge = sys.modules.get("jax._src.xla_bridge")
+    if bridge is not None and getattr(bridge, "_backends", None):
+        return
+    flags = os.environ.get("XLA_FLAGS", "")
+    for flag in XLA_CPU_FLAGS:
+        if flag.split("=")[0] not in flags:
+            flags = f"{flags} {flag}".strip()
+    os.environ["XLA_FLAGS"] = flags
+
+
+_set_xla_flags()
+
 # mujoco.mjx prints "Failed to import warp" to stdout when the optional warp backend is absent;
 # keep stdout clean for JSON output.
 with _contextlib.redirect_stdout(_io.StringIO()):

@@ -32,6 +32,7 @@ def versions() -> dict:
         except metadata.PackageNotFoundError:  # pragma: no cover - optional
             pass
     out["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform()}
+    out["xla_flags"] = os.environ.get("XLA_FLAGS", "")
     return out
 
 
@@ -45,6 +46,7 @@ def package_versions(packages=PACKAGES) -> dict:
             out[pkg] = None
     out["cpus"] = os.cpu_count()
     out["devices"] = devices()
+    out["xla_flags"] = os.environ.get("XLA_FLAGS", "")
     return out
 
 
@@ -72,6 +74,7 @@ def machine() -> dict:
         "jaxlib": jax.lib.__version__ if hasattr(jax, "lib") else None,
         "mujoco": mujoco.__version__,
         "devices": devices(),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
     }
     try:
         info["cpu_model"] = cpu_model()
