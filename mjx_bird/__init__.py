@@ -60,18 +60,34 @@ _defer_mjx_meshes()
 #: for dot products only. jaxlib 0.10 also hands the batched step's small elementwise and reduce
 #: fusions (the parallel-axis shift of ``dynamics.com_pos``, over (batch, 11, 3, 3); the
 #: velocity terms' 3-wide sums) to YNNPACK, whose kernels on such operands run slower than XLA's
-#: own loops: measured 1.26-1.30x faster per env-step at batch 100-1000 with this setting, the
-#: same speed for one vehicle (docs/results/bench). Results change only by float32 rounding.
+#: own loops: measured 1.15-1.30x faster per env-step at batch 1000 with this setting, no change
+#: at batch 100 or for one vehicle (docs/results/bench). Results change only by float32 rounding.
 XLA_CPU_FLAGS = ("--xla_cpu_experimental_ynn_fusion_type=dot",)
+#: The jaxlib series the flags were measured with. XLA stops the process at the first flag of
+#: ``XLA_FLAGS`` it does not know, and an experimental flag may come or go between versions, so
+#: other versions keep XLA's own choice.
+XLA_CPU_FLAGS_JAXLIB = ("0.10",)
 #: Set to 1 to keep jaxlib's own fusion choice (the setting the figures measured before this
 #: one ran with: they reproduce to the bit with it).
 XLA_DEFAULTS_ENV = "MJX_BIRD_XLA_DEFAULTS"
 
 
+def xla_flags_apply() -> bool:
+    """Whether ``XLA_CPU_FLAGS`` are for the installed jaxlib (``XLA_CPU_FLAGS_JAXLIB``)."""
+    from importlib import metadata
+
+    try:
+        version = metadata.version("jaxlib")
+    except metadata.PackageNotFoundError:
+        return False
+    return any(version == s or version.startswith(s + ".") for s in XLA_CPU_FLAGS_JAXLIB)
+
+
 def _set_xla_flags() -> None:
     """Add ``XLA_CPU_FLAGS`` to ``XLA_FLAGS`` unless the user's flags already name them, the
-    user asked for XLA's defaults (``XLA_DEFAULTS_ENV``), or JAX's backend has started (a flag
-    read then would not apply; the run records the flags it has: ``runinfo``)."""
+    user asked for XLA's defaults (``XLA_DEFAULTS_ENV``), JAX's backend has started (a flag read
+    then would not apply; the run records the flags it has: ``runinfo``), or the installed
+    jaxlib is not one the flags were measured with."""
     import os
     import sys
 
@@ -79,6 +95,8 @@ def _set_xla_flags() -> None:
         return
     bridge = sys.modules.get("jax._src.xla_bridge")
     if bridge is not None and getattr(bridge, "_backends", None):
+        return
+    if not xla_flags_apply():
         return
     flags = os.environ.get("XLA_FLAGS", "")
     for flag in XLA_CPU_FLAGS:

@@ -1,6 +1,7 @@
 """The XLA CPU setting the package makes before JAX starts (``mjx_bird.XLA_CPU_FLAGS``): YNNPACK
 library fusions for dot products only, the user's own flag or ``MJX_BIRD_XLA_DEFAULTS=1``
-taking precedence, and nothing changed once JAX's backend is up."""
+taking precedence, nothing changed once JAX's backend is up, and nothing set for a jaxlib the
+flags were not measured with (XLA stops at a flag it does not know)."""
 
 from __future__ import annotations
 
@@ -9,9 +10,11 @@ import os
 import subprocess
 import sys
 import textwrap
+from importlib import metadata
 
 import jax
 import jax.numpy as jnp
+import pytest
 
 import mjx_bird
 
@@ -60,6 +63,27 @@ def _probe(env_extra: dict, mode: str = "package-first") -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+measured_jaxlib = pytest.mark.skipif(
+    not mjx_bird.xla_flags_apply(), reason="the flags are set for jaxlib 0.10 only"
+)
+
+
+@pytest.mark.parametrize(
+    "version, applies",
+    [
+        ("0.10.2", True),
+        ("0.10", True),
+        ("0.100.1", False),
+        ("0.11.0", False),
+        ("0.9.9", False),
+    ],
+)
+def test_flags_only_for_the_measured_jaxlib(monkeypatch, version, applies):
+    monkeypatch.setattr(metadata, "version", lambda name: version)
+    assert mjx_bird.xla_flags_apply() is applies
+
+
+@measured_jaxlib
 def test_the_package_keeps_ynnpack_for_dots_only():
     """Imported first, the package sets the flag: the elementwise/reduce group compiles to XLA's
     own loop, the batched product still to a YNNPACK fusion."""
@@ -69,6 +93,7 @@ def test_the_package_keeps_ynnpack_for_dots_only():
     assert r["ynn_dot"] >= 1
 
 
+@measured_jaxlib
 def test_xla_defaults_and_the_users_own_flag_take_precedence():
     """``MJX_BIRD_XLA_DEFAULTS=1`` leaves jaxlib's choice (which fuses the elementwise group
     into YNNPACK too: the setting is what changes it); a user's own value of the flag stands."""
@@ -80,6 +105,7 @@ def test_xla_defaults_and_the_users_own_flag_take_precedence():
     assert r["ynn_elementwise"] == 0 and r["ynn_dot"] == 0
 
 
+@measured_jaxlib
 def test_nothing_is_set_once_jax_has_started():
     """JAX's backend started before the package was imported: the flag would not apply, so it
     is not written (the run's recorded flags are the ones in effect)."""
@@ -88,6 +114,7 @@ def test_nothing_is_set_once_jax_has_started():
     assert r["ynn_elementwise"] >= 1
 
 
+@measured_jaxlib
 def test_this_process_runs_with_the_setting():
     """The test session imports the package before JAX starts: its programs are the package's."""
     assert f"{FLAG}=dot" in os.environ.get("XLA_FLAGS", "").split()
