@@ -1,12 +1,17 @@
 """Per-thunk profile of one batched step of the population evaluation (aero on, one device).
 
 python experiments/profile_step.py [--batch 1000] [--calls 5] [--top 40] [--hlo step_hlo.txt]
+                                  [--scan N]
 
 Compiles ``sim.step`` under the cosine generator, vmapped over ``bench.make_population``, calls
 it ``calls`` times under ``jax.profiler`` and prints the time of each XLA thunk (fusion, dot,
 library call) per env-step, largest first, with the optimized HLO written to ``--hlo`` to look
 the names up (``kind: __ynn_fusion``: a YNNPACK library fusion). Absolute times depend on the
 machine's load; the shares are what to read.
+
+``--scan N`` profiles ``bench.population_rollout`` over N steps instead (one call after the
+compile and a warm-up; times per env-step): the step as the population evaluation runs it,
+inside the scan, where a stage compiled alone would spend its time copying ``mjx.Data``.
 """
 
 import argparse
@@ -27,7 +32,12 @@ def main(argv=None) -> int:
     ap.add_argument("--calls", type=int, default=5)
     ap.add_argument("--top", type=int, default=40)
     ap.add_argument("--hlo", default=None)
+    ap.add_argument(
+        "--scan", type=int, default=0, help="profile a rollout of N steps (0: one step)"
+    )
     a = ap.parse_args(argv)
+    if a.scan < 0 or a.batch < 1 or a.calls < 1:
+        raise SystemExit("--scan must be >= 0, --batch and --calls >= 1")
     bird = model.build().bird
     states, params = bench.make_population(bird, a.batch)
 
@@ -36,7 +46,11 @@ def main(argv=None) -> int:
         s = sim.step(bird, state, q_d, qd)[0]
         return s.data.qpos, s.data.qvel, s.data.time, s.theta
 
-    exe = jax.jit(jax.vmap(one)).lower(states, params).compile()
+    if a.scan:
+        exe = bench.population_rollout(bird, a.scan).lower(states, params).compile()
+        a.calls = 1
+    else:
+        exe = jax.jit(jax.vmap(one)).lower(states, params).compile()
     if a.hlo:
         with open(a.hlo, "w", encoding="utf-8") as f:
             f.write(exe.as_text())
@@ -57,10 +71,10 @@ def main(argv=None) -> int:
             for ev in line.events:
                 total[ev.name] += ev.duration_ns
                 count[ev.name] += 1
-    per = a.calls * a.batch
+    per = a.calls * a.batch * max(a.scan, 1)
     print(f"{'ns/env-step':>12} {'calls':>5}  thunk")
     for name, ns in total.most_common(a.top):
-        print(f"{ns / per:12.1f} {count[name] // a.calls:5d}  {name[:100]}")
+        print(f"{ns / per:12.1f} {count[name] // (a.calls * max(a.scan, 1)):5d}  {name[:100]}")
     return 0
 
 
