@@ -33,6 +33,7 @@ parallel.use_all_cores()  # before JAX starts
 
 import jax  # noqa: E402
 
+import mjx_bird  # noqa: E402
 from mjx_bird import bench, model, runinfo, writers  # noqa: E402
 
 
@@ -58,8 +59,12 @@ def main(argv=None) -> int:
         "tree": c.bird,
         "tree_ldl": model.build(physics=model.Physics(solve="ldl")).bird,
     }
-    # the package's setting as a per-executable compiler option (``mjx_bird.XLA_CPU_FLAGS``)
-    dots = {"xla_cpu_experimental_ynn_fusion_type": "LIBRARY_FUSION_TYPE_DOT"}
+    # the package's setting (``mjx_bird.XLA_CPU_FLAGS``, "--name=kind,...") as a per-executable
+    # compiler option, where the enum is spelt in full
+    dots = {
+        name.lstrip("-"): ",".join(f"LIBRARY_FUSION_TYPE_{k.upper()}" for k in kinds.split(","))
+        for name, kinds in (flag.split("=") for flag in mjx_bird.XLA_CPU_FLAGS)
+    }
     if a.fusions:
         levers = (
             ("XLA's own fusions, 1 core", "tree", False, None),

@@ -46,7 +46,7 @@ def main(argv=None) -> int:
         s = sim.step(bird, state, q_d, qd)[0]
         return s.data.qpos, s.data.qvel, s.data.time, s.theta
 
-    if a.scan:
+    if a.scan:  # one call of the rollout: N steps
         exe = bench.population_rollout(bird, a.scan).lower(states, params).compile()
         a.calls = 1
     else:
@@ -71,10 +71,11 @@ def main(argv=None) -> int:
             for ev in line.events:
                 total[ev.name] += ev.duration_ns
                 count[ev.name] += 1
-    per = a.calls * a.batch * max(a.scan, 1)
+    steps = a.calls * max(a.scan, 1)  # steps profiled, per member
+    per = steps * a.batch
     print(f"{'ns/env-step':>12} {'calls':>5}  thunk")
     for name, ns in total.most_common(a.top):
-        print(f"{ns / per:12.1f} {count[name] // (a.calls * max(a.scan, 1)):5d}  {name[:100]}")
+        print(f"{ns / per:12.1f} {count[name] // steps:5d}  {name[:100]}")
     return 0
 
 

@@ -89,12 +89,10 @@ def _set_xla_flags() -> None:
     then would not apply; the run records the flags it has: ``runinfo``), or the installed
     jaxlib is not one the flags were measured with."""
     import os
-    import sys
 
-    if os.environ.get(XLA_DEFAULTS_ENV, "") == "1":
-        return
-    bridge = sys.modules.get("jax._src.xla_bridge")
-    if bridge is not None and getattr(bridge, "_backends", None):
+    from mjx_bird.parallel import _backend_started
+
+    if os.environ.get(XLA_DEFAULTS_ENV, "") == "1" or _backend_started():
         return
     if not xla_flags_apply():
         return

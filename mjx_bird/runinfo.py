@@ -17,6 +17,12 @@ import jax
 PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "optax", "evosax", "numpy")
 
 
+def xla_flags() -> str:
+    """The ``XLA_FLAGS`` this process runs with (with the package's own,
+    ``mjx_bird.XLA_CPU_FLAGS``, where it set them)."""
+    return os.environ.get("XLA_FLAGS", "")
+
+
 def versions() -> dict:
     """Python, jax, mujoco (and evosax, optax, numpy where importable) and the machine."""
     import mujoco
@@ -32,7 +38,7 @@ def versions() -> dict:
         except metadata.PackageNotFoundError:  # pragma: no cover - optional
             pass
     out["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform()}
-    out["xla_flags"] = os.environ.get("XLA_FLAGS", "")
+    out["xla_flags"] = xla_flags()
     return out
 
 
@@ -46,7 +52,7 @@ def package_versions(packages=PACKAGES) -> dict:
             out[pkg] = None
     out["cpus"] = os.cpu_count()
     out["devices"] = devices()
-    out["xla_flags"] = os.environ.get("XLA_FLAGS", "")
+    out["xla_flags"] = xla_flags()
     return out
 
 
@@ -74,7 +80,7 @@ def machine() -> dict:
         "jaxlib": jax.lib.__version__ if hasattr(jax, "lib") else None,
         "mujoco": mujoco.__version__,
         "devices": devices(),
-        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        "xla_flags": xla_flags(),
     }
     try:
         info["cpu_model"] = cpu_model()
