@@ -9,7 +9,9 @@ floor of Delta lowered from 0.15 to 0.05 (``envelope_low_floor``: at the default
 energy loop sits on it in cruise and v_ref does not set the speed), and v_ref swept in the
 vortex-ring gait (``envelope_vortex_ring``, ``cosine.gaits``: the slow-flight gait, with its own
 gains), and, as its control, the continuous gait with the vortex-ring gait's gains
-(``envelope_continuous_slow_gains``).
+(``envelope_continuous_slow_gains``); and the slowest level flight the batched search of
+``experiments/slow_flight.py`` found (the continuous gait, nose-up trim 14.4 deg, floor of Delta
+0.03, heading gain 0.103), v_ref swept about it, 90 s flights (``envelope_slowest``).
 """
 
 import argparse
@@ -23,6 +25,10 @@ V_REFS = (4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0)  # m/s
 LOW_FLOOR_V_REFS = (3.0, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0)  # m/s
 PITCH_TRIMS_DEG = (4.0, 2.0, 0.0, -2.0, -5.293, -8.0, -11.0, -14.0)  # -5.293 deg is the default
 VORTEX_RING_V_REFS = (3.5, 3.75, 4.0, 4.25, 4.5, 4.75, 5.0, 5.25)  # m/s
+#: The slowest member of `python experiments/slow_flight.py --family continuous --out
+#: runs/slow90/continuous --rounds 6 --members 64 --trim-max 25 --seed 2 --seconds 90 --verify 6`
+SLOWEST_GAINS = (("theta_trim", 0.252), ("delta_min", 0.03), ("k_psi", 0.103))
+SLOWEST_V_REFS = (3.0, 3.1, 3.2, 3.254, 3.3, 3.4, 3.5, 3.6)  # m/s
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -58,6 +64,14 @@ if __name__ == "__main__":
                 speeds=VORTEX_RING_V_REFS[:6],
                 seconds=a.seconds,
                 gains=tuple(gaits.VORTEX_RING_GAINS.items()),
+            ),
+        ),
+        (
+            "envelope_slowest",
+            envelope.EnvelopeConfig(
+                speeds=SLOWEST_V_REFS,
+                seconds=max(a.seconds, 90.0),
+                gains=SLOWEST_GAINS,
             ),
         ),
     ):

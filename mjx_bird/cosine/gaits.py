@@ -10,8 +10,9 @@ bounds lie inside the joint limits, which contain 0, so u_up and u_down do too f
   an up-stroke with the wing flexed (elbow and wrist folded, the hand swept back), which in birds
   carries little load. (Here it does not unload the up-stroke, whose share of the wings'
   vertical force stays ~40 % in either gait: the quasi-steady surfaces keep their area when
-  folded; and the continuous gait with the vortex-ring gait's gains flies as slowly, within
-  0.02 m/s: docs/results/envelope/README.md.) Elbow and
+  folded; the continuous gait with the vortex-ring gait's gains flies as slowly, within
+  0.02 m/s, and searched alike the continuous gait flies level slower, 4.95 against 5.11 m/s:
+  docs/results/envelope/README.md.) Elbow and
   wrist follow Eq. (5) in this gait, so that they are extended at mid-down-stroke (Theta = 0) and
   folded at mid-up-stroke (Theta = 180 deg); with Eq. (4) they fold as much in the down-stroke as
   in the up-stroke (folded at the top, Theta = 270 deg, extended at the bottom). Stroke, sweep,
