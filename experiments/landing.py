@@ -16,7 +16,7 @@ import os
 
 import numpy as np
 
-from mjx_bird import landing, model, render, sim
+from mjx_bird import landing, model, render, sim, writers
 from mjx_bird.morphology import seagull_vehicle
 
 #: name -> (target (x, y, z) m, perch, cruise altitude m)
@@ -77,8 +77,7 @@ if __name__ == "__main__":
             rows = {**json.load(f), **rows}
     rows = {k: rows[k] for k in CASES if k in rows}
     landing.write_results_table(os.path.join(args.out, "README.md"), rows)
-    with open(path, "w") as f:
-        json.dump(rows, f, indent=1)
+    writers.write_json(path, rows)
     # the flare to touchdown of the ground case, side and following views
     ground = rows.get("ground", {}).get("landing", {})
     if "ground" in args.cases and ground.get("touched_down"):

@@ -14,6 +14,7 @@ costs 10. A candidate's cost is its worst case plus the mean of its cases.
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import time
@@ -68,6 +69,16 @@ def case_cost(m: dict, failed: bool, bounds: str = "goal") -> float:
                 m["touchdown_error_m"] / landing.RESOLVE["error_m"],
                 m["speed_m_s"] / landing.RESOLVE["speed_m_s"],
                 abs(m["roll_deg"]) / landing.GOAL["roll_deg"],
+            )
+        )
+    if bounds == "upright":  # as "resolve", and still upright at the end (landing.RESOLVE)
+        return float(
+            max(
+                m["touchdown_error_m"] / landing.RESOLVE["error_m"],
+                m["speed_m_s"] / landing.RESOLVE["speed_m_s"],
+                abs(m["roll_deg"]) / landing.GOAL["roll_deg"],
+                abs(m["final_roll_deg"]) / landing.RESOLVE["roll_deg"],
+                abs(m["final_pitch_deg"]) / landing.RESOLVE["pitch_deg"],
             )
         )
     c = max(
@@ -139,18 +150,29 @@ if __name__ == "__main__":
         "'{\"floor_height\": 0.0}'",
     )
     ap.add_argument(
+        "--bounds",
+        default="{}",
+        help="JSON of plan fields and their (low, high) search bounds, replacing or adding to "
+        "the built-in ones, e.g. '{\"theta_approach\": [0.0, 0.6]}'",
+    )
+    ap.add_argument(
         "--cost",
-        choices=("goal", "resolve"),
+        choices=("goal", "resolve", "upright"),
         default="goal",
-        help="bounds the figures are scored against: the goal's or the resolve's (5 m, "
-        "4.5 m/s total, roll 20 deg)",
+        help="bounds the figures are scored against: the goal's, the resolve's (5 m, "
+        "4.5 m/s total, roll 20 deg), or the resolve's with the final attitude upright "
+        "(|roll| < 45 deg, |pitch| < 60 deg at the end)",
     )
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
     defaults = L.LandingPlan(target=np.zeros(3, np.float32))
     fixed = json.loads(args.fix)
-    space = {k: v for k, v in SPACE.items() if k not in fixed}
+    bounds = {k: tuple(v) for k, v in json.loads(args.bounds).items()}
+    unknown = sorted(set(bounds) - {f.name for f in dataclasses.fields(L.LandingPlan)})
+    if unknown:
+        raise SystemExit(f"--bounds: not plan fields: {', '.join(unknown)}")
+    space = {k: v for k, v in {**SPACE, **bounds}.items() if k not in fixed}
     best = {k: float(getattr(defaults, k)) for k in space}
     best.update({k: v for k, v in json.loads(args.start).items() if k in space})
     rng = np.random.default_rng(args.seed)

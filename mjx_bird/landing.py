@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import os
 import time
 
 import jax
@@ -40,6 +41,8 @@ SETTLE_S = 6.0
 #: Goal and resolve of a landing (m, m/s, deg).
 GOAL = {"error_m": 2.0, "v_horizontal_m_s": 3.0, "v_vertical_m_s": 1.0, "roll_deg": 20.0}
 RESOLVE = {"error_m": 5.0, "speed_m_s": 4.5, "roll_deg": 45.0, "pitch_deg": 60.0}
+#: s: the window before the first contact whose largest roll and pitch are reported
+BEFORE_S = 2.0
 
 
 def perch_geometry(target) -> tuple[float, float, float, float, float]:
@@ -174,11 +177,14 @@ def landing_metrics(mj, records: dict, target, dt: float, weight: float) -> dict
 
     At the first contact (the first state with a contact distance < 0): touchdown error (the
     horizontal distance of the mass centre to the target), horizontal and vertical speed of the
-    mass centre (central difference of the recorded mass centre), roll and pitch. Over the rest of
+    mass centre (central difference of the recorded mass centre), roll and pitch; the largest
+    |roll| and |pitch| over the ``BEFORE_S`` seconds up to it (how the vehicle came in: a
+    tumble can end in a gentle first contact). Over the rest of
     the record: the peak total normal contact force in body weights (``weight``, N), the smallest
     wing clearance to the ground or perch (``contact.wing_clearance``, < 0: a wing touched), and
     the final speed and attitude. ``goal`` and ``resolve`` compare them with ``GOAL`` and
-    ``RESOLVE``.
+    ``RESOLVE`` (upright: the roll bound holds at the contact and over the window before it, so
+    that a tumble ending in a gentle contact is not a landing; ``resolve`` also at the end).
     """
     com = np.asarray(records["com"], float)
     k0 = first_contact(records)
@@ -190,6 +196,7 @@ def landing_metrics(mj, records: dict, target, dt: float, weight: float) -> dict
     err = math.hypot(com[k0, 0] - tx, com[k0, 1] - ty)
     vh = float(np.hypot(vel[k0, 0], vel[k0, 1]))
     vz = float(vel[k0, 2])
+    before = max(0, k0 - int(round(BEFORE_S / dt)))
     # Wing clearance from a little before the first contact to the end (the only part near a
     # surface), every 2nd pose.
     start = max(0, k0 - int(round(1.0 / dt)))
@@ -206,6 +213,8 @@ def landing_metrics(mj, records: dict, target, dt: float, weight: float) -> dict
         "speed_m_s": float(math.hypot(vh, vz)),
         "roll_deg": float(rpy[k0, 0]),
         "pitch_deg": float(rpy[k0, 1]),
+        "max_roll_before_deg": float(np.abs(rpy[before : k0 + 1, 0]).max()),
+        "max_pitch_before_deg": float(np.abs(rpy[before : k0 + 1, 1]).max()),
         "peak_contact_force_body_weights": float(force.max() / weight),
         "min_wing_clearance_m": float(clear.min()),
         "wing_contact": bool(clear.min() < 0.0),
@@ -219,12 +228,14 @@ def landing_metrics(mj, records: dict, target, dt: float, weight: float) -> dict
         and vh <= GOAL["v_horizontal_m_s"]
         and abs(vz) <= GOAL["v_vertical_m_s"]
         and abs(m["roll_deg"]) < GOAL["roll_deg"]
+        and m["max_roll_before_deg"] < GOAL["roll_deg"]
         and not m["wing_contact"]
     )
     m["resolve"] = bool(
         err <= RESOLVE["error_m"]
         and m["speed_m_s"] <= RESOLVE["speed_m_s"]
         and abs(m["roll_deg"]) < RESOLVE["roll_deg"]
+        and m["max_roll_before_deg"] < RESOLVE["roll_deg"]
         and abs(m["final_roll_deg"]) < RESOLVE["roll_deg"]
         and abs(m["final_pitch_deg"]) < RESOLVE["pitch_deg"]
     )
@@ -343,9 +354,10 @@ def results_table(summaries: dict) -> str:
     """A Markdown table of landing summaries (name -> ``land``'s summary)."""
     head = (
         "| case | target (m) | cruise z (m) | touchdown error (m) | v horizontal (m/s) | "
-        "v vertical (m/s) | roll / pitch (deg) | peak force (weights) | wing contact "
-        "(min clearance, m) | final roll / pitch (deg) | goal | resolve |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "v vertical (m/s) | roll / pitch (deg) | largest roll / pitch in the 2 s before (deg) | "
+        "peak force (weights) | wing contact (min clearance, m) | final roll / pitch (deg) | "
+        "goal | resolve |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for name, s in summaries.items():
@@ -353,12 +365,14 @@ def results_table(summaries: dict) -> str:
         target = ", ".join(f"{v:g}" for v in st["target_m"]) + (" (perch)" if st["perch"] else "")
         if not m.get("touched_down"):
             what = m.get("failed", "no touchdown")
-            lines.append(f"| {name} | {target} | {st['cruise_z_m']:g} | {what} |" + " |" * 8)
+            lines.append(f"| {name} | {target} | {st['cruise_z_m']:g} | {what} |" + " |" * 9)
             continue
         lines.append(
             f"| {name} | {target} | {st['cruise_z_m']:g} | {m['touchdown_error_m']:.2f} | "
             f"{m['v_horizontal_m_s']:.2f} | {m['v_vertical_m_s']:.2f} | "
             f"{m['roll_deg']:.1f} / {m['pitch_deg']:.1f} | "
+            f"{m.get('max_roll_before_deg', float('nan')):.1f} / "
+            f"{m.get('max_pitch_before_deg', float('nan')):.1f} | "
             f"{m['peak_contact_force_body_weights']:.1f} | {m['wing_contact']} "
             f"({m['min_wing_clearance_m']:.3f}) | {m['final_roll_deg']:.1f} / "
             f"{m['final_pitch_deg']:.1f} | {m['goal']} | {m['resolve']} |"
@@ -367,7 +381,16 @@ def results_table(summaries: dict) -> str:
 
 
 def write_results_table(path: str, summaries: dict) -> None:
-    """``results_table`` under a heading, written atomically to ``path``."""
+    """``results_table`` under a heading, written atomically to ``path``; of a file already
+    there, what follows its first table (the notes written about it) is kept."""
+    rest = ""
+    if os.path.exists(path):
+        with open(path) as f:
+            lines = f.read().split("\n")
+        first = next((i for i, x in enumerate(lines) if x.startswith("|")), None)
+        if first is not None:
+            end = next((i for i in range(first, len(lines)) if not lines[i].startswith("|")), None)
+            rest = "\n".join(lines[end:]) if end is not None else ""
     text = (
         "# Landings\n\nWritten by `python experiments/landing.py --out docs/results/landing "
         "--runs runs/landing`; each case's run folder holds its record (replayable in C MuJoCo), "
@@ -375,4 +398,6 @@ def write_results_table(path: str, summaries: dict) -> None:
         f"Goal: {GOAL}; resolve: {RESOLVE}. Speeds are the mass centre's at the first contact "
         "(vertical: + up).\n\n" + results_table(summaries)
     )
+    if rest.strip():
+        text += "\n" + rest.lstrip("\n")
     writers.write_text(path, text)

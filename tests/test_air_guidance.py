@@ -224,3 +224,26 @@ def test_fly_airs_refuses_bad_variants_before_flying(bird, variant, match):
         robustness.fly_airs(
             bird, paths.builtin_path("straight_climb"), [wind.AirSpec()], 0.1, [variant]
         )
+
+
+@pytest.mark.parametrize("one_wing", [0.0, 1.0])
+def test_yaw_with_the_wings_gliding(bird, one_wing):
+    """A sideslip with the energy loop's Delta at 0 (floor and ceiling 0): off, the asymmetry
+    gives Delta_r = -Delta_l (both wings flap in antiphase by k_beta beta fade^2); with
+    ``yaw_one_wing`` the wing on the outside of the sideslip flaps by twice that, the other
+    glides (Delta 0), and the difference is the same."""
+    g = G.GuidanceGains(delta_min=0.0, delta_max=0.0, delta_trim=0.0, yaw_one_wing=one_wing)
+    crab = math.atan2(-W_Y, V_GROUND)
+    state = _cruise_state(bird, crab)
+    com = np.asarray(state.data.subtree_com[bird.trunk_id])
+    ref = G.Reference(z=jnp.asarray(com[2]), psi=jnp.asarray(0.0), vz=jnp.asarray(0.0))
+    gs = G.init_guidance(0.0).replace(theta_prev=jnp.asarray(6.0))
+    params, _ = G.command(bird, state, gs, ref, g)
+    dr, dl = np.asarray(params.delta[:2], float)
+    fade = 1.0 / (1.0 + math.exp(-(V_GROUND - g.v_flap) / (0.25 * g.v_flap_width)))
+    dy = g.k_beta * crab * fade**2  # (beta < 0 here: the right wing flaps)
+    assert dl - dr == pytest.approx(2 * dy, rel=1e-4)
+    if one_wing:
+        assert dl == 0.0 and dr == pytest.approx(-2 * dy, rel=1e-4)
+    else:
+        assert dr == pytest.approx(-dl, abs=1e-7) and dr == pytest.approx(-dy, rel=1e-4)

@@ -205,6 +205,17 @@ def test_landing_metrics_of_a_hand_made_trajectory():
     assert rpy[0] == pytest.approx(4.0, abs=1e-3) and rpy[1] == pytest.approx(12.0, abs=1e-3)
     assert m["roll_deg"] == pytest.approx(4.0, abs=1e-3)
     assert m["pitch_deg"] == pytest.approx(12.0, abs=1e-3)
+    assert m["max_roll_before_deg"] == pytest.approx(4.0, abs=1e-3)
+    assert m["max_pitch_before_deg"] == pytest.approx(12.0, abs=1e-3)
+    # banked 30 deg 0.1-0.2 s before the contact (inside the 2 s window), level-ish at it
+    banked = {**rec, "qpos": rec["qpos"].copy()}
+    banked["qpos"][:50, 3:7] = _quat_rpy(math.radians(30.0), math.radians(12.0))
+    mb = landing.landing_metrics(mj, banked, (200.0, 0.0, 0.0), dt, weight)
+    assert mb["roll_deg"] == pytest.approx(4.0, abs=1e-3)
+    assert mb["max_roll_before_deg"] == pytest.approx(30.0, abs=1e-3)
+    # upright at the contact but banked past the goal's 20 deg on the way in: not the goal's
+    # landing; inside the resolve's 45 deg
+    assert m["goal"] and not mb["goal"] and mb["resolve"]
     assert m["peak_contact_force_body_weights"] == pytest.approx(2.5)
     # trunk 0.14-0.3 m up and rolled 4 deg: the wings clear the ground
     assert not m["wing_contact"] and m["min_wing_clearance_m"] > 0
@@ -289,3 +300,19 @@ def test_approach_level_run_and_floor_by_hand():
     assert ref(147.5, floor_height=1.0) == pytest.approx(ref(147.5), abs=1e-6)
     assert ref(190.0, floor_height=1.0) == pytest.approx((1.0, 0.0), abs=1e-6)
     assert ref(190.0)[0] == pytest.approx(5.0 * slope, abs=1e-4)
+
+
+def test_the_plan_yaws_by_one_wing_in_the_approach_and_flare_only():
+    """``LandingPlan.yaw_one_wing`` reaches the guidance gains of the approach and the flare (and
+    the ground phase after it), never those of cruise; 0 by default in every phase."""
+    from mjx_bird.cosine import guidance as G
+    from mjx_bird.cosine import landing as L
+
+    g = G.GuidanceGains()
+    for one_wing in (0.0, 1.0):
+        plan = L.LandingPlan(target=jnp.zeros(3), yaw_one_wing=one_wing)
+        got = [
+            float(L._phase_gains(g, plan, jnp.asarray(p)).yaw_one_wing)
+            for p in (L.CRUISE, L.APPROACH, L.FLARE, L.GROUND)
+        ]
+        assert got == [0.0, one_wing, one_wing, one_wing]

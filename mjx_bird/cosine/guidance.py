@@ -21,7 +21,9 @@ Structure (cascaded loops, all gains in ``GuidanceGains``):
 - roll:     u = k_phi (phi_ref - phi) - k_p p;  right-wing twist offset +u, left -u (pronating a
             wing unloads it; measured 0.74 N m of roll per degree of differential twist at 7 m/s);
 - yaw:      Delta_r = Delta - dy, Delta_l = Delta + dy with dy = k_beta beta + k_yr r (beta the
-            sideslip): flapping one wing harder yaws away from it (differential thrust; flat-plate
+            sideslip; with ``yaw_one_wing`` both raised by max(|dy| - Delta, 0), so that near
+            Delta = 0 one wing flaps and the other glides): flapping one wing harder yaws away
+            from it (differential thrust; flat-plate
             wings and tail give almost no weathercock stability, and the tail twist is weak:
             0.06 N m per 10 deg), tail twist = k_tt u + k_r r (0 by default).
 - frequency (opt-in, k_f != 0): once a wingbeat, f takes up the energy demand that Delta's clip
@@ -94,6 +96,11 @@ class GuidanceGains:
     k_p: float = 0.03032  # differential twist per rad/s of roll rate
     k_beta: float = 0.1918  # Delta asymmetry per rad of sideslip (nose left of the velocity +)
     k_yr: float = 0.09885  # Delta asymmetry per rad/s of yaw rate
+    # Yaw with the wings (nearly) gliding: 1 lifts both wings' Delta by what the asymmetry takes
+    # below 0, so the wing that must flap harder flaps and the other glides; 0 (the default)
+    # leaves Delta_r = -Delta_l at a symmetric Delta of 0: both wings flapping in antiphase,
+    # no differential thrust, no yaw.
+    yaw_one_wing: float = 0.0
     twist_trim: float = 0.005895  # arm twist offset at cruise
     k_tt: float = 0.0  # tail twist per unit roll command
     k_r: float = 0.0  # tail twist per rad/s of yaw rate
@@ -239,7 +246,8 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     # with its air-relative velocity and damps yaw rate. Sideslip beta = heading - air course.
     beta = wrap_angle(psi - course) * fade
     d_yaw = jnp.clip(g.k_beta * beta + g.k_yr * r_rate, -0.15, 0.15) * fade
-    delta_new = jnp.stack([d_sym - d_yaw, d_sym + d_yaw, 0.0])
+    lift = g.yaw_one_wing * jnp.maximum(jnp.abs(d_yaw) - d_sym, 0.0)
+    delta_new = jnp.stack([d_sym - d_yaw + lift, d_sym + d_yaw + lift, 0.0])
     delta = jnp.where(new_beat, delta_new, gstate.delta)
 
     # --- pitch: tail bend and sweep offsets (continuous) ---

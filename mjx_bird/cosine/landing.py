@@ -72,6 +72,9 @@ class LandingPlan:
     k_zt_flare: float = 1.36  # rad of pitch reference per m below the hold-off height
     dihedral_ground: float = 0.5442  # rad, both wings raised by this in the flare and on the ground
     roll_flare: float = -0.2977  # the roll loop's gains in the flare, as a fraction of cruise's
+    # approach and flare: 1 yaws by flapping one wing where Delta is below the yaw asymmetry
+    # (``GuidanceGains.yaw_one_wing``; 0, the default: both wings flap in antiphase there)
+    yaw_one_wing: float = 0.0
 
 
 @pytree.dataclass
@@ -96,6 +99,7 @@ def _phase_gains(g: G.GuidanceGains, plan: LandingPlan, phase) -> G.GuidanceGain
         delta_min=plan.delta_min_approach,
         k_psi=g.k_psi * plan.heading_approach,
         k_vt=g.k_vt + plan.k_vt_approach,  # a glider's speed hold: nose up when fast
+        yaw_one_wing=plan.yaw_one_wing,
     )
     hold = dict(
         delta_min=plan.delta_flare,
@@ -114,6 +118,7 @@ def _phase_gains(g: G.GuidanceGains, plan: LandingPlan, phase) -> G.GuidanceGain
         # at the flare's incidence differential twist loses (or reverses) its roll authority
         k_phi=g.k_phi * plan.roll_flare,
         k_p=g.k_p * plan.roll_flare,
+        yaw_one_wing=plan.yaw_one_wing,
     )
     flare = dataclasses.replace(g, **hold)
     ground = dataclasses.replace(flare, delta_min=0.0, delta_max=0.0, delta_trim=0.0)
