@@ -40,7 +40,7 @@ if __name__ == "__main__":
         "landing_search.py found), flown on every case",
     )
     args = ap.parse_args()
-    overrides = json.loads(args.plan)
+    overrides = landing.plan_overrides(json.loads(args.plan))
     rows = {}
     built = {}
     for name in args.cases:

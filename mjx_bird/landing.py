@@ -294,6 +294,32 @@ def approach_table(records: dict, dt: float) -> dict:
     return tab
 
 
+#: LandingPlan fields a plan file may not set (the command's own options set them)
+_PLAN_FIXED = ("target", "cruise_z", "release_z")
+
+
+def plan_overrides(d) -> dict:
+    """A plan's fields over the defaults (``L.LandingPlan``), checked: a JSON object whose keys
+    are plan fields other than the target, cruise and release heights, each a finite number.
+    ValueError, one line, on anything else."""
+    if not isinstance(d, dict):
+        raise ValueError(f"a plan is a JSON object of LandingPlan fields, got {type(d).__name__}")
+    names = [f.name for f in dataclasses.fields(L.LandingPlan) if f.name not in _PLAN_FIXED]
+    out = {}
+    for k, v in d.items():
+        if k in _PLAN_FIXED:
+            raise ValueError(f"plan field {k!r} is set by the command's options, not the plan")
+        if k not in names:
+            raise ValueError(
+                f"unknown plan field {k!r}; allowed: {', '.join(names)} "
+                "(mjx_bird.cosine.landing.LandingPlan)"
+            )
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"plan field {k!r} must be a finite number, got {v!r}")
+        out[k] = float(v)
+    return out
+
+
 def land(
     bird,
     mj,

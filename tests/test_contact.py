@@ -316,3 +316,35 @@ def test_the_plan_yaws_by_one_wing_in_the_approach_and_flare_only():
             for p in (L.CRUISE, L.APPROACH, L.FLARE, L.GROUND)
         ]
         assert got == [0.0, one_wing, one_wing, one_wing]
+
+
+@pytest.mark.parametrize(
+    "content, expected",
+    [
+        (None, "does not exist"),
+        ("{not json", "not a JSON file"),
+        ('["lead", 3]', "JSON object of LandingPlan fields"),
+        ('{"leed": 3}', "unknown plan field 'leed'; allowed: climb_rate"),
+        ('{"lead": "3"}', "'lead' must be a finite number"),
+        ('{"lead": NaN}', "'lead' must be a finite number"),
+        ('{"lead": true}', "'lead' must be a finite number"),
+        ('{"target": [1, 2, 3]}', "set by the command's options"),
+    ],
+)
+def test_land_command_refuses_bad_plan_files(content, expected, tmp_path, capsys):
+    from mjx_bird import cli
+
+    plan = tmp_path / "plan.json"
+    if content is not None:
+        plan.write_text(content)
+    argv = ["land", "--target", "200", "0", "0", "--plan", str(plan)]
+    code = cli.main([*argv, "--out", str(tmp_path / "land")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and expected in err[0], err
+    assert not (tmp_path / "land").exists()  # refused before anything was built or written
+
+
+def test_plan_overrides_keeps_plan_fields_as_floats():
+    got = landing.plan_overrides({"lead": 3, "yaw_one_wing": 1.0, "theta_flare": 0.5})
+    assert got == {"lead": 3.0, "yaw_one_wing": 1.0, "theta_flare": 0.5}
+    assert all(type(v) is float for v in got.values())

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import sys
 
-from mjx_bird.cli.common import add_out_args, finite
+from mjx_bird.cli.common import CliError, add_out_args, finite
 
 
 def add_arguments(p) -> None:
@@ -35,6 +35,13 @@ def add_arguments(p) -> None:
         help="altitude held before the approach, m (default: the perch height, 10 m; "
         "in [Z + 3, 40] m)",
     )
+    p.add_argument(
+        "--plan",
+        metavar="FILE.json",
+        help="landing plan fields over the defaults, a JSON object of "
+        "mjx_bird.cosine.landing.LandingPlan fields (finite numbers; not target, cruise_z, "
+        "release_z), e.g. a plan experiments/landing_search.py found",
+    )
     add_out_args(p, "runs/land")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -47,6 +54,7 @@ def run(args) -> int:
     morph = seagull_vehicle()
     cruise_z = morph.perch_height if args.cruise_z is None else args.cruise_z
     landing.check_target(args.target, cruise_z)  # before anything is built
+    overrides = _plan(args.plan) if args.plan else None
     folder = RunFolder(args.out, "land", overwrite=args.overwrite)
     perch = landing.perch_geometry(args.target) if args.perch else None
     c = model.build(morph, model.Physics(contact=True, dynamics="mjx", perch=perch))
@@ -61,9 +69,27 @@ def run(args) -> int:
         args.target,
         perch=bool(perch),
         cruise_z=cruise_z,
+        plan_overrides=overrides,
         out_dir=folder,
         progress=not args.quiet,
     )
     print(json.dumps(summary["landing"], indent=2))
     print(f"wall {summary['wall_time_s']:.1f} s; wrote {args.out}/")
     return 0
+
+
+def _plan(path: str) -> dict:
+    """The checked plan overrides of a plan file (CliError or FileNotFoundError: exit 2)."""
+    from mjx_bird import landing
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            d = json.load(f)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"plan file {path!r} does not exist") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise CliError(f"{path}: not a JSON file ({e})") from None
+    try:
+        return landing.plan_overrides(d)
+    except ValueError as e:
+        raise CliError(f"{path}: {e}") from None
