@@ -375,10 +375,23 @@ def add_air_args(p) -> None:
     )
 
 
+def read_json(path: str, what: str):
+    """The JSON value of the ``what`` file at ``path``: FileNotFoundError or CliError (exit 2,
+    one line) if it is missing or not JSON."""
+    import json
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{what} file {path!r} does not exist") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise CliError(f"{path}: not a JSON file ({e})") from None
+
+
 def air_spec(args, altitude: float):
     """The ``wind.AirSpec`` of the air options (None: still air); ValueError (exit 2) on a bad
     file or value. ``altitude`` (m): where the turbulence scales are taken."""
-    import json
 
     from mjx_bird.wind import AirSpec, TurbulenceSpec
 
@@ -387,13 +400,7 @@ def air_spec(args, altitude: float):
         if flags:
             names = ", ".join("--" + f.replace("_", "-") for f in flags)
             raise CliError(f"--air cannot be combined with {names}")
-        try:
-            with open(args.air, encoding="utf-8") as f:
-                d = json.load(f)
-        except FileNotFoundError:
-            raise FileNotFoundError(f"air file {args.air!r} does not exist") from None
-        except (UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise CliError(f"{args.air}: not a JSON file ({e})") from None
+        d = read_json(args.air, "air")
         try:
             spec = AirSpec.from_dict(d)
         except (TypeError, ValueError) as e:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import sys
 
-from mjx_bird.cli.common import CliError, add_out_args, finite
+from mjx_bird.cli.common import CliError, add_out_args, finite, read_json
 
 
 def add_arguments(p) -> None:
@@ -82,13 +82,7 @@ def _plan(path: str) -> dict:
     """The checked plan overrides of a plan file (CliError or FileNotFoundError: exit 2)."""
     from mjx_bird import landing
 
-    try:
-        with open(path, encoding="utf-8") as f:
-            d = json.load(f)
-    except FileNotFoundError:
-        raise FileNotFoundError(f"plan file {path!r} does not exist") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CliError(f"{path}: not a JSON file ({e})") from None
+    d = read_json(path, "plan")
     try:
         return landing.plan_overrides(d)
     except ValueError as e:
