@@ -63,24 +63,18 @@ SPACE = {
 def case_cost(m: dict, failed: bool, bounds: str = "goal") -> float:
     if failed or not m.get("touched_down"):
         return 10.0
-    if bounds == "resolve":  # within 5 m, at most 4.5 m/s, |roll| < 20 deg at contact
-        return float(
-            max(
-                m["touchdown_error_m"] / landing.RESOLVE["error_m"],
-                m["speed_m_s"] / landing.RESOLVE["speed_m_s"],
-                abs(m["roll_deg"]) / landing.GOAL["roll_deg"],
-            )
-        )
-    if bounds == "upright":  # as "resolve", and still upright at the end (landing.RESOLVE)
-        return float(
-            max(
-                m["touchdown_error_m"] / landing.RESOLVE["error_m"],
-                m["speed_m_s"] / landing.RESOLVE["speed_m_s"],
-                abs(m["roll_deg"]) / landing.GOAL["roll_deg"],
+    if bounds in ("resolve", "upright"):  # within 5 m, at most 4.5 m/s, |roll| < 20 deg at contact
+        terms = [
+            m["touchdown_error_m"] / landing.RESOLVE["error_m"],
+            m["speed_m_s"] / landing.RESOLVE["speed_m_s"],
+            abs(m["roll_deg"]) / landing.GOAL["roll_deg"],
+        ]
+        if bounds == "upright":  # and still upright at the end (landing.RESOLVE)
+            terms += [
                 abs(m["final_roll_deg"]) / landing.RESOLVE["roll_deg"],
                 abs(m["final_pitch_deg"]) / landing.RESOLVE["pitch_deg"],
-            )
-        )
+            ]
+        return float(max(terms))
     c = max(
         m["touchdown_error_m"] / landing.GOAL["error_m"],
         m["v_horizontal_m_s"] / landing.GOAL["v_horizontal_m_s"],

@@ -95,10 +95,12 @@ def population(bird, family: str, params: list[dict]):
     return gains, sw
 
 
-def score(bird, flown: dict, window: int, settle_s: float = 15.0, band=(-1.0, 2.0)):
-    """Per member: dict of speed over the last window, the two windows' climb rates and speeds,
-    and whether it holds level flight."""
+def score(bird, flown: dict, cfg: envelope.EnvelopeConfig):
+    """Per member: dict of speed over the last window of ``cfg.measure_wingbeats`` wingbeats,
+    the two last windows' climb rates and speeds, and whether it holds level flight (in
+    ``cfg.band_m`` about the perch after ``cfg.settle_s``, the windows steady)."""
     com, t = flown["com"], flown["time"]
+    window, band = cfg.measure_wingbeats, cfg.band_m
     n_w = int(round(window * 360 * bird.physics.steps_per_degree))
     dt = window / bird.physics.flap_frequency_hz
     z0 = bird.morph.perch_height
@@ -115,7 +117,7 @@ def score(bird, flown: dict, window: int, settle_s: float = 15.0, band=(-1.0, 2.
         v1 = float(np.linalg.norm((b - a)[:2]) / dt)
         v2 = float(np.linalg.norm((e - b)[:2]) / dt)
         vz1, vz2 = float((b - a)[2] / dt), float((e - b)[2] / dt)
-        z = c[t >= settle_s, 2]
+        z = c[t >= cfg.settle_s, 2]
         band_ok = bool(z0 + band[0] < z.min() and z.max() < z0 + band[1])
         steady = abs(v2 - v1) < 0.03 * v2 and abs(vz1) < 0.05 and abs(vz2) < 0.05
         row.update(
@@ -164,6 +166,11 @@ def main(argv=None) -> dict:
     rng = np.random.default_rng(a.seed)
     d = len(FAMILIES[a.family])
     history, spread = [], a.spread
+
+    def save(**more):
+        doc = {"family": a.family, "args": vars(a), "history": history, "best": best, **more}
+        writers.write_json(f"{a.out}/search.json", doc)
+
     for r in range(a.rounds):
         t0 = time.time()
         if r == 0:
@@ -178,7 +185,7 @@ def main(argv=None) -> dict:
         params = [decode(a.family, ui, a.trim_max) for ui in u]
         gains, sw = population(bird, a.family, params)
         flown = envelope.fly_population(bird, cfg, gains, sw, gait=1.0, per_member=True)
-        rows = score(bird, flown, a.window)
+        rows = score(bird, flown, cfg)
         for ui, pp, row in zip(u, params, rows):
             history.append({"round": r, "u": ui.tolist(), "params": pp, **row, "cost": cost(row)})
         best = min(history, key=lambda h: h["cost"])
@@ -188,10 +195,7 @@ def main(argv=None) -> dict:
             f"{best['cost']:.3f} ({time.time() - t0:.0f} s)",
             flush=True,
         )
-        writers.write_json(
-            f"{a.out}/search.json",
-            {"family": a.family, "args": vars(a), "history": history, "best": best},
-        )
+        save()
     verified = []
     if a.verify:
         # The best distinct members, each flown alone (a population of one: another program,
@@ -210,19 +214,10 @@ def main(argv=None) -> dict:
         for h in top:
             gains, sw = population(bird, a.family, [h["params"]])
             flown = envelope.fly_population(bird, one, gains, sw, gait=1.0, per_member=True)
-            row = score(bird, flown, a.window)[0]
+            row = score(bird, flown, one)[0]
             verified.append({"params": h["params"], "search": h, "alone": row})
             print(f"alone, {a.verify_seconds:.0f} s: {h['cost']:.3f} -> {row}", flush=True)
-        writers.write_json(
-            f"{a.out}/search.json",
-            {
-                "family": a.family,
-                "args": vars(a),
-                "history": history,
-                "best": best,
-                "verified": verified,
-            },
-        )
+        save(verified=verified)
     return {"best": best, "verified": verified}
 
 
