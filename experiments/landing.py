@@ -16,7 +16,7 @@ import os
 
 import numpy as np
 
-from mjx_bird import landing, model, render, sim, writers
+from mjx_bird import landing, model, render, robustness, sim, wind, writers
 from mjx_bird.morphology import seagull_vehicle
 
 #: name -> (target (x, y, z) m, perch, cruise altitude m)
@@ -39,6 +39,14 @@ if __name__ == "__main__":
         help="JSON of LandingPlan fields over the defaults (e.g. a plan experiments/"
         "landing_search.py found), flown on every case",
     )
+    ap.add_argument(
+        "--turbulence",
+        choices=list(wind.W20_KNOTS),
+        help="fly every case in Dryden turbulence of this intensity (MIL-F-8785C low altitude at "
+        "the case's cruise altitude), from 6 s after release, ramped in over 4 s, as the "
+        "robustness report's (default: still air)",
+    )
+    ap.add_argument("--wind-seed", type=int, default=0, help="seed of the turbulence")
     args = ap.parse_args()
     overrides = landing.plan_overrides(json.loads(args.plan))
     rows = {}
@@ -51,6 +59,12 @@ if __name__ == "__main__":
                 seagull_vehicle(), model.Physics(contact=True, dynamics="mjx", perch=bar)
             )
         c = built[bar]
+        air = None
+        if args.turbulence:
+            turb = wind.TurbulenceSpec(args.turbulence, seed=args.wind_seed, altitude=cruise_z)
+            air = wind.AirSpec(
+                turbulence=turb, onset=robustness.ONSET_S, ramp=robustness.RAMP_S
+            ).validate()
         try:
             _, summary = landing.land(
                 c.bird,
@@ -61,6 +75,7 @@ if __name__ == "__main__":
                 plan_overrides=overrides or None,
                 out_dir=os.path.join(args.runs, name),
                 progress=False,
+                air=air,
             )
         except sim.SimulationDiverged as e:
             summary = {

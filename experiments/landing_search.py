@@ -63,17 +63,19 @@ SPACE = {
 def case_cost(m: dict, failed: bool, bounds: str = "goal") -> float:
     if failed or not m.get("touched_down"):
         return 10.0
-    if bounds in ("resolve", "upright"):  # within 5 m, at most 4.5 m/s, |roll| < 20 deg at contact
+    if bounds in ("resolve", "upright", "rule"):  # within 5 m, at most 4.5 m/s, |roll| < 20 deg
         terms = [
             m["touchdown_error_m"] / landing.RESOLVE["error_m"],
             m["speed_m_s"] / landing.RESOLVE["speed_m_s"],
             abs(m["roll_deg"]) / landing.GOAL["roll_deg"],
         ]
-        if bounds == "upright":  # and still upright at the end (landing.RESOLVE)
+        if bounds in ("upright", "rule"):  # and still upright at the end (landing.RESOLVE)
             terms += [
                 abs(m["final_roll_deg"]) / landing.RESOLVE["roll_deg"],
                 abs(m["final_pitch_deg"]) / landing.RESOLVE["pitch_deg"],
             ]
+        if bounds == "rule":  # and in the 2 s before the contact (the resolve's whole rule)
+            terms.append(m["max_roll_before_deg"] / landing.RESOLVE["roll_deg"])
         return float(max(terms))
     c = max(
         m["touchdown_error_m"] / landing.GOAL["error_m"],
@@ -151,11 +153,12 @@ if __name__ == "__main__":
     )
     ap.add_argument(
         "--cost",
-        choices=("goal", "resolve", "upright"),
+        choices=("goal", "resolve", "upright", "rule"),
         default="goal",
         help="bounds the figures are scored against: the goal's, the resolve's (5 m, "
         "4.5 m/s total, roll 20 deg), or the resolve's with the final attitude upright "
-        "(|roll| < 45 deg, |pitch| < 60 deg at the end)",
+        "(|roll| < 45 deg, |pitch| < 60 deg at the end), or that and |roll| < 45 deg over the "
+        "2 s before the contact (the resolve's whole rule, landing.landing_metrics)",
     )
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)

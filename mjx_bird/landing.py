@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import pytree, runinfo, sim, writers
+from mjx_bird import pytree, runinfo, sim, wind, writers
 from mjx_bird.contact import contact_forces_c, wing_clearance
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine import landing as L
@@ -70,10 +70,16 @@ def check_target(target, cruise_z: float) -> None:
         )
 
 
-def flight_seconds(target, speed: float = 7.0) -> float:
+def flight_seconds(target, speed: float = 7.0, plan: L.LandingPlan | None = None) -> float:
     """Simulated time of a landing flight: the distance at cruise speed plus the take-off dive and
-    ``SETTLE_S``."""
-    return math.hypot(float(target[0]), float(target[1])) / speed + 3.0 + SETTLE_S
+    ``SETTLE_S``; with an orbit in ``plan``, half as long again as its descent at ``orbit_sink``
+    (the vehicle lags the sinking reference) and one more turn of the circle."""
+    t = math.hypot(float(target[0]), float(target[1])) / speed + 3.0 + SETTLE_S
+    if plan is not None and float(plan.orbit_radius) > 0.0:
+        drop = float(plan.cruise_z) - float(np.asarray(target)[2]) - float(plan.orbit_exit)
+        t += 1.5 * max(drop, 0.0) / max(float(plan.orbit_sink), 0.05)
+        t += 2.0 * math.pi * float(plan.orbit_radius) / speed
+    return t
 
 
 def fly_landing(
@@ -82,13 +88,15 @@ def fly_landing(
     gains: G.GuidanceGains | None = None,
     seconds: float | None = None,
     progress: bool = True,
+    air=None,
 ):
-    """Release from the perch and land under ``plan``; returns the records (``sim.rollout``'s,
-    with ``contact_force`` and ``contact_dist``). ``bird`` must have ``Physics.contact``."""
+    """Release from the perch and land under ``plan``, in still air or in the ``wind.AirSpec``
+    ``air``; returns the records (``sim.rollout``'s, with ``contact_force`` and
+    ``contact_dist``; in moving air ``air_velocity``). ``bird`` must have ``Physics.contact``."""
     if not bird.physics.contact:
         raise ValueError("fly_landing needs a model with contact (Physics(contact=True))")
     gains = gains or G.GuidanceGains()
-    seconds = seconds or flight_seconds(np.asarray(plan.target))
+    seconds = seconds or flight_seconds(np.asarray(plan.target), plan=plan)
     ctrl = L.controller(gains)
     plan = jax_plan(plan)
     _, _, records = sim.simulate(
@@ -100,6 +108,7 @@ def fly_landing(
         controller_key=("land", gains),
         progress=progress,
         desc="land",
+        air=None if air is None else air.air(),
     )
     return records
 
@@ -109,13 +118,16 @@ KEEP = ("time", "com", "qpos", "contact_force", "contact_dist")
 
 
 @functools.lru_cache(maxsize=8)
-def _landings_chunk(n_steps: int, gains: G.GuidanceGains):
+def _landings_chunk(n_steps: int, gains: G.GuidanceGains, moving: bool):
     ctrl = L.controller(gains)
+    keep = KEEP + (("air_velocity",) if moving else ())
 
-    def member(bird, state, cstate):
-        state, cstate, recs = sim.rollout(bird, state, ctrl, cstate, n_steps)
-        return state, cstate, {k: recs[k] for k in KEEP}
+    def member(bird, state, cstate, air=None):
+        state, cstate, recs = sim.rollout(bird, state, ctrl, cstate, n_steps, air=air)
+        return state, cstate, {k: recs[k] for k in keep}
 
+    if moving:
+        return jax.jit(jax.vmap(member, in_axes=(None, 0, 0, 0)))
     return jax.jit(jax.vmap(member, in_axes=(None, 0, 0)))
 
 
@@ -125,9 +137,12 @@ def fly_landings(
     gains: G.GuidanceGains | None = None,
     seconds: float | None = None,
     chunk_seconds: float = 4.0,
+    airs: list | None = None,
 ):
     """A population of landings in one vmapped flight, one member per plan (``plans``: every
-    field with a leading member axis; ``stack_plans``), all released from the perch.
+    field with a leading member axis; ``stack_plans``), all released from the perch; ``airs``:
+    one ``wind.AirSpec`` per member (None: all in still air; in moving air the records also
+    hold ``air_velocity``).
 
     Returns (records, fail, fail_time): records ``KEEP`` with a leading member axis (NumPy; a
     member's records after its failure mean nothing; the flight stops early once every member
@@ -138,16 +153,26 @@ def fly_landings(
     gains = gains or G.GuidanceGains()
     targets = np.asarray(plans.target)
     n = len(targets)
-    seconds = seconds or max(flight_seconds(t) for t in targets)
+    seconds = seconds or max(
+        flight_seconds(t, plan=jax.tree.map(lambda v, j=j: np.asarray(v)[j], plans))
+        for j, t in enumerate(targets)
+    )
     state = pytree.broadcast(sim.init(bird), n)
     cstate = jax.vmap(L.init_state)(jax_plan(plans))
 
+    if airs is not None and len(airs) != n:
+        raise ValueError(f"fly_landings: {n} plans but {len(airs)} airs")
+    air = None if airs is None else wind.population(airs)
+
     def run(take, state, cstate):
-        return _landings_chunk(take, gains)(bird, state, cstate)
+        if air is None:
+            return _landings_chunk(take, gains, False)(bird, state, cstate)
+        return _landings_chunk(take, gains, True)(bird, state, cstate, air)
 
     n_total = int(round(seconds / bird.dt))
     n_chunk = int(round(chunk_seconds / bird.dt))
-    records, state, _ = sim.population_chunks(run, state, cstate, n_total, n_chunk, KEEP)
+    keep = KEEP + (() if air is None else ("air_velocity",))
+    records, state, _ = sim.population_chunks(run, state, cstate, n_total, n_chunk, keep)
     return records, np.asarray(state.fail), np.asarray(state.fail_time)
 
 
@@ -330,9 +355,11 @@ def land(
     plan_overrides: dict | None = None,
     out_dir: str | RunFolder | None = None,
     progress: bool = True,
+    air=None,
 ) -> tuple[dict, dict]:
-    """Fly a landing on ``target`` (x, y, z m) and measure it; returns (records, summary) and
-    writes out_dir (trajectory.csv, record.npz + model.xml replayable in C MuJoCo, summary.json)."""
+    """Fly a landing on ``target`` (x, y, z m), in still air or in the ``wind.AirSpec`` ``air``,
+    and measure it; returns (records, summary) and writes out_dir (trajectory.csv, record.npz +
+    model.xml replayable in C MuJoCo, summary.json with the air spec)."""
     cruise_z = bird.morph.perch_height if cruise_z is None else float(cruise_z)
     check_target(target, cruise_z)
     plan = L.LandingPlan(
@@ -342,7 +369,7 @@ def land(
         **(plan_overrides or {}),
     )
     t0 = time.time()
-    records = fly_landing(bird, plan, gains, progress=progress)
+    records = fly_landing(bird, plan, gains, progress=progress, air=air)
     weight = float(np.sum(mj.body_mass)) * bird.physics.gravity
     metrics = landing_metrics(mj, records, target, bird.dt, weight)
     replay = replay_touchdown(mj, records, weight)
@@ -358,6 +385,7 @@ def land(
             },
             "contact_iterations": bird.physics.contact_iterations,
             "dynamics": bird.physics.dynamics,
+            "air": None if air is None else air.to_dict(),
         },
         "landing": metrics,
         "c_replay_of_touchdown": replay,

@@ -250,6 +250,27 @@ def test_land_command_refuses_bad_targets(argv, allowed, tmp_path, capsys):
     assert not (tmp_path / "land").exists()  # refused before anything was built or written
 
 
+@pytest.mark.parametrize(
+    "extra, allowed",
+    [
+        (["--wind", "0,30,0"], "[-20, 20] m/s"),
+        (["--turbulence", "extreme"], "light"),
+        (["--wind-seed", "-1"], "[0, 4294967295]"),
+    ],
+)
+def test_land_command_refuses_bad_air(extra, allowed, tmp_path, capsys):
+    from mjx_bird import cli
+
+    argv = ["land", "--target", "300", "0", "0", "--out", str(tmp_path / "land"), *extra]
+    try:
+        code = cli.main(argv)
+    except SystemExit as e:  # argparse's own refusal: usage, then one error line
+        code = e.code
+    err = [x for x in capsys.readouterr().err.strip().splitlines() if "error" in x]
+    assert code == 2 and len(err) == 1 and allowed in err[0], err
+    assert not (tmp_path / "land").exists()
+
+
 def test_cruise_altitude_ramps_from_the_release_height_by_hand():
     from mjx_bird.cosine import landing as L
 
@@ -300,6 +321,89 @@ def test_approach_level_run_and_floor_by_hand():
     assert ref(147.5, floor_height=1.0) == pytest.approx(ref(147.5), abs=1e-6)
     assert ref(190.0, floor_height=1.0) == pytest.approx((1.0, 0.0), abs=1e-6)
     assert ref(190.0)[0] == pytest.approx(5.0 * slope, abs=1e-4)
+
+
+def test_orbit_reference_and_exit_by_hand():
+    """The orbit (``LandingPlan.orbit_radius`` > 0) on a ground target at x = 200 m from a 10 m
+    cruise, the approach begun at x = 100 m at t = 20 s: a circle of 20 m to the left, centre
+    (100, 20); the heading aims 15 m ahead on it; the altitude sinks at 0.5 m/s to 3 m; the
+    vehicle leaves once it and the reference are that low and it is headed for the target
+    (within 25 deg), and the straight
+    approach's top is then the exit height."""
+    from mjx_bird.cosine import landing as L
+
+    plan = L.LandingPlan(
+        target=jnp.asarray([200.0, 0.0, 0.0]),
+        cruise_z=10.0,
+        lead=5.0,
+        v_approach=6.0,
+        orbit_radius=20.0,
+        orbit_sink=0.5,
+        orbit_exit=3.0,
+        orbit_lookahead=15.0,
+    )
+    orbit, centre, t0 = L.orbit_begin(plan, jnp.asarray([100.0, 0.0, 10.0]), 20.0)
+    assert float(orbit) == 1.0 and float(t0) == 20.0
+    assert np.allclose(centre, [100.0, 20.0], atol=1e-5)
+    ls = L.LandingState(
+        phase=jnp.asarray(L.APPROACH),
+        psi_ref=jnp.asarray(0.0),
+        start=jnp.asarray([100.0, 0.0]),
+        orbit=orbit,
+        centre=centre,
+        t0=t0,
+    )
+    # at the circle's bottom (100, 0), 4 s in: aim 0.75 rad further round (counter-clockwise)
+    com = jnp.asarray([100.0, 0.0, 8.0])
+    ref, psi, _ = L.reference(plan, ls, com, L.APPROACH, 24.0)
+    a = -math.pi / 2 + 0.75
+    aim = (100.0 + 20.0 * math.cos(a), 20.0 + 20.0 * math.sin(a))
+    assert float(psi) == pytest.approx(math.atan2(aim[1], aim[0] - 100.0), abs=1e-5)
+    assert (float(ref.z), float(ref.vz)) == pytest.approx((8.0, -0.5), abs=1e-5)
+    # 30 s in: the reference is held at the exit height
+    ref, _, _ = L.reference(plan, ls, com, L.APPROACH, 50.0)
+    assert (float(ref.z), float(ref.vz)) == pytest.approx((3.0, 0.0), abs=1e-5)
+    east, north = jnp.asarray([7.0, 0.0, 0.0]), jnp.asarray([0.0, 7.0, 0.0])
+    low = jnp.asarray([100.0, 0.0, 3.0 + L.ORBIT_MARGIN - 0.01])
+    assert not bool(L.orbit_done(plan, ls, low, east, 30.0))  # headed there, reference high
+    assert bool(L.orbit_done(plan, ls, low, east, 40.0))  # 10 m - 0.5 * 20 s = 3 m: out
+    assert not bool(L.orbit_done(plan, ls, com, east, 40.0))  # the vehicle itself still high
+    assert not bool(L.orbit_done(plan, ls, low, north, 40.0))  # low, but headed away
+    aim = L.ORBIT_AIM
+    for off, out in ((aim - 0.01, True), (aim + 0.01, False)):
+        v = jnp.asarray([7.0 * math.cos(off), 7.0 * math.sin(off), 0.0])
+        assert bool(L.orbit_done(plan, ls, low, v, 40.0)) == out
+    # off the circle: the straight approach from 3 m over the 95 m to x = 195
+    ls = ls.replace(orbit=jnp.asarray(0.0))
+    ref, _, _ = L.reference(plan, ls, com, L.APPROACH, 40.0)
+    assert (float(ref.z), float(ref.vz)) == pytest.approx((3.0, -6.0 * 3.0 / 95.0), abs=1e-4)
+    # no orbit: nothing changes (the first leg's slope from the cruise altitude)
+    plain = plan.replace(orbit_radius=0.0)
+    assert float(L.orbit_begin(plain, com, 20.0)[0]) == 0.0
+    ref, _, _ = L.reference(plain, ls, com, L.APPROACH, 40.0)
+    assert float(ref.z) == pytest.approx(10.0, abs=1e-4)
+
+
+def test_the_landing_guidance_senses_the_air(bird):
+    """In moving air the landing controller is handed the air (``senses_air``) and its probe
+    reads it: after one step in a steady 3 m/s crosswind the guidance's wind estimate has moved
+    dt / tau_wind of the way to it (``guidance.command``); in still air it stays 0, and the joint
+    targets of the first step are the same."""
+    from mjx_bird import wind
+    from mjx_bird.cosine import guidance as G
+    from mjx_bird.cosine import landing as L
+
+    g = G.GuidanceGains()
+    ctrl = L.controller(g)
+    assert ctrl.senses_air
+    plan = landing.jax_plan(L.LandingPlan(target=np.asarray([200.0, 0.0, 0.0], np.float32)))
+    state = sim.init(bird)
+    still_out, (gs_still, _, _) = ctrl(bird, state, L.init_state(plan))
+    air = wind.AirSpec(steady=(0.0, 3.0, 0.0)).validate().air()
+    moving_out, (gs_air, _, _) = ctrl(bird, state, L.init_state(plan), air)
+    assert np.allclose(gs_still.wind, 0.0)
+    assert np.allclose(gs_air.wind, [0.0, 3.0 * bird.dt / g.tau_wind, 0.0], rtol=1e-5)
+    assert np.allclose(still_out[0], moving_out[0], atol=1e-6)
 
 
 def test_the_plan_yaws_by_one_wing_in_the_approach_and_flare_only():

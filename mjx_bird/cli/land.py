@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import sys
 
-from mjx_bird.cli.common import CliError, add_out_args, finite, read_json
+from mjx_bird.cli.common import CliError, add_air_args, add_out_args, air_spec, finite, read_json
 
 
 def add_arguments(p) -> None:
@@ -42,6 +42,7 @@ def add_arguments(p) -> None:
         "mjx_bird.cosine.landing.LandingPlan fields (finite numbers; not target, cruise_z, "
         "release_z), e.g. a plan experiments/landing_search.py found",
     )
+    add_air_args(p)
     add_out_args(p, "runs/land")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -55,6 +56,7 @@ def run(args) -> int:
     cruise_z = morph.perch_height if args.cruise_z is None else args.cruise_z
     landing.check_target(args.target, cruise_z)  # before anything is built
     overrides = _plan(args.plan) if args.plan else None
+    air = air_spec(args, cruise_z)
     folder = RunFolder(args.out, "land", overwrite=args.overwrite)
     perch = landing.perch_geometry(args.target) if args.perch else None
     c = model.build(morph, model.Physics(contact=True, dynamics="mjx", perch=perch))
@@ -72,6 +74,7 @@ def run(args) -> int:
         plan_overrides=overrides,
         out_dir=folder,
         progress=not args.quiet,
+        air=air,
     )
     print(json.dumps(summary["landing"], indent=2))
     print(f"wall {summary['wall_time_s']:.1f} s; wrote {args.out}/")

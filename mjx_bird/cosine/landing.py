@@ -11,7 +11,10 @@ with a reference and gains that change with the phase of the landing:
             height ``lead`` m short of it (the flare floats the vehicle forward), with the
             approach's own speed reference and energy, pitch and heading gains; with
             ``floor_height`` > 0 the slope levels off that high above the target and the
-            vehicle flies level, slowing, until the flare;
+            vehicle flies level, slowing, until the flare; with ``orbit_radius`` > 0 it first
+            circles down (a circle tangent to the course, the altitude reference sinking at
+            ``orbit_sink`` to ``orbit_exit``) and flies the straight approach from there, from
+            that height, once headed for the target;
 - flare:    latched once the mass centre is ``flare_height`` above the target (with a floor,
             ``flare_to_go`` m before it, horizontally): Delta held at
             ``delta_flare`` (0: the wings glide), the pitch reference ``theta_flare`` plus
@@ -75,6 +78,18 @@ class LandingPlan:
     # approach and flare: 1 yaws by flapping one wing where Delta is below the yaw asymmetry
     # (``GuidanceGains.yaw_one_wing``; 0, the default: both wings flap in antiphase there)
     yaw_one_wing: float = 0.0
+    # An orbit (``orbit_radius`` > 0; 0, the default: none): the approach first descends on a
+    # circle of that radius, tangent to the course where the approach begins, the altitude
+    # reference sinking at ``orbit_sink`` from the cruise altitude to ``orbit_exit`` above the
+    # target; the vehicle leaves the circle once it is that low and headed for the target
+    # (``orbit_done``), and flies the straight approach from there, its top at
+    # ``orbit_exit`` instead of the cruise altitude (energy the 100 m cannot take out of a glide
+    # this efficient is flown off on the circle).
+    orbit_radius: float = 0.0
+    orbit_side: float = 1.0  # +1: the circle to the left of the course (a left turn), -1 right
+    orbit_sink: float = 0.5  # m/s
+    orbit_exit: float = 3.0  # m above the target
+    orbit_lookahead: float = 15.0  # m along the circle: the heading reference aims there
 
 
 @pytree.dataclass
@@ -82,9 +97,17 @@ class LandingState:
     phase: jax.Array  # 0 cruise, 1 approach, 2 flare, 3 ground (never goes back)
     psi_ref: jax.Array  # rad, heading toward the target (held in the last metres)
     start: jax.Array  # (2,) m, where the approach began (the glide slope's course starts there)
+    # the orbit: 1 while on the circle, its centre (2,) m, and the time it began (s)
+    orbit: jax.Array = 0.0
+    centre: jax.Array = (0.0, 0.0)
+    t0: jax.Array = 0.0
 
 
 CRUISE, APPROACH, FLARE, GROUND = 0, 1, 2, 3
+#: m: the orbit ends only with the mass centre at most this far above its exit height
+ORBIT_MARGIN = 0.5
+#: rad: ... and with the target at most this far off the direction of flight
+ORBIT_AIM = 25.0 * DEG
 
 
 def _phase_gains(g: G.GuidanceGains, plan: LandingPlan, phase) -> G.GuidanceGains:
@@ -157,7 +180,8 @@ def reference(plan: LandingPlan, lstate: LandingState, com, phase, t=0.0):
     r = jnp.linalg.norm(dxy)
     psi = jnp.where(r > 8.0, jnp.arctan2(dxy[1], dxy[0]), lstate.psi_ref)
     run = jnp.maximum(plan.approach_distance - plan.lead - plan.level_run, 1.0)
-    slope = (plan.cruise_z - plan.target[2]) / run
+    top = jnp.where(plan.orbit_radius > 0.0, plan.target[2] + plan.orbit_exit, plan.cruise_z)
+    slope = (top - plan.target[2]) / run
     s = to_go(plan, lstate, com)
     z_glide = plan.target[2] + slope * jnp.minimum(s - plan.lead, run)
     z_glide = jnp.maximum(z_glide, plan.target[2] - 1.0)
@@ -174,46 +198,114 @@ def reference(plan: LandingPlan, lstate: LandingState, com, phase, t=0.0):
     z_ref = jnp.where(phase >= FLARE, plan.target[2] + plan.hold_height, z_ref)
     vz_ref = jnp.where((phase == APPROACH) & ~level & ~on_floor, -slope * plan.v_approach, 0.0)
     vz_ref = jnp.where(phase == CRUISE, vz_cruise, vz_ref)
+    # on the orbit: the heading toward a point ``orbit_lookahead`` ahead on the circle, the
+    # altitude sinking at ``orbit_sink`` down to the exit height
+    circling = (phase == APPROACH) & (lstate.orbit > 0.0)
+    z_orbit, vz_orbit, psi_orbit = orbit_reference(plan, lstate, com, t)
+    z_ref = jnp.where(circling, z_orbit, z_ref)
+    vz_ref = jnp.where(circling, vz_orbit, vz_ref)
+    psi = jnp.where(circling, psi_orbit, psi)
     return G.Reference(z=z_ref, psi=psi, vz=vz_ref), psi, r
 
 
-def controller(gains: G.GuidanceGains, eq5: str = "range"):
-    """A ``sim.rollout`` controller over (guidance state, landing state, plan)."""
+def orbit_reference(plan: LandingPlan, lstate: LandingState, com, t):
+    """(z_ref, vz_ref, psi_ref) on the orbit at time t."""
+    z_exit = plan.target[2] + plan.orbit_exit
+    z = jnp.maximum(plan.cruise_z - plan.orbit_sink * (t - lstate.t0), z_exit)
+    vz = jnp.where(z > z_exit, -plan.orbit_sink, 0.0)
+    centre = jnp.asarray(lstate.centre)
+    rel = com[:2] - centre
+    ahead = jnp.arctan2(rel[1], rel[0]) + plan.orbit_side * jnp.clip(
+        plan.orbit_lookahead / jnp.maximum(plan.orbit_radius, 1.0), 0.05, 1.5
+    )
+    aim = centre + plan.orbit_radius * jnp.stack([jnp.cos(ahead), jnp.sin(ahead)])
+    d = aim - com[:2]
+    return z, vz, jnp.arctan2(d[1], d[0])
 
-    def ctrl(bird, state, cstate):
+
+def orbit_begin(plan: LandingPlan, com, t):
+    """(orbit, centre, t0) of an approach begun at ``com``: the circle's centre
+    ``orbit_radius`` to the ``orbit_side`` of the course to the target."""
+    course = plan.target[:2] - com[:2]
+    u = course / jnp.maximum(jnp.linalg.norm(course), 1e-6)
+    left = jnp.stack([-u[1], u[0]])
+    centre = com[:2] + plan.orbit_side * plan.orbit_radius * left
+    return jnp.where(plan.orbit_radius > 0.0, 1.0, 0.0), centre, jnp.asarray(t, jnp.float32)
+
+
+def orbit_done(plan: LandingPlan, lstate: LandingState, com, velocity, t) -> jax.Array:
+    """Whether the vehicle leaves the circle now: the reference is down at the exit height, the
+    mass centre within ``ORBIT_MARGIN`` above it, and the target lies within ``ORBIT_AIM`` of
+    the horizontal velocity's direction (else it flies another turn)."""
+    z_exit = plan.target[2] + plan.orbit_exit
+    down = (plan.cruise_z - plan.orbit_sink * (t - lstate.t0) <= z_exit) & (
+        com[2] <= z_exit + ORBIT_MARGIN
+    )
+    d = plan.target[:2] - com[:2]
+    v = velocity[:2]
+    cos = jnp.dot(d, v) / jnp.maximum(jnp.linalg.norm(d) * jnp.linalg.norm(v), 1e-6)
+    return (lstate.orbit > 0.0) & down & (cos >= math.cos(ORBIT_AIM))
+
+
+def controller(gains: G.GuidanceGains, eq5: str = "range"):
+    """A ``sim.rollout`` controller over (guidance state, landing state, plan); in moving air
+    it is handed the ``wind.Air`` its probe reads (``guidance.command``)."""
+
+    def ctrl(bird, state, cstate, air=None):
         gstate, lstate, plan = cstate
         com = state.data.subtree_com[bird.trunk_id]
         h = com[2] - plan.target[2]
         r = jnp.linalg.norm(plan.target[:2] - com[:2])
         phase = lstate.phase
+        t = state.data.time
         begin = (phase == CRUISE) & (r <= plan.approach_distance)
-        lstate = lstate.replace(start=jnp.where(begin, com[:2], lstate.start))
+        orbit, centre, t0 = orbit_begin(plan, com, t)
+        lstate = lstate.replace(
+            start=jnp.where(begin, com[:2], lstate.start),
+            orbit=jnp.where(begin, orbit, lstate.orbit),
+            centre=jnp.where(begin, centre, jnp.asarray(lstate.centre)),
+            t0=jnp.where(begin, t0, lstate.t0),
+        )
         phase = jnp.where(begin, APPROACH, phase)
+        # the orbit ends once down at its exit height and headed for the target; the straight
+        # approach's course starts there
+        _, velocity, _, _ = G.body_state(bird, state)
+        done = orbit_done(plan, lstate, com, velocity, t)
+        lstate = lstate.replace(
+            start=jnp.where(done, com[:2], lstate.start),
+            orbit=jnp.where(done, 0.0, lstate.orbit),
+        )
         flare = jnp.where(
             plan.floor_height > 0.0,
             to_go(plan, lstate, com) <= plan.flare_to_go,
             h <= plan.flare_height,
         )
-        phase = jnp.where((phase == APPROACH) & flare, FLARE, phase)
+        phase = jnp.where((phase == APPROACH) & flare & (lstate.orbit == 0.0), FLARE, phase)
         phase = jnp.where((phase == FLARE) & (h <= plan.ground_height), GROUND, phase)
         ref, psi, _ = reference(plan, lstate, com, phase, state.data.time)
         g = _phase_gains(gains, plan, phase)
-        params, gstate = G.command(bird, state, gstate, ref, g)
+        params, gstate = G.command(bird, state, gstate, ref, g, air)
         # Delta is latched per wingbeat: a phase change cuts it at once where the phase asks 0.
         cut = (phase >= FLARE) & (g.delta_max == 0.0)
         params = params.replace(delta=jnp.where(cut, 0.0, params.delta))
         raise_ = jnp.where(phase >= FLARE, plan.dihedral_ground, 0.0)
         params = params.replace(offset=params.offset.at[0].add(raise_).at[6].add(raise_))
         gstate = gstate.replace(delta=params.delta, params=params)
-        lstate = LandingState(phase=phase.astype(jnp.int32), psi_ref=psi, start=lstate.start)
+        lstate = lstate.replace(phase=phase.astype(jnp.int32), psi_ref=psi)
         return cosine_targets(bird, state.theta, params, eq5), (gstate, lstate, plan)
 
+    ctrl.senses_air = True
     return ctrl
 
 
 def init_state(plan: LandingPlan):
     """Controller state at release from the perch (cruise phase)."""
     lstate = LandingState(
-        phase=jnp.asarray(CRUISE, jnp.int32), psi_ref=jnp.asarray(0.0), start=jnp.zeros(2)
+        phase=jnp.asarray(CRUISE, jnp.int32),
+        psi_ref=jnp.asarray(0.0),
+        start=jnp.zeros(2),
+        orbit=jnp.asarray(0.0),
+        centre=jnp.zeros(2),
+        t0=jnp.asarray(0.0),
     )
     return (G.init_guidance(), lstate, plan)
