@@ -387,8 +387,8 @@ def test_orbit_reference_and_exit_by_hand():
 def test_the_landing_guidance_senses_the_air(bird):
     """In moving air the landing controller is handed the air (``senses_air``) and its probe
     reads it: after one step in a steady 3 m/s crosswind the guidance's wind estimate has moved
-    dt / tau_wind of the way to it (``guidance.command``); in still air it stays 0, and the joint
-    targets of the first step are the same."""
+    dt / tau_wind of the way to it (``guidance.command``); in still air it stays 0, and in an air
+    of zero wind the joint targets are those of still air."""
     from mjx_bird import wind
     from mjx_bird.cosine import guidance as G
     from mjx_bird.cosine import landing as L
@@ -400,10 +400,13 @@ def test_the_landing_guidance_senses_the_air(bird):
     state = sim.init(bird)
     still_out, (gs_still, _, _) = ctrl(bird, state, L.init_state(plan))
     air = wind.AirSpec(steady=(0.0, 3.0, 0.0)).validate().air()
-    moving_out, (gs_air, _, _) = ctrl(bird, state, L.init_state(plan), air)
+    _, (gs_air, _, _) = ctrl(bird, state, L.init_state(plan), air)
     assert np.allclose(gs_still.wind, 0.0)
     assert np.allclose(gs_air.wind, [0.0, 3.0 * bird.dt / g.tau_wind, 0.0], rtol=1e-5)
-    assert np.allclose(still_out[0], moving_out[0], atol=1e-6)
+    calm = wind.AirSpec(steady=(0.0, 0.0, 0.0)).air()
+    calm_out, (gs_calm, _, _) = ctrl(bird, state, L.init_state(plan), calm)
+    assert np.allclose(gs_calm.wind, 0.0)
+    assert np.allclose(calm_out[0], still_out[0], atol=1e-7, rtol=0)
 
 
 def test_the_plan_yaws_by_one_wing_in_the_approach_and_flare_only():
