@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import pytree, runinfo, sim, wind, writers
+from mjx_bird import pytree, runinfo, sim, writers
 from mjx_bird.contact import contact_forces_c, wing_clearance
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine import landing as L
@@ -118,16 +118,13 @@ KEEP = ("time", "com", "qpos", "contact_force", "contact_dist")
 
 
 @functools.lru_cache(maxsize=8)
-def _landings_chunk(n_steps: int, gains: G.GuidanceGains, moving: bool):
+def _landings_chunk(n_steps: int, gains: G.GuidanceGains):
     ctrl = L.controller(gains)
-    keep = KEEP + (("air_velocity",) if moving else ())
 
-    def member(bird, state, cstate, air=None):
-        state, cstate, recs = sim.rollout(bird, state, ctrl, cstate, n_steps, air=air)
-        return state, cstate, {k: recs[k] for k in keep}
+    def member(bird, state, cstate):
+        state, cstate, recs = sim.rollout(bird, state, ctrl, cstate, n_steps)
+        return state, cstate, {k: recs[k] for k in KEEP}
 
-    if moving:
-        return jax.jit(jax.vmap(member, in_axes=(None, 0, 0, 0)))
     return jax.jit(jax.vmap(member, in_axes=(None, 0, 0)))
 
 
@@ -137,12 +134,9 @@ def fly_landings(
     gains: G.GuidanceGains | None = None,
     seconds: float | None = None,
     chunk_seconds: float = 4.0,
-    airs: list | None = None,
 ):
     """A population of landings in one vmapped flight, one member per plan (``plans``: every
-    field with a leading member axis; ``stack_plans``), all released from the perch; ``airs``:
-    one ``wind.AirSpec`` per member (None: all in still air; in moving air the records also
-    hold ``air_velocity``).
+    field with a leading member axis; ``stack_plans``), all released from the perch.
 
     Returns (records, fail, fail_time): records ``KEEP`` with a leading member axis (NumPy; a
     member's records after its failure mean nothing; the flight stops early once every member
@@ -160,19 +154,12 @@ def fly_landings(
     state = pytree.broadcast(sim.init(bird), n)
     cstate = jax.vmap(L.init_state)(jax_plan(plans))
 
-    if airs is not None and len(airs) != n:
-        raise ValueError(f"fly_landings: {n} plans but {len(airs)} airs")
-    air = None if airs is None else wind.population(airs)
-
     def run(take, state, cstate):
-        if air is None:
-            return _landings_chunk(take, gains, False)(bird, state, cstate)
-        return _landings_chunk(take, gains, True)(bird, state, cstate, air)
+        return _landings_chunk(take, gains)(bird, state, cstate)
 
     n_total = int(round(seconds / bird.dt))
     n_chunk = int(round(chunk_seconds / bird.dt))
-    keep = KEEP + (() if air is None else ("air_velocity",))
-    records, state, _ = sim.population_chunks(run, state, cstate, n_total, n_chunk, keep)
+    records, state, _ = sim.population_chunks(run, state, cstate, n_total, n_chunk, KEEP)
     return records, np.asarray(state.fail), np.asarray(state.fail_time)
 
 
