@@ -19,13 +19,12 @@ import numpy as np
 from mjx_bird import landing, model, render, robustness, sim, wind, writers
 from mjx_bird.morphology import seagull_vehicle
 
-#: name -> (target (x, y, z) m, perch, cruise altitude m)
+#: name -> (target (x, y, z) m, perch, cruise altitude m): the start cases, and the perch bar
+_START = {k: (t, False, z) for k, (t, z) in landing.START_CASES.items()}
 CASES = {
-    "ground": ((200.0, 0.0, 0.0), False, 10.0),
+    "ground": _START["ground"],
     "perch": ((200.0, 0.0, 1.0), True, 10.0),
-    "lateral_20m": ((200.0, 20.0, 0.0), False, 10.0),
-    "higher_5m": ((200.0, 0.0, 0.0), False, 15.0),
-    "lower_2m": ((200.0, 0.0, 0.0), False, 8.0),
+    **{k: v for k, v in _START.items() if k != "ground"},
 }
 
 if __name__ == "__main__":

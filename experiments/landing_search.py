@@ -25,13 +25,8 @@ from mjx_bird import landing, model, writers
 from mjx_bird.cosine import landing as L
 from mjx_bird.morphology import seagull_vehicle
 
-#: name -> (target (x, y, z) m, cruise altitude m), as experiments/landing.py (ground targets)
-CASES = {
-    "ground": ((200.0, 0.0, 0.0), 10.0),
-    "lateral_20m": ((200.0, 20.0, 0.0), 10.0),
-    "higher_5m": ((200.0, 0.0, 0.0), 15.0),
-    "lower_2m": ((200.0, 0.0, 0.0), 8.0),
-}
+#: name -> (target (x, y, z) m, cruise altitude m): the ground-target start cases
+CASES = landing.START_CASES
 #: Searched plan fields: (low, high) bounds; the spread of a round is a fraction of the range.
 SPACE = {
     "lead": (0.0, 15.0),

@@ -17,12 +17,7 @@ from mjx_bird.cosine import landing as L
 from mjx_bird.frames import euler_rpy
 from mjx_bird.morphology import seagull_vehicle
 
-CASES = {
-    "ground": ((200.0, 0.0, 0.0), 10.0),
-    "lateral_20m": ((200.0, 20.0, 0.0), 10.0),
-    "higher_5m": ((200.0, 0.0, 0.0), 15.0),
-    "lower_2m": ((200.0, 0.0, 0.0), 8.0),
-}
+CASES = landing.START_CASES
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)

@@ -43,6 +43,14 @@ GOAL = {"error_m": 2.0, "v_horizontal_m_s": 3.0, "v_vertical_m_s": 1.0, "roll_de
 RESOLVE = {"error_m": 5.0, "speed_m_s": 4.5, "roll_deg": 45.0, "pitch_deg": 60.0}
 #: s: the window before the first contact whose largest roll and pitch are reported
 BEFORE_S = 2.0
+#: The ground-target start cases (name -> target (x, y, z) m, cruise altitude m): level cruise
+#: 100 m before the target, and from 20 m to the side, 5 m higher and 2 m lower.
+START_CASES = {
+    "ground": ((200.0, 0.0, 0.0), 10.0),
+    "lateral_20m": ((200.0, 20.0, 0.0), 10.0),
+    "higher_5m": ((200.0, 0.0, 0.0), 15.0),
+    "lower_2m": ((200.0, 0.0, 0.0), 8.0),
+}
 
 
 def perch_geometry(target) -> tuple[float, float, float, float, float]:

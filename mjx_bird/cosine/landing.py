@@ -208,10 +208,15 @@ def reference(plan: LandingPlan, lstate: LandingState, com, phase, t=0.0):
     return G.Reference(z=z_ref, psi=psi, vz=vz_ref), psi, r
 
 
+def _orbit_z(plan: LandingPlan, lstate: LandingState, t):
+    """(z_ref, z_exit) on the orbit at time t: sinking from the cruise altitude, held at exit."""
+    z_exit = plan.target[2] + plan.orbit_exit
+    return jnp.maximum(plan.cruise_z - plan.orbit_sink * (t - lstate.t0), z_exit), z_exit
+
+
 def orbit_reference(plan: LandingPlan, lstate: LandingState, com, t):
     """(z_ref, vz_ref, psi_ref) on the orbit at time t."""
-    z_exit = plan.target[2] + plan.orbit_exit
-    z = jnp.maximum(plan.cruise_z - plan.orbit_sink * (t - lstate.t0), z_exit)
+    z, z_exit = _orbit_z(plan, lstate, t)
     vz = jnp.where(z > z_exit, -plan.orbit_sink, 0.0)
     centre = jnp.asarray(lstate.centre)
     rel = com[:2] - centre
@@ -237,10 +242,8 @@ def orbit_done(plan: LandingPlan, lstate: LandingState, com, velocity, t) -> jax
     """Whether the vehicle leaves the circle now: the reference is down at the exit height, the
     mass centre within ``ORBIT_MARGIN`` above it, and the target lies within ``ORBIT_AIM`` of
     the horizontal velocity's direction (else it flies another turn)."""
-    z_exit = plan.target[2] + plan.orbit_exit
-    down = (plan.cruise_z - plan.orbit_sink * (t - lstate.t0) <= z_exit) & (
-        com[2] <= z_exit + ORBIT_MARGIN
-    )
+    z, z_exit = _orbit_z(plan, lstate, t)
+    down = (z <= z_exit) & (com[2] <= z_exit + ORBIT_MARGIN)
     d = plan.target[:2] - com[:2]
     v = velocity[:2]
     cos = jnp.dot(d, v) / jnp.maximum(jnp.linalg.norm(d) * jnp.linalg.norm(v), 1e-6)
