@@ -35,8 +35,9 @@ if __name__ == "__main__":
     ap.add_argument(
         "--plan",
         default="{}",
-        help="JSON of LandingPlan fields over the defaults (e.g. a plan experiments/"
-        "landing_search.py found), flown on every case",
+        help="JSON of LandingPlan fields over the default landing plan (landing.PLAN), flown "
+        "on every case (a plan that names every field, e.g. one of docs/results/landing/"
+        "plan_*.json, flies as it is)",
     )
     ap.add_argument(
         "--turbulence",

@@ -58,6 +58,18 @@ SPACE = {
 def case_cost(m: dict, failed: bool, bounds: str = "goal") -> float:
     if failed or not m.get("touched_down"):
         return 10.0
+    if bounds == "exact":  # every term of landing_metrics' resolve over its own bound: < 1 iff met
+        r = landing.RESOLVE
+        return float(
+            max(
+                m["touchdown_error_m"] / r["error_m"],
+                m["speed_m_s"] / r["speed_m_s"],
+                abs(m["roll_deg"]) / r["roll_deg"],
+                m["max_roll_before_deg"] / r["roll_deg"],
+                abs(m["final_roll_deg"]) / r["roll_deg"],
+                abs(m["final_pitch_deg"]) / r["pitch_deg"],
+            )
+        )
     if bounds in ("resolve", "upright", "rule"):  # within 5 m, at most 4.5 m/s, |roll| < 20 deg
         terms = [
             m["touchdown_error_m"] / landing.RESOLVE["error_m"],
@@ -148,12 +160,14 @@ if __name__ == "__main__":
     )
     ap.add_argument(
         "--cost",
-        choices=("goal", "resolve", "upright", "rule"),
+        choices=("goal", "resolve", "upright", "rule", "exact"),
         default="goal",
         help="bounds the figures are scored against: the goal's, the resolve's (5 m, "
         "4.5 m/s total, roll 20 deg), or the resolve's with the final attitude upright "
         "(|roll| < 45 deg, |pitch| < 60 deg at the end), or that and |roll| < 45 deg over the "
-        "2 s before the contact (the resolve's whole rule, landing.landing_metrics)",
+        "2 s before the contact (the resolve's whole rule, landing.landing_metrics); exact: "
+        "that rule with every figure over its own resolve bound (roll at contact 45 deg: a "
+        "case costs under 1 exactly where it meets the resolve)",
     )
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)

@@ -52,6 +52,37 @@ START_CASES = {
     "lower_2m": ((200.0, 0.0, 0.0), 8.0),
 }
 
+#: The landing plan ``land`` and ``mjx-bird land`` fly: its fields over ``L.LandingPlan``'s own
+#: defaults (the straight approach, every option off; ``docs/results/landing/plan_straight.json``).
+#: An orbit of 25 m down to 1.5 m, one-wing yaw, a floor at 0.88 m, and a flare that pitches up
+#: into a balloon and stalls onto the ground, the wings lowered once down. Found by
+#: ``experiments/landing_search.py`` (the approach) and ``experiments/flare_search.py`` (the
+#: flare) over the four ``START_CASES`` at once (docs/results/landing); full precision: these
+#: landings are sensitive to the gains' fourth digit.
+PLAN = {
+    "ground_height": 0.1369926988876951,
+    "v_approach": 4.686741121001371,
+    "theta_approach": -0.02416701869625963,
+    "k_zt_approach": 0.21799922938638797,
+    "k_z_approach": 0.028778952158776173,
+    "k_v_approach": 0.33752259954609853,
+    "delta_min_approach": 0.0238166786151555,
+    "heading_approach": 0.515525085834595,
+    "floor_height": 0.8791831172959226,
+    "flare_to_go": 7.516879202540559,
+    "theta_flare": 0.8001197889457147,
+    "tau_flare": 0.22477546603518142,
+    "hold_height": 2.4387058610320227,
+    "k_zt_flare": 2.645836903080397,
+    "dihedral_ground": 0.2532920558662158,
+    "dihedral_touch": -0.4506521609464613,
+    "roll_flare": -0.38104326626106116,
+    "yaw_one_wing": 1.0,
+    "orbit_radius": 25.0,
+    "orbit_exit": 1.5,
+    "orbit_lookahead": 20.0,
+}
+
 
 def perch_geometry(target) -> tuple[float, float, float, float, float]:
     """``Physics.perch`` of a bar whose top is at the target: (x, y, z, radius, half_length)."""
@@ -80,10 +111,13 @@ def check_target(target, cruise_z: float) -> None:
 
 def flight_seconds(target, speed: float = 7.0, plan: L.LandingPlan | None = None) -> float:
     """Simulated time of a landing flight: the distance at cruise speed plus the take-off dive and
-    ``SETTLE_S``; with an orbit in ``plan``, half as long again as its descent at ``orbit_sink``
-    (the vehicle lags the sinking reference) and one more turn of the circle."""
+    ``SETTLE_S``; with an orbit in ``plan`` (None: ``PLAN``'s), half as long again as its
+    descent at ``orbit_sink`` (the vehicle lags the sinking reference) and one more turn of the
+    circle."""
     t = math.hypot(float(target[0]), float(target[1])) / speed + 3.0 + SETTLE_S
-    if plan is not None and float(plan.orbit_radius) > 0.0:
+    if plan is None:
+        plan = L.LandingPlan(target=np.asarray(target, np.float32), **PLAN)
+    if float(plan.orbit_radius) > 0.0:
         drop = float(plan.cruise_z) - float(np.asarray(target)[2]) - float(plan.orbit_exit)
         t += 1.5 * max(drop, 0.0) / max(float(plan.orbit_sink), 0.05)
         t += 2.0 * math.pi * float(plan.orbit_radius) / speed
@@ -319,7 +353,7 @@ _PLAN_FIXED = ("target", "cruise_z", "release_z")
 
 
 def plan_overrides(d) -> dict:
-    """A plan's fields over the defaults (``L.LandingPlan``), checked: a JSON object whose keys
+    """A plan's fields (``L.LandingPlan``) to fly over ``PLAN``, checked: a JSON object whose keys
     are plan fields other than the target, cruise and release heights, each a finite number.
     ValueError, one line, on anything else."""
     if not isinstance(d, dict):
@@ -352,16 +386,17 @@ def land(
     progress: bool = True,
     air=None,
 ) -> tuple[dict, dict]:
-    """Fly a landing on ``target`` (x, y, z m), in still air or in the ``wind.AirSpec`` ``air``,
-    and measure it; returns (records, summary) and writes out_dir (trajectory.csv, record.npz +
-    model.xml replayable in C MuJoCo, summary.json with the air spec)."""
+    """Fly a landing on ``target`` (x, y, z m) under ``PLAN`` with ``plan_overrides`` over it,
+    in still air or in the ``wind.AirSpec`` ``air``, and measure it; returns (records, summary)
+    and writes out_dir (trajectory.csv, record.npz + model.xml replayable in C MuJoCo,
+    summary.json with the plan and the air spec)."""
     cruise_z = bird.morph.perch_height if cruise_z is None else float(cruise_z)
     check_target(target, cruise_z)
     plan = L.LandingPlan(
         target=np.asarray(target, np.float32),
         cruise_z=cruise_z,
         release_z=bird.morph.perch_height,
-        **(plan_overrides or {}),
+        **{**PLAN, **(plan_overrides or {})},
     )
     t0 = time.time()
     records = fly_landing(bird, plan, gains, progress=progress, air=air)

@@ -293,8 +293,8 @@ def test_cruise_altitude_ramps_from_the_release_height_by_hand():
 
 def test_approach_level_run_and_floor_by_hand():
     """The approach's altitude reference (``cosine.landing.reference``) on a ground target at
-    x = 200 m from a 10 m cruise, the approach begun at x = 100 m with lead 5 m: the default
-    slope, a 35 m level run before it, and a 1 m floor under it."""
+    x = 200 m from a 10 m cruise, the approach begun at x = 100 m with lead 5 m, straight in (no
+    orbit): the plain slope, a 35 m level run before it, and a 1 m floor under it."""
     from mjx_bird.cosine import landing as L
 
     lstate = L.LandingState(
@@ -302,21 +302,26 @@ def test_approach_level_run_and_floor_by_hand():
     )
 
     def ref(x, **kw):
+        straight = {"orbit_radius": 0.0, "level_run": 0.0, "floor_height": 0.0, **kw}
         plan = L.LandingPlan(
-            target=jnp.asarray([200.0, 0.0, 0.0]), cruise_z=10.0, lead=5.0, v_approach=6.0, **kw
+            target=jnp.asarray([200.0, 0.0, 0.0]),
+            cruise_z=10.0,
+            lead=5.0,
+            v_approach=6.0,
+            **straight,
         )
         com = jnp.asarray([x, 0.0, 9.0])
         r, _, _ = L.reference(plan, lstate, com, L.APPROACH)
         return float(r.z), float(r.vz)
 
-    # default: 10 m over the 95 m from x = 100 to x = 195, at 6 m/s along it
+    # plain: 10 m over the 95 m from x = 100 to x = 195, at 6 m/s along it
     slope = 10.0 / 95.0
     assert ref(100.0) == pytest.approx((10.0, -6.0 * slope), rel=1e-5)
     assert ref(147.5) == pytest.approx((5.0, -6.0 * slope), abs=1e-4)
     # a level run of 35 m: 10 m and no descent to x = 135, then 10 m over the 60 m left
     assert ref(120.0, level_run=35.0) == pytest.approx((10.0, 0.0), abs=1e-5)
     assert ref(165.0, level_run=35.0) == pytest.approx((5.0, -1.0), abs=1e-4)
-    # a floor 1 m up: the default slope above it, level at 1 m (no descent) once the slope is
+    # a floor 1 m up: the plain slope above it, level at 1 m (no descent) once the slope is
     # below it (x > 185.5), and the flare by distance, not height, is the controller's
     assert ref(147.5, floor_height=1.0) == pytest.approx(ref(147.5), abs=1e-6)
     assert ref(190.0, floor_height=1.0) == pytest.approx((1.0, 0.0), abs=1e-6)
@@ -411,7 +416,7 @@ def test_the_landing_guidance_senses_the_air(bird):
 
 def test_the_plan_yaws_by_one_wing_in_the_approach_and_flare_only():
     """``LandingPlan.yaw_one_wing`` reaches the guidance gains of the approach and the flare (and
-    the ground phase after it), never those of cruise; 0 by default in every phase."""
+    the ground phase after it), never those of cruise (there it is 0 whatever the plan)."""
     from mjx_bird.cosine import guidance as G
     from mjx_bird.cosine import landing as L
 
@@ -423,6 +428,31 @@ def test_the_plan_yaws_by_one_wing_in_the_approach_and_flare_only():
             for p in (L.CRUISE, L.APPROACH, L.FLARE, L.GROUND)
         ]
         assert got == [0.0, one_wing, one_wing, one_wing]
+
+
+def test_the_wings_lower_on_the_ground_by_dihedral_touch(bird):
+    """``LandingPlan.dihedral_touch`` moves both wings' flapping offsets by its value in the ground
+    phase only (the wings stop flapping there, so two joint targets move by exactly that and no
+    other does); in the flare the targets are those of a plan without it."""
+    from mjx_bird.cosine import guidance as G
+    from mjx_bird.cosine import landing as L
+
+    ctrl = L.controller(G.GuidanceGains())
+    state = sim.init(bird)
+
+    def targets(phase, touch):
+        # the target far below: the flare stays the flare (the ground phase never goes back)
+        target = jnp.asarray([0.0, 0.0, -50.0])
+        plan = landing.jax_plan(L.LandingPlan(target=target, dihedral_touch=touch))
+        gs, ls, p = L.init_state(plan)
+        out, (_, ls_out, _) = ctrl(bird, state, (gs, ls.replace(phase=jnp.asarray(phase)), p))
+        assert int(ls_out.phase) == phase
+        return np.asarray(out[0])
+
+    moved = targets(L.GROUND, 0.2) - targets(L.GROUND, 0.0)
+    assert np.count_nonzero(np.abs(moved) > 1e-6) == 2
+    assert np.allclose(np.abs(moved[np.abs(moved) > 1e-6]), 0.2, atol=1e-6)
+    assert np.array_equal(targets(L.FLARE, 0.2), targets(L.FLARE, 0.0))
 
 
 @pytest.mark.parametrize(

@@ -38,9 +38,10 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--plan",
         metavar="FILE.json",
-        help="landing plan fields over the defaults, a JSON object of "
-        "mjx_bird.cosine.landing.LandingPlan fields (finite numbers; not target, cruise_z, "
-        "release_z), e.g. a plan experiments/landing_search.py found",
+        help="landing plan fields over the default landing plan (mjx_bird.landing.PLAN), a "
+        "JSON object of mjx_bird.cosine.landing.LandingPlan fields (finite numbers; not "
+        "target, cruise_z, release_z); a plan that names every field flies as it is, e.g. "
+        "docs/results/landing/plan_straight.json (the straight approach)",
     )
     add_air_args(p)
     add_out_args(p, "runs/land")

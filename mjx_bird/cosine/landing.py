@@ -21,7 +21,8 @@ with a reference and gains that change with the phase of the landing:
             ``k_zt_flare`` per m below ``hold_height`` (the nose comes up as the speed decays and
             the vehicle sinks: the flat-plate surfaces at high incidence, lift and drag), sweep and
             tail doing the pitching as in cruise; both wings raised by ``dihedral_ground``;
-- ground:   below ``ground_height`` above the target the wings stop flapping (Delta 0).
+- ground:   below ``ground_height`` above the target the wings stop flapping (Delta 0), raised
+            by ``dihedral_ground`` + ``dihedral_touch``.
 
 All plan values are traced (a ``LandingPlan`` pytree in the controller state), so one compiled
 flight serves every target and plan. The defaults were found by batched random search (32 flights
@@ -74,6 +75,10 @@ class LandingPlan:
     hold_height: float = 0.5158  # m above the target the flare's pitch loop holds (the hold-off)
     k_zt_flare: float = 1.36  # rad of pitch reference per m below the hold-off height
     dihedral_ground: float = 0.5442  # rad, both wings raised by this in the flare and on the ground
+    # rad, added to ``dihedral_ground`` once on the ground (below ``ground_height``; 0, the
+    # default: the flare's): wings raised for the flare are lowered for the rest (raised, the
+    # vehicle at rest on its trunk and tail rolls onto its side)
+    dihedral_touch: float = 0.0
     roll_flare: float = -0.2977  # the roll loop's gains in the flare, as a fraction of cruise's
     # approach and flare: 1 yaws by flapping one wing where Delta is below the yaw asymmetry
     # (``GuidanceGains.yaw_one_wing``; 0, the default: both wings flap in antiphase there)
@@ -292,6 +297,7 @@ def controller(gains: G.GuidanceGains, eq5: str = "range"):
         cut = (phase >= FLARE) & (g.delta_max == 0.0)
         params = params.replace(delta=jnp.where(cut, 0.0, params.delta))
         raise_ = jnp.where(phase >= FLARE, plan.dihedral_ground, 0.0)
+        raise_ = raise_ + jnp.where(phase == GROUND, plan.dihedral_touch, 0.0)
         params = params.replace(offset=params.offset.at[0].add(raise_).at[6].add(raise_))
         gstate = gstate.replace(delta=params.delta, params=params)
         lstate = lstate.replace(phase=phase.astype(jnp.int32), psi_ref=psi)

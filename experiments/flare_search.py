@@ -1,0 +1,205 @@
+"""Batched random search of the flare (the plan fields that act only from the flare on) from
+simulated states just before it: each start case is flown once under the base plan to a branch
+point ``--branch-m`` m (horizontally) before its target, before any candidate's flare can begin;
+every round then flies every candidate's flare on every case from those states, as members of
+one vmapped MJX flight with contact, to the end of the full flight, and the next round samples
+around the best so far with a smaller spread (as ``landing_search.py``, with its costs).
+
+A member's flight is the one a full flight under the base plan with the candidate's flare fields
+would fly (the branch state is the simulation's own, and the flare fields do not act before the
+flare); as in ``landing_search.py``, a batched member is not bit for bit its single flight, so a
+plan found here is confirmed by single flights (``landing.py``).
+
+python experiments/flare_search.py --plan "$(cat docs/results/landing/plan_orbit.json)" \
+    --out runs/flare_search --rounds 8 --candidates 16 --cost exact
+"""
+
+import argparse
+import json
+import os
+import time
+
+import jax
+import numpy as np
+from landing_search import case_cost, sample
+
+from mjx_bird import landing, model, pytree, sim, writers
+from mjx_bird.cosine import guidance as G
+from mjx_bird.cosine import landing as L
+from mjx_bird.morphology import seagull_vehicle
+
+#: The flare's plan fields and their search bounds (none acts before the flare; with a floor the
+#: flare starts ``flare_to_go`` m before the target, so the branch must come before the largest).
+SPACE = {
+    "flare_to_go": (0.0, 14.0),
+    "theta_flare": (0.0, 1.2),
+    "tau_flare": (0.03, 0.6),
+    "delta_flare": (0.0, 0.3),
+    "hold_height": (0.0, 2.5),
+    "k_zt_flare": (0.0, 4.0),
+    "dihedral_ground": (-0.3, 0.8),
+    "roll_flare": (-1.0, 1.0),
+    "ground_height": (0.02, 0.6),
+    "dihedral_touch": (-0.8, 0.3),
+}
+CHUNK_S = 0.5
+
+
+def to_go_xy(plan, com):
+    return float(np.hypot(*(np.asarray(plan.target[:2]) - np.asarray(com[:2]))))
+
+
+def branch(bird, plan, branch_m, step):
+    """Fly one member under ``plan`` until it is ``branch_m`` m from the target, horizontally,
+    on its straight approach (no longer on the orbit); returns (state, cstate, records so far,
+    the flight's full length in steps)."""
+    n_total = int(round(landing.flight_seconds(np.asarray(plan.target), plan=plan) / bird.dt))
+    state = pytree.broadcast(sim.init(bird), 1)
+    cstate = jax.vmap(L.init_state)(landing.jax_plan(landing.stack_plans([plan])))
+    out, done = [], 0
+    while True:
+        state, cstate, recs = step(bird, state, cstate)
+        out.append({k: np.asarray(v) for k, v in recs.items()})
+        done += int(round(CHUNK_S / bird.dt))
+        lst = cstate[1]
+        phase = int(np.asarray(lst.phase)[0])
+        if int(np.asarray(state.fail)[0]) != sim.OK or done >= n_total:
+            raise SystemExit("the base flight failed or ended before its branch point")
+        if phase >= L.FLARE:
+            raise SystemExit("the base flight began its flare before the branch point")
+        on_course = phase == L.APPROACH and float(np.asarray(lst.orbit)[0]) == 0.0
+        com = np.asarray(state.data.subtree_com)[0, bird.trunk_id]
+        if on_course and to_go_xy(plan, com) <= branch_m:
+            break
+    lst0 = jax.tree.map(lambda v: np.asarray(v)[0], lst)
+    s = float(L.to_go(plan, lst0, com))
+    if s <= SPACE["flare_to_go"][1]:
+        raise SystemExit(f"the branch is {s:.1f} m to go: within the searched flare_to_go")
+    recs = {k: np.concatenate([o[k] for o in out], axis=1) for k in out[0]}
+    return state, cstate, recs, n_total - done
+
+
+def evaluate(bird, mj, starts, plans, candidates, bounds, after_s):
+    """Fly every candidate's flare on every case from its branch state (one batched flight)."""
+    states, cstates, keys = [], [], []
+    for i, cand in enumerate(candidates):
+        for name, (state, cstate, _, _) in starts.items():
+            new = plans[name].replace(**{k: np.float32(v) for k, v in cand.items()})
+            p = landing.jax_plan(landing.stack_plans([new]))
+            states.append(state)
+            cstates.append((cstate[0], cstate[1], p))
+            keys.append((i, name))
+    cat = lambda *x: np.concatenate([np.asarray(v) for v in x])  # noqa: E731
+    state = jax.tree.map(cat, *states)
+    cstate = jax.tree.map(cat, *cstates)
+    n_left = min(max(s[3] for s in starts.values()), int(round(after_s / bird.dt)))
+    n_chunk = int(round(CHUNK_S / bird.dt))
+    gains = G.GuidanceGains()
+
+    def run(take, state, cstate):
+        return landing._landings_chunk(take, gains)(bird, state, cstate)
+
+    rec, state, _ = sim.population_chunks(run, state, cstate, n_left, n_chunk, landing.KEEP)
+    fail = np.asarray(state.fail)
+    weight = float(np.sum(mj.body_mass)) * bird.physics.gravity
+    rows = [{"plan": c, "cases": {}} for c in candidates]
+    for j, (i, name) in enumerate(keys):
+        pre = starts[name][2]
+        n_case = pre["time"].shape[1] + min(starts[name][3], n_left)
+        r = {k: np.concatenate([pre[k][0], rec[k][j]])[:n_case] for k in rec}
+        failed = int(fail[j]) != 0
+        target = landing.START_CASES[name][0]
+        m = {} if failed else landing.landing_metrics(mj, r, target, bird.dt, weight)
+        m = {k: v for k, v in m.items() if not isinstance(v, list)}
+        m["failed"] = failed
+        m["cost"] = case_cost(m, failed, bounds)
+        rows[i]["cases"][name] = m
+    for row in rows:
+        costs = [c["cost"] for c in row["cases"].values()]
+        row["cost"] = float(max(costs) + np.mean(costs))
+    return rows
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--plan", default="{}", help="JSON of the base plan's fields over the defaults")
+    ap.add_argument("--out", default="runs/flare_search")
+    ap.add_argument("--cases", nargs="*", default=list(landing.START_CASES))
+    ap.add_argument("--rounds", type=int, default=8)
+    ap.add_argument("--candidates", type=int, default=16)
+    ap.add_argument("--spread", type=float, default=0.15, help="first round's spread (of range)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--start", default="{}", help="JSON of flare fields to start from")
+    ap.add_argument(
+        "--after-s",
+        type=float,
+        default=12.0,
+        help="seconds flown after the branch (the final attitude is the one at that time)",
+    )
+    ap.add_argument(
+        "--cost", choices=("goal", "resolve", "upright", "rule", "exact"), default="exact"
+    )
+    args = ap.parse_args()
+    unknown = sorted(set(args.cases) - set(landing.START_CASES))
+    if unknown:
+        raise SystemExit(f"--cases: unknown {unknown}; allowed {list(landing.START_CASES)}")
+    os.makedirs(args.out, exist_ok=True)
+    base = json.loads(args.plan)
+    if float(base.get("floor_height", 0.0)) <= 0.0:
+        raise SystemExit("--plan: the flare search needs a floor (floor_height > 0)")
+    c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
+    bird = c.bird
+    branch_m = SPACE["flare_to_go"][1] + 6.0
+    step = landing._landings_chunk(int(round(CHUNK_S / bird.dt)), G.GuidanceGains())
+    plans, starts = {}, {}
+    t0 = time.time()
+    for name in args.cases:
+        target, cruise_z = landing.START_CASES[name]
+        plans[name] = L.LandingPlan(
+            target=np.asarray(target, np.float32),
+            cruise_z=cruise_z,
+            release_z=bird.morph.perch_height,
+            **base,
+        )
+        starts[name] = branch(bird, plans[name], branch_m, step)
+        t_b = float(np.asarray(starts[name][0].data.time)[0])
+        print(f"{name}: branch at t = {t_b:.2f} s ({time.time() - t0:.0f} s)", flush=True)
+    best = {k: float(base.get(k, getattr(plans[args.cases[0]], k))) for k in SPACE}
+    best.update(json.loads(args.start))
+    rng = np.random.default_rng(args.seed)
+    history, best_row = [], None
+    for r in range(args.rounds):
+        spread = args.spread * 0.7**r
+        cands = [best] + [sample(rng, best, spread, SPACE) for _ in range(args.candidates - 1)]
+        rows = evaluate(bird, c.mj, starts, plans, cands, args.cost, args.after_s)
+        for row in rows:
+            row["round"] = r
+        history += rows
+        top = min(rows, key=lambda row: row["cost"])
+        if best_row is None or top["cost"] < best_row["cost"]:
+            best_row, best = top, top["plan"]
+        summary = {
+            n: f"{m.get('touchdown_error_m', float('nan')):.2f} m, "
+            f"{m.get('speed_m_s', float('nan')):.2f} m/s, roll {m.get('roll_deg', float('nan')):.1f}"
+            f" {'R' if m.get('resolve') else ''}"
+            for n, m in best_row["cases"].items()
+        }
+        n_res = sum(all(m.get("resolve") for m in row["cases"].values()) for row in rows)
+        print(
+            f"round {r}: best cost {best_row['cost']:.3f}, {n_res} of {len(rows)} resolve on "
+            f"every case ({time.time() - t0:.0f} s) {summary}",
+            flush=True,
+        )
+        writers.write_json(
+            os.path.join(args.out, "rounds.json"),
+            {
+                "base": base,
+                "cases": {k: landing.START_CASES[k] for k in args.cases},
+                "branch_m": branch_m,
+                "space": SPACE,
+                "cost": args.cost,
+                "rounds": history,
+                "best": best_row,
+            },
+        )
+    print(json.dumps({**base, **best}, indent=1))
