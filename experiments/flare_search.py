@@ -21,7 +21,7 @@ import time
 
 import jax
 import numpy as np
-from landing_search import case_cost, sample
+from landing_search import case_cost, search
 
 from mjx_bird import landing, model, pytree, sim, writers
 from mjx_bird.cosine import guidance as G
@@ -166,30 +166,8 @@ if __name__ == "__main__":
         print(f"{name}: branch at t = {t_b:.2f} s ({time.time() - t0:.0f} s)", flush=True)
     best = {k: float(base.get(k, getattr(plans[args.cases[0]], k))) for k in SPACE}
     best.update(json.loads(args.start))
-    rng = np.random.default_rng(args.seed)
-    history, best_row = [], None
-    for r in range(args.rounds):
-        spread = args.spread * 0.7**r
-        cands = [best] + [sample(rng, best, spread, SPACE) for _ in range(args.candidates - 1)]
-        rows = evaluate(bird, c.mj, starts, plans, cands, args.cost, args.after_s)
-        for row in rows:
-            row["round"] = r
-        history += rows
-        top = min(rows, key=lambda row: row["cost"])
-        if best_row is None or top["cost"] < best_row["cost"]:
-            best_row, best = top, top["plan"]
-        summary = {
-            n: f"{m.get('touchdown_error_m', float('nan')):.2f} m, "
-            f"{m.get('speed_m_s', float('nan')):.2f} m/s, roll {m.get('roll_deg', float('nan')):.1f}"
-            f" {'R' if m.get('resolve') else ''}"
-            for n, m in best_row["cases"].items()
-        }
-        n_res = sum(all(m.get("resolve") for m in row["cases"].values()) for row in rows)
-        print(
-            f"round {r}: best cost {best_row['cost']:.3f}, {n_res} of {len(rows)} resolve on "
-            f"every case ({time.time() - t0:.0f} s) {summary}",
-            flush=True,
-        )
+
+    def write(history, best_row):
         writers.write_json(
             os.path.join(args.out, "rounds.json"),
             {
@@ -202,4 +180,9 @@ if __name__ == "__main__":
                 "best": best_row,
             },
         )
+
+    def fly(cands):
+        return evaluate(bird, c.mj, starts, plans, cands, args.cost, args.after_s)
+
+    best = search(fly, best, SPACE, args, write)
     print(json.dumps({**base, **best}, indent=1))

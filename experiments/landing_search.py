@@ -132,6 +132,40 @@ def sample(rng, best: dict, spread: float, space: dict) -> dict:
     return p
 
 
+def search(evaluate, best: dict, space: dict, args, write) -> dict:
+    """The rounds of the search: each flies the best plan so far and ``args.candidates`` - 1
+    samples around it (``evaluate(plans) -> rows``, each row a plan, its cases' figures and its
+    cost), with a spread ``args.spread`` x 0.7 per round; after each round prints the best and
+    calls ``write(history, best_row)``. Returns the best plan's fields."""
+    rng = np.random.default_rng(args.seed)
+    history, best_row = [], None
+    t0 = time.time()
+    for r in range(args.rounds):
+        spread = args.spread * 0.7**r
+        plans = [best] + [sample(rng, best, spread, space) for _ in range(args.candidates - 1)]
+        rows = evaluate(plans)
+        for row in rows:
+            row["round"] = r
+        history += rows
+        top = min(rows, key=lambda row: row["cost"])
+        if best_row is None or top["cost"] < best_row["cost"]:
+            best_row, best = top, top["plan"]
+        summary = {
+            n: f"{m.get('touchdown_error_m', float('nan')):.2f} m, "
+            f"{m.get('speed_m_s', float('nan')):.2f} m/s, roll {m.get('roll_deg', float('nan')):.1f}"
+            f"{' R' if m.get('resolve') else ''}"
+            for n, m in best_row["cases"].items()
+        }
+        n_res = sum(all(m.get("resolve") for m in row["cases"].values()) for row in rows)
+        print(
+            f"round {r}: best cost {best_row['cost']:.3f}, {n_res} of {len(rows)} resolve on "
+            f"every case ({time.time() - t0:.0f} s) {summary}",
+            flush=True,
+        )
+        write(history, best_row)
+    return best
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", default="runs/landing_search")
@@ -181,26 +215,8 @@ if __name__ == "__main__":
     space = {k: v for k, v in {**SPACE, **bounds}.items() if k not in fixed}
     best = {k: float(getattr(defaults, k)) for k in space}
     best.update({k: v for k, v in json.loads(args.start).items() if k in space})
-    rng = np.random.default_rng(args.seed)
-    history = []
-    t0 = time.time()
-    best_row = None
-    for r in range(args.rounds):
-        spread = args.spread * 0.7**r
-        plans = [best] + [sample(rng, best, spread, space) for _ in range(args.candidates - 1)]
-        rows = evaluate(c.bird, c.mj, plans, fixed, args.cost)
-        for row in rows:
-            row["round"] = r
-        history += rows
-        top = min(rows, key=lambda row: row["cost"])
-        if best_row is None or top["cost"] < best_row["cost"]:
-            best_row, best = top, top["plan"]
-        summary = {
-            n: f"{m.get('touchdown_error_m', float('nan')):.2f} m, "
-            f"{m.get('speed_m_s', float('nan')):.2f} m/s, roll {m.get('roll_deg', float('nan')):.1f}"
-            for n, m in best_row["cases"].items()
-        }
-        print(f"round {r}: best cost {best_row['cost']:.3f} ({time.time() - t0:.0f} s) {summary}")
+
+    def write(history, best_row):
         writers.write_json(
             os.path.join(args.out, "rounds.json"),
             {
@@ -212,4 +228,8 @@ if __name__ == "__main__":
                 "best": best_row,
             },
         )
+
+    best = search(
+        lambda plans: evaluate(c.bird, c.mj, plans, fixed, args.cost), best, space, args, write
+    )
     print(json.dumps({**fixed, **best}, indent=1))
