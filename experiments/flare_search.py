@@ -21,7 +21,7 @@ import time
 
 import jax
 import numpy as np
-from landing_search import case_cost, search
+from landing_search import score, search
 
 from mjx_bird import landing, model, pytree, sim, writers
 from mjx_bird.cosine import guidance as G
@@ -100,24 +100,14 @@ def evaluate(bird, mj, starts, plans, candidates, bounds, after_s):
         return landing._landings_chunk(take, gains)(bird, state, cstate)
 
     rec, state, _ = sim.population_chunks(run, state, cstate, n_left, n_chunk, landing.KEEP)
-    fail = np.asarray(state.fail)
-    weight = float(np.sum(mj.body_mass)) * bird.physics.gravity
-    rows = [{"plan": c, "cases": {}} for c in candidates]
-    for j, (i, name) in enumerate(keys):
+
+    def record(j):
+        _, name = keys[j]
         pre = starts[name][2]
         n_case = pre["time"].shape[1] + min(starts[name][3], n_left)
-        r = {k: np.concatenate([pre[k][0], rec[k][j]])[:n_case] for k in rec}
-        failed = int(fail[j]) != 0
-        target = landing.START_CASES[name][0]
-        m = {} if failed else landing.landing_metrics(mj, r, target, bird.dt, weight)
-        m = {k: v for k, v in m.items() if not isinstance(v, list)}
-        m["failed"] = failed
-        m["cost"] = case_cost(m, failed, bounds)
-        rows[i]["cases"][name] = m
-    for row in rows:
-        costs = [c["cost"] for c in row["cases"].values()]
-        row["cost"] = float(max(costs) + np.mean(costs))
-    return rows
+        return {k: np.concatenate([pre[k][0], rec[k][j]])[:n_case] for k in rec}
+
+    return score(bird, mj, candidates, keys, record, np.asarray(state.fail), bounds)
 
 
 if __name__ == "__main__":

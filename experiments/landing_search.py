@@ -109,12 +109,19 @@ def evaluate(bird, mj, plans: list[dict], fixed: dict, bounds: str = "goal") -> 
             )
             keys.append((i, name))
     rec, fail, _ = landing.fly_landings(bird, landing.stack_plans(members))
+    return score(bird, mj, plans, keys, lambda j: {k: v[j] for k, v in rec.items()}, fail, bounds)
+
+
+def score(bird, mj, plans, keys, record, fail, bounds: str) -> list[dict]:
+    """Per plan its cases' figures and costs and its cost (the worst case's plus the mean):
+    member j of the flight is case ``keys[j]`` = (plan index, case name), ``record(j)`` its
+    records and ``fail[j]`` its failure code."""
     weight = float(np.sum(mj.body_mass)) * bird.physics.gravity
     out = [{"plan": p, "cases": {}} for p in plans]
     for j, (i, name) in enumerate(keys):
-        r = {k: v[j] for k, v in rec.items()}
         failed = int(fail[j]) != 0
-        m = {} if failed else landing.landing_metrics(mj, r, CASES[name][0], bird.dt, weight)
+        target = CASES[name][0]
+        m = {} if failed else landing.landing_metrics(mj, record(j), target, bird.dt, weight)
         m = {k: v for k, v in m.items() if not isinstance(v, list)}
         m["failed"] = failed
         m["cost"] = case_cost(m, failed, bounds)
