@@ -1,9 +1,10 @@
 """Batched random search of the flare (the plan fields that act only from the flare on) from
 simulated states just before it: each start case is flown once under the base plan to a branch
-point ``--branch-m`` m (horizontally) before its target, before any candidate's flare can begin;
-every round then flies every candidate's flare on every case from those states, as members of
-one vmapped MJX flight with contact, to the end of the full flight, and the next round samples
-around the best so far with a smaller spread (as ``landing_search.py``, with its costs).
+point on its straight approach, 6 m further out than the largest ``flare_to_go`` searched (so no
+candidate's flare has begun); every round then flies every candidate's flare on every case from
+those states, as members of one vmapped MJX flight with contact, for ``--after-s`` seconds, and
+the next round samples around the best so far with a smaller spread (``landing_search.search``,
+scored by ``landing_search.score``).
 
 A member's flight is the one a full flight under the base plan with the candidate's flare fields
 would fly (the branch state is the simulation's own, and the flare fields do not act before the
@@ -45,14 +46,10 @@ SPACE = {
 CHUNK_S = 0.5
 
 
-def to_go_xy(plan, com):
-    return float(np.hypot(*(np.asarray(plan.target[:2]) - np.asarray(com[:2]))))
-
-
 def branch(bird, plan, branch_m, step):
-    """Fly one member under ``plan`` until it is ``branch_m`` m from the target, horizontally,
-    on its straight approach (no longer on the orbit); returns (state, cstate, records so far,
-    the flight's full length in steps)."""
+    """Fly one member under ``plan`` until it is ``branch_m`` m to go on its straight approach
+    (``L.to_go``; no longer on the orbit); returns (state, cstate, records so far, the steps
+    left of the whole flight)."""
     n_total = int(round(landing.flight_seconds(np.asarray(plan.target), plan=plan) / bird.dt))
     state = pytree.broadcast(sim.init(bird), 1)
     cstate = jax.vmap(L.init_state)(landing.jax_plan(landing.stack_plans([plan])))
@@ -69,10 +66,9 @@ def branch(bird, plan, branch_m, step):
             raise SystemExit("the base flight began its flare before the branch point")
         on_course = phase == L.APPROACH and float(np.asarray(lst.orbit)[0]) == 0.0
         com = np.asarray(state.data.subtree_com)[0, bird.trunk_id]
-        if on_course and to_go_xy(plan, com) <= branch_m:
+        s = float(L.to_go(plan, jax.tree.map(lambda v: np.asarray(v)[0], lst), com))
+        if on_course and s <= branch_m:
             break
-    lst0 = jax.tree.map(lambda v: np.asarray(v)[0], lst)
-    s = float(L.to_go(plan, lst0, com))
     if s <= SPACE["flare_to_go"][1]:
         raise SystemExit(f"the branch is {s:.1f} m to go: within the searched flare_to_go")
     recs = {k: np.concatenate([o[k] for o in out], axis=1) for k in out[0]}
@@ -154,7 +150,7 @@ if __name__ == "__main__":
         starts[name] = branch(bird, plans[name], branch_m, step)
         t_b = float(np.asarray(starts[name][0].data.time)[0])
         print(f"{name}: branch at t = {t_b:.2f} s ({time.time() - t0:.0f} s)", flush=True)
-    best = {k: float(base.get(k, getattr(plans[args.cases[0]], k))) for k in SPACE}
+    best = {k: float(getattr(plans[args.cases[0]], k)) for k in SPACE}
     best.update(json.loads(args.start))
 
     def write(history, best_row):
