@@ -55,7 +55,7 @@ def branch(bird, plan, branch_m, step):
     cstate = jax.vmap(L.init_state)(landing.jax_plan(landing.stack_plans([plan])))
     out, done = [], 0
     while True:
-        state, cstate, recs = step(bird, state, cstate)
+        state, cstate, recs = step(bird, state, cstate, None)
         out.append({k: np.asarray(v) for k, v in recs.items()})
         done += int(round(CHUNK_S / bird.dt))
         lst = cstate[1]
@@ -93,7 +93,7 @@ def evaluate(bird, mj, starts, plans, candidates, bounds, after_s):
     gains = G.GuidanceGains()
 
     def run(take, state, cstate):
-        return landing._landings_chunk(take, gains)(bird, state, cstate)
+        return landing._landings_chunk(take, gains)(bird, state, cstate, None)
 
     rec, state, _ = sim.population_chunks(run, state, cstate, n_left, n_chunk, landing.KEEP)
 

@@ -16,7 +16,8 @@ import os
 
 import numpy as np
 
-from mjx_bird import landing, model, render, robustness, sim, wind, writers
+from mjx_bird import landing, model, render, robustness, sim, tracking, wind, writers
+from mjx_bird.cosine import guidance as G
 from mjx_bird.morphology import seagull_vehicle
 
 #: name -> (target (x, y, z) m, perch, cruise altitude m): the start cases, and the perch bar
@@ -47,7 +48,17 @@ if __name__ == "__main__":
         "robustness report's (default: still air)",
     )
     ap.add_argument("--wind-seed", type=int, default=0, help="seed of the turbulence")
+    ap.add_argument(
+        "--rough",
+        action="store_true",
+        help="cruise and orbit at the vehicle's rough-air setting (tracking.rough_air: 2 Hz "
+        "and its gains), the straight approach on at the calm-air one (default: all calm)",
+    )
     args = ap.parse_args()
+    cruise = None
+    if args.rough:
+        f, g, _ = tracking.rough_air("seagull_vehicle", G.GuidanceGains())
+        cruise = (f, g)
     overrides = landing.plan_overrides(json.loads(args.plan))
     rows = {}
     built = {}
@@ -76,6 +87,8 @@ if __name__ == "__main__":
                 out_dir=os.path.join(args.runs, name),
                 progress=False,
                 air=air,
+                cruise=cruise,
+                orbit_in_cruise=args.rough,
             )
         except sim.SimulationDiverged as e:
             summary = {

@@ -21,7 +21,8 @@ import time
 
 import numpy as np
 
-from mjx_bird import landing, model, writers
+from mjx_bird import landing, model, robustness, tracking, wind, writers
+from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine import landing as L
 from mjx_bird.morphology import seagull_vehicle
 
@@ -94,11 +95,24 @@ def case_cost(m: dict, failed: bool, bounds: str = "goal") -> float:
     return float(c + (1.0 if m["wing_contact"] else 0.0))
 
 
-def evaluate(bird, mj, plans: list[dict], fixed: dict, bounds: str = "goal") -> list[dict]:
-    """Fly every plan on every case (one batched flight); per plan its cases' figures and cost."""
+def evaluate(
+    bird,
+    mj,
+    plans: list[dict],
+    fixed: dict,
+    bounds: str = "goal",
+    cases=None,
+    airs=None,
+    cruise=None,
+) -> list[dict]:
+    """Fly every plan on every case (one batched flight); per plan its cases' figures and cost.
+    ``cases`` (default ``CASES``): name -> (target, cruise altitude); ``airs``: name ->
+    ``wind.AirSpec`` of the cases flown in moving air (the others in still air); ``cruise``:
+    ``landing.fly_landing``'s (the cruise and the orbit at that setting)."""
+    cases = CASES if cases is None else cases
     members, keys = [], []
     for i, p in enumerate(plans):
-        for name, (target, cruise_z) in CASES.items():
+        for name, (target, cruise_z) in cases.items():
             members.append(
                 L.LandingPlan(
                     target=np.asarray(target, np.float32),
@@ -108,19 +122,31 @@ def evaluate(bird, mj, plans: list[dict], fixed: dict, bounds: str = "goal") -> 
                 )
             )
             keys.append((i, name))
-    rec, fail, _ = landing.fly_landings(bird, landing.stack_plans(members))
-    return score(bird, mj, plans, keys, lambda j: {k: v[j] for k, v in rec.items()}, fail, bounds)
+    air_list = None
+    if airs:
+        still = wind.AirSpec()
+        air_list = [airs.get(name, still) for _, name in keys]
+    rec, fail, _ = landing.fly_landings(
+        bird,
+        landing.stack_plans(members),
+        airs=air_list,
+        cruise=cruise,
+        orbit_in_cruise=cruise is not None,
+    )
+    record = lambda j: {k: v[j] for k, v in rec.items()}  # noqa: E731
+    return score(bird, mj, plans, keys, record, fail, bounds, cases)
 
 
-def score(bird, mj, plans, keys, record, fail, bounds: str) -> list[dict]:
+def score(bird, mj, plans, keys, record, fail, bounds: str, cases=None) -> list[dict]:
     """Per plan its cases' figures and costs and its cost (the worst case's plus the mean):
-    member j of the flight is case ``keys[j]`` = (plan index, case name), ``record(j)`` its
-    records and ``fail[j]`` its failure code."""
+    member j of the flight is case ``keys[j]`` = (plan index, case name) of ``cases`` (default
+    ``CASES``), ``record(j)`` its records and ``fail[j]`` its failure code."""
+    cases = CASES if cases is None else cases
     weight = float(np.sum(mj.body_mass)) * bird.physics.gravity
     out = [{"plan": p, "cases": {}} for p in plans]
     for j, (i, name) in enumerate(keys):
         failed = int(fail[j]) != 0
-        target = CASES[name][0]
+        target = cases[name][0]
         m = {} if failed else landing.landing_metrics(mj, record(j), target, bird.dt, weight)
         m = {k: v for k, v in m.items() if not isinstance(v, list)}
         m["failed"] = failed
@@ -210,8 +236,42 @@ if __name__ == "__main__":
         "that rule with every figure over its own resolve bound (roll at contact 45 deg: a "
         "case costs under 1 exactly where it meets the resolve)",
     )
+    ap.add_argument(
+        "--rough",
+        action="store_true",
+        help="cruise and orbit at the vehicle's rough-air setting (tracking.rough_air: 2 Hz "
+        "and its gains), the straight approach on at the calm-air one",
+    )
+    ap.add_argument(
+        "--turbulence-seeds",
+        type=int,
+        nargs="*",
+        default=[],
+        help="add the ground case in light Dryden turbulence at these seeds (as "
+        "experiments/landing.py --turbulence light flies it)",
+    )
+    ap.add_argument(
+        "--cases",
+        nargs="*",
+        default=list(CASES),
+        choices=list(CASES),
+        help="the still-air start cases flown (none: only the turbulence ones)",
+    )
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
+    cases, airs = {k: CASES[k] for k in args.cases}, {}
+    for seed in args.turbulence_seeds:
+        target, cruise_z = CASES["ground"]
+        turb = wind.TurbulenceSpec("light", seed=seed, altitude=cruise_z)
+        name = f"ground_light_s{seed}"
+        cases[name] = (target, cruise_z)
+        airs[name] = wind.AirSpec(
+            turbulence=turb, onset=robustness.ONSET_S, ramp=robustness.RAMP_S
+        ).validate()
+    cruise = None
+    if args.rough:
+        f, g, _ = tracking.rough_air("seagull_vehicle", G.GuidanceGains())
+        cruise = (f, g)
     c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
     defaults = L.LandingPlan(target=np.zeros(3, np.float32))
     fixed = json.loads(args.fix)
@@ -227,7 +287,9 @@ if __name__ == "__main__":
         writers.write_json(
             os.path.join(args.out, "rounds.json"),
             {
-                "cases": CASES,
+                "cases": cases,
+                "turbulence_seeds": args.turbulence_seeds,
+                "rough": args.rough,
                 "space": space,
                 "fixed": fixed,
                 "cost": args.cost,
@@ -237,6 +299,10 @@ if __name__ == "__main__":
         )
 
     best = search(
-        lambda plans: evaluate(c.bird, c.mj, plans, fixed, args.cost), best, space, args, write
+        lambda plans: evaluate(c.bird, c.mj, plans, fixed, args.cost, cases, airs, cruise),
+        best,
+        space,
+        args,
+        write,
     )
     print(json.dumps({**fixed, **best}, indent=1))

@@ -28,6 +28,7 @@ from mjx_bird.cosine import landing as L
 from mjx_bird.frames import euler_rpy
 from mjx_bird.record import save_record
 from mjx_bird.runfolder import RunFolder
+from mjx_bird.wind import population
 
 #: Horizontal distance (m) from the take-off point to the target the command line accepts: the
 #: vehicle reaches cruise ~90 m after release and starts the approach 100 m before the target.
@@ -131,23 +132,35 @@ def fly_landing(
     seconds: float | None = None,
     progress: bool = True,
     air=None,
+    cruise=None,
+    orbit_in_cruise: bool = False,
 ):
     """Release from the perch and land under ``plan``, in still air or in the ``wind.AirSpec``
     ``air``; returns the records (``sim.rollout``'s, with ``contact_force`` and
-    ``contact_dist``; in moving air ``air_velocity``). ``bird`` must have ``Physics.contact``."""
+    ``contact_dist``; in moving air ``air_velocity``). ``bird`` must have ``Physics.contact``.
+
+    ``cruise``: None (the cruise flies ``gains`` at the physics' frequency) or (frequency Hz,
+    GuidanceGains) of the cruise up to the approach (the rough-air setting:
+    ``tracking.rough_air``'s first two), and with ``orbit_in_cruise`` of the orbit too; the
+    straight approach on flies ``gains`` at the physics' frequency (``cosine.landing
+    .controller``)."""
     if not bird.physics.contact:
         raise ValueError("fly_landing needs a model with contact (Physics(contact=True))")
     gains = gains or G.GuidanceGains()
     seconds = seconds or flight_seconds(np.asarray(plan.target), plan=plan)
-    ctrl = L.controller(gains)
+    f_cruise, g_cruise = (None, None) if cruise is None else cruise
+    ctrl = L.controller(
+        gains, cruise=g_cruise, cruise_frequency=f_cruise, orbit_in_cruise=orbit_in_cruise
+    )
     plan = jax_plan(plan)
     _, _, records = sim.simulate(
         bird,
-        sim.init(bird),
+        sim.init(bird, frequency=f_cruise),
         ctrl,
         L.init_state(plan),
         seconds,
-        controller_key=("land", gains),
+        controller_key=("land", gains)
+        + (() if cruise is None else (f_cruise, g_cruise, orbit_in_cruise)),
         progress=progress,
         desc="land",
         air=None if air is None else air.air(),
@@ -160,14 +173,17 @@ KEEP = ("time", "com", "qpos", "contact_force", "contact_dist")
 
 
 @functools.lru_cache(maxsize=8)
-def _landings_chunk(n_steps: int, gains: G.GuidanceGains):
-    ctrl = L.controller(gains)
+def _landings_chunk(n_steps: int, gains: G.GuidanceGains, cruise=None, orbit_in_cruise=False):
+    f_cruise, g_cruise = (None, None) if cruise is None else cruise
+    ctrl = L.controller(
+        gains, cruise=g_cruise, cruise_frequency=f_cruise, orbit_in_cruise=orbit_in_cruise
+    )
 
-    def member(bird, state, cstate):
-        state, cstate, recs = sim.rollout(bird, state, ctrl, cstate, n_steps)
+    def member(bird, state, cstate, air):
+        state, cstate, recs = sim.rollout(bird, state, ctrl, cstate, n_steps, air=air)
         return state, cstate, {k: recs[k] for k in KEEP}
 
-    return jax.jit(jax.vmap(member, in_axes=(None, 0, 0)))
+    return jax.jit(jax.vmap(member, in_axes=(None, 0, 0, 0)))
 
 
 def fly_landings(
@@ -176,9 +192,14 @@ def fly_landings(
     gains: G.GuidanceGains | None = None,
     seconds: float | None = None,
     chunk_seconds: float = 4.0,
+    airs=None,
+    cruise=None,
+    orbit_in_cruise: bool = False,
 ):
     """A population of landings in one vmapped flight, one member per plan (``plans``: every
-    field with a leading member axis; ``stack_plans``), all released from the perch.
+    field with a leading member axis; ``stack_plans``), all released from the perch; ``airs``:
+    None (still air) or one ``wind.AirSpec`` per member; ``cruise`` and ``orbit_in_cruise`` as
+    in ``fly_landing``.
 
     Returns (records, fail, fail_time): records ``KEEP`` with a leading member axis (NumPy; a
     member's records after its failure mean nothing; the flight stops early once every member
@@ -193,11 +214,16 @@ def fly_landings(
         flight_seconds(t, plan=jax.tree.map(lambda v, j=j: np.asarray(v)[j], plans))
         for j, t in enumerate(targets)
     )
-    state = pytree.broadcast(sim.init(bird), n)
+    f_cruise = None if cruise is None else cruise[0]
+    state = pytree.broadcast(sim.init(bird, frequency=f_cruise), n)
     cstate = jax.vmap(L.init_state)(jax_plan(plans))
+    if airs is not None and len(airs) != n:
+        raise ValueError(f"fly_landings: {n} plans but {len(airs)} airs")
+    air = None if airs is None else population(airs)
 
     def run(take, state, cstate):
-        return _landings_chunk(take, gains)(bird, state, cstate)
+        fn = _landings_chunk(take, gains, cruise, orbit_in_cruise)
+        return fn(bird, state, cstate, air)
 
     n_total = int(round(seconds / bird.dt))
     n_chunk = int(round(chunk_seconds / bird.dt))
@@ -385,11 +411,14 @@ def land(
     out_dir: str | RunFolder | None = None,
     progress: bool = True,
     air=None,
+    cruise=None,
+    orbit_in_cruise: bool = False,
 ) -> tuple[dict, dict]:
     """Fly a landing on ``target`` (x, y, z m) under ``PLAN`` with ``plan_overrides`` over it,
     in still air or in the ``wind.AirSpec`` ``air``, and measure it; returns (records, summary)
     and writes out_dir (trajectory.csv, record.npz + model.xml replayable in C MuJoCo,
-    summary.json with the plan and the air spec)."""
+    summary.json with the plan and the air spec). ``cruise`` and ``orbit_in_cruise``: the
+    cruise's setting (``fly_landing``)."""
     cruise_z = bird.morph.perch_height if cruise_z is None else float(cruise_z)
     check_target(target, cruise_z)
     plan = L.LandingPlan(
@@ -399,7 +428,15 @@ def land(
         **{**PLAN, **(plan_overrides or {})},
     )
     t0 = time.time()
-    records = fly_landing(bird, plan, gains, progress=progress, air=air)
+    records = fly_landing(
+        bird,
+        plan,
+        gains,
+        progress=progress,
+        air=air,
+        cruise=cruise,
+        orbit_in_cruise=orbit_in_cruise,
+    )
     weight = float(np.sum(mj.body_mass)) * bird.physics.gravity
     metrics = landing_metrics(mj, records, target, bird.dt, weight)
     replay = replay_touchdown(mj, records, weight)
@@ -416,6 +453,15 @@ def land(
             "contact_iterations": bird.physics.contact_iterations,
             "dynamics": bird.physics.dynamics,
             "air": None if air is None else air.to_dict(),
+            "cruise_setting": None
+            if cruise is None
+            else {
+                "frequency_hz": float(cruise[0]),
+                "gains": {
+                    f.name: float(getattr(cruise[1], f.name)) for f in dataclasses.fields(cruise[1])
+                },
+                "orbit_in_cruise": bool(orbit_in_cruise),
+            },
         },
         "landing": metrics,
         "c_replay_of_touchdown": replay,

@@ -211,6 +211,61 @@ def test_the_delta_floor_drops_with_the_commanded_descent_only(bird, vz_ref):
     assert (floor == g.delta_min) == (vz_ref >= 0.0)
 
 
+@pytest.mark.parametrize("w_z", [1.0, -1.0])
+@pytest.mark.parametrize("speed", [6.0, 9.0])
+def test_rising_air_takes_delta_and_its_floor_down_by_k_wd(bird, w_z, speed):
+    """With the sensed air rising (or sinking) at w_z, the energy loop asks k_wd w_z less Delta
+    (more in sinking air), and Delta's floor drops by k_wd w_z in rising air only: at 6 m/s the
+    demand is inside its bounds and moves by exactly k_wd w_z; at 9 m/s it is below the floor and
+    Delta is the floor, delta_min - k_wd w_z in rising air and delta_min in sinking air."""
+    g = G.GuidanceGains(k_wd=0.1)
+    qvel = np.zeros(bird.mx.nv)
+    qvel[0] = speed
+    state = sim.init(bird, qvel=qvel, theta=0.01)
+    com = np.asarray(state.data.subtree_com[bird.trunk_id])
+    ref = G.Reference(z=jnp.asarray(com[2]), psi=jnp.asarray(0.0), vz=jnp.asarray(0.0))
+    demand = g.delta_trim + g.k_v * (g.v_ref - speed) - g.k_wd * w_z
+    floor = g.delta_min - g.k_wd * max(w_z, 0.0)
+    want = min(max(demand, floor), g.delta_max)
+    assert (demand > floor) == (speed == 6.0)
+    air = wind.AirSpec(steady=(0.0, 0.0, w_z)).air()
+    gs = G.init_guidance(0.0).replace(
+        theta_prev=jnp.asarray(6.0),
+        wind=jnp.asarray([0.0, 0.0, w_z]),
+        delta=jnp.asarray([want, want, 0.0]),
+    )
+    params, new = G.command(bird, state, gs, ref, g, air)
+    np.testing.assert_allclose(np.asarray(new.wind), [0.0, 0.0, w_z], atol=1e-6)
+    fade = 1.0 / (1.0 + math.exp(-(speed - g.v_flap) / (0.25 * g.v_flap_width)))
+    np.testing.assert_allclose(np.asarray(params.delta[:2]), [want * fade] * 2, rtol=1e-5)
+    still, _ = G.command(bird, state, gs.replace(wind=jnp.zeros(3)), ref, g)
+    moved = float(params.delta[0] - still.delta[0])
+    assert (abs(moved) > 0.05) == (speed == 6.0 or w_z > 0.0)
+
+
+@pytest.mark.parametrize("w_z, k_wz", [(1.0, 1.0), (-1.5, 0.5), (4.0, 1.0)])
+def test_rising_air_lowers_the_pitch_reference_by_k_wz_its_angle(bird, w_z, k_wz):
+    """The pitch reference drops by k_wz atan(w_z / V) (at most ``GUST_PITCH_MAX``; sinking
+    air raises it) against the same state in still air, faded in with flight speed as the whole
+    reference is; through the reference's filter one step moves it dt / tau_theta of that."""
+    g = G.GuidanceGains(k_wz=k_wz)
+    speed = 8.0
+    qvel = np.zeros(bird.mx.nv)
+    qvel[0] = speed
+    state = sim.init(bird, qvel=qvel, theta=0.01)
+    com = np.asarray(state.data.subtree_com[bird.trunk_id])
+    ref = G.Reference(z=jnp.asarray(com[2]), psi=jnp.asarray(0.0), vz=jnp.asarray(0.0))
+    gs = G.init_guidance(0.0).replace(theta_prev=jnp.asarray(6.0), wind=jnp.asarray([0, 0, w_z]))
+    air = wind.AirSpec(steady=(0.0, 0.0, w_z)).air()
+    _, moving = G.command(bird, state, gs, ref, g, air)
+    _, still = G.command(bird, state, gs.replace(wind=jnp.zeros(3)), ref, g)
+    drop = min(max(k_wz * math.atan(w_z / speed), -G.GUST_PITCH_MAX), G.GUST_PITCH_MAX)
+    assert (abs(drop) == G.GUST_PITCH_MAX) == (w_z == 4.0)
+    moved = float(moving.theta_ref - still.theta_ref)
+    fade = 1.0 / (1.0 + math.exp(-(speed - g.v_flap) / (0.25 * g.v_flap_width)))
+    assert moved == pytest.approx(-drop * fade * bird.dt / g.tau_theta, rel=1e-4)
+
+
 @pytest.mark.parametrize(
     "variant, match",
     [

@@ -485,3 +485,54 @@ def test_plan_overrides_keeps_plan_fields_as_floats():
     got = landing.plan_overrides({"lead": 3, "yaw_one_wing": 1.0, "theta_flare": 0.5})
     assert got == {"lead": 3.0, "yaw_one_wing": 1.0, "theta_flare": 0.5}
     assert all(type(v) is float for v in got.values())
+
+
+def test_a_cruise_setting_flies_the_cruise_and_the_orbit_only(bird):
+    """``controller(..., cruise=, cruise_frequency=)``: in the cruise (and, with
+    ``orbit_in_cruise``, on the orbit) the joint targets are those of the cruise gains and the
+    frequency command is the cruise's, target rates scaled by f / f0 (``cosine.frequency``);
+    from the straight approach on they are exactly those of the controller without the setting,
+    commanding the physics' own frequency. Named at the physics' own frequency and gains, the
+    setting changes nothing in any phase."""
+    from mjx_bird.cosine import guidance as G
+    from mjx_bird.cosine import landing as L
+
+    g = G.GuidanceGains()
+    rough = g.replace(theta_trim=-0.12, k_psi=0.65, delta_trim=0.5)
+    f0 = bird.physics.flap_frequency_hz
+    plain = L.controller(g)
+    set_ = L.controller(g, cruise=rough, cruise_frequency=2.0, orbit_in_cruise=True)
+    same = L.controller(g, cruise=g, cruise_frequency=f0, orbit_in_cruise=True)
+    state = sim.init(bird, frequency=2.0).replace(theta=jnp.asarray(0.7))
+    state = state.replace(data=state.data.replace(qvel=state.data.qvel.at[0].set(7.0)))
+    target = jnp.asarray([0.0, 0.0, -50.0])  # far below: no phase moves on by itself
+    plan = landing.jax_plan(L.LandingPlan(target=target, orbit_radius=25.0))
+
+    def out(ctrl, phase, orbit, cruise_gains=None):
+        gs, ls, p = L.init_state(plan)
+        ls = ls.replace(phase=jnp.asarray(phase), orbit=jnp.asarray(orbit))
+        if cruise_gains is not None:  # the same call through a controller of those gains
+            return L.controller(cruise_gains)(bird, state, (gs, ls, p))[0]
+        return ctrl(bird, state, (gs, ls, p))[0]
+
+    scale = 2.0 / f0
+    for phase, orbit in ((L.CRUISE, 0.0), (L.APPROACH, 1.0)):
+        q, qd, f = out(set_, phase, orbit)
+        q_r, qd_r = out(None, phase, orbit, rough) if phase == L.CRUISE else (None, None)
+        assert float(f) == 2.0
+        if phase == L.CRUISE:
+            assert np.array_equal(np.asarray(q), np.asarray(q_r))
+            assert np.allclose(np.asarray(qd), np.asarray(qd_r) * scale, rtol=1e-6, atol=1e-7)
+        assert not np.allclose(np.asarray(q), np.asarray(out(plain, phase, orbit)[0]))
+    for phase in (L.APPROACH, L.FLARE, L.GROUND):
+        q, qd, f = out(set_, phase, 0.0)
+        q_p, qd_p = out(plain, phase, 0.0)
+        assert float(f) == f0
+        assert np.array_equal(np.asarray(q), np.asarray(q_p))
+        assert np.allclose(np.asarray(qd), np.asarray(qd_p) * scale, rtol=1e-6, atol=1e-7)
+    for phase, orbit in ((L.CRUISE, 0.0), (L.APPROACH, 1.0), (L.FLARE, 0.0)):
+        q, qd, f = out(same, phase, orbit)
+        q_p, qd_p = out(plain, phase, orbit)
+        assert float(f) == f0
+        assert np.array_equal(np.asarray(q), np.asarray(q_p))
+        assert np.array_equal(np.asarray(qd), np.asarray(qd_p))

@@ -26,6 +26,11 @@ Structure (cascaded loops, all gains in ``GuidanceGains``):
             from it (differential thrust; flat-plate
             wings and tail give almost no weathercock stability, and the tail twist is weak:
             0.06 N m per 10 deg), tail twist = k_tt u + k_r r (0 by default).
+- vertical air (opt-in, k_wd, k_wz != 0; moving air only): the sensed vertical air velocity
+            w_z takes k_wd w_z off Delta (and, rising, off its floor) and k_wz atan(w_z / V) off
+            the pitch reference, so that the vehicle sinks through rising air instead of being
+            carried up (docs/results/robustness: they halve the error of a 2 m/s updraft and
+            bring more crashes in turbulence, hence off by default).
 - frequency (opt-in, k_f != 0): once a wingbeat, f takes up the energy demand that Delta's clip
             leaves unmet, rate-limited, within [f_min, f_max] (``frequency_command``).
 
@@ -57,6 +62,8 @@ from mjx_bird.morphology import preset_flight
 from mjx_bird.wind import velocity as air_velocity
 
 DEG = math.pi / 180.0
+#: rad: the largest pitch reference the sensed vertical air takes off (``GuidanceGains.k_wz``)
+GUST_PITCH_MAX = 0.3
 
 
 @pytree.dataclass
@@ -113,6 +120,13 @@ class GuidanceGains:
     k_ffz: float = 0.0  # Delta per m/s of vz_ref
     k_ffg: float = 0.0  # rad of pitch reference per rad of the flight-path angle atan(vz_ref / V)
     k_vt: float = 0.0  # rad of pitch reference per m/s of speed above v_ref (a glider's speed hold)
+    # Updraft (0: off): Delta per m/s of sensed vertical air, taken off the energy demand and,
+    # for rising air, off Delta's floor too (rising air lifts the vehicle: the energy its wings
+    # would put in is given by the air; to hold its altitude it must sink through the air).
+    k_wd: float = 0.0
+    # rad of pitch reference per rad of the sensed vertical air's angle atan(w_z / V) (0: off;
+    # 1: the wings meet rising air at still air's incidence), at most GUST_PITCH_MAX
+    k_wz: float = 0.0
     # Wingbeat frequency law (``frequency_command``), off at k_f = 0: f then stays the state's.
     k_f: float = 0.0  # Hz per wingbeat per unit of Delta demand beyond [delta_min, delta_max]
     f_min: float = 1.184  # Hz: model.frequency_range of the default vehicle, [0.7 f_P,
@@ -223,6 +237,9 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     demand = demand + g.k_ffz * ref.vz
     fade = jax.nn.sigmoid((speed - g.v_flap) / (0.25 * g.v_flap_width))
     floor = jnp.maximum(g.delta_min + g.k_dmin * jnp.minimum(ref.vz, 0.0), g.delta_min_descent)
+    if moving:
+        demand = demand - g.k_wd * wind[2]
+        floor = jnp.maximum(floor - g.k_wd * jnp.maximum(wind[2], 0.0), 0.0)
     d_sym = jnp.clip(demand, jnp.minimum(floor, g.delta_min), g.delta_max) * fade
 
     # --- heading -> bank -> roll ---
@@ -257,6 +274,9 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     theta_ref = theta_ref + g.k_vt * (speed - v_ref)
     theta_ref = theta_ref + g.k_bank * (1.0 / jnp.maximum(jnp.cos(phi), 0.5) - 1.0)
     theta_ref = jnp.clip(theta_ref, -g.theta_max, g.theta_max)
+    if moving:
+        gust = g.k_wz * jnp.arctan(wind[2] / jnp.maximum(speed, 1.0))
+        theta_ref = theta_ref - jnp.clip(gust, -GUST_PITCH_MAX, GUST_PITCH_MAX)
     theta_ref = fade * theta_ref + (1.0 - fade) * g.theta_dive
     theta_ref = gstate.theta_ref + (theta_ref - gstate.theta_ref) * (bird.dt / g.tau_theta)
     e_theta = theta_ref - theta

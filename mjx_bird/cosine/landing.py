@@ -40,6 +40,7 @@ import jax.numpy as jnp
 
 from mjx_bird import pytree
 from mjx_bird.cosine import guidance as G
+from mjx_bird.cosine.frequency import rate_scale
 from mjx_bird.cosine.generator import cosine_targets
 
 DEG = math.pi / 180.0
@@ -115,8 +116,15 @@ ORBIT_MARGIN = 0.5
 ORBIT_AIM = 25.0 * DEG
 
 
-def _phase_gains(g: G.GuidanceGains, plan: LandingPlan, phase) -> G.GuidanceGains:
-    """The guidance gains of each phase (``g``: those of cruise)."""
+def _phase_gains(
+    g: G.GuidanceGains,
+    plan: LandingPlan,
+    phase,
+    cruise: G.GuidanceGains | None = None,
+    circling=False,
+) -> G.GuidanceGains:
+    """The guidance gains of each phase: ``cruise`` (None: ``g``) in the cruise, those the plan
+    derives from ``g`` in the approach, the flare and on the ground."""
     approach = dataclasses.replace(
         g,
         v_ref=plan.v_approach,
@@ -152,9 +160,11 @@ def _phase_gains(g: G.GuidanceGains, plan: LandingPlan, phase) -> G.GuidanceGain
     ground = dataclasses.replace(flare, delta_min=0.0, delta_max=0.0, delta_trim=0.0)
 
     def pick(*vals):
-        return jnp.select([phase == CRUISE, phase == APPROACH, phase == FLARE], vals[:3], vals[3])
+        return jnp.select(
+            [(phase == CRUISE) | circling, phase == APPROACH, phase == FLARE], vals[:3], vals[3]
+        )
 
-    return jax.tree.map(pick, g, approach, flare, ground)
+    return jax.tree.map(pick, g if cruise is None else cruise, approach, flare, ground)
 
 
 def to_go(plan: LandingPlan, lstate: LandingState, com) -> jax.Array:
@@ -255,9 +265,21 @@ def orbit_done(plan: LandingPlan, lstate: LandingState, com, velocity, t) -> jax
     return (lstate.orbit > 0.0) & down & (cos >= math.cos(ORBIT_AIM))
 
 
-def controller(gains: G.GuidanceGains, eq5: str = "range"):
+def controller(
+    gains: G.GuidanceGains,
+    eq5: str = "range",
+    cruise: G.GuidanceGains | None = None,
+    cruise_frequency: float | None = None,
+    orbit_in_cruise: bool = False,
+):
     """A ``sim.rollout`` controller over (guidance state, landing state, plan); in moving air
-    it is handed the ``wind.Air`` its probe reads (``guidance.command``)."""
+    it is handed the ``wind.Air`` its probe reads (``guidance.command``).
+
+    ``cruise`` (None: ``gains``) are the cruise phase's gains and ``cruise_frequency`` (Hz; None:
+    the physics' own) its wingbeat frequency: a cruise at another setting (the rough-air one,
+    ``tracking.rough_air``) before an approach at the physics' frequency and ``gains``. With a
+    cruise frequency the controller commands the frequency (``sim.step``'s ``freq_cmd``): that
+    one in the cruise, the physics' own from the approach on, each from the next wingbeat."""
 
     def ctrl(bird, state, cstate, air=None):
         gstate, lstate, plan = cstate
@@ -291,7 +313,8 @@ def controller(gains: G.GuidanceGains, eq5: str = "range"):
         phase = jnp.where((phase == APPROACH) & flare & (lstate.orbit == 0.0), FLARE, phase)
         phase = jnp.where((phase == FLARE) & (h <= plan.ground_height), GROUND, phase)
         ref, psi, _ = reference(plan, lstate, com, phase, state.data.time)
-        g = _phase_gains(gains, plan, phase)
+        circling = (phase == APPROACH) & (lstate.orbit > 0.0) & orbit_in_cruise
+        g = _phase_gains(gains, plan, phase, cruise, circling)
         params, gstate = G.command(bird, state, gstate, ref, g, air)
         # Delta is latched per wingbeat: a phase change cuts it at once where the phase asks 0.
         cut = (phase >= FLARE) & (g.delta_max == 0.0)
@@ -301,7 +324,15 @@ def controller(gains: G.GuidanceGains, eq5: str = "range"):
         params = params.replace(offset=params.offset.at[0].add(raise_).at[6].add(raise_))
         gstate = gstate.replace(delta=params.delta, params=params)
         lstate = lstate.replace(phase=phase.astype(jnp.int32), psi_ref=psi)
-        return cosine_targets(bird, state.theta, params, eq5), (gstate, lstate, plan)
+        q_d, qd_dot = cosine_targets(bird, state.theta, params, eq5)
+        new = (gstate, lstate, plan)
+        if cruise_frequency is None:
+            return (q_d, qd_dot), new
+        f0 = bird.physics.flap_frequency_hz
+        f_cmd = jnp.where((phase == CRUISE) | circling, cruise_frequency, f0).astype(
+            state.freq.dtype
+        )
+        return (q_d, qd_dot * rate_scale(bird, state), f_cmd), new
 
     ctrl.senses_air = True
     return ctrl
