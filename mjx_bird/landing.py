@@ -148,19 +148,14 @@ def fly_landing(
         raise ValueError("fly_landing needs a model with contact (Physics(contact=True))")
     gains = gains or G.GuidanceGains()
     seconds = seconds or flight_seconds(np.asarray(plan.target), plan=plan)
-    f_cruise, g_cruise = (None, None) if cruise is None else cruise
-    ctrl = L.controller(
-        gains, cruise=g_cruise, cruise_frequency=f_cruise, orbit_in_cruise=orbit_in_cruise
-    )
     plan = jax_plan(plan)
     _, _, records = sim.simulate(
         bird,
-        sim.init(bird, frequency=f_cruise),
-        ctrl,
+        sim.init(bird, frequency=None if cruise is None else cruise[0]),
+        _controller(gains, cruise, orbit_in_cruise),
         L.init_state(plan),
         seconds,
-        controller_key=("land", gains)
-        + (() if cruise is None else (f_cruise, g_cruise, orbit_in_cruise)),
+        controller_key=("land", gains) + (() if cruise is None else (cruise, orbit_in_cruise)),
         progress=progress,
         desc="land",
         air=None if air is None else air.air(),
@@ -172,12 +167,17 @@ def fly_landing(
 KEEP = ("time", "com", "qpos", "contact_force", "contact_dist")
 
 
-@functools.lru_cache(maxsize=8)
-def _landings_chunk(n_steps: int, gains: G.GuidanceGains, cruise=None, orbit_in_cruise=False):
+def _controller(gains: G.GuidanceGains, cruise, orbit_in_cruise: bool):
+    """The landing controller of ``gains`` with the cruise setting ``cruise`` (``fly_landing``)."""
     f_cruise, g_cruise = (None, None) if cruise is None else cruise
-    ctrl = L.controller(
+    return L.controller(
         gains, cruise=g_cruise, cruise_frequency=f_cruise, orbit_in_cruise=orbit_in_cruise
     )
+
+
+@functools.lru_cache(maxsize=8)
+def _landings_chunk(n_steps: int, gains: G.GuidanceGains, cruise=None, orbit_in_cruise=False):
+    ctrl = _controller(gains, cruise, orbit_in_cruise)
 
     def member(bird, state, cstate, air):
         state, cstate, recs = sim.rollout(bird, state, ctrl, cstate, n_steps, air=air)

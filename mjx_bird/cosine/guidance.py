@@ -29,8 +29,8 @@ Structure (cascaded loops, all gains in ``GuidanceGains``):
 - vertical air (opt-in, k_wd, k_wz != 0; moving air only): the sensed vertical air velocity
             w_z takes k_wd w_z off Delta (and, rising, off its floor) and k_wz atan(w_z / V) off
             the pitch reference, so that the vehicle sinks through rising air instead of being
-            carried up (docs/results/robustness: they halve the error of a 2 m/s updraft and
-            bring more crashes in turbulence, hence off by default).
+            carried up (docs/results/robustness: they roughly halve the mean error in a 2 m/s
+            updraft and bring more crashes in turbulence, hence off by default).
 - frequency (opt-in, k_f != 0): once a wingbeat, f takes up the energy demand that Delta's clip
             leaves unmet, rate-limited, within [f_min, f_max] (``frequency_command``).
 
