@@ -16,8 +16,7 @@ import os
 
 import numpy as np
 
-from mjx_bird import landing, model, render, robustness, sim, tracking, wind, writers
-from mjx_bird.cosine import guidance as G
+from mjx_bird import landing, model, render, sim, wind, writers
 from mjx_bird.morphology import seagull_vehicle
 
 #: name -> (target (x, y, z) m, perch, cruise altitude m): the start cases, and the perch bar
@@ -55,10 +54,7 @@ if __name__ == "__main__":
         "and its gains), the straight approach on at the calm-air one (default: all calm)",
     )
     args = ap.parse_args()
-    cruise = None
-    if args.rough:
-        f, g, _ = tracking.rough_air("seagull_vehicle", G.GuidanceGains())
-        cruise = (f, g)
+    cruise = landing.rough_cruise() if args.rough else None
     overrides = landing.plan_overrides(json.loads(args.plan))
     rows = {}
     built = {}
@@ -72,10 +68,7 @@ if __name__ == "__main__":
         c = built[bar]
         air = None
         if args.turbulence:
-            turb = wind.TurbulenceSpec(args.turbulence, seed=args.wind_seed, altitude=cruise_z)
-            air = wind.AirSpec(
-                turbulence=turb, onset=robustness.ONSET_S, ramp=robustness.RAMP_S
-            ).validate()
+            air = landing.turbulence(args.turbulence, args.wind_seed, cruise_z)
         try:
             _, summary = landing.land(
                 c.bird,

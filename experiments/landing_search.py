@@ -21,8 +21,7 @@ import time
 
 import numpy as np
 
-from mjx_bird import landing, model, robustness, tracking, wind, writers
-from mjx_bird.cosine import guidance as G
+from mjx_bird import landing, model, wind, writers
 from mjx_bird.cosine import landing as L
 from mjx_bird.morphology import seagull_vehicle
 
@@ -262,16 +261,10 @@ if __name__ == "__main__":
     cases, airs = {k: CASES[k] for k in args.cases}, {}
     for seed in args.turbulence_seeds:
         target, cruise_z = CASES["ground"]
-        turb = wind.TurbulenceSpec("light", seed=seed, altitude=cruise_z)
         name = f"ground_light_s{seed}"
         cases[name] = (target, cruise_z)
-        airs[name] = wind.AirSpec(
-            turbulence=turb, onset=robustness.ONSET_S, ramp=robustness.RAMP_S
-        ).validate()
-    cruise = None
-    if args.rough:
-        f, g, _ = tracking.rough_air("seagull_vehicle", G.GuidanceGains())
-        cruise = (f, g)
+        airs[name] = landing.turbulence("light", seed, cruise_z)
+    cruise = landing.rough_cruise() if args.rough else None
     c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
     defaults = L.LandingPlan(target=np.zeros(3, np.float32))
     fixed = json.loads(args.fix)

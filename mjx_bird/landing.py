@@ -125,6 +125,27 @@ def flight_seconds(target, speed: float = 7.0, plan: L.LandingPlan | None = None
     return t
 
 
+def rough_cruise(preset: str = "seagull_vehicle", gains: G.GuidanceGains | None = None):
+    """``fly_landing``'s ``cruise`` at the preset's rough-air setting (``tracking.rough_air``):
+    (frequency Hz, GuidanceGains over ``gains``, default the landing's own)."""
+    from mjx_bird import tracking
+
+    f, g, _ = tracking.rough_air(preset, gains or G.GuidanceGains())
+    return f, g
+
+
+def turbulence(intensity: str, seed: int, cruise_z: float):
+    """The ``wind.AirSpec`` of a landing in Dryden turbulence: MIL-F-8785C low altitude at the
+    cruise altitude, from ``robustness.ONSET_S`` after the release, ramped in over ``RAMP_S``
+    (as the robustness report's)."""
+    from mjx_bird import robustness, wind
+
+    turb = wind.TurbulenceSpec(intensity, seed=seed, altitude=cruise_z)
+    return wind.AirSpec(
+        turbulence=turb, onset=robustness.ONSET_S, ramp=robustness.RAMP_S
+    ).validate()
+
+
 def fly_landing(
     bird,
     plan: L.LandingPlan,
