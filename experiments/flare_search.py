@@ -24,7 +24,7 @@ import jax
 import numpy as np
 from landing_search import score, search
 
-from mjx_bird import landing, model, pytree, sim, writers
+from mjx_bird import landing, model, pytree, sim, wind, writers
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine import landing as L
 from mjx_bird.morphology import seagull_vehicle
@@ -46,16 +46,17 @@ SPACE = {
 CHUNK_S = 0.5
 
 
-def branch(bird, plan, branch_m, step):
-    """Fly one member under ``plan`` until it is ``branch_m`` m to go on its straight approach
-    (``L.to_go``; no longer on the orbit); returns (state, cstate, records so far, the steps
-    left of the whole flight)."""
+def branch(bird, plan, branch_m, step, air=None):
+    """Fly one member under ``plan`` (in the ``wind.AirSpec`` ``air``, None: still air) until it
+    is ``branch_m`` m to go on its straight approach (``L.to_go``; no longer on the orbit);
+    returns (state, cstate, records so far, the steps left of the whole flight)."""
     n_total = int(round(landing.flight_seconds(np.asarray(plan.target), plan=plan) / bird.dt))
     state = pytree.broadcast(sim.init(bird), 1)
     cstate = jax.vmap(L.init_state)(landing.jax_plan(landing.stack_plans([plan])))
+    air = None if air is None else wind.population([air])
     out, done = [], 0
     while True:
-        state, cstate, recs = step(bird, state, cstate, None)
+        state, cstate, recs = step(bird, state, cstate, air)
         out.append({k: np.asarray(v) for k, v in recs.items()})
         done += int(round(CHUNK_S / bird.dt))
         lst = cstate[1]
@@ -75,8 +76,10 @@ def branch(bird, plan, branch_m, step):
     return state, cstate, recs, n_total - done
 
 
-def evaluate(bird, mj, starts, plans, candidates, bounds, after_s):
-    """Fly every candidate's flare on every case from its branch state (one batched flight)."""
+def evaluate(bird, mj, starts, plans, candidates, bounds, after_s, airs=None, setting=()):
+    """Fly every candidate's flare on every case from its branch state (one batched flight);
+    ``airs``: case name -> ``wind.AirSpec`` of the cases in moving air; ``setting``: the
+    rough-air setting's arguments of ``landing._landings_chunk`` after the gains."""
     states, cstates, keys = [], [], []
     for i, cand in enumerate(candidates):
         for name, (state, cstate, _, _) in starts.items():
@@ -91,9 +94,12 @@ def evaluate(bird, mj, starts, plans, candidates, bounds, after_s):
     n_left = min(max(s[3] for s in starts.values()), int(round(after_s / bird.dt)))
     n_chunk = int(round(CHUNK_S / bird.dt))
     gains = G.GuidanceGains()
+    air = None
+    if airs:
+        air = wind.population([airs.get(name, wind.AirSpec()) for _, name in keys])
 
     def run(take, state, cstate):
-        return landing._landings_chunk(take, gains)(bird, state, cstate, None)
+        return landing._landings_chunk(take, gains, *setting)(bird, state, cstate, air)
 
     rec, state, _ = sim.population_chunks(run, state, cstate, n_left, n_chunk, landing.KEEP)
 
@@ -103,7 +109,8 @@ def evaluate(bird, mj, starts, plans, candidates, bounds, after_s):
         n_case = pre["time"].shape[1] + min(starts[name][3], n_left)
         return {k: np.concatenate([pre[k][0], rec[k][j]])[:n_case] for k in rec}
 
-    return score(bird, mj, candidates, keys, record, np.asarray(state.fail), bounds)
+    cases = {name: (plans[name].target, plans[name].cruise_z) for name in starts}
+    return score(bird, mj, candidates, keys, record, np.asarray(state.fail), bounds, cases)
 
 
 if __name__ == "__main__":
@@ -125,6 +132,20 @@ if __name__ == "__main__":
     ap.add_argument(
         "--cost", choices=("goal", "resolve", "upright", "rule", "exact"), default="exact"
     )
+    ap.add_argument(
+        "--turbulence-seeds",
+        type=int,
+        nargs="*",
+        default=[],
+        help="add the ground case in light Dryden turbulence at these seeds, from where the "
+        "landing starts (the still-air flight's time 100 m before the target), ramped in over 4 s",
+    )
+    ap.add_argument(
+        "--rough-orbit",
+        action="store_true",
+        help="the orbit at the vehicle's rough-air setting (tracking.rough_air), the cruise and "
+        "the straight approach on at the calm-air one",
+    )
     args = ap.parse_args()
     unknown = sorted(set(args.cases) - set(landing.START_CASES))
     if unknown:
@@ -136,21 +157,36 @@ if __name__ == "__main__":
     c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
     bird = c.bird
     branch_m = SPACE["flare_to_go"][1] + 6.0
-    step = landing._landings_chunk(int(round(CHUNK_S / bird.dt)), G.GuidanceGains())
+    setting = (landing.rough_cruise(), True, False) if args.rough_orbit else ()
+    step = landing._landings_chunk(int(round(CHUNK_S / bird.dt)), G.GuidanceGains(), *setting)
     plans, starts = {}, {}
+    cases = {name: landing.START_CASES[name] for name in args.cases}
+    airs = {}
+    if args.turbulence_seeds:
+        target, cruise_z = landing.START_CASES["ground"]
+        onset = landing.start_time(bird, target, cruise_z, base)
+        print(f"turbulence from t = {onset:.3f} s, the still-air start", flush=True)
+        for seed in args.turbulence_seeds:
+            cases[f"ground_light_s{seed}"] = (target, cruise_z)
+            airs[f"ground_light_s{seed}"] = landing.turbulence("light", seed, cruise_z, onset)
     t0 = time.time()
-    for name in args.cases:
-        target, cruise_z = landing.START_CASES[name]
+    for name, (target, cruise_z) in cases.items():
         plans[name] = L.LandingPlan(
             target=np.asarray(target, np.float32),
             cruise_z=cruise_z,
             release_z=bird.morph.perch_height,
             **base,
         )
-        starts[name] = branch(bird, plans[name], branch_m, step)
+        try:
+            starts[name] = branch(bird, plans[name], branch_m, step, airs.get(name))
+        except SystemExit as e:
+            if name not in airs:
+                raise
+            print(f"{name}: {e}; not searched", flush=True)
+            continue
         t_b = float(np.asarray(starts[name][0].data.time)[0])
         print(f"{name}: branch at t = {t_b:.2f} s ({time.time() - t0:.0f} s)", flush=True)
-    best = {k: float(getattr(plans[args.cases[0]], k)) for k in SPACE}
+    best = {k: float(getattr(plans[next(iter(cases))], k)) for k in SPACE}
     best.update(json.loads(args.start))
 
     def write(history, best_row):
@@ -158,7 +194,9 @@ if __name__ == "__main__":
             os.path.join(args.out, "rounds.json"),
             {
                 "base": base,
-                "cases": {k: landing.START_CASES[k] for k in args.cases},
+                "cases": cases,
+                "turbulence_seeds": args.turbulence_seeds,
+                "rough_orbit": args.rough_orbit,
                 "branch_m": branch_m,
                 "space": SPACE,
                 "cost": args.cost,
@@ -168,7 +206,7 @@ if __name__ == "__main__":
         )
 
     def fly(cands):
-        return evaluate(bird, c.mj, starts, plans, cands, args.cost, args.after_s)
+        return evaluate(bird, c.mj, starts, plans, cands, args.cost, args.after_s, airs, setting)
 
     best = search(fly, best, SPACE, args, write)
     print(json.dumps({**base, **best}, indent=1))

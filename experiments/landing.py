@@ -53,8 +53,24 @@ if __name__ == "__main__":
         help="cruise and orbit at the vehicle's rough-air setting (tracking.rough_air: 2 Hz "
         "and its gains), the straight approach on at the calm-air one (default: all calm)",
     )
+    ap.add_argument(
+        "--rough-orbit",
+        action="store_true",
+        help="the orbit alone at the rough-air setting: the cruise, and the straight approach "
+        "on, at the calm-air one",
+    )
+    ap.add_argument(
+        "--onset",
+        choices=("release", "start"),
+        default="release",
+        help="with --turbulence, when it begins: 6 s after the release (release), or where the "
+        "landing starts, 100 m before the target, at the time the still-air flight gets there "
+        "(start: the start is the still-air level cruise), ramped in over 4 s",
+    )
     args = ap.parse_args()
-    cruise = landing.rough_cruise() if args.rough else None
+    if args.rough and args.rough_orbit:
+        raise SystemExit("--rough and --rough-orbit: give one")
+    cruise = landing.rough_cruise() if args.rough or args.rough_orbit else None
     overrides = landing.plan_overrides(json.loads(args.plan))
     rows = {}
     built = {}
@@ -68,7 +84,10 @@ if __name__ == "__main__":
         c = built[bar]
         air = None
         if args.turbulence:
-            air = landing.turbulence(args.turbulence, args.wind_seed, cruise_z)
+            onset = None
+            if args.onset == "start":
+                onset = landing.start_time(c.bird, target, cruise_z, overrides)
+            air = landing.turbulence(args.turbulence, args.wind_seed, cruise_z, onset)
         try:
             _, summary = landing.land(
                 c.bird,
@@ -81,7 +100,8 @@ if __name__ == "__main__":
                 progress=False,
                 air=air,
                 cruise=cruise,
-                orbit_in_cruise=args.rough,
+                orbit_in_cruise=args.rough or args.rough_orbit,
+                in_cruise=not args.rough_orbit,
             )
         except sim.SimulationDiverged as e:
             summary = {

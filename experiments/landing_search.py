@@ -103,11 +103,12 @@ def evaluate(
     cases=None,
     airs=None,
     cruise=None,
+    in_cruise: bool = True,
 ) -> list[dict]:
     """Fly every plan on every case (one batched flight); per plan its cases' figures and cost.
     ``cases`` (default ``CASES``): name -> (target, cruise altitude); ``airs``: name ->
     ``wind.AirSpec`` of the cases flown in moving air (the others in still air); ``cruise``:
-    ``landing.fly_landing``'s (the cruise and the orbit at that setting)."""
+    ``landing.fly_landing``'s (the orbit at that setting, and with ``in_cruise`` the cruise)."""
     cases = CASES if cases is None else cases
     members, keys = [], []
     for i, p in enumerate(plans):
@@ -131,6 +132,7 @@ def evaluate(
         airs=air_list,
         cruise=cruise,
         orbit_in_cruise=cruise is not None,
+        in_cruise=in_cruise,
     )
     record = lambda j: {k: v[j] for k, v in rec.items()}  # noqa: E731
     return score(bird, mj, plans, keys, record, fail, bounds, cases)
@@ -242,6 +244,21 @@ if __name__ == "__main__":
         "and its gains), the straight approach on at the calm-air one",
     )
     ap.add_argument(
+        "--rough-orbit",
+        action="store_true",
+        help="the orbit alone at the rough-air setting: the cruise, and the straight approach "
+        "on, at the calm-air one",
+    )
+    ap.add_argument(
+        "--onset",
+        choices=("release", "start"),
+        default="release",
+        help="when the turbulence begins: 6 s after the release, ramped in over 4 s, as the "
+        "robustness report's (release); or where the landing starts, 100 m before the target "
+        "(start: at the time the still-air flight gets there, so that the start is level "
+        "cruise at the calm-air setting)",
+    )
+    ap.add_argument(
         "--turbulence-seeds",
         type=int,
         nargs="*",
@@ -258,14 +275,21 @@ if __name__ == "__main__":
     )
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
+    if args.rough and args.rough_orbit:
+        raise SystemExit("--rough and --rough-orbit: give one")
+    c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
     cases, airs = {k: CASES[k] for k in args.cases}, {}
+    onset = None
+    if args.turbulence_seeds and args.onset == "start":
+        target, cruise_z = CASES["ground"]
+        onset = landing.start_time(c.bird, target, cruise_z)
+        print(f"turbulence from t = {onset:.3f} s, the still-air start", flush=True)
     for seed in args.turbulence_seeds:
         target, cruise_z = CASES["ground"]
         name = f"ground_light_s{seed}"
         cases[name] = (target, cruise_z)
-        airs[name] = landing.turbulence("light", seed, cruise_z)
-    cruise = landing.rough_cruise() if args.rough else None
-    c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
+        airs[name] = landing.turbulence("light", seed, cruise_z, onset=onset)
+    cruise = landing.rough_cruise() if args.rough or args.rough_orbit else None
     defaults = L.LandingPlan(target=np.zeros(3, np.float32))
     fixed = json.loads(args.fix)
     bounds = {k: tuple(v) for k, v in json.loads(args.bounds).items()}
@@ -283,6 +307,8 @@ if __name__ == "__main__":
                 "cases": cases,
                 "turbulence_seeds": args.turbulence_seeds,
                 "rough": args.rough,
+                "rough_orbit": args.rough_orbit,
+                "onset": args.onset,
                 "space": space,
                 "fixed": fixed,
                 "cost": args.cost,
@@ -292,7 +318,9 @@ if __name__ == "__main__":
         )
 
     best = search(
-        lambda plans: evaluate(c.bird, c.mj, plans, fixed, args.cost, cases, airs, cruise),
+        lambda plans: evaluate(
+            c.bird, c.mj, plans, fixed, args.cost, cases, airs, cruise, not args.rough_orbit
+        ),
         best,
         space,
         args,

@@ -134,16 +134,38 @@ def rough_cruise(preset: str = "seagull_vehicle", gains: G.GuidanceGains | None 
     return f, g
 
 
-def turbulence(intensity: str, seed: int, cruise_z: float):
+def turbulence(intensity: str, seed: int, cruise_z: float, onset: float | None = None):
     """The ``wind.AirSpec`` of a landing in Dryden turbulence: MIL-F-8785C low altitude at the
-    cruise altitude, from ``robustness.ONSET_S`` after the release, ramped in over ``RAMP_S``
-    (as the robustness report's)."""
+    cruise altitude, from ``onset`` s (default ``robustness.ONSET_S`` after the release, as the
+    robustness report's; ``start_time``: where the landing starts), ramped in over ``RAMP_S``."""
     from mjx_bird import robustness, wind
 
     turb = wind.TurbulenceSpec(intensity, seed=seed, altitude=cruise_z)
-    return wind.AirSpec(
-        turbulence=turb, onset=robustness.ONSET_S, ramp=robustness.RAMP_S
-    ).validate()
+    onset = robustness.ONSET_S if onset is None else float(onset)
+    return wind.AirSpec(turbulence=turb, onset=onset, ramp=robustness.RAMP_S).validate()
+
+
+def start_time(bird, target, cruise_z: float, plan_overrides: dict | None = None) -> float:
+    """The time (s) at which the still-air flight under ``PLAN`` (with ``plan_overrides``)
+    reaches the landing's start, ``approach_distance`` (100 m) before ``target`` horizontally, in
+    level cruise at the calm-air setting: the cruise up to there does not depend on the plan's
+    other fields."""
+    fields = {
+        **PLAN,
+        **(plan_overrides or {}),
+        "cruise_z": float(cruise_z),
+        "release_z": bird.morph.perch_height,
+    }
+    plan = L.LandingPlan(target=np.asarray(target, np.float32), **fields)
+    # the release is at the origin; the cruise flies faster than 4 m/s
+    seconds = max(float(np.hypot(target[0], target[1])) - float(plan.approach_distance), 0.0) / 4.0
+    records, _, _ = fly_landings(bird, stack_plans([plan]), seconds=seconds + 6.0)
+    com = np.asarray(records["com"][0], float)
+    r = np.hypot(com[:, 0] - float(target[0]), com[:, 1] - float(target[1]))
+    inside = np.flatnonzero(r <= float(plan.approach_distance))
+    if len(inside) == 0:
+        raise ValueError("start_time: the still-air flight never reached the landing's start")
+    return float(np.asarray(records["time"][0])[inside[0]])
 
 
 def fly_landing(
@@ -155,6 +177,7 @@ def fly_landing(
     air=None,
     cruise=None,
     orbit_in_cruise: bool = False,
+    in_cruise: bool = True,
 ):
     """Release from the perch and land under ``plan``, in still air or in the ``wind.AirSpec``
     ``air``; returns the records (``sim.rollout``'s, with ``contact_force`` and
@@ -162,9 +185,9 @@ def fly_landing(
 
     ``cruise``: None (the cruise flies ``gains`` at the physics' frequency) or (frequency Hz,
     GuidanceGains) of the cruise up to the approach (the rough-air setting:
-    ``tracking.rough_air``'s first two), and with ``orbit_in_cruise`` of the orbit too; the
-    straight approach on flies ``gains`` at the physics' frequency (``cosine.landing
-    .controller``)."""
+    ``tracking.rough_air``'s first two), and with ``orbit_in_cruise`` of the orbit too (with
+    ``in_cruise`` False: of the orbit alone, the cruise flying ``gains``); the straight approach
+    on flies ``gains`` at the physics' frequency (``cosine.landing.controller``)."""
     if not bird.physics.contact:
         raise ValueError("fly_landing needs a model with contact (Physics(contact=True))")
     gains = gains or G.GuidanceGains()
@@ -172,11 +195,12 @@ def fly_landing(
     plan = jax_plan(plan)
     _, _, records = sim.simulate(
         bird,
-        sim.init(bird, frequency=None if cruise is None else cruise[0]),
-        _controller(gains, cruise, orbit_in_cruise),
+        sim.init(bird, frequency=None if cruise is None or not in_cruise else cruise[0]),
+        _controller(gains, cruise, orbit_in_cruise, in_cruise),
         L.init_state(plan),
         seconds,
-        controller_key=("land", gains) + (() if cruise is None else (cruise, orbit_in_cruise)),
+        controller_key=("land", gains)
+        + (() if cruise is None else (cruise, orbit_in_cruise, in_cruise)),
         progress=progress,
         desc="land",
         air=None if air is None else air.air(),
@@ -188,17 +212,23 @@ def fly_landing(
 KEEP = ("time", "com", "qpos", "contact_force", "contact_dist")
 
 
-def _controller(gains: G.GuidanceGains, cruise, orbit_in_cruise: bool):
+def _controller(gains: G.GuidanceGains, cruise, orbit_in_cruise: bool, in_cruise: bool = True):
     """The landing controller of ``gains`` with the cruise setting ``cruise`` (``fly_landing``)."""
     f_cruise, g_cruise = (None, None) if cruise is None else cruise
     return L.controller(
-        gains, cruise=g_cruise, cruise_frequency=f_cruise, orbit_in_cruise=orbit_in_cruise
+        gains,
+        cruise=g_cruise,
+        cruise_frequency=f_cruise,
+        orbit_in_cruise=orbit_in_cruise,
+        in_cruise=in_cruise,
     )
 
 
 @functools.lru_cache(maxsize=8)
-def _landings_chunk(n_steps: int, gains: G.GuidanceGains, cruise=None, orbit_in_cruise=False):
-    ctrl = _controller(gains, cruise, orbit_in_cruise)
+def _landings_chunk(
+    n_steps: int, gains: G.GuidanceGains, cruise=None, orbit_in_cruise=False, in_cruise=True
+):
+    ctrl = _controller(gains, cruise, orbit_in_cruise, in_cruise)
 
     def member(bird, state, cstate, air):
         state, cstate, recs = sim.rollout(bird, state, ctrl, cstate, n_steps, air=air)
@@ -216,6 +246,7 @@ def fly_landings(
     airs=None,
     cruise=None,
     orbit_in_cruise: bool = False,
+    in_cruise: bool = True,
 ):
     """A population of landings in one vmapped flight, one member per plan (``plans``: every
     field with a leading member axis; ``stack_plans``), all released from the perch; ``airs``:
@@ -235,7 +266,7 @@ def fly_landings(
         flight_seconds(t, plan=jax.tree.map(lambda v, j=j: np.asarray(v)[j], plans))
         for j, t in enumerate(targets)
     )
-    f_cruise = None if cruise is None else cruise[0]
+    f_cruise = None if cruise is None or not in_cruise else cruise[0]
     state = pytree.broadcast(sim.init(bird, frequency=f_cruise), n)
     cstate = jax.vmap(L.init_state)(jax_plan(plans))
     if airs is not None and len(airs) != n:
@@ -243,7 +274,7 @@ def fly_landings(
     air = None if airs is None else population(airs)
 
     def run(take, state, cstate):
-        fn = _landings_chunk(take, gains, cruise, orbit_in_cruise)
+        fn = _landings_chunk(take, gains, cruise, orbit_in_cruise, in_cruise)
         return fn(bird, state, cstate, air)
 
     n_total = int(round(seconds / bird.dt))
@@ -434,12 +465,13 @@ def land(
     air=None,
     cruise=None,
     orbit_in_cruise: bool = False,
+    in_cruise: bool = True,
 ) -> tuple[dict, dict]:
     """Fly a landing on ``target`` (x, y, z m) under ``PLAN`` with ``plan_overrides`` over it,
     in still air or in the ``wind.AirSpec`` ``air``, and measure it; returns (records, summary)
     and writes out_dir (trajectory.csv, record.npz + model.xml replayable in C MuJoCo,
-    summary.json with the plan and the air spec). ``cruise`` and ``orbit_in_cruise``: the
-    cruise's setting (``fly_landing``)."""
+    summary.json with the plan and the air spec). ``cruise``, ``orbit_in_cruise`` and
+    ``in_cruise``: where the rough-air setting flies (``fly_landing``)."""
     cruise_z = bird.morph.perch_height if cruise_z is None else float(cruise_z)
     check_target(target, cruise_z)
     plan = L.LandingPlan(
@@ -457,6 +489,7 @@ def land(
         air=air,
         cruise=cruise,
         orbit_in_cruise=orbit_in_cruise,
+        in_cruise=in_cruise,
     )
     weight = float(np.sum(mj.body_mass)) * bird.physics.gravity
     metrics = landing_metrics(mj, records, target, bird.dt, weight)
@@ -482,6 +515,7 @@ def land(
                     f.name: float(getattr(cruise[1], f.name)) for f in dataclasses.fields(cruise[1])
                 },
                 "orbit_in_cruise": bool(orbit_in_cruise),
+                "in_cruise": bool(in_cruise),
             },
         },
         "landing": metrics,

@@ -492,8 +492,9 @@ def test_a_cruise_setting_flies_the_cruise_and_the_orbit_only(bird):
     ``orbit_in_cruise``, on the orbit) the joint targets are those of the cruise gains and the
     frequency command is the cruise's, target rates scaled by f / f0 (``cosine.frequency``);
     from the straight approach on they are exactly those of the controller without the setting,
-    commanding the physics' own frequency. Named at the physics' own frequency and gains, the
-    setting changes nothing in any phase."""
+    commanding the physics' own frequency. With ``in_cruise`` False the setting flies the orbit
+    alone: the cruise is then the plain controller's. Named at the physics' own frequency and
+    gains (for the cruise), the setting changes nothing in any phase."""
     from mjx_bird.cosine import guidance as G
     from mjx_bird.cosine import landing as L
 
@@ -502,14 +503,19 @@ def test_a_cruise_setting_flies_the_cruise_and_the_orbit_only(bird):
     f0 = bird.physics.flap_frequency_hz
     plain = L.controller(g)
     set_ = L.controller(g, cruise=rough, cruise_frequency=2.0, orbit_in_cruise=True)
-    same = L.controller(g, cruise=g, cruise_frequency=f0, orbit_in_cruise=True)
+    # (the orbit otherwise flies the approach's gains, derived from the plan; with
+    # orbit_in_cruise it flies the cruise's)
+    same = L.controller(g, cruise=g, cruise_frequency=f0)
     state = sim.init(bird, frequency=2.0).replace(theta=jnp.asarray(0.7))
     state = state.replace(data=state.data.replace(qvel=state.data.qvel.at[0].set(7.0)))
-    target = jnp.asarray([0.0, 0.0, -50.0])  # far below: no phase moves on by itself
+    # far ahead and below: no phase moves on by itself
+    target = jnp.asarray([500.0, 0.0, -50.0])
     plan = landing.jax_plan(L.LandingPlan(target=target, orbit_radius=25.0))
 
-    def out(ctrl, phase, orbit, cruise_gains=None):
+    def out(ctrl, phase, orbit, cruise_gains=None, state=state):
         gs, ls, p = L.init_state(plan)
+        # a wingbeat starts: Delta is latched, within delta_step of the last wingbeat's
+        gs = gs.replace(theta_prev=jnp.asarray(6.0), delta=jnp.asarray([0.4, 0.4, 0.0]))
         ls = ls.replace(phase=jnp.asarray(phase), orbit=jnp.asarray(orbit))
         if cruise_gains is not None:  # the same call through a controller of those gains
             return L.controller(cruise_gains)(bird, state, (gs, ls, p))[0]
@@ -530,9 +536,20 @@ def test_a_cruise_setting_flies_the_cruise_and_the_orbit_only(bird):
         assert float(f) == f0
         assert np.array_equal(np.asarray(q), np.asarray(q_p))
         assert np.allclose(np.asarray(qd), np.asarray(qd_p) * scale, rtol=1e-6, atol=1e-7)
+    orbit_only = L.controller(
+        g, cruise=rough, cruise_frequency=2.0, orbit_in_cruise=True, in_cruise=False
+    )
+    q, qd, f = out(orbit_only, L.CRUISE, 0.0)
+    q_p, qd_p = out(plain, L.CRUISE, 0.0)
+    assert float(f) == f0
+    assert np.array_equal(np.asarray(q), np.asarray(q_p))
+    assert np.allclose(np.asarray(qd), np.asarray(qd_p) * scale, rtol=1e-6, atol=1e-7)
+    for a, b in zip(out(orbit_only, L.APPROACH, 1.0), out(set_, L.APPROACH, 1.0)):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    at_f0 = state.replace(freq=jnp.asarray(f0, state.freq.dtype))
     for phase, orbit in ((L.CRUISE, 0.0), (L.APPROACH, 1.0), (L.FLARE, 0.0)):
-        q, qd, f = out(same, phase, orbit)
-        q_p, qd_p = out(plain, phase, orbit)
+        q, qd, f = out(same, phase, orbit, state=at_f0)
+        q_p, qd_p = out(plain, phase, orbit, state=at_f0)
         assert float(f) == f0
         assert np.array_equal(np.asarray(q), np.asarray(q_p))
         assert np.array_equal(np.asarray(qd), np.asarray(qd_p))

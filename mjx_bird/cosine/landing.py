@@ -121,10 +121,11 @@ def _phase_gains(
     plan: LandingPlan,
     phase,
     cruise: G.GuidanceGains | None = None,
-    circling=False,
+    setting=None,
 ) -> G.GuidanceGains:
-    """The guidance gains of each phase: ``cruise`` (None: ``g``) in the cruise, those the plan
-    derives from ``g`` in the approach, the flare and on the ground."""
+    """The guidance gains of each phase: ``cruise`` (None: ``g``) where ``setting`` holds
+    (None: in the cruise phase), elsewhere ``g`` in the cruise and those the plan derives from
+    ``g`` in the approach, the flare and on the ground."""
     approach = dataclasses.replace(
         g,
         v_ref=plan.v_approach,
@@ -159,12 +160,15 @@ def _phase_gains(
     flare = dataclasses.replace(g, **hold)
     ground = dataclasses.replace(flare, delta_min=0.0, delta_max=0.0, delta_trim=0.0)
 
-    def pick(*vals):
-        return jnp.select(
-            [(phase == CRUISE) | circling, phase == APPROACH, phase == FLARE], vals[:3], vals[3]
-        )
+    setting = phase == CRUISE if setting is None else setting
 
-    return jax.tree.map(pick, g if cruise is None else cruise, approach, flare, ground)
+    def pick(c, *vals):
+        by_phase = jnp.select(
+            [phase == CRUISE, phase == APPROACH, phase == FLARE], vals[:3], vals[3]
+        )
+        return jnp.where(setting, c, by_phase)
+
+    return jax.tree.map(pick, g if cruise is None else cruise, g, approach, flare, ground)
 
 
 def to_go(plan: LandingPlan, lstate: LandingState, com) -> jax.Array:
@@ -271,6 +275,7 @@ def controller(
     cruise: G.GuidanceGains | None = None,
     cruise_frequency: float | None = None,
     orbit_in_cruise: bool = False,
+    in_cruise: bool = True,
 ):
     """A ``sim.rollout`` controller over (guidance state, landing state, plan); in moving air
     it is handed the ``wind.Air`` its probe reads (``guidance.command``).
@@ -314,7 +319,8 @@ def controller(
         phase = jnp.where((phase == FLARE) & (h <= plan.ground_height), GROUND, phase)
         ref, psi, _ = reference(plan, lstate, com, phase, state.data.time)
         circling = (phase == APPROACH) & (lstate.orbit > 0.0) & orbit_in_cruise
-        g = _phase_gains(gains, plan, phase, cruise, circling)
+        setting = circling | ((phase == CRUISE) & in_cruise)
+        g = _phase_gains(gains, plan, phase, cruise, setting)
         params, gstate = G.command(bird, state, gstate, ref, g, air)
         # Delta is latched per wingbeat: a phase change cuts it at once where the phase asks 0.
         cut = (phase >= FLARE) & (g.delta_max == 0.0)
@@ -329,9 +335,7 @@ def controller(
         if cruise_frequency is None:
             return (q_d, qd_dot), new
         f0 = bird.physics.flap_frequency_hz
-        f_cmd = jnp.where((phase == CRUISE) | circling, cruise_frequency, f0).astype(
-            state.freq.dtype
-        )
+        f_cmd = jnp.where(setting, cruise_frequency, f0).astype(state.freq.dtype)
         return (q_d, qd_dot * rate_scale(bird, state), f_cmd), new
 
     ctrl.senses_air = True
