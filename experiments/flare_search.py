@@ -11,6 +11,11 @@ would fly (the branch state is the simulation's own, and the flare fields do not
 flare); as in ``landing_search.py``, a batched member is not bit for bit its single flight, so a
 plan found here is confirmed by single flights (``landing.py``).
 
+``--turbulence-seeds`` adds the ground case in light turbulence at those seeds, beginning where
+the landing starts (``landing.start_time``), each member flying its own case's air; a seed whose
+base flight is lost before the branch is left out of the search. ``--rough-orbit`` flies the orbit
+at the rough-air setting.
+
 python experiments/flare_search.py --plan "$(cat docs/results/landing/plan_orbit.json)" \
     --out runs/flare_search --rounds 8 --candidates 16 --cost exact
 """
