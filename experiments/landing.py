@@ -15,6 +15,7 @@ import json
 import os
 
 import numpy as np
+from landing_search import add_setting_options, setting
 
 from mjx_bird import landing, model, render, sim, wind, writers
 from mjx_bird.morphology import seagull_vehicle
@@ -43,34 +44,13 @@ if __name__ == "__main__":
         "--turbulence",
         choices=list(wind.W20_KNOTS),
         help="fly every case in Dryden turbulence of this intensity (MIL-F-8785C low altitude at "
-        "the case's cruise altitude), from 6 s after release, ramped in over 4 s, as the "
-        "robustness report's (default: still air)",
+        "the case's cruise altitude), from 6 s after release (or the start: --onset), ramped "
+        "in over 4 s, as the robustness report's (default: still air)",
     )
     ap.add_argument("--wind-seed", type=int, default=0, help="seed of the turbulence")
-    ap.add_argument(
-        "--rough",
-        action="store_true",
-        help="cruise and orbit at the vehicle's rough-air setting (tracking.rough_air: 2 Hz "
-        "and its gains), the straight approach on at the calm-air one (default: all calm)",
-    )
-    ap.add_argument(
-        "--rough-orbit",
-        action="store_true",
-        help="the orbit alone at the rough-air setting: the cruise, and the straight approach "
-        "on, at the calm-air one",
-    )
-    ap.add_argument(
-        "--onset",
-        choices=("release", "start"),
-        default="release",
-        help="with --turbulence, when it begins: 6 s after the release (release), or where the "
-        "landing starts, 100 m before the target, at the time the still-air flight gets there "
-        "(start: the start is the still-air level cruise), ramped in over 4 s",
-    )
+    add_setting_options(ap)
     args = ap.parse_args()
-    if args.rough and args.rough_orbit:
-        raise SystemExit("--rough and --rough-orbit: give one")
-    cruise = landing.rough_cruise() if args.rough or args.rough_orbit else None
+    cruise, orbit_in_cruise, in_cruise = setting(args)
     overrides = landing.plan_overrides(json.loads(args.plan))
     rows = {}
     built = {}
@@ -100,8 +80,8 @@ if __name__ == "__main__":
                 progress=False,
                 air=air,
                 cruise=cruise,
-                orbit_in_cruise=args.rough or args.rough_orbit,
-                in_cruise=not args.rough_orbit,
+                orbit_in_cruise=orbit_in_cruise,
+                in_cruise=in_cruise,
             )
         except sim.SimulationDiverged as e:
             summary = {

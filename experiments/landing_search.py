@@ -159,6 +159,40 @@ def score(bird, mj, plans, keys, record, fail, bounds: str, cases=None) -> list[
     return out
 
 
+def add_setting_options(ap) -> None:
+    """The rough-air setting's options (``--rough``, ``--rough-orbit``) and the turbulence's
+    onset (``--onset``), shared with ``landing.py``."""
+    ap.add_argument(
+        "--rough",
+        action="store_true",
+        help="cruise and orbit at the vehicle's rough-air setting (tracking.rough_air: 2 Hz "
+        "and its gains), the straight approach on at the calm-air one (default: all calm)",
+    )
+    ap.add_argument(
+        "--rough-orbit",
+        action="store_true",
+        help="the orbit alone at the rough-air setting: the cruise, and the straight approach "
+        "on, at the calm-air one",
+    )
+    ap.add_argument(
+        "--onset",
+        choices=("release", "start"),
+        default="release",
+        help="when the turbulence begins: 6 s after the release, as the robustness report's "
+        "(release); or where the landing starts, 100 m before the target, at the time the "
+        "still-air flight gets there (start: the start is the still-air level cruise); "
+        "ramped in over 4 s",
+    )
+
+
+def setting(args):
+    """(cruise, orbit_in_cruise, in_cruise) of ``landing.fly_landing`` from those options."""
+    if args.rough and args.rough_orbit:
+        raise SystemExit("--rough and --rough-orbit: give one")
+    rough = args.rough or args.rough_orbit
+    return (landing.rough_cruise() if rough else None), rough, not args.rough_orbit
+
+
 def sample(rng, best: dict, spread: float, space: dict) -> dict:
     p = {}
     for k, (lo, hi) in space.items():
@@ -237,27 +271,7 @@ if __name__ == "__main__":
         "that rule with every figure over its own resolve bound (roll at contact 45 deg: a "
         "case costs under 1 exactly where it meets the resolve)",
     )
-    ap.add_argument(
-        "--rough",
-        action="store_true",
-        help="cruise and orbit at the vehicle's rough-air setting (tracking.rough_air: 2 Hz "
-        "and its gains), the straight approach on at the calm-air one",
-    )
-    ap.add_argument(
-        "--rough-orbit",
-        action="store_true",
-        help="the orbit alone at the rough-air setting: the cruise, and the straight approach "
-        "on, at the calm-air one",
-    )
-    ap.add_argument(
-        "--onset",
-        choices=("release", "start"),
-        default="release",
-        help="when the turbulence begins: 6 s after the release, ramped in over 4 s, as the "
-        "robustness report's (release); or where the landing starts, 100 m before the target "
-        "(start: at the time the still-air flight gets there, so that the start is level "
-        "cruise at the calm-air setting)",
-    )
+    add_setting_options(ap)
     ap.add_argument(
         "--turbulence-seeds",
         type=int,
@@ -275,8 +289,7 @@ if __name__ == "__main__":
     )
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
-    if args.rough and args.rough_orbit:
-        raise SystemExit("--rough and --rough-orbit: give one")
+    cruise, _, in_cruise = setting(args)
     c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
     cases, airs = {k: CASES[k] for k in args.cases}, {}
     onset = None
@@ -289,7 +302,6 @@ if __name__ == "__main__":
         name = f"ground_light_s{seed}"
         cases[name] = (target, cruise_z)
         airs[name] = landing.turbulence("light", seed, cruise_z, onset=onset)
-    cruise = landing.rough_cruise() if args.rough or args.rough_orbit else None
     defaults = L.LandingPlan(target=np.zeros(3, np.float32))
     fixed = json.loads(args.fix)
     bounds = {k: tuple(v) for k, v in json.loads(args.bounds).items()}
@@ -319,7 +331,7 @@ if __name__ == "__main__":
 
     best = search(
         lambda plans: evaluate(
-            c.bird, c.mj, plans, fixed, args.cost, cases, airs, cruise, not args.rough_orbit
+            c.bird, c.mj, plans, fixed, args.cost, cases, airs, cruise, in_cruise
         ),
         best,
         space,
