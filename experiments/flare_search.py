@@ -27,7 +27,7 @@ import time
 
 import jax
 import numpy as np
-from landing_search import score, search
+from landing_search import score, search, turbulence_cases
 
 from mjx_bird import landing, model, pytree, sim, wind, writers
 from mjx_bird.cosine import guidance as G
@@ -166,14 +166,8 @@ if __name__ == "__main__":
     step = landing._landings_chunk(int(round(CHUNK_S / bird.dt)), G.GuidanceGains(), *setting)
     plans, starts = {}, {}
     cases = {name: landing.START_CASES[name] for name in args.cases}
-    airs = {}
-    if args.turbulence_seeds:
-        target, cruise_z = landing.START_CASES["ground"]
-        onset = landing.start_time(bird, target, cruise_z, base)
-        print(f"turbulence from t = {onset:.3f} s, the still-air start", flush=True)
-        for seed in args.turbulence_seeds:
-            cases[f"ground_light_s{seed}"] = (target, cruise_z)
-            airs[f"ground_light_s{seed}"] = landing.turbulence("light", seed, cruise_z, onset)
+    turb_cases, airs = turbulence_cases(bird, args.turbulence_seeds, True, base)
+    cases.update(turb_cases)
     t0 = time.time()
     for name, (target, cruise_z) in cases.items():
         plans[name] = L.LandingPlan(

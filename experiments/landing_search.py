@@ -193,6 +193,22 @@ def setting(args):
     return (landing.rough_cruise() if rough else None), rough, not args.rough_orbit
 
 
+def turbulence_cases(bird, seeds, at_start: bool, plan_overrides: dict | None = None):
+    """The ground case in light Dryden turbulence at each seed: (cases, airs), name -> (target,
+    cruise altitude) and name -> ``wind.AirSpec``; the turbulence begins 6 s after the release,
+    or with ``at_start`` where the still-air flight under ``landing.PLAN`` with
+    ``plan_overrides`` reaches the landing's start (``landing.start_time``)."""
+    target, cruise_z = CASES["ground"]
+    onset = None
+    if seeds and at_start:
+        onset = landing.start_time(bird, target, cruise_z, plan_overrides)
+        print(f"turbulence from t = {onset:.3f} s, the still-air start", flush=True)
+    names = [f"ground_light_s{seed}" for seed in seeds]
+    cases = {name: (target, cruise_z) for name in names}
+    airs = {n: landing.turbulence("light", s, cruise_z, onset) for n, s in zip(names, seeds)}
+    return cases, airs
+
+
 def sample(rng, best: dict, spread: float, space: dict) -> dict:
     p = {}
     for k, (lo, hi) in space.items():
@@ -291,17 +307,11 @@ if __name__ == "__main__":
     os.makedirs(args.out, exist_ok=True)
     cruise, _, in_cruise = setting(args)
     c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
-    cases, airs = {k: CASES[k] for k in args.cases}, {}
-    onset = None
-    if args.turbulence_seeds and args.onset == "start":
-        target, cruise_z = CASES["ground"]
-        onset = landing.start_time(c.bird, target, cruise_z)
-        print(f"turbulence from t = {onset:.3f} s, the still-air start", flush=True)
-    for seed in args.turbulence_seeds:
-        target, cruise_z = CASES["ground"]
-        name = f"ground_light_s{seed}"
-        cases[name] = (target, cruise_z)
-        airs[name] = landing.turbulence("light", seed, cruise_z, onset=onset)
+    cases = {k: CASES[k] for k in args.cases}
+    turb_cases, airs = turbulence_cases(
+        c.bird, args.turbulence_seeds, args.onset == "start", json.loads(args.fix)
+    )
+    cases.update(turb_cases)
     defaults = L.LandingPlan(target=np.zeros(3, np.float32))
     fixed = json.loads(args.fix)
     bounds = {k: tuple(v) for k, v in json.loads(args.bounds).items()}

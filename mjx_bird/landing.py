@@ -145,18 +145,23 @@ def turbulence(intensity: str, seed: int, cruise_z: float, onset: float | None =
     return wind.AirSpec(turbulence=turb, onset=onset, ramp=robustness.RAMP_S).validate()
 
 
+def landing_plan(bird, target, cruise_z: float, plan_overrides: dict | None = None):
+    """The plan ``land`` flies: ``PLAN`` with ``plan_overrides`` over it, to ``target`` from the
+    cruise altitude ``cruise_z``, released at the perch's height."""
+    return L.LandingPlan(
+        target=np.asarray(target, np.float32),
+        cruise_z=float(cruise_z),
+        release_z=bird.morph.perch_height,
+        **{**PLAN, **(plan_overrides or {})},
+    )
+
+
 def start_time(bird, target, cruise_z: float, plan_overrides: dict | None = None) -> float:
     """The time (s) at which the still-air flight under ``PLAN`` (with ``plan_overrides``)
     reaches the landing's start, ``approach_distance`` (100 m) before ``target`` horizontally, in
     level cruise at the calm-air setting: the cruise up to there does not depend on the plan's
     other fields."""
-    fields = {
-        **PLAN,
-        **(plan_overrides or {}),
-        "cruise_z": float(cruise_z),
-        "release_z": bird.morph.perch_height,
-    }
-    plan = L.LandingPlan(target=np.asarray(target, np.float32), **fields)
+    plan = landing_plan(bird, target, cruise_z, plan_overrides)
     # the release is at the origin; the cruise flies faster than 4 m/s
     seconds = max(float(np.hypot(target[0], target[1])) - float(plan.approach_distance), 0.0) / 4.0
     records, _, _ = fly_landings(bird, stack_plans([plan]), seconds=seconds + 6.0)
@@ -195,7 +200,7 @@ def fly_landing(
     plan = jax_plan(plan)
     _, _, records = sim.simulate(
         bird,
-        sim.init(bird, frequency=None if cruise is None or not in_cruise else cruise[0]),
+        sim.init(bird, frequency=_start_frequency(cruise, in_cruise)),
         _controller(gains, cruise, orbit_in_cruise, in_cruise),
         L.init_state(plan),
         seconds,
@@ -210,6 +215,12 @@ def fly_landing(
 
 #: Record fields a population of landings keeps (what ``landing_metrics`` reads).
 KEEP = ("time", "com", "qpos", "contact_force", "contact_dist")
+
+
+def _start_frequency(cruise, in_cruise: bool) -> float | None:
+    """The wingbeat frequency at the release: the cruise setting's where it flies the cruise,
+    else (None) the physics' own."""
+    return cruise[0] if cruise is not None and in_cruise else None
 
 
 def _controller(gains: G.GuidanceGains, cruise, orbit_in_cruise: bool, in_cruise: bool = True):
@@ -266,8 +277,7 @@ def fly_landings(
         flight_seconds(t, plan=jax.tree.map(lambda v, j=j: np.asarray(v)[j], plans))
         for j, t in enumerate(targets)
     )
-    f_cruise = None if cruise is None or not in_cruise else cruise[0]
-    state = pytree.broadcast(sim.init(bird, frequency=f_cruise), n)
+    state = pytree.broadcast(sim.init(bird, frequency=_start_frequency(cruise, in_cruise)), n)
     cstate = jax.vmap(L.init_state)(jax_plan(plans))
     if airs is not None and len(airs) != n:
         raise ValueError(f"fly_landings: {n} plans but {len(airs)} airs")
@@ -474,12 +484,7 @@ def land(
     ``in_cruise``: where the rough-air setting flies (``fly_landing``)."""
     cruise_z = bird.morph.perch_height if cruise_z is None else float(cruise_z)
     check_target(target, cruise_z)
-    plan = L.LandingPlan(
-        target=np.asarray(target, np.float32),
-        cruise_z=cruise_z,
-        release_z=bird.morph.perch_height,
-        **{**PLAN, **(plan_overrides or {})},
-    )
+    plan = landing_plan(bird, target, cruise_z, plan_overrides)
     t0 = time.time()
     records = fly_landing(
         bird,
