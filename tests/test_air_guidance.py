@@ -302,3 +302,30 @@ def test_yaw_with_the_wings_gliding(bird, one_wing):
         assert dl == 0.0 and dr == pytest.approx(-2 * dy, rel=1e-4)
     else:
         assert dr == pytest.approx(-dl, abs=1e-7) and dr == pytest.approx(-dy, rel=1e-4)
+
+
+@pytest.mark.parametrize("speed", [7.85, 9.0, 11.0])
+def test_the_turn_bank_fed_forward_with_the_airspeed_by_k_vff(bird, speed):
+    """On a turning reference (curvature kappa) in still air, k_vff adds k_vff times the change
+    of the coordinated-turn bank from v_bank to the airspeed V, -atan(V^2 kappa / g) +
+    atan(v_bank^2 kappa / g), to the bank reference: the roll loop's twist moves by k_phi times
+    that (faded in with speed); nothing at V = v_bank."""
+    kappa, k_vff = 0.02, 1.0
+    qvel = np.zeros(bird.mx.nv)
+    qvel[0] = speed
+    state = sim.init(bird, qvel=qvel, theta=0.01)
+    com = np.asarray(state.data.subtree_com[bird.trunk_id])
+    ref = G.Reference(
+        z=jnp.asarray(com[2]), psi=jnp.asarray(0.0), vz=jnp.asarray(0.0), kappa=jnp.asarray(kappa)
+    )
+    gs = G.init_guidance(0.0).replace(theta_prev=jnp.asarray(6.0))
+    g0 = G.GuidanceGains()
+    base, _ = G.command(bird, state, gs, ref, g0)
+    fed, _ = G.command(bird, state, gs, ref, g0.replace(k_vff=k_vff))
+    grav = bird.physics.gravity
+    dphi = -math.atan(speed**2 * kappa / grav) + math.atan(g0.v_bank**2 * kappa / grav)
+    fade = 1.0 / (1.0 + math.exp(-(speed - g0.v_flap) / (0.25 * g0.v_flap_width)))
+    moved = float(fed.offset[2] - base.offset[2])
+    assert moved == pytest.approx(g0.k_phi * k_vff * dphi * fade, rel=1e-4, abs=1e-7)
+    assert float(fed.offset[8] - base.offset[8]) == pytest.approx(-moved, abs=1e-7)
+    assert (abs(moved) > 1e-3) == (speed != 7.85)

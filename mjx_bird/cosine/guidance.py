@@ -16,7 +16,8 @@ Structure (cascaded loops, all gains in ``GuidanceGains``):
             tail bend = k_tb (theta_ref - theta) - k_q q;   arm sweep offset = k_sw (theta_ref - theta).
 - heading:  phi_ref = k_psi wrap(psi - psi_ref) + k_ff phi_path (bank toward the reference heading,
             plus a feed-forward of the path's coordinated-turn bank
-            phi_path = -atan(V_air V_ground kappa / g), clipped); in a bank the pitch
+            phi_path = -atan(V_air V_ground kappa / g), clipped; with k_vff, the change of
+            that bank from v_bank to the airspeed, opt-in); in a bank the pitch
             reference rises by k_bank (1/cos(phi) - 1) to make up the lift lost;
 - roll:     u = k_phi (phi_ref - phi) - k_p p;  right-wing twist offset +u, left -u (pronating a
             wing unloads it; measured 0.74 N m of roll per degree of differential twist at 7 m/s);
@@ -116,6 +117,11 @@ class GuidanceGains:
     # Gain on the extra bank a turn over ground needs in wind (1: the coordinated-turn
     # difference itself; 2 measured best in a 3 m/s crosswind, docs/results/robustness)
     k_wff: float = 2.0
+    # Gain on the change of a turn's coordinated bank with the airspeed (0: off): the bank loops
+    # were set at v_bank; at an airspeed V the same turn needs atan(V^2 kappa / g) instead of
+    # atan(v_bank^2 kappa / g), and k_vff times the difference is fed forward.
+    k_vff: float = 0.0
+    v_bank: float = 7.85  # m/s: the still-air cruise speed at 1.5 Hz, where the bank loops were set
     # Climb feed-forward (0: none): the power and the pitch a reference climb rate vz_ref needs
     k_ffz: float = 0.0  # Delta per m/s of vz_ref
     k_ffg: float = 0.0  # rad of pitch reference per rad of the flight-path angle atan(vz_ref / V)
@@ -253,6 +259,8 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     # forward (exactly 0 in still air).
     phi_still = -jnp.arctan(speed * speed * ref.kappa / bird.physics.gravity)
     phi_ref = phi_ref + g.k_wff * (phi_path - phi_still)
+    phi_set = -jnp.arctan(g.v_bank * g.v_bank * ref.kappa / bird.physics.gravity)
+    phi_ref = phi_ref + g.k_vff * (phi_still - phi_set)
     phi_ref = jnp.clip(phi_ref, -g.phi_max, g.phi_max)
     # Below flight speed the surfaces are stalled and roll control reverses: off until then.
     u_roll = (g.k_phi * (phi_ref - phi) - g.k_p * p_rate) * fade
