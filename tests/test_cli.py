@@ -44,6 +44,12 @@ def test_every_subcommand_is_registered():
             ["track", "--path", "combined", "--rough-air", "on", "--morphology", "herring_gull"],
             "--rough-air on: herring_gull has no rough-air setting",
         ),
+        (["track", "--path", "combined", "--horizon", "3"], "--horizon: only with --guidance"),
+        (
+            ["track", "--path", "combined", "--guidance", "predictive", "--horizon", "7"],
+            "--horizon must be in (0, 6]",
+        ),
+        (["track", "--path", "combined", "--horizon", "2.5"], "--horizon must be a int"),
     ],
 )
 def test_bad_arguments_fail_with_a_message(argv, match, capsys):
@@ -256,3 +262,22 @@ def test_track_flies_the_rough_air_setting_in_turbulence(
         assert seen["fgains"].lookahead == dict(setting.follower)["lookahead"]
     else:
         assert seen["fgains"] is None
+
+
+def test_track_horizon_reaches_the_planner(tmp_path, monkeypatch):
+    """--horizon N flies the predictive guidance with futures of N wingbeats (the planner's
+    other settings its defaults); without it the planner's own defaults."""
+    from mjx_bird import planner, tracking
+
+    seen = []
+
+    def fake_track(*args, **kw):
+        seen.append((kw["guidance"], kw["planner_config"]))
+        raise ValueError("stopped before flying")
+
+    monkeypatch.setattr(tracking, "track", fake_track)
+    base = ["track", "--path", "straight_climb", "--guidance", "predictive", "--quiet"]
+    for extra in (["--horizon", "3"], []):
+        assert cli.main(base + extra + ["--out", str(tmp_path / f"o{len(extra)}")]) == 2
+    assert seen[0] == ("predictive", planner.PlannerConfig(horizon_beats=3))
+    assert seen[1] == ("predictive", None)

@@ -19,9 +19,13 @@ from mjx_bird.cli.common import (
     build_model,
     interrupted,
     plan_flight,
+    positive,
     preset_gains,
     wingbeat_frequency,
 )
+
+#: the longest future --horizon allows, wingbeats
+MAX_HORIZON = 6
 
 
 def add_arguments(p) -> None:
@@ -49,6 +53,14 @@ def add_arguments(p) -> None:
         help="cascade: the guidance law alone (default); predictive: the cascade adjusted "
         "every wingbeat by a CMA-ES search over simulated futures (mjx_bird.planner; about "
         "2.6 s of wall time per simulated second on 2 cores: docs/results/planner)",
+    )
+    p.add_argument(
+        "--horizon",
+        type=positive(int, MAX_HORIZON, "--horizon"),
+        default=None,
+        help="wingbeats each simulated future of --guidance predictive flies (default 2, the "
+        f"planner's; 1-{MAX_HORIZON}); 3 tracked the paper's paths closer in a vertical gust, "
+        "at about 1.5 times the wall time (docs/results/planner)",
     )
     p.add_argument(
         "--rough-air",
@@ -85,6 +97,13 @@ def run(args) -> int:
     if setting is not None:
         f_rough, gains, fgains = setting
         frequency = f_rough if frequency is None else frequency
+    planner_config = None
+    if args.horizon is not None:
+        if args.guidance != "predictive":
+            raise CliError("--horizon: only with --guidance predictive")
+        from mjx_bird.planner import PlannerConfig
+
+        planner_config = PlannerConfig(horizon_beats=args.horizon)
     out = args.out or os.path.join("runs", f"track_{name}")
     folder = RunFolder(out, "track", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)
@@ -106,6 +125,7 @@ def run(args) -> int:
             name=name,
             air=air,
             guidance=args.guidance,
+            planner_config=planner_config,
         )
     except sim.SimulationInterrupted as e:
         if e.records is not None:
