@@ -8,6 +8,7 @@ flight's record (replayable in C MuJoCo) goes to OUT/flights/PATH__CONDITION/.
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import time
@@ -15,6 +16,7 @@ import time
 import numpy as np
 
 from mjx_bird import model, paths, planner, record, robustness, writers
+from mjx_bird.cosine import guidance as G
 
 
 def main():
@@ -28,6 +30,11 @@ def main():
     ap.add_argument("--w-rates", type=float, default=planner.PlannerConfig.w_rates)
     ap.add_argument("--air-samples", type=int, default=planner.PlannerConfig.air_samples)
     ap.add_argument("--seconds", type=float, default=None, help="default: the planned flight")
+    ap.add_argument(
+        "--gains",
+        default="{}",
+        help="JSON {field: value} of GuidanceGains over the defaults, for both guidances",
+    )
     a = ap.parse_args()
     cfg = planner.PlannerConfig(
         population=a.population,
@@ -36,6 +43,10 @@ def main():
         w_rates=a.w_rates,
         air_samples=a.air_samples,
     ).validate()
+    gains = json.loads(a.gains)
+    bad = sorted(set(gains) - {f.name for f in dataclasses.fields(G.GuidanceGains)})
+    if bad:
+        raise SystemExit(f"--gains: unknown GuidanceGains fields {bad}")
     bird = model.build().bird
     z0 = bird.morph.perch_height
     known = dict(paths.report_paths(z0))
@@ -48,9 +59,11 @@ def main():
             spec = None if cond == "still" else specs[cond]
             seconds = a.seconds or robustness.paths_seconds(z0, pts, [] if spec is None else [spec])
             t0 = time.perf_counter()
-            casc = robustness.gain_trials(bird, pts, [{}], spec, seconds)[0]
+            casc = robustness.gain_trials(bird, pts, [gains], spec, seconds)[0]
             t_casc = time.perf_counter() - t0
-            rec, log = planner.track(bird, pts, seconds, cfg, air=spec, check=False)
+            rec, log = planner.track(
+                bird, pts, seconds, cfg, G.GuidanceGains(**gains), air=spec, check=False
+            )
             plan = robustness.case_metrics(bird, pts, rec, log["fail"], log["fail_time"])
             case = f"{name}__{cond}"
             record.save_record(
@@ -73,7 +86,9 @@ def main():
                 rows.append(row)
                 print(json.dumps({k: row[k] for k in list(row)[:6] + ["crashed"]}), flush=True)
     writers.write_table(a.out, rows, "table")
-    writers.write_json(os.path.join(a.out, "config.json"), {"planner": cfg.__dict__})
+    writers.write_json(
+        os.path.join(a.out, "config.json"), {"planner": cfg.__dict__, "gains": gains}
+    )
     print("wrote", a.out, np.round([r["mean_error_3d_m"] for r in rows], 3))
 
 

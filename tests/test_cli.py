@@ -50,6 +50,14 @@ def test_every_subcommand_is_registered():
             "--horizon must be in (0, 6]",
         ),
         (["track", "--path", "combined", "--horizon", "2.5"], "--horizon must be a int"),
+        (
+            ["track", "--path", "combined", "--horizon", "3", "--generations", "4"],
+            "--horizon and --generations: only with --guidance",
+        ),
+        (
+            ["track", "--path", "combined", "--guidance", "predictive", "--generations", "0"],
+            "--generations must be in (0, 16]",
+        ),
     ],
 )
 def test_bad_arguments_fail_with_a_message(argv, match, capsys):
@@ -265,8 +273,9 @@ def test_track_flies_the_rough_air_setting_in_turbulence(
 
 
 def test_track_horizon_reaches_the_planner(tmp_path, monkeypatch):
-    """--horizon N flies the predictive guidance with futures of N wingbeats (the planner's
-    other settings its defaults); without it the planner's own defaults."""
+    """--horizon N flies the predictive guidance with futures of N wingbeats, --generations G
+    with G CMA-ES generations a wingbeat (the planner's other settings its defaults); without
+    them the planner's own defaults."""
     from mjx_bird import planner, tracking
 
     seen = []
@@ -277,7 +286,8 @@ def test_track_horizon_reaches_the_planner(tmp_path, monkeypatch):
 
     monkeypatch.setattr(tracking, "track", fake_track)
     base = ["track", "--path", "straight_climb", "--guidance", "predictive", "--quiet"]
-    for extra in (["--horizon", "3"], []):
+    for extra in (["--horizon", "3"], ["--horizon", "3", "--generations", "4"], []):
         assert cli.main(base + extra + ["--out", str(tmp_path / f"o{len(extra)}")]) == 2
     assert seen[0] == ("predictive", planner.PlannerConfig(horizon_beats=3))
-    assert seen[1] == ("predictive", None)
+    assert seen[1] == ("predictive", planner.PlannerConfig(horizon_beats=3, generations=4))
+    assert seen[2] == ("predictive", None)

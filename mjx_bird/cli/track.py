@@ -26,6 +26,8 @@ from mjx_bird.cli.common import (
 
 #: the longest future --horizon allows, wingbeats
 MAX_HORIZON = 6
+#: the most CMA-ES generations per wingbeat --generations allows
+MAX_GENERATIONS = 16
 
 
 def add_arguments(p) -> None:
@@ -63,6 +65,13 @@ def add_arguments(p) -> None:
         "at about 1.5 times the wall time (docs/results/planner)",
     )
     p.add_argument(
+        "--generations",
+        type=positive(int, MAX_GENERATIONS, "--generations"),
+        default=None,
+        help="CMA-ES generations per wingbeat of --guidance predictive (default 2, the "
+        f"planner's; 1-{MAX_GENERATIONS}); the wall time grows with it",
+    )
+    p.add_argument(
         "--rough-air",
         choices=("auto", "on", "off"),
         default="auto",
@@ -98,12 +107,15 @@ def run(args) -> int:
         f_rough, gains, fgains = setting
         frequency = f_rough if frequency is None else frequency
     planner_config = None
-    if args.horizon is not None:
+    chosen = {"horizon_beats": args.horizon, "generations": args.generations}
+    chosen = {k: v for k, v in chosen.items() if v is not None}
+    if chosen:
         if args.guidance != "predictive":
-            raise CliError("--horizon: only with --guidance predictive")
+            flags = " and ".join(f"--{k.split('_')[0]}" for k in chosen)
+            raise CliError(f"{flags}: only with --guidance predictive")
         from mjx_bird.planner import PlannerConfig
 
-        planner_config = PlannerConfig(horizon_beats=args.horizon)
+        planner_config = PlannerConfig(**chosen)
     out = args.out or os.path.join("runs", f"track_{name}")
     folder = RunFolder(out, "track", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)
