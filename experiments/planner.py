@@ -8,7 +8,6 @@ flight's record (replayable in C MuJoCo) goes to OUT/flights/PATH__CONDITION/.
 """
 
 import argparse
-import dataclasses
 import json
 import os
 import time
@@ -44,9 +43,10 @@ def main():
         air_samples=a.air_samples,
     ).validate()
     gains = json.loads(a.gains)
-    bad = sorted(set(gains) - {f.name for f in dataclasses.fields(G.GuidanceGains)})
-    if bad:
-        raise SystemExit(f"--gains: unknown GuidanceGains fields {bad}")
+    try:
+        guidance_gains = G.GuidanceGains(**gains)
+    except TypeError as e:
+        raise SystemExit(f"--gains: {e}") from None
     bird = model.build().bird
     z0 = bird.morph.perch_height
     known = dict(paths.report_paths(z0))
@@ -61,9 +61,7 @@ def main():
             t0 = time.perf_counter()
             casc = robustness.gain_trials(bird, pts, [gains], spec, seconds)[0]
             t_casc = time.perf_counter() - t0
-            rec, log = planner.track(
-                bird, pts, seconds, cfg, G.GuidanceGains(**gains), air=spec, check=False
-            )
+            rec, log = planner.track(bird, pts, seconds, cfg, guidance_gains, air=spec, check=False)
             plan = robustness.case_metrics(bird, pts, rec, log["fail"], log["fail_time"])
             case = f"{name}__{cond}"
             record.save_record(

@@ -107,15 +107,18 @@ def run(args) -> int:
         f_rough, gains, fgains = setting
         frequency = f_rough if frequency is None else frequency
     planner_config = None
-    chosen = {"horizon_beats": args.horizon, "generations": args.generations}
-    chosen = {k: v for k, v in chosen.items() if v is not None}
+    # flag -> (PlannerConfig field, value given)
+    chosen = {
+        "--horizon": ("horizon_beats", args.horizon),
+        "--generations": ("generations", args.generations),
+    }
+    chosen = {flag: fv for flag, fv in chosen.items() if fv[1] is not None}
     if chosen:
         if args.guidance != "predictive":
-            flags = " and ".join(f"--{k.split('_')[0]}" for k in chosen)
-            raise CliError(f"{flags}: only with --guidance predictive")
+            raise CliError(f"{' and '.join(chosen)}: only with --guidance predictive")
         from mjx_bird.planner import PlannerConfig
 
-        planner_config = PlannerConfig(**chosen)
+        planner_config = PlannerConfig(**dict(chosen.values()))
     out = args.out or os.path.join("runs", f"track_{name}")
     folder = RunFolder(out, "track", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)
