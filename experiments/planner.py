@@ -1,20 +1,25 @@
 """The predictive guidance (``mjx_bird.planner``) against the cascaded guidance alone, path by path
 and air by air: mean / max 3D error, every point reached, crash, and the wall time per simulated
 second. The cascade flies as in the robustness report (``robustness.gain_trials``); the planned
-flight's record (replayable in C MuJoCo) goes to OUT/flights/PATH__CONDITION/.
+flight's record (replayable in C MuJoCo) goes to OUT/flights/PATH__CONDITION/. With
+``--rough-air auto`` both fly the preset's rough-air setting in turbulence, as ``mjx-bird track``
+does (``tracking.rough_air``, ``tracking.rough_planner``).
 
     python experiments/planner.py --out docs/results/planner --paths turn_left combined \
         --conditions still light_turbulence_s0
+    python experiments/planner.py --out runs/planner_rough --paths turn_left --horizon 3 \
+        --conditions light_turbulence_s0 light_turbulence_s1 --rough-air auto
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import time
 
 import numpy as np
 
-from mjx_bird import model, paths, planner, record, robustness, writers
+from mjx_bird import model, paths, planner, record, robustness, tracking, writers
 from mjx_bird.cosine import guidance as G
 
 
@@ -23,25 +28,37 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--paths", nargs="+", default=["turn_left"])
     ap.add_argument("--conditions", nargs="+", default=["still"])
-    ap.add_argument("--population", type=int, default=planner.PlannerConfig.population)
-    ap.add_argument("--generations", type=int, default=planner.PlannerConfig.generations)
-    ap.add_argument("--horizon", type=int, default=planner.PlannerConfig.horizon_beats)
-    ap.add_argument("--w-rates", type=float, default=planner.PlannerConfig.w_rates)
-    ap.add_argument("--air-samples", type=int, default=planner.PlannerConfig.air_samples)
+    # flag -> PlannerConfig field; a flag left out keeps the planner's default (in rough air the
+    # rough-air setting's, tracking.rough_planner)
+    fields = {
+        "population": "population",
+        "generations": "generations",
+        "horizon": "horizon_beats",
+        "w_rates": "w_rates",
+        "v_min": "v_min",
+        "w_speed": "w_speed",
+        "air_samples": "air_samples",
+    }
+    for flag in fields:
+        kind = float if flag in ("w_rates", "v_min", "w_speed") else int
+        ap.add_argument("--" + flag.replace("_", "-"), type=kind, default=None)
+    ap.add_argument("--seeds", type=int, nargs="+", default=None, help="turbulence seeds")
     ap.add_argument("--seconds", type=float, default=None, help="default: the planned flight")
     ap.add_argument(
         "--gains",
         default="{}",
         help="JSON {field: value} of GuidanceGains over the defaults, for both guidances",
     )
+    ap.add_argument(
+        "--rough-air",
+        choices=("auto", "off"),
+        default="off",
+        help="auto: in turbulence both guidances fly the preset's rough-air setting "
+        "(tracking.rough_air, as the robustness report's cascade); off (default): the calm-air one",
+    )
     a = ap.parse_args()
-    cfg = planner.PlannerConfig(
-        population=a.population,
-        generations=a.generations,
-        horizon_beats=a.horizon,
-        w_rates=a.w_rates,
-        air_samples=a.air_samples,
-    ).validate()
+    given = {f: getattr(a, flag) for flag, f in fields.items() if getattr(a, flag) is not None}
+    planner.PlannerConfig(**given).validate()  # a bad setting is refused before anything flies
     gains = json.loads(a.gains)
     try:
         guidance_gains = G.GuidanceGains(**gains)
@@ -54,14 +71,25 @@ def main():
     rows = []
     for name in a.paths:
         pts = known[name]
-        specs = robustness.conditions(pts, z0)
+        specs = robustness.conditions(pts, z0, *([a.seeds] if a.seeds else []))
         for cond in a.conditions:
             spec = None if cond == "still" else specs[cond]
             seconds = a.seconds or robustness.paths_seconds(z0, pts, [] if spec is None else [spec])
+            rough = a.rough_air == "auto" and tracking.is_rough(spec)
+            variant = {**gains, **tracking.rough_variant(bird.morph.name)} if rough else gains
+            freq, g_plan, f_plan = (
+                tracking.rough_air(bird.morph.name, guidance_gains)
+                if rough
+                else (None, guidance_gains, None)
+            )
             t0 = time.perf_counter()
-            casc = robustness.gain_trials(bird, pts, [gains], spec, seconds)[0]
+            casc = robustness.gain_trials(bird, pts, [variant], spec, seconds)[0]
             t_casc = time.perf_counter() - t0
-            rec, log = planner.track(bird, pts, seconds, cfg, guidance_gains, air=spec, check=False)
+            cfg = tracking.rough_planner(bird.morph.name) if rough else planner.PlannerConfig()
+            cfg = dataclasses.replace(cfg, **given).validate()
+            rec, log = planner.track(
+                bird, pts, seconds, cfg, g_plan, f_plan, spec, check=False, frequency=freq
+            )
             plan = robustness.case_metrics(bird, pts, rec, log["fail"], log["fail_time"])
             case = f"{name}__{cond}"
             record.save_record(
@@ -73,6 +101,7 @@ def main():
             flown = float(rec["time"][-1] + bird.dt)
             for guidance, m, wall in (("cascade", casc, t_casc), ("predictive", plan, None)):
                 row = {"path": name, "condition": cond, "guidance": guidance}
+                row["setting"] = "rough air" if rough else "calm air"
                 row.update({k: v for k, v in m.items() if not k.startswith("_")})
                 wall = log["wall_s"] if wall is None else wall
                 row["wall_s"] = wall
@@ -85,7 +114,8 @@ def main():
                 print(json.dumps({k: row[k] for k in list(row)[:6] + ["crashed"]}), flush=True)
     writers.write_table(a.out, rows, "table")
     writers.write_json(
-        os.path.join(a.out, "config.json"), {"planner": cfg.__dict__, "gains": gains}
+        os.path.join(a.out, "config.json"),
+        {"planner": given, "gains": gains, "rough_air": a.rough_air, "seeds": a.seeds},
     )
     print("wrote", a.out, np.round([r["mean_error_3d_m"] for r in rows], 3))
 

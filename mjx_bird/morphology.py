@@ -233,11 +233,13 @@ class RoughAir:
     """A preset's setting for turbulent air: a wingbeat frequency (Hz) and the guidance and path
     follower gains (``cosine.follower.FollowerGains``) that differ from its calm-air ones, as
     (name, value) pairs. Faster wingbeats fly faster, so a vertical gust changes the wings'
-    angle of attack less and the hands stay further from the lift's saturation."""
+    angle of attack less and the hands stay further from the lift's saturation. ``planner``:
+    the predictive guidance's settings (``planner.PlannerConfig`` fields) that differ there."""
 
     frequency_hz: float
     gains: tuple[tuple[str, float], ...] = ()
     follower: tuple[tuple[str, float], ...] = ()
+    planner: tuple[tuple[str, float], ...] = ()
 
 
 #: The flight settings of each preset (``mjx-bird fly`` and ``track`` use them for the chosen
@@ -245,12 +247,15 @@ class RoughAir:
 FLIGHT = {
     # In turbulence: 2 Hz (the top of the allowed range, about 10 m/s instead of 7.85 m/s), the
     # pitch trim that holds the path's altitude at that speed, a firmer heading gain and a
-    # look-ahead scaled with the speed (docs/results/robustness: rough air).
+    # look-ahead scaled with the speed (docs/results/robustness: rough air); the predictive
+    # guidance looks 3 wingbeats ahead, holds that speed (its futures penalised below 9.5 m/s,
+    # not 7) and damps the trunk's rates (docs/results/planner: light turbulence).
     "seagull_vehicle": PresetFlight(
         rough_air=RoughAir(
             frequency_hz=2.0,
             gains=(("theta_trim", -0.12), ("k_psi", 0.65)),
             follower=(("lookahead", 22.0),),
+            planner=(("horizon_beats", 3), ("v_min", 9.5), ("w_rates", 0.1)),
         )
     ),
     # Eq. (1)'s own frequency; gains by the search noted in FLIES (4 significant digits). It

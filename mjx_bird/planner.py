@@ -36,6 +36,7 @@ from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine.follower import FollowerGains, path_follower
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.executables import cached_jit
+from mjx_bird.flight import frequency_controller
 from mjx_bird.wind import Air, turbulence_modes
 
 #: The adjustments, in the order of u.
@@ -129,13 +130,23 @@ def _distance_sq(p, points):
     return jnp.min(jnp.sum(jnp.square(p - (a + t[:, None] * ab)), -1))
 
 
-def future_cost(bird, state, cstate, u, points, air: Air, wind, cfg: PlannerConfig, ctrl):
+def beat_steps(bird, frequency: float | None = None) -> int:
+    """Physics steps of one wingbeat at ``frequency`` (Hz; None: the physics' own)."""
+    n = 360 * bird.physics.steps_per_degree
+    f = bird.physics.flap_frequency_hz if frequency is None else float(frequency)
+    return int(round(n * bird.physics.flap_frequency_hz / f))
+
+
+def future_cost(
+    bird, state, cstate, u, points, air: Air, wind, cfg: PlannerConfig, ctrl, n_beat=None
+):
     """Cost of one simulated future: the adjustment u from the next wingbeat boundary on, for
-    ``horizon_beats`` wingbeats, in the air ``air`` (the airspeed taken against the steady wind
-    ``wind`` (3,)): mean squared distance of the
-    mass centre to the path ``points`` (``extended``) + w_speed x mean squared airspeed deficit below v_min + w_u x
-    |u / scale|^2 + w_rates x the trunk's mean squared angular rate; 1e6 if the future fails (crash, divergence)."""
-    n = int(round(360 * bird.physics.steps_per_degree)) * cfg.horizon_beats
+    ``horizon_beats`` wingbeats of ``n_beat`` steps (None: ``beat_steps`` at the physics' own
+    frequency), in the air ``air`` (the airspeed taken against the steady wind ``wind`` (3,)):
+    mean squared distance of the mass centre to the path ``points`` (``extended``) + w_speed x
+    mean squared airspeed deficit below v_min + w_u x |u / scale|^2 + w_rates x the trunk's mean
+    squared angular rate; 1e6 if the future fails (crash, divergence)."""
+    n = (beat_steps(bird) if n_beat is None else n_beat) * cfg.horizon_beats
     g, r, u_now, _ = cstate
     s, _, rec = sim.rollout(bird, state, ctrl, (g, r, u_now, u), n, air=air)
     com = rec["com"][:: cfg.stride]
@@ -148,10 +159,11 @@ def future_cost(bird, state, cstate, u, points, air: Air, wind, cfg: PlannerConf
     return jnp.where((s.fail == sim.OK) & jnp.isfinite(cost), cost, 1e6)
 
 
-def plan(bird, state, cstate, points, key, cfg: PlannerConfig, ctrl, turbulence=None):
+def plan(bird, state, cstate, points, key, cfg: PlannerConfig, ctrl, turbulence=None, n_beat=None):
     """The adjustment for the next wingbeat: (u (5,), its cost, the cost of u = 0).
 
-    ``turbulence``: None, or (sigma (3,), scale (3,)) of the flight's turbulence, whose
+    ``n_beat``: physics steps per wingbeat of the flight (``beat_steps``; None: at the physics'
+    own frequency). ``turbulence``: None, or (sigma (3,), scale (3,)) of the flight's turbulence, whose
     statistics (not its field) the futures then sample (``PlannerConfig.air_samples``).
 
     Generation 0 holds u = 0 (the cascade) among its futures; the best u of all futures flown
@@ -179,7 +191,9 @@ def plan(bird, state, cstate, points, key, cfg: PlannerConfig, ctrl, turbulence=
     def cost(z):
         u = jnp.clip(z * scale, -bound, bound)
         if fields is None:
-            f = future_cost(bird, state, cstate, u, points, Air(steady=wind), wind, cfg, ctrl)
+            f = future_cost(
+                bird, state, cstate, u, points, Air(steady=wind), wind, cfg, ctrl, n_beat
+            )
         else:
             # the same sampled fields for every proposal (common random numbers)
             f = jnp.mean(
@@ -194,6 +208,7 @@ def plan(bird, state, cstate, points, key, cfg: PlannerConfig, ctrl, turbulence=
                         wind,
                         cfg,
                         ctrl,
+                        n_beat,
                     )
                 )(fields)
             )
@@ -228,9 +243,12 @@ def track(
     air=None,
     progress: bool = False,
     check: bool = True,
+    frequency: float | None = None,
 ):
     """Fly the path from the perch with the predictive guidance for ``seconds`` rounded up to
-    whole wingbeats, in still air or in the ``wind.AirSpec`` ``air``; returns (records, plan
+    whole wingbeats, in still air or in the ``wind.AirSpec`` ``air``, at the wingbeat frequency
+    ``frequency`` (Hz, held; None: the physics' own; the planner plans once per wingbeat of it,
+    as ``flight.frequency_controller``); returns (records, plan
     log): records like ``tracking.track``'s (NumPy, one row per step) and the log {time, u
     (beats, 5), cost, cost_cascade, wall_s, fail, fail_time}. A failed flight raises
     ``sim.SimulationDiverged`` (``check``; else it ends at the failure and the log says so);
@@ -240,10 +258,11 @@ def track(
     fgains = fgains or FollowerGains()
     pts = np.asarray(points, np.float32)
     ctrl = controller(path_follower(pts, fgains), gains)
+    ctrl, frequency = frequency_controller(bird, ctrl, gains, frequency)
     cost_path = extended(pts)
-    n_beat = int(round(360 * bird.physics.steps_per_degree))
+    n_beat = beat_steps(bird, frequency)
     true_air = None if air is None else air.air()
-    key = ("planner", id(bird.mx), bird.physics, pts.tobytes(), gains, fgains, cfg)
+    key = ("planner", id(bird.mx), bird.physics, pts.tobytes(), gains, fgains, cfg, frequency)
 
     def make_fly():
         def fly(bird, state, cstate, air):
@@ -257,13 +276,13 @@ def track(
 
     def make_plan():
         def run(bird, state, cstate, k, turb):
-            return plan(bird, state, cstate, jnp.asarray(cost_path), k, cfg, ctrl, turb)
+            return plan(bird, state, cstate, jnp.asarray(cost_path), k, cfg, ctrl, turb, n_beat)
 
         return run
 
     fly = cached_jit(key + ("fly", true_air is None), make_fly)
     planner = cached_jit(key + ("plan", turb is None), make_plan)
-    state, cstate = sim.init(bird), init_state()
+    state, cstate = sim.init(bird, frequency=frequency), init_state()
     n_beats = int(math.ceil(seconds / (n_beat * bird.dt)))
     rng = jax.random.PRNGKey(cfg.seed)
     out, log = [], {"time": [], "u": [], "cost": [], "cost_cascade": []}

@@ -6,6 +6,7 @@ The path follower is ``cosine.follower``; the per-point metrics are ``metrics``.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from collections.abc import Sequence
@@ -41,6 +42,17 @@ def rough_air(preset: str, gains: G.GuidanceGains | None = None, fgains=None):
     gains = (gains or G.preset_gains(preset)).replace(**dict(rough.gains))
     fgains = (fgains or FollowerGains()).replace(**dict(rough.follower))
     return rough.frequency_hz, gains, fgains
+
+
+def rough_planner(preset: str, cfg=None):
+    """The predictive guidance's ``planner.PlannerConfig`` ``cfg`` (default the planner's) with
+    the rough-air setting's planner fields of morphology preset ``preset`` over it."""
+    from mjx_bird.morphology import preset_flight
+    from mjx_bird.planner import PlannerConfig
+
+    rough = preset_flight(preset).rough_air
+    cfg = cfg or PlannerConfig()
+    return cfg if rough is None else dataclasses.replace(cfg, **dict(rough.planner))
 
 
 def rough_variant(preset: str) -> dict:
@@ -90,7 +102,7 @@ def track(
 
     ``guidance``: ``cascade`` (the guidance law alone) or ``predictive`` (``planner``: the
     cascade adjusted every wingbeat by a search over simulated futures, with
-    ``planner_config``; from the perch, at the physics' own frequency).
+    ``planner_config``; from the perch).
 
     On Ctrl-C raises ``sim.SimulationInterrupted`` whose ``summary`` and ``metrics`` describe the
     flight simulated so far (``partial: true``); ``write_track_outputs`` saves it.
@@ -152,15 +164,14 @@ def _track_predictive(
 ):
     from mjx_bird import planner
 
-    if state is not None or frequency is not None or eq5 != "range":
-        raise ValueError(
-            "the predictive guidance flies from the perch at the physics' own frequency with "
-            "eq5='range'"
-        )
+    if state is not None or eq5 != "range":
+        raise ValueError("the predictive guidance flies from the perch with eq5='range'")
     cfg = cfg or planner.PlannerConfig()
     t0 = time.time()
     try:
-        records, log = planner.track(bird, points, seconds, cfg, gains, fgains, air, progress)
+        records, log = planner.track(
+            bird, points, seconds, cfg, gains, fgains, air, progress, frequency=frequency
+        )
     except sim.SimulationInterrupted as e:
         if e.records is not None:
             e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0, air)

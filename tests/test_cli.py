@@ -37,10 +37,6 @@ def test_every_subcommand_is_registered():
         (["track", "--path", "no_such_path"], "no_such_path"),
         (["track", "--path", "combined", "--rough-air", "sometimes"], "invalid choice"),
         (
-            ["track", "--path", "combined", "--rough-air", "on", "--guidance", "predictive"],
-            "--rough-air on: the predictive guidance has no rough-air setting",
-        ),
-        (
             ["track", "--path", "combined", "--rough-air", "on", "--morphology", "herring_gull"],
             "--rough-air on: herring_gull has no rough-air setting",
         ),
@@ -270,6 +266,61 @@ def test_track_flies_the_rough_air_setting_in_turbulence(
         assert seen["fgains"].lookahead == dict(setting.follower)["lookahead"]
     else:
         assert seen["fgains"] is None
+
+
+def test_track_flies_the_predictive_guidance_at_the_rough_air_setting_in_turbulence(
+    tmp_path, monkeypatch
+):
+    """In turbulence the predictive guidance flies the rough-air setting too, with its planner's
+    fields (``morphology.RoughAir.planner``) under any planner flag given; in calm air not."""
+    from mjx_bird import planner, tracking
+    from mjx_bird.morphology import preset_flight
+
+    seen = []
+
+    def fake_track(*args, **kw):
+        seen.append((kw["frequency"], kw["planner_config"]))
+        raise ValueError("stopped before flying")
+
+    monkeypatch.setattr(tracking, "track", fake_track)
+    base = ["track", "--path", "straight_climb", "--guidance", "predictive", "--quiet"]
+    runs = (["--turbulence", "light"], ["--turbulence", "light", "--horizon", "2"], [])
+    for i, extra in enumerate(runs):
+        assert cli.main(base + extra + ["--out", str(tmp_path / f"o{i}")]) == 2
+    setting = preset_flight("seagull_vehicle").rough_air
+    rough = dict(setting.planner)
+    assert rough["v_min"] != planner.PlannerConfig().v_min
+    assert seen[0] == (setting.frequency_hz, planner.PlannerConfig(**rough))
+    # a flag given wins over the setting
+    assert seen[1] == (setting.frequency_hz, planner.PlannerConfig(**{**rough, "horizon_beats": 2}))
+    assert seen[2] == (None, None)
+
+
+@pytest.mark.parametrize(
+    "extra, guidance",
+    [
+        (["--turbulence", "light"], "predictive"),
+        (["--turbulence", "light", "--eq5", "printed"], "cascade"),  # the planner's Eq. 5 is range
+        (["--gust", "2,25,5"], "cascade"),
+        ([], "cascade"),
+        (["--turbulence", "light", "--guidance", "cascade"], "cascade"),
+    ],
+)
+def test_track_chooses_its_guidance_by_the_air(extra, guidance, tmp_path, monkeypatch):
+    """``--guidance auto`` (the default) flies the predictive guidance in turbulence, where it
+    flew every light-turbulence case of the paper's paths, and the cascade elsewhere."""
+    from mjx_bird import tracking
+
+    seen = {}
+
+    def fake_track(*args, **kw):
+        seen.update(kw)
+        raise ValueError("stopped before flying")
+
+    monkeypatch.setattr(tracking, "track", fake_track)
+    argv = ["track", "--path", "straight_climb", "--quiet", "--out", str(tmp_path / "o")]
+    assert cli.main(argv + extra) == 2
+    assert seen["guidance"] == guidance
 
 
 def test_track_horizon_reaches_the_planner(tmp_path, monkeypatch):

@@ -62,3 +62,29 @@ def test_a_short_planned_flight(compiled, tmp_path):
     start = n_beat - 50  # across the second plan's boundary
     out = record.replay_c(mj_file, rec_file, start=start, n=100)
     np.testing.assert_allclose(out["qpos"], out["qpos_rec"], atol=1e-4)
+
+
+def test_a_planned_flight_at_another_frequency_plans_once_a_wingbeat_and_with_no_room_is_the_cascade(
+    compiled,
+):
+    """At 2 Hz the planner plans once per 2 Hz wingbeat (270 steps, not the physics' 360), and
+    with every adjustment bounded to 0 its flight is the cascade's own flight at 2 Hz
+    (``tracking.track``, a different program: the same physics to float32 rounding)."""
+    from mjx_bird import tracking
+
+    bird = compiled.bird
+    pts = np.array([[60.0, 0.0, 10.0], [100.0, 0.0, 10.0], [140.0, 5.0, 10.0]], np.float32)
+    cfg = planner.PlannerConfig(
+        population=3, generations=1, horizon_beats=1, after_s=0.0, bound=(0.0,) * 5
+    )
+    n_beat = planner.beat_steps(bird, 2.0)
+    assert n_beat == round(360 * bird.physics.steps_per_degree * bird.physics.flap_frequency_hz / 2)
+    rec, log = planner.track(bird, pts, 1.0, cfg, frequency=2.0)
+    assert len(rec["time"]) == 2 * n_beat and len(log["u"]) == 2 and log["fail"] == 0
+    np.testing.assert_array_equal(log["u"], 0.0)
+    np.testing.assert_allclose(rec["freq"], 2.0)
+    wraps = np.flatnonzero(np.diff(rec["theta"]) < 0) + 1  # wingbeat boundaries
+    np.testing.assert_array_equal(np.diff(wraps), n_beat)
+    casc, _, _ = tracking.track(bird, pts, 2 * n_beat * bird.dt, frequency=2.0, progress=False)
+    n = min(len(casc["time"]), len(rec["time"]))
+    np.testing.assert_allclose(rec["com"][:n], casc["com"][:n], atol=1e-4)

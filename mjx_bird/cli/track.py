@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -50,19 +51,22 @@ def add_arguments(p) -> None:
     add_out_args(p, None, "output folder (default runs/track_<path>)")
     p.add_argument(
         "--guidance",
-        choices=("cascade", "predictive"),
-        default="cascade",
-        help="cascade: the guidance law alone (default); predictive: the cascade adjusted "
-        "every wingbeat by a CMA-ES search over simulated futures (mjx_bird.planner; about "
-        "2.6 s of wall time per simulated second on 2 cores: docs/results/planner)",
+        choices=("auto", "cascade", "predictive"),
+        default="auto",
+        help="cascade: the guidance law alone; predictive: the cascade adjusted every "
+        "wingbeat by a CMA-ES search over simulated futures (mjx_bird.planner; 1.2-2.6 s of "
+        "wall time per simulated second on 2 cores: docs/results/planner); auto (default): "
+        "predictive in turbulence, where it flew every light-turbulence case of the paper's "
+        "paths, cascade elsewhere",
     )
     p.add_argument(
         "--horizon",
         type=positive(int, MAX_HORIZON, "--horizon"),
         default=None,
         help="wingbeats each simulated future of --guidance predictive flies (default 2, the "
-        f"planner's; 1-{MAX_HORIZON}); 3 tracked the paper's paths closer in a vertical gust, "
-        "at about 1.5 times the wall time (docs/results/planner)",
+        f"planner's, 3 at the rough-air setting; 1-{MAX_HORIZON}); 3 tracked the paper's "
+        "paths closer in a vertical gust, at about 1.5 times the wall time "
+        "(docs/results/planner)",
     )
     p.add_argument(
         "--generations",
@@ -76,8 +80,10 @@ def add_arguments(p) -> None:
         choices=("auto", "on", "off"),
         default="auto",
         help="the preset's rough-air setting (seagull_vehicle: 2 Hz, about 10 m/s, with its "
-        "gains; morphology.RoughAir): auto (default) flies it in turbulence only, on always, "
-        "off never; --frequency still sets the frequency",
+        "gains, and for the predictive guidance its planner's horizon, speed floor and rate "
+        "penalty; "
+        "morphology.RoughAir): auto (default) flies it in turbulence only, on always, off "
+        "never; --frequency still sets the frequency",
     )
     p.add_argument("--no-plot", action="store_true", help="skip the 3D plot")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -96,29 +102,36 @@ def run(args) -> int:
     plan_flight("track", args, seconds)
     frequency = wingbeat_frequency(args)
     gains, fgains = preset_gains(args), None
-    rough = args.rough_air == "on" or (
-        args.rough_air == "auto" and args.guidance == "cascade" and tracking.is_rough(air)
-    )
+    rough = args.rough_air == "on" or (args.rough_air == "auto" and tracking.is_rough(air))
     setting = tracking.rough_air(args.morphology, gains) if rough else None
-    if args.rough_air == "on" and (setting is None or args.guidance != "cascade"):
-        why = "the predictive guidance" if setting else args.morphology
-        raise CliError(f"--rough-air on: {why} has no rough-air setting (use --rough-air off)")
+    if args.rough_air == "on" and setting is None:
+        raise CliError(
+            f"--rough-air on: {args.morphology} has no rough-air setting (use --rough-air off)"
+        )
     if setting is not None:
         f_rough, gains, fgains = setting
         frequency = f_rough if frequency is None else frequency
     planner_config = None
+    guidance = args.guidance
+    if guidance == "auto":
+        # the planner flies the range-preserving Eq. 5 only
+        guidance = "predictive" if tracking.is_rough(air) and args.eq5 == "range" else "cascade"
     # flag -> (PlannerConfig field, value given)
     chosen = {
         "--horizon": ("horizon_beats", args.horizon),
         "--generations": ("generations", args.generations),
     }
     chosen = {flag: fv for flag, fv in chosen.items() if fv[1] is not None}
+    if chosen and guidance != "predictive":
+        raise CliError(f"{' and '.join(chosen)}: only with --guidance predictive")
+    if setting is not None and guidance == "predictive":
+        planner_config = tracking.rough_planner(args.morphology)
     if chosen:
-        if args.guidance != "predictive":
-            raise CliError(f"{' and '.join(chosen)}: only with --guidance predictive")
         from mjx_bird.planner import PlannerConfig
 
-        planner_config = PlannerConfig(**dict(chosen.values()))
+        planner_config = dataclasses.replace(
+            planner_config or PlannerConfig(), **dict(chosen.values())
+        )
     out = args.out or os.path.join("runs", f"track_{name}")
     folder = RunFolder(out, "track", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)
@@ -139,7 +152,7 @@ def run(args) -> int:
             frequency=frequency,
             name=name,
             air=air,
-            guidance=args.guidance,
+            guidance=guidance,
             planner_config=planner_config,
         )
     except sim.SimulationInterrupted as e:
