@@ -228,6 +228,22 @@ def test_the_persistent_compilation_cache_is_filled_once_and_repeats_the_run(tmp
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
+@pytest.fixture
+def track_calls(monkeypatch):
+    """``tracking.track`` replaced by a stand-in that records its keyword arguments, one dict a
+    call, and stops before anything flies (ValueError: the command's exit code 2)."""
+    from mjx_bird import tracking
+
+    calls = []
+
+    def fake_track(*args, **kw):
+        calls.append(kw)
+        raise ValueError("stopped before flying")
+
+    monkeypatch.setattr(tracking, "track", fake_track)
+    return calls
+
+
 @pytest.mark.parametrize(
     "extra, frequency, rough",
     [
@@ -240,23 +256,16 @@ def test_the_persistent_compilation_cache_is_filled_once_and_repeats_the_run(tmp
     ],
 )
 def test_track_flies_the_rough_air_setting_in_turbulence(
-    extra, frequency, rough, tmp_path, monkeypatch
+    extra, frequency, rough, tmp_path, track_calls
 ):
     """``mjx-bird track`` hands ``tracking.track`` the preset's rough-air setting
     (``morphology.RoughAir``) in turbulence (or when asked), the calm-air one otherwise."""
-    from mjx_bird import tracking
     from mjx_bird.cosine.guidance import GuidanceGains
     from mjx_bird.morphology import preset_flight
 
-    seen = {}
-
-    def fake_track(bird, pts, seconds, **kw):
-        seen.update(kw)
-        raise RuntimeError("stop before flying")
-
-    monkeypatch.setattr(tracking, "track", fake_track)
     argv = ["track", "--path", "straight_climb", "--out", str(tmp_path / "t"), "--quiet"]
-    assert cli.main(argv + extra) == 1
+    assert cli.main(argv + extra) == 2
+    (seen,) = track_calls
     setting = preset_flight("seagull_vehicle").rough_air
     assert seen["frequency"] == frequency
     want = dict(setting.gains) if rough else {"k_psi": GuidanceGains().k_psi}
@@ -269,24 +278,18 @@ def test_track_flies_the_rough_air_setting_in_turbulence(
 
 
 def test_track_flies_the_predictive_guidance_at_the_rough_air_setting_in_turbulence(
-    tmp_path, monkeypatch
+    tmp_path, track_calls
 ):
     """In turbulence the predictive guidance flies the rough-air setting too, with its planner's
     fields (``morphology.RoughAir.planner``) under any planner flag given; in calm air not."""
-    from mjx_bird import planner, tracking
+    from mjx_bird import planner
     from mjx_bird.morphology import preset_flight
 
-    seen = []
-
-    def fake_track(*args, **kw):
-        seen.append((kw["frequency"], kw["planner_config"]))
-        raise ValueError("stopped before flying")
-
-    monkeypatch.setattr(tracking, "track", fake_track)
     base = ["track", "--path", "straight_climb", "--guidance", "predictive", "--quiet"]
     runs = (["--turbulence", "light"], ["--turbulence", "light", "--horizon", "2"], [])
     for i, extra in enumerate(runs):
         assert cli.main(base + extra + ["--out", str(tmp_path / f"o{i}")]) == 2
+    seen = [(kw["frequency"], kw["planner_config"]) for kw in track_calls]
     setting = preset_flight("seagull_vehicle").rough_air
     rough = dict(setting.planner)
     assert rough["v_min"] != planner.PlannerConfig().v_min
@@ -306,39 +309,24 @@ def test_track_flies_the_predictive_guidance_at_the_rough_air_setting_in_turbule
         (["--turbulence", "light", "--guidance", "cascade"], "cascade"),
     ],
 )
-def test_track_chooses_its_guidance_by_the_air(extra, guidance, tmp_path, monkeypatch):
+def test_track_chooses_its_guidance_by_the_air(extra, guidance, tmp_path, track_calls):
     """``--guidance auto`` (the default) flies the predictive guidance in turbulence, where it
     flew every light-turbulence case of the paper's paths, and the cascade elsewhere."""
-    from mjx_bird import tracking
-
-    seen = {}
-
-    def fake_track(*args, **kw):
-        seen.update(kw)
-        raise ValueError("stopped before flying")
-
-    monkeypatch.setattr(tracking, "track", fake_track)
     argv = ["track", "--path", "straight_climb", "--quiet", "--out", str(tmp_path / "o")]
     assert cli.main(argv + extra) == 2
-    assert seen["guidance"] == guidance
+    assert [kw["guidance"] for kw in track_calls] == [guidance]
 
 
-def test_track_horizon_reaches_the_planner(tmp_path, monkeypatch):
+def test_track_horizon_reaches_the_planner(tmp_path, track_calls):
     """--horizon N flies the predictive guidance with futures of N wingbeats, --generations G
     with G CMA-ES generations a wingbeat (the planner's other settings its defaults); without
     them the planner's own defaults."""
-    from mjx_bird import planner, tracking
+    from mjx_bird import planner
 
-    seen = []
-
-    def fake_track(*args, **kw):
-        seen.append((kw["guidance"], kw["planner_config"]))
-        raise ValueError("stopped before flying")
-
-    monkeypatch.setattr(tracking, "track", fake_track)
     base = ["track", "--path", "straight_climb", "--guidance", "predictive", "--quiet"]
     for extra in (["--horizon", "3"], ["--horizon", "3", "--generations", "4"], []):
         assert cli.main(base + extra + ["--out", str(tmp_path / f"o{len(extra)}")]) == 2
+    seen = [(kw["guidance"], kw["planner_config"]) for kw in track_calls]
     assert seen[0] == ("predictive", planner.PlannerConfig(horizon_beats=3))
     assert seen[1] == ("predictive", planner.PlannerConfig(horizon_beats=3, generations=4))
     assert seen[2] == ("predictive", None)
