@@ -255,6 +255,11 @@ def track(
     Ctrl-C raises ``sim.SimulationInterrupted`` with the records of the whole wingbeats flown."""
     cfg = cfg.validate()
     gains = gains or G.GuidanceGains()
+    if G.varies_frequency(gains):
+        raise ValueError(
+            "the predictive guidance plans at a held wingbeat frequency: gains that vary it "
+            "(k_f != 0) are not supported"
+        )
     fgains = fgains or FollowerGains()
     pts = np.asarray(points, np.float32)
     ctrl = controller(path_follower(pts, fgains), gains)

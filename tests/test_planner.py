@@ -39,7 +39,12 @@ def test_the_scored_path_extends_the_first_and_last_segments():
     assert float(d2) == pytest.approx(9.0 + 16.0, rel=1e-5)
 
 
-def test_bad_settings_are_refused():
+def test_bad_settings_are_refused(compiled):
+    from mjx_bird.cosine.guidance import GuidanceGains
+
+    pts = np.array([[60.0, 0.0, 10.0], [100.0, 0.0, 10.0]], np.float32)
+    with pytest.raises(ValueError, match="held wingbeat frequency"):
+        planner.track(compiled.bird, pts, 1.0, gains=GuidanceGains(k_f=0.5), frequency=2.0)
     with pytest.raises(ValueError, match="population"):
         planner.PlannerConfig(population=1).validate()
     with pytest.raises(ValueError, match="horizon_beats"):
