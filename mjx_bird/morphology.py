@@ -248,14 +248,15 @@ FLIGHT = {
     # In turbulence: 2 Hz (the top of the allowed range, about 10 m/s instead of 7.85 m/s), the
     # pitch trim that holds the path's altitude at that speed, a firmer heading gain and a
     # look-ahead scaled with the speed (docs/results/robustness: rough air); the predictive
-    # guidance looks 3 wingbeats ahead, holds that speed (its futures penalised below 9.5 m/s,
-    # not 7) and damps the trunk's rates (docs/results/planner: light turbulence).
+    # guidance looks 3 wingbeats ahead with 4 CMA-ES generations a wingbeat, holds that speed
+    # (its futures penalised below 9.5 m/s, not 7) and damps the trunk's rates
+    # (docs/results/planner: light turbulence).
     "seagull_vehicle": PresetFlight(
         rough_air=RoughAir(
             frequency_hz=2.0,
             gains=(("theta_trim", -0.12), ("k_psi", 0.65)),
             follower=(("lookahead", 22.0),),
-            planner=(("horizon_beats", 3), ("v_min", 9.5), ("w_rates", 0.1)),
+            planner=(("horizon_beats", 3), ("generations", 4), ("v_min", 9.5), ("w_rates", 0.1)),
         )
     ),
     # Eq. (1)'s own frequency; gains by the search noted in FLIES (4 significant digits). It

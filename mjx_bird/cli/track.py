@@ -54,7 +54,7 @@ def add_arguments(p) -> None:
         choices=("auto", "cascade", "predictive"),
         default="auto",
         help="cascade: the guidance law alone; predictive: the cascade adjusted every "
-        "wingbeat by a CMA-ES search over simulated futures (mjx_bird.planner; 1.2-2.6 s of "
+        "wingbeat by a CMA-ES search over simulated futures (mjx_bird.planner; 1.2-3.2 s of "
         "wall time per simulated second on 2 cores: docs/results/planner); auto (default): "
         "predictive in turbulence, where it flew every light-turbulence case of the paper's "
         "paths, cascade elsewhere",
