@@ -6,7 +6,6 @@ The path follower is ``cosine.follower``; the per-point metrics are ``metrics``.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import time
 from collections.abc import Sequence
@@ -44,15 +43,14 @@ def rough_air(preset: str, gains: G.GuidanceGains | None = None, fgains=None):
     return rough.frequency_hz, gains, fgains
 
 
-def rough_planner(preset: str, cfg=None):
-    """The predictive guidance's ``planner.PlannerConfig`` ``cfg`` (default the planner's) with
-    the rough-air setting's planner fields of morphology preset ``preset`` over it."""
+def rough_planner(preset: str):
+    """The predictive guidance's ``planner.PlannerConfig`` at the rough-air setting of
+    morphology preset ``preset``: its planner fields over the planner's defaults."""
     from mjx_bird.morphology import preset_flight
     from mjx_bird.planner import PlannerConfig
 
     rough = preset_flight(preset).rough_air
-    cfg = cfg or PlannerConfig()
-    return cfg if rough is None else dataclasses.replace(cfg, **dict(rough.planner))
+    return PlannerConfig(**dict(rough.planner if rough is not None else ()))
 
 
 def rough_variant(preset: str) -> dict:
