@@ -42,6 +42,14 @@ def main():
     for flag in fields:
         kind = float if flag in ("w_rates", "v_min", "w_speed") else int
         ap.add_argument("--" + flag.replace("_", "-"), type=kind, default=None)
+    ap.add_argument(
+        "--condition-samples",
+        action="store_const",
+        const=True,
+        default=None,
+        help="sampled fields read the probe's air at the mass centre now "
+        "(PlannerConfig.condition_samples)",
+    )
     ap.add_argument("--seeds", type=int, nargs="+", default=None, help="turbulence seeds")
     ap.add_argument("--seconds", type=float, default=None, help="default: the planned flight")
     ap.add_argument(
@@ -56,7 +64,14 @@ def main():
         help="auto: in turbulence both guidances fly the preset's rough-air setting "
         "(tracking.rough_air, as the robustness report's cascade); off (default): the calm-air one",
     )
+    ap.add_argument(
+        "--oracle",
+        action="store_true",
+        help="a diagnostic upper bound, not a guidance: the planner's futures fly the flight's "
+        "own air ahead (planner.track's oracle); its rows say guidance 'oracle'",
+    )
     a = ap.parse_args()
+    fields["condition_samples"] = "condition_samples"
     given = {f: getattr(a, flag) for flag, f in fields.items() if getattr(a, flag) is not None}
     planner.PlannerConfig(**given).validate()  # a bad setting is refused before anything flies
     gains = json.loads(a.gains)
@@ -88,7 +103,16 @@ def main():
             cfg = tracking.rough_planner(bird.morph.name) if rough else planner.PlannerConfig()
             cfg = dataclasses.replace(cfg, **given).validate()
             rec, log = planner.track(
-                bird, pts, seconds, cfg, g_plan, f_plan, spec, check=False, frequency=freq
+                bird,
+                pts,
+                seconds,
+                cfg,
+                g_plan,
+                f_plan,
+                spec,
+                check=False,
+                frequency=freq,
+                oracle=a.oracle and spec is not None,
             )
             plan = robustness.case_metrics(bird, pts, rec, log["fail"], log["fail_time"])
             case = f"{name}__{cond}"
@@ -99,7 +123,8 @@ def main():
                 extra={f"plan_{k}": log[k] for k in ("time", "u", "cost", "cost_cascade")},
             )
             flown = float(rec["time"][-1] + bird.dt)
-            for guidance, m, wall in (("cascade", casc, t_casc), ("predictive", plan, None)):
+            planned = "oracle" if a.oracle and spec is not None else "predictive"
+            for guidance, m, wall in (("cascade", casc, t_casc), (planned, plan, None)):
                 row = {"path": name, "condition": cond, "guidance": guidance}
                 row["setting"] = "rough air" if rough else "calm air"
                 row.update({k: v for k, v in m.items() if not k.startswith("_")})
@@ -108,14 +133,20 @@ def main():
                 row["wall_s_per_sim_s"] = wall / flown
                 improved = log["cost"] < log["cost_cascade"]
                 row["beats_adjusted"] = (
-                    f"{int(improved.sum())}/{len(improved)}" if guidance == "predictive" else ""
+                    f"{int(improved.sum())}/{len(improved)}" if guidance != "cascade" else ""
                 )
                 rows.append(row)
                 print(json.dumps({k: row[k] for k in list(row)[:6] + ["crashed"]}), flush=True)
     writers.write_table(a.out, rows, "table")
     writers.write_json(
         os.path.join(a.out, "config.json"),
-        {"planner": given, "gains": gains, "rough_air": a.rough_air, "seeds": a.seeds},
+        {
+            "planner": given,
+            "gains": gains,
+            "rough_air": a.rough_air,
+            "seeds": a.seeds,
+            "oracle": a.oracle,
+        },
     )
     print("wrote", a.out, np.round([r["mean_error_3d_m"] for r in rows], 3))
 

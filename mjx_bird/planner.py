@@ -37,7 +37,7 @@ from mjx_bird.cosine.follower import FollowerGains, path_follower
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.executables import cached_jit
 from mjx_bird.flight import frequency_controller
-from mjx_bird.wind import Air, turbulence_modes
+from mjx_bird.wind import Air, Turbulence, turbulence_modes, turbulence_velocity
 
 #: The adjustments, in the order of u.
 ADJUSTMENTS = ("delta", "delta_asymmetry", "twist", "tail_bend", "sweep")
@@ -62,6 +62,10 @@ class PlannerConfig:
     # its cost the mean; 0: the futures fly in the sensed air held steady
     air_samples: int = 0
     sample_shells: int = 32  # wavenumber shells of a sampled field (the real one: its spec's)
+    # True: each sampled field is shifted by a constant so that at the mass centre now it reads
+    # what the air probe reads (``condition_on_probe``); False: the field is added to the probe's
+    # reading, so that the futures meet the turbulence twice over where they start
+    condition_samples: bool = False
     stride: int = 18  # steps between the samples of a future's cost
     after_s: float = 4.0  # s: the take-off is flown by the cascade alone
     seed: int = 0
@@ -159,12 +163,37 @@ def future_cost(
     return jnp.where((s.fail == sim.OK) & jnp.isfinite(cost), cost, 1e6)
 
 
-def plan(bird, state, cstate, points, key, cfg: PlannerConfig, ctrl, turbulence=None, n_beat=None):
+def condition_on_probe(field: Turbulence, at: jax.Array) -> Turbulence:
+    """``field`` with one more mode per component, of wavevector 0 (a constant): minus the
+    field's own velocity at ``at`` (3,) (a point of the air mass). Flown over the steady wind
+    the probe reads, the field then reads exactly that at ``at``, and departs from it with the
+    turbulence's own statistics with distance from there."""
+    f = turbulence_velocity(field, at)  # (3,)
+    return Turbulence(
+        wavevector=jnp.concatenate([field.wavevector, jnp.zeros((3, 1, 3))], axis=1),
+        amplitude=jnp.concatenate([field.amplitude, -f[:, None]], axis=1),
+        phase=jnp.concatenate([field.phase, jnp.zeros((3, 1))], axis=1),
+    )
+
+
+def plan(
+    bird,
+    state,
+    cstate,
+    points,
+    key,
+    cfg: PlannerConfig,
+    ctrl,
+    turbulence=None,
+    n_beat=None,
+    futures_air: Air | None = None,
+):
     """The adjustment for the next wingbeat: (u (5,), its cost, the cost of u = 0).
 
     ``n_beat``: physics steps per wingbeat of the flight (``beat_steps``; None: at the physics'
     own frequency). ``turbulence``: None, or (sigma (3,), scale (3,)) of the flight's turbulence, whose
     statistics (not its field) the futures then sample (``PlannerConfig.air_samples``).
+    ``futures_air``: None, or the ``Air`` every future flies instead (``track``'s ``oracle``).
 
     Generation 0 holds u = 0 (the cascade) among its futures; the best u of all futures flown
     is returned, so the plan is never worse than the cascade on the planner's own model."""
@@ -187,13 +216,17 @@ def plan(bird, state, cstate, points, key, cfg: PlannerConfig, ctrl, turbulence=
         fields = jax.vmap(lambda k: turbulence_modes(k, sigma, length, cfg.sample_shells))(
             jax.random.split(k_air, cfg.air_samples)
         )
+        if cfg.condition_samples:
+            # the futures' fields are carried by the sensed wind: now, the mass centre is at
+            # com - wind t in the air mass
+            at = sim.mass_centre(bird, state.data) - wind * state.data.time
+            fields = jax.vmap(lambda f: condition_on_probe(f, at))(fields)
 
     def cost(z):
         u = jnp.clip(z * scale, -bound, bound)
         if fields is None:
-            f = future_cost(
-                bird, state, cstate, u, points, Air(steady=wind), wind, cfg, ctrl, n_beat
-            )
+            a = Air(steady=wind) if futures_air is None else futures_air
+            f = future_cost(bird, state, cstate, u, points, a, wind, cfg, ctrl, n_beat)
         else:
             # the same sampled fields for every proposal (common random numbers)
             f = jnp.mean(
@@ -244,6 +277,7 @@ def track(
     progress: bool = False,
     check: bool = True,
     frequency: float | None = None,
+    oracle: bool = False,
 ):
     """Fly the path from the perch with the predictive guidance for ``seconds`` rounded up to
     whole wingbeats, in still air or in the ``wind.AirSpec`` ``air``, at the wingbeat frequency
@@ -252,7 +286,10 @@ def track(
     log): records like ``tracking.track``'s (NumPy, one row per step) and the log {time, u
     (beats, 5), cost, cost_cascade, wall_s, fail, fail_time}. A failed flight raises
     ``sim.SimulationDiverged`` (``check``; else it ends at the failure and the log says so);
-    Ctrl-C raises ``sim.SimulationInterrupted`` with the records of the whole wingbeats flown."""
+    ``oracle`` (a diagnostic, never a guidance: no vehicle knows the air ahead): the futures fly
+    the flight's own air, gusts and turbulence ahead included, so the flight measures what the
+    adjustments could do with a perfect forecast. Ctrl-C raises ``sim.SimulationInterrupted``
+    with the records of the whole wingbeats flown."""
     cfg = cfg.validate()
     gains = gains or G.GuidanceGains()
     if G.varies_frequency(gains):
@@ -267,6 +304,8 @@ def track(
     cost_path = extended(pts)
     n_beat = beat_steps(bird, frequency)
     true_air = None if air is None else air.air()
+    if oracle and (true_air is None or cfg.air_samples):
+        raise ValueError("the oracle planner needs an air and air_samples 0")
     key = ("planner", id(bird.mx), bird.physics, pts.tobytes(), gains, fgains, cfg, frequency)
 
     def make_fly():
@@ -280,13 +319,16 @@ def track(
         turb = tuple(np.asarray(x, np.float32) for x in air.turbulence.parameters())
 
     def make_plan():
-        def run(bird, state, cstate, k, turb):
-            return plan(bird, state, cstate, jnp.asarray(cost_path), k, cfg, ctrl, turb, n_beat)
+        def run(bird, state, cstate, k, turb, futures_air):
+            return plan(
+                bird, state, cstate, jnp.asarray(cost_path), k, cfg, ctrl, turb, n_beat, futures_air
+            )
 
         return run
 
     fly = cached_jit(key + ("fly", true_air is None), make_fly)
-    planner = cached_jit(key + ("plan", turb is None), make_plan)
+    planner = cached_jit(key + ("plan", turb is None, oracle), make_plan)
+    futures_air = true_air if oracle else None
     state, cstate = sim.init(bird, frequency=frequency), init_state()
     n_beats = int(math.ceil(seconds / (n_beat * bird.dt)))
     rng = jax.random.PRNGKey(cfg.seed)
@@ -296,7 +338,9 @@ def track(
         for k in range(n_beats):
             t = float(state.data.time)
             if t >= cfg.after_s:
-                u, f, f0 = planner(bird, state, cstate, jax.random.fold_in(rng, k), turb)
+                u, f, f0 = planner(
+                    bird, state, cstate, jax.random.fold_in(rng, k), turb, futures_air
+                )
                 new_cstate = (*cstate[:3], u)
             else:
                 u, f, f0, new_cstate = None, None, None, cstate

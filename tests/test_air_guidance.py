@@ -329,3 +329,29 @@ def test_the_turn_bank_fed_forward_with_the_airspeed_by_k_vff(bird, speed):
     assert moved == pytest.approx(g0.k_phi * k_vff * dphi * fade, rel=1e-4, abs=1e-7)
     assert float(fed.offset[8] - base.offset[8]) == pytest.approx(-moved, abs=1e-7)
     assert (abs(moved) > 1e-3) == (speed != 7.85)
+
+
+@pytest.mark.parametrize("speed", [6.0, 8.0, 10.0])
+def test_the_speed_protection_pitches_down_by_k_vp_below_v_protect(bird, speed):
+    """In level flight at airspeed V, k_vp lowers the (unfiltered) pitch reference by
+    k_vp max(v_protect - V, 0), past the theta_max clip, faded in with speed: the filtered
+    reference moves by that times dt / tau_theta in one step, and the tail bend by k_tb times
+    that; nothing at or above v_protect."""
+    qvel = np.zeros(bird.mx.nv)
+    qvel[0] = speed
+    state = sim.init(bird, qvel=qvel, theta=0.01)
+    com = np.asarray(state.data.subtree_com[bird.trunk_id])
+    # far below the reference: the pitch reference sits at its +theta_max clip
+    ref = G.Reference(z=jnp.asarray(com[2] + 50.0), psi=jnp.asarray(0.0), vz=jnp.asarray(0.0))
+    gs = G.init_guidance(0.0).replace(theta_prev=jnp.asarray(6.0))
+    g0 = G.GuidanceGains()
+    k_vp = 0.25
+    base_p, base = G.command(bird, state, gs, ref, g0)
+    prot_p, prot = G.command(bird, state, gs, ref, g0.replace(k_vp=k_vp))
+    fade = 1.0 / (1.0 + math.exp(-(speed - g0.v_flap) / (0.25 * g0.v_flap_width)))
+    want = -k_vp * max(g0.v_protect - speed, 0.0) * fade * bird.dt / g0.tau_theta
+    moved = float(prot.theta_ref - base.theta_ref)
+    assert moved == pytest.approx(want, rel=1e-4, abs=1e-9)
+    bend = float(prot_p.offset[12] - base_p.offset[12])
+    assert bend == pytest.approx(g0.k_tb * want, rel=1e-4, abs=1e-9)
+    assert (abs(moved) > 0.0) == (speed < g0.v_protect)

@@ -39,6 +39,22 @@ def test_the_scored_path_extends_the_first_and_last_segments():
     assert float(d2) == pytest.approx(9.0 + 16.0, rel=1e-5)
 
 
+def test_a_sampled_field_conditioned_on_the_probe_reads_it_there_and_varies_as_before():
+    import jax
+
+    from mjx_bird import wind
+
+    field = wind.turbulence_modes(jax.random.PRNGKey(3), (1.5, 1.5, 0.8), (67.0, 67.0, 10.0), 16)
+    at = jnp.asarray([12.0, -3.0, 9.5])
+    cond = planner.condition_on_probe(field, at)
+    np.testing.assert_allclose(wind.turbulence_velocity(cond, at), 0.0, atol=1e-5)
+    x = jnp.asarray([[20.0, 1.0, 9.0], [40.0, -2.0, 11.0]])
+    # the shift is one constant: differences between points are the field's own
+    want = wind.turbulence_velocity(field, x) - wind.turbulence_velocity(field, at)
+    np.testing.assert_allclose(wind.turbulence_velocity(cond, x), want, atol=1e-5)
+    assert float(jnp.max(jnp.abs(want))) > 0.1  # the field is not flat there
+
+
 def test_bad_settings_are_refused(compiled):
     from mjx_bird.cosine.guidance import GuidanceGains
 
@@ -49,6 +65,8 @@ def test_bad_settings_are_refused(compiled):
         planner.PlannerConfig(population=1).validate()
     with pytest.raises(ValueError, match="horizon_beats"):
         planner.PlannerConfig(horizon_beats=0).validate()
+    with pytest.raises(ValueError, match="oracle planner needs an air"):
+        planner.track(compiled.bird, pts, 1.0, oracle=True)
 
 
 def test_a_short_planned_flight(compiled, tmp_path):

@@ -12,7 +12,8 @@ Structure (cascaded loops, all gains in ``GuidanceGains``):
 - pitch:    theta_ref = theta_trim + k_zt (z_ref - z) + k_vzt (vz_ref - vz) + k_zi int(z_ref - z)
             + k_ffg atan(vz_ref / V) + k_vt (V - V_ref) (a climb's feed-forward k_ffz, k_ffg and a
             glider's speed hold, nose down when slow: 0 by default)
-            (clipped to +/- theta_max, low-passed with tau_theta);
+            (clipped to +/- theta_max), minus k_vp max(v_protect - V, 0) (speed protection,
+            0 by default), low-passed with tau_theta;
             tail bend = k_tb (theta_ref - theta) - k_q q;   arm sweep offset = k_sw (theta_ref - theta).
 - heading:  phi_ref = k_psi wrap(psi - psi_ref) + k_ff phi_path (bank toward the reference heading,
             plus a feed-forward of the path's coordinated-turn bank
@@ -126,6 +127,11 @@ class GuidanceGains:
     k_ffz: float = 0.0  # Delta per m/s of vz_ref
     k_ffg: float = 0.0  # rad of pitch reference per rad of the flight-path angle atan(vz_ref / V)
     k_vt: float = 0.0  # rad of pitch reference per m/s of speed above v_ref (a glider's speed hold)
+    # Speed protection (0: off): the pitch reference goes down by k_vp per m/s of airspeed below
+    # v_protect, past the theta_max clip (a tailwind gust or a pull-up that bleeds the speed is
+    # met by trading height for it, before the wing stalls)
+    k_vp: float = 0.0
+    v_protect: float = 8.0  # m/s
     # Updraft (0: off): Delta per m/s of sensed vertical air, taken off the energy demand and,
     # for rising air, off Delta's floor too (rising air lifts the vehicle: the energy its wings
     # would put in is given by the air; to hold its altitude it must sink through the air).
@@ -282,6 +288,7 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     theta_ref = theta_ref + g.k_vt * (speed - v_ref)
     theta_ref = theta_ref + g.k_bank * (1.0 / jnp.maximum(jnp.cos(phi), 0.5) - 1.0)
     theta_ref = jnp.clip(theta_ref, -g.theta_max, g.theta_max)
+    theta_ref = theta_ref - g.k_vp * jnp.maximum(g.v_protect - speed, 0.0)
     if moving:
         gust = g.k_wz * jnp.arctan(wind[2] / jnp.maximum(speed, 1.0))
         theta_ref = theta_ref - jnp.clip(gust, -GUST_PITCH_MAX, GUST_PITCH_MAX)
