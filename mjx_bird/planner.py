@@ -15,9 +15,10 @@ u seen (or 0, the cascade itself, if no future beat it) to the next wingbeat.
 
 What the planner knows is what the vehicle could: its state, the path, and the air its probe
 measures now (the guidance's filtered air velocity at the mass centre), which its futures hold
-as a steady wind; never the gust or turbulence ahead. The flight itself is an ordinary flight
-of the physics core under the adjusted guidance (its record replays in C MuJoCo); no force or
-state comes from the planner.
+as a steady wind; never the gust or turbulence ahead (only ``track``'s ``oracle``, a
+diagnostic that is never a guidance, flies its futures in the air ahead). The flight itself is
+an ordinary flight of the physics core under the adjusted guidance (its record replays in C
+MuJoCo); no force or state comes from the planner.
 """
 
 from __future__ import annotations
