@@ -102,6 +102,7 @@ def main():
             t_casc = time.perf_counter() - t0
             cfg = tracking.rough_planner(bird.morph.name) if rough else planner.PlannerConfig()
             cfg = dataclasses.replace(cfg, **given).validate()
+            oracle = a.oracle and spec is not None
             rec, log = planner.track(
                 bird,
                 pts,
@@ -112,7 +113,7 @@ def main():
                 spec,
                 check=False,
                 frequency=freq,
-                oracle=a.oracle and spec is not None,
+                oracle=oracle,
             )
             plan = robustness.case_metrics(bird, pts, rec, log["fail"], log["fail_time"])
             case = f"{name}__{cond}"
@@ -123,7 +124,7 @@ def main():
                 extra={f"plan_{k}": log[k] for k in ("time", "u", "cost", "cost_cascade")},
             )
             flown = float(rec["time"][-1] + bird.dt)
-            planned = "oracle" if a.oracle and spec is not None else "predictive"
+            planned = "oracle" if oracle else "predictive"
             for guidance, m, wall in (("cascade", casc, t_casc), (planned, plan, None)):
                 row = {"path": name, "condition": cond, "guidance": guidance}
                 row["setting"] = "rough air" if rough else "calm air"
