@@ -38,18 +38,15 @@ def main():
         "v_min": "v_min",
         "w_speed": "w_speed",
         "air_samples": "air_samples",
+        "condition_samples": "condition_samples",  # a switch: sampled fields read the probe now
     }
     for flag in fields:
+        name = "--" + flag.replace("_", "-")
+        if flag == "condition_samples":
+            ap.add_argument(name, action="store_const", const=True, default=None)
+            continue
         kind = float if flag in ("w_rates", "v_min", "w_speed") else int
-        ap.add_argument("--" + flag.replace("_", "-"), type=kind, default=None)
-    ap.add_argument(
-        "--condition-samples",
-        action="store_const",
-        const=True,
-        default=None,
-        help="sampled fields read the probe's air at the mass centre now "
-        "(PlannerConfig.condition_samples)",
-    )
+        ap.add_argument(name, type=kind, default=None)
     ap.add_argument("--seeds", type=int, nargs="+", default=None, help="turbulence seeds")
     ap.add_argument("--seconds", type=float, default=None, help="default: the planned flight")
     ap.add_argument(
@@ -71,7 +68,6 @@ def main():
         "own air ahead (planner.track's oracle); its rows say guidance 'oracle'",
     )
     a = ap.parse_args()
-    fields["condition_samples"] = "condition_samples"
     given = {f: getattr(a, flag) for flag, f in fields.items() if getattr(a, flag) is not None}
     planner.PlannerConfig(**given).validate()  # a bad setting is refused before anything flies
     gains = json.loads(a.gains)

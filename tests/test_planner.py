@@ -3,11 +3,12 @@ command exactly, the path it scores against, and one short planned flight: every
 as good as the cascade on the planner's own model, inside its bounds, and a record that replays
 in C MuJoCo (the planner adds no force and no state)."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_bird import planner, record
+from mjx_bird import planner, record, wind
 from mjx_bird.cosine.generator import CosineParams
 
 
@@ -40,10 +41,6 @@ def test_the_scored_path_extends_the_first_and_last_segments():
 
 
 def test_a_sampled_field_conditioned_on_the_probe_reads_it_there_and_varies_as_before():
-    import jax
-
-    from mjx_bird import wind
-
     field = wind.turbulence_modes(jax.random.PRNGKey(3), (1.5, 1.5, 0.8), (67.0, 67.0, 10.0), 16)
     at = jnp.asarray([12.0, -3.0, 9.5])
     cond = planner.condition_on_probe(field, at)
