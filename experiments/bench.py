@@ -8,7 +8,7 @@ All options are those of ``mjx-bird bench``.
 import argparse
 import sys
 
-from mjx_bird import parallel
+from mjx_bird.runtime import parallel
 
 parallel.use_all_cores()  # before JAX starts: one CPU device per core
 

@@ -27,14 +27,16 @@ if "--fusions" in sys.argv[1:]:
     # jaxlib's own fusions for the process; the package's setting is compiled in per executable
     os.environ["MJX_BIRD_XLA_DEFAULTS"] = "1"
 
-from mjx_bird import parallel  # noqa: E402
+from mjx_bird.runtime import parallel  # noqa: E402
 
 parallel.use_all_cores()  # before JAX starts
 
 import jax  # noqa: E402
 
 import mjx_bird  # noqa: E402
-from mjx_bird import bench, model, runinfo, writers  # noqa: E402
+from mjx_bird.bench.run import run as bench  # noqa: E402
+from mjx_bird.io import runinfo, writers  # noqa: E402
+from mjx_bird.physics import model  # noqa: E402
 
 
 def main(argv=None) -> int:

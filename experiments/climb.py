@@ -1,5 +1,5 @@
 """Climb and descent: the steepest sustained climb and the shallowest sustained glide, one
-vmapped population of free flights under an altitude-ramp reference (``mjx_bird.climb``).
+vmapped population of free flights under an altitude-ramp reference (``mjx_bird.studies.climb``).
 
 python experiments/climb.py --out docs/results/envelope
 
@@ -12,8 +12,9 @@ flapping), speed held by the pitch at 7-12 m/s.
 import argparse
 import dataclasses
 
-from mjx_bird import climb, model
-from mjx_bird.morphology import seagull_vehicle
+from mjx_bird.physics import model
+from mjx_bird.physics.morphology import seagull_vehicle
+from mjx_bird.studies import climb
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])

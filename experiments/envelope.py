@@ -17,9 +17,10 @@ gains), and, as its control, the continuous gait with the vortex-ring gait's gai
 import argparse
 import math
 
-from mjx_bird import envelope, model
 from mjx_bird.cosine import gaits
 from mjx_bird.cosine.guidance import GuidanceGains
+from mjx_bird.physics import model
+from mjx_bird.studies import envelope
 
 V_REFS = (4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0)  # m/s
 LOW_FLOOR_V_REFS = (3.0, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0)  # m/s

@@ -29,10 +29,12 @@ import jax
 import numpy as np
 from landing_search import score, search, turbulence_cases
 
-from mjx_bird import landing, model, pytree, sim, wind, writers
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine import landing as L
-from mjx_bird.morphology import seagull_vehicle
+from mjx_bird.io import writers
+from mjx_bird.physics import model, pytree, sim, wind
+from mjx_bird.physics.morphology import seagull_vehicle
+from mjx_bird.runs import landing
 
 #: The flare's plan fields and their search bounds (none acts before the flare; with a floor the
 #: flare starts ``flare_to_go`` m before the target, so the branch must come before the largest).
@@ -148,7 +150,7 @@ if __name__ == "__main__":
     ap.add_argument(
         "--rough-orbit",
         action="store_true",
-        help="the orbit at the vehicle's rough-air setting (tracking.rough_air), the cruise and "
+        help="the orbit at the vehicle's rough-air setting (presets.rough_air), the cruise and "
         "the straight approach on at the calm-air one",
     )
     args = ap.parse_args()

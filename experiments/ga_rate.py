@@ -13,7 +13,7 @@ their ratio. ``mjx-bird bench`` reports the same ratio (``ga_to_population_one_d
 import argparse
 import time
 
-from mjx_bird import parallel
+from mjx_bird.runtime import parallel
 
 parallel.use_all_cores(quiet=True)
 
@@ -21,9 +21,10 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjx_bird import bench, model, sim  # noqa: E402
+from mjx_bird.bench.run import run as bench  # noqa: E402
 from mjx_bird.cosine.generator import CosineParams  # noqa: E402
 from mjx_bird.ga import search  # noqa: E402
+from mjx_bird.physics import model, sim  # noqa: E402
 
 
 def main() -> None:

@@ -12,8 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import writers
 from mjx_bird.ga.algorithm import PaperGA
+from mjx_bird.io import writers
 
 D, P, G, SEEDS = 18, 100, 300, 5
 LO, HI = -5.12 * jnp.ones(D), 5.12 * jnp.ones(D)

@@ -7,8 +7,8 @@ The reference is the paper's: the cosine + guidance flight of the combined path
 (``mjx-bird track --path combined``, flown first into OUT/reference unless --reference is given),
 from the first degree boundary at or after --start-time (20 s: cruise, before the turn). Every case is one
 ``mjx-bird ga`` run into OUT/<case> (a finished case is not run again; an interrupted one resumes),
-then OUT/comparison.{csv,md,json} and the figures are written (``mjx_bird.ga_runs``,
-``mjx_bird.plots.ga_comparison``).
+then OUT/comparison.{csv,md,json} and the figures are written (``mjx_bird.runs.ga_runs``,
+``mjx_bird.viz.plots.ga_comparison``).
 """
 
 import argparse
@@ -17,7 +17,9 @@ import sys
 
 import numpy as np
 
-from mjx_bird import cli, ga_runs, plots
+from mjx_bird import cli
+from mjx_bird.runs import ga_runs
+from mjx_bird.viz import plots
 
 #: The earlier default horizon (90 degrees), with which the variants below were measured.
 H90 = ["--horizon", "90"]
@@ -101,10 +103,11 @@ def main() -> int:
 def whole_wingbeat(ref: str, args, rows: list[dict]) -> list[dict]:
     """The gradient experiment's whole-wingbeat methods (one gene set per wingbeat: CMA-ES and
     Adam through the simulator, ``mjx_bird.grad``) on the same reference."""
-    from mjx_bird import model, record
     from mjx_bird.ga import reference
     from mjx_bird.grad.baselines import CMAConfig, cma_es_wingbeat
     from mjx_bird.grad.optimize import OptimizeConfig, optimize
+    from mjx_bird.io import record
+    from mjx_bird.physics import model
 
     bird = model.build().bird
     rec, mj = record.load_record(ref)

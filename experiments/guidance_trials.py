@@ -15,7 +15,9 @@ optionally ``frequency`` (the wingbeat frequency, Hz, from the release).
 import argparse
 import json
 
-from mjx_bird import model, paths, robustness
+from mjx_bird.cosine import paths
+from mjx_bird.physics import model
+from mjx_bird.studies import robustness
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)

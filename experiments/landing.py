@@ -17,8 +17,11 @@ import os
 import numpy as np
 from landing_search import add_setting_options, setting
 
-from mjx_bird import landing, model, render, sim, wind, writers
-from mjx_bird.morphology import seagull_vehicle
+from mjx_bird.io import writers
+from mjx_bird.physics import model, sim, wind
+from mjx_bird.physics.morphology import seagull_vehicle
+from mjx_bird.runs import landing
+from mjx_bird.viz import render
 
 #: name -> (target (x, y, z) m, perch, cruise altitude m): the start cases, and the perch bar
 _START = {k: (t, False, z) for k, (t, z) in landing.START_CASES.items()}

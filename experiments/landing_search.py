@@ -21,9 +21,11 @@ import time
 
 import numpy as np
 
-from mjx_bird import landing, model, wind, writers
 from mjx_bird.cosine import landing as L
-from mjx_bird.morphology import seagull_vehicle
+from mjx_bird.io import writers
+from mjx_bird.physics import model, wind
+from mjx_bird.physics.morphology import seagull_vehicle
+from mjx_bird.runs import landing
 
 #: name -> (target (x, y, z) m, cruise altitude m): the ground-target start cases
 CASES = landing.START_CASES
@@ -165,7 +167,7 @@ def add_setting_options(ap) -> None:
     ap.add_argument(
         "--rough",
         action="store_true",
-        help="cruise and orbit at the vehicle's rough-air setting (tracking.rough_air: 2 Hz "
+        help="cruise and orbit at the vehicle's rough-air setting (presets.rough_air: 2 Hz "
         "and its gains), the straight approach on at the calm-air one (default: all calm)",
     )
     ap.add_argument(

@@ -12,10 +12,11 @@ import json
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import landing, model
 from mjx_bird.cosine import landing as L
-from mjx_bird.frames import euler_rpy
-from mjx_bird.morphology import seagull_vehicle
+from mjx_bird.physics import model
+from mjx_bird.physics.frames import euler_rpy
+from mjx_bird.physics.morphology import seagull_vehicle
+from mjx_bird.runs import landing
 
 CASES = landing.START_CASES
 

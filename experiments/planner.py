@@ -1,9 +1,9 @@
-"""The predictive guidance (``mjx_bird.planner``) against the cascaded guidance alone, path by path
+"""The predictive guidance (``mjx_bird.cosine.planner``) against the cascaded guidance alone, path by path
 and air by air: mean / max 3D error, every point reached, crash, and the wall time per simulated
 second. The cascade flies as in the robustness report (``robustness.gain_trials``); the planned
 flight's record (replayable in C MuJoCo) goes to OUT/flights/PATH__CONDITION/. With
 ``--rough-air auto`` both fly the preset's rough-air setting in turbulence, as ``mjx-bird track``
-does (``tracking.rough_air``, ``tracking.rough_planner``).
+does (``presets.rough_air``, ``presets.rough_planner``).
 
     python experiments/planner.py --out docs/results/planner --paths turn_left combined \
         --conditions still light_turbulence_s0
@@ -19,8 +19,13 @@ import time
 
 import numpy as np
 
-from mjx_bird import model, paths, planner, record, robustness, tracking, writers
+from mjx_bird import presets
 from mjx_bird.cosine import guidance as G
+from mjx_bird.cosine import paths, planner
+from mjx_bird.io import record, writers
+from mjx_bird.physics import model
+from mjx_bird.runs import tracking
+from mjx_bird.studies import robustness
 
 
 def main():
@@ -29,7 +34,7 @@ def main():
     ap.add_argument("--paths", nargs="+", default=["turn_left"])
     ap.add_argument("--conditions", nargs="+", default=["still"])
     # flag -> PlannerConfig field; a flag left out keeps the planner's default (in rough air the
-    # rough-air setting's, tracking.rough_planner)
+    # rough-air setting's, presets.rough_planner)
     fields = {
         "population": "population",
         "generations": "generations",
@@ -59,7 +64,7 @@ def main():
         choices=("auto", "off"),
         default="off",
         help="auto: in turbulence both guidances fly the preset's rough-air setting "
-        "(tracking.rough_air, as the robustness report's cascade); off (default): the calm-air one",
+        "(presets.rough_air, as the robustness report's cascade); off (default): the calm-air one",
     )
     ap.add_argument(
         "--oracle",
@@ -87,16 +92,16 @@ def main():
             spec = None if cond == "still" else specs[cond]
             seconds = a.seconds or robustness.paths_seconds(z0, pts, [] if spec is None else [spec])
             rough = a.rough_air == "auto" and tracking.is_rough(spec)
-            variant = {**gains, **tracking.rough_variant(bird.morph.name)} if rough else gains
+            variant = {**gains, **presets.rough_variant(bird.morph.name)} if rough else gains
             freq, g_plan, f_plan = (
-                tracking.rough_air(bird.morph.name, guidance_gains)
+                presets.rough_air(bird.morph.name, guidance_gains)
                 if rough
                 else (None, guidance_gains, None)
             )
             t0 = time.perf_counter()
             casc = robustness.gain_trials(bird, pts, [variant], spec, seconds)[0]
             t_casc = time.perf_counter() - t0
-            cfg = tracking.rough_planner(bird.morph.name) if rough else planner.PlannerConfig()
+            cfg = presets.rough_planner(bird.morph.name) if rough else planner.PlannerConfig()
             cfg = dataclasses.replace(cfg, **given).validate()
             oracle = a.oracle and spec is not None
             rec, log = planner.track(

@@ -22,8 +22,9 @@ import tempfile
 
 import jax
 
-from mjx_bird import bench, model, sim
+from mjx_bird.bench.run import run as bench
 from mjx_bird.cosine.generator import cosine_controller
+from mjx_bird.physics import model, sim
 
 
 def main(argv=None) -> int:

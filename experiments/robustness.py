@@ -3,7 +3,7 @@
 light and moderate Dryden turbulence at three seeds), every condition of a path one member of
 one batched flight; write table.md / table.csv / table.json, one figure per path and the air of
 every case (airs/PATH__CONDITION.json, for ``mjx-bird track --path PATH --air FILE``). In
-turbulence the vehicle flies its rough-air setting (``tracking.rough_air``), as ``mjx-bird track``
+turbulence the vehicle flies its rough-air setting (``presets.rough_air``), as ``mjx-bird track``
 does there; ``--calm`` flies the calm-air setting everywhere.
 
     python experiments/robustness.py --out runs/robustness
@@ -12,7 +12,7 @@ does there; ``--calm`` flies the calm-air setting everywhere.
 
 import argparse
 
-from mjx_bird import robustness
+from mjx_bird.studies import robustness
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)

@@ -28,9 +28,11 @@ import time
 import jax
 import numpy as np
 
-from mjx_bird import envelope, model, sim, writers
 from mjx_bird.cosine import gaits
 from mjx_bird.cosine import guidance as G
+from mjx_bird.io import writers
+from mjx_bird.physics import model, sim
+from mjx_bird.studies import envelope
 
 DEG = math.pi / 180.0
 

@@ -9,8 +9,10 @@ Writes ``slowdown.json`` (the flight summary with its ``slowdown`` entry) and ``
 
 import argparse
 
-from mjx_bird import flight, model, writers
 from mjx_bird.cli.common import default_of
+from mjx_bird.io import writers
+from mjx_bird.physics import model
+from mjx_bird.runs import flight
 
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -6,7 +6,7 @@ tuned on; write one report (report.md, report.csv, report.json) and a folder per
 
 import argparse
 
-from mjx_bird import tracking
+from mjx_bird.runs import tracking
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)

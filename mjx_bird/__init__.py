@@ -90,9 +90,9 @@ def _set_xla_flags() -> None:
     jaxlib is not one the flags were measured with."""
     import os
 
-    from mjx_bird.parallel import _backend_started
+    from mjx_bird.runtime.parallel import backend_started
 
-    if os.environ.get(XLA_DEFAULTS_ENV, "") == "1" or _backend_started():
+    if os.environ.get(XLA_DEFAULTS_ENV, "") == "1" or backend_started():
         return
     if not xla_flags_apply():
         return

@@ -25,9 +25,9 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_bird import model, sim
-from mjx_bird.aero import aero
 from mjx_bird.cosine.generator import CosineParams, cosine_controller
+from mjx_bird.physics import model, sim
+from mjx_bird.physics.aero.paper import aero
 
 # Every process of the session shares one persistent compilation cache, in a fresh temporary
 # folder (removed at exit; with pytest-xdist the main process makes it and its workers, started
@@ -89,7 +89,7 @@ def _release_compiled_programs(request):
     limit of 65,530 maps, which aborts XLA in the middle of a compile); a later module loads
     them from the session's cache. The command line run in-process finds no cache folder of its
     own: its programs go through JAX's session cache, not the executable store."""
-    from mjx_bird import executables
+    from mjx_bird.runtime import executables
 
     executables.use_persistent_cache(None)
     patch = pytest.MonkeyPatch()
@@ -261,10 +261,11 @@ BATCH_STEPS = 5
 BATCH_TIMEOUT_S = 300.0  # from launch; a healthy run takes 20-60 s on a busy 2-core machine
 BATCH_SCRIPT = textwrap.dedent(
     """
-    from mjx_bird import parallel
+    from mjx_bird.runtime import parallel
     parallel.use_all_cores()  # as the command line does: one CPU device per core
     import jax, jax.numpy as jnp, numpy as np
-    from mjx_bird import model, sim
+    from mjx_bird.physics import model
+    from mjx_bird.physics import sim
     bird = model.build().bird
     n, n_steps = {n}, {steps}
     qvel = np.zeros((n, bird.mx.nv), np.float32)

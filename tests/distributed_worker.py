@@ -10,7 +10,7 @@ import argparse
 import sys
 import time
 
-from mjx_bird import parallel
+from mjx_bird.runtime import parallel
 
 #: The population rollout: vehicles x physics steps (bench.population_rollout, aero on).
 N_VEHICLES, N_STEPS = 8, 20
@@ -36,8 +36,9 @@ def main() -> int:
     import jax
     import numpy as np
 
-    from mjx_bird import bench, model, sim
+    from mjx_bird.bench.run import run as bench
     from mjx_bird.ga import search as S
+    from mjx_bird.physics import model, sim
 
     def log(msg):
         print(f"[{a.process_id}] {time.perf_counter() - t0:7.1f} s {msg}", file=sys.stderr)

@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-from mjx_bird import record
+from mjx_bird.io import record
 
 
 def fake_record(folder, mj, xml: str, n: int = 5, **change) -> str:

@@ -11,10 +11,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_bird import aero
-from mjx_bird import numpy_aero as ref
+from mjx_bird.physics.aero import paper as aero
+from mjx_bird.physics.aero import (
+    paper_numpy as ref,  #: JAX vs NumPy force tolerance: rtol 1e-5 per component plus an atol of 1e-5 x the largest
+)
 
-#: JAX vs NumPy force tolerance: rtol 1e-5 per component plus an atol of 1e-5 x the largest
 #: surface force of the state. The JAX side runs the kinematic chain (10 bodies deep) and
 #: |v|^2 in float32 (eps 6e-8); measured worst component error is ~2e-6 of the largest force.
 FORCE_RTOL = 1e-5

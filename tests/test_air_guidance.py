@@ -1,5 +1,5 @@
 """The guidance in moving air (``cosine.guidance.command`` with an ``air``) by hand, and the air
-conditions of the tracking-in-moving-air report (``mjx_bird.robustness``)."""
+conditions of the tracking-in-moving-air report (``mjx_bird.studies.robustness``)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_bird import paths, robustness, sim, wind
+from mjx_bird import presets
 from mjx_bird.cosine import guidance as G
+from mjx_bird.cosine import paths
+from mjx_bird.physics import sim, wind
+from mjx_bird.studies import robustness
 
 V_GROUND = 6.0  # m/s along +x
 W_Y = 3.0  # m/s crosswind along +y
@@ -120,13 +123,13 @@ def test_conditions_crosswind_across_the_first_leg_gust_peaking_mid_turn():
         v = np.asarray(wind.velocity(air, 0.0, jnp.asarray(p_mid)))
         assert np.linalg.norm(v) == pytest.approx(amp, rel=1e-5)  # the peak, s = H
     assert specs["light_turbulence_s1"].turbulence.seed == 1
-    assert specs["moderate_turbulence_s0"].onset == robustness.ONSET_S
+    assert specs["moderate_turbulence_s0"].onset == presets.AIR_ONSET_S
 
 
 def test_case_metrics_on_a_hand_made_flight(bird):
     """A straight path flown exactly at 2.5 m/s until a crash at 11 s, then wild: the points
     before the crash are reached with zero error, the last is judged on the flight before it;
-    the airspeed is taken once the air has come in (from ONSET_S + RAMP_S = 10 s)."""
+    the airspeed is taken once the air has come in (from AIR_ONSET_S + AIR_RAMP_S = 10 s)."""
     pts = np.array([[0.0, 0.0, 10.0], [10.0, 0.0, 10.0], [20.0, 0.0, 10.0], [30.0, 0.0, 10.0]])
     t = np.arange(0.0, 14.0, 0.01)
     com = np.column_stack([2.5 * t, np.zeros_like(t), np.full_like(t, 10.0)])
@@ -150,15 +153,15 @@ def test_batched_trials_equal_single_flights(bird):
     """Members of a batched flight (``fly_airs``: each its own air, gains and wingbeat
     frequency) equal the same flights flown alone by ``tracking.track``: one in still air with
     the defaults, one in a crosswind with other gains, one with the rough-air setting
-    (``tracking.rough_variant`` in the batch, ``tracking.rough_air`` alone: 2 Hz, guidance and
+    (``presets.rough_variant`` in the batch, ``presets.rough_air`` alone: 2 Hz, guidance and
     follower gains)."""
-    from mjx_bird import tracking
+    from mjx_bird.runs import tracking
 
     pts = paths.builtin_path("straight_climb")
     seconds = 0.4
     cross = wind.AirSpec(steady=(0.0, 2.0, 0.5))
     variant = G.GuidanceGains(k_psi=0.8, delta_trim=0.42)
-    rough = tracking.rough_variant(bird.morph.name)
+    rough = presets.rough_variant(bird.morph.name)
     assert rough["frequency"] != bird.physics.flap_frequency_hz
     rec, fail, _ = robustness.fly_airs(
         bird,
@@ -168,7 +171,7 @@ def test_batched_trials_equal_single_flights(bird):
         [{}, {"k_psi": 0.8, "delta_trim": 0.42}, rough],
     )
     assert np.all(fail == sim.OK)
-    f, g_rough, fg_rough = tracking.rough_air(bird.morph.name)
+    f, g_rough, fg_rough = presets.rough_air(bird.morph.name)
     flights = (
         (None, None, None, None),
         (cross, variant, None, None),

@@ -76,9 +76,9 @@ def test_the_step_flops_are_counted():
     at batch 2 as the bench README's batch-1000 figure within a factor 2 (58,338)."""
     import jax
 
-    from mjx_bird import model
-    from mjx_bird.bench import make_population
-    from mjx_bird.roofline import step_flops
+    from mjx_bird.bench.roofline import step_flops
+    from mjx_bird.bench.run import make_population
+    from mjx_bird.physics import model
 
     bird = model.build().bird
     states, params = jax.device_put(make_population(bird, 2), jax.local_devices()[0])
@@ -86,7 +86,7 @@ def test_the_step_flops_are_counted():
 
 
 def test_the_core_peak_is_read_from_cpuinfo(tmp_path):
-    from mjx_bird.roofline import cpu_peak
+    from mjx_bird.bench.roofline import cpu_peak
 
     f = tmp_path / "cpuinfo"
     f.write_text("processor\t: 0\ncpu MHz\t\t: 2500.000\nflags\t\t: fpu sse avx avx2 fma\n")
@@ -105,8 +105,9 @@ def test_the_c_peers_step_the_flight_model():
     import mujoco
     import numpy as np
 
-    from mjx_bird import model, numpy_aero
-    from mjx_bird.bench_peers import CNumpyAero, CRollout, start_states
+    from mjx_bird.bench.peers import CNumpyAero, CRollout, start_states
+    from mjx_bird.physics import model
+    from mjx_bird.physics.aero import paper_numpy as numpy_aero
 
     c = model.build()
     mj = c.mj

@@ -1,5 +1,6 @@
 """The command line: every subcommand has --help, bad input fails with one clear line."""
 
+import dataclasses
 import json
 import os
 
@@ -117,8 +118,8 @@ def test_every_failure_is_one_line_and_one_exit_code(error, code, monkeypatch, c
 
 
 def test_a_diverged_simulation_exits_3(monkeypatch, capsys):
-    from mjx_bird import sim
     from mjx_bird.cli import fly
+    from mjx_bird.physics import sim
 
     def fail(args):
         raise sim.SimulationDiverged("t = 1.0 s: |qvel| > 500")
@@ -179,11 +180,13 @@ def test_readme_documents_the_exit_codes():
 
 
 def test_info_says_which_presets_fly(capsys):
-    from mjx_bird.morphology import FLIES
+    from mjx_bird.presets import FLIGHT
 
     assert cli.main(["info", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert {k: v["flies"] for k, v in d["presets"].items()} == {k: v[0] for k, v in FLIES.items()}
+    assert {k: v["flies"] for k, v in d["presets"].items()} == {
+        k: v.flies for k, v in FLIGHT.items()
+    }
     assert d["presets"]["herring_gull"]["flies"] is True
 
 
@@ -232,7 +235,7 @@ def test_the_persistent_compilation_cache_is_filled_once_and_repeats_the_run(tmp
 def track_calls(monkeypatch):
     """``tracking.track`` replaced by a stand-in that records its keyword arguments, one dict a
     call, and stops before anything flies (ValueError: the command's exit code 2)."""
-    from mjx_bird import tracking
+    from mjx_bird.runs import tracking
 
     calls = []
 
@@ -259,20 +262,24 @@ def test_track_flies_the_rough_air_setting_in_turbulence(
     extra, frequency, rough, tmp_path, track_calls
 ):
     """``mjx-bird track`` hands ``tracking.track`` the preset's rough-air setting
-    (``morphology.RoughAir``) in turbulence (or when asked), the calm-air one otherwise."""
+    (``presets.RoughAir``) in turbulence (or when asked), the calm-air one otherwise."""
+    from mjx_bird import presets
     from mjx_bird.cosine.guidance import GuidanceGains
-    from mjx_bird.morphology import preset_flight
 
     argv = ["track", "--path", "straight_climb", "--out", str(tmp_path / "t"), "--quiet"]
     assert cli.main(argv + extra) == 2
     (seen,) = track_calls
-    setting = preset_flight("seagull_vehicle").rough_air
+    setting = presets.flight("seagull_vehicle").rough_air
     assert seen["frequency"] == frequency
-    want = dict(setting.gains) if rough else {"k_psi": GuidanceGains().k_psi}
+    calm = presets.flight("seagull_vehicle").gains
+    want = (
+        presets.changed_fields(setting.gains, calm) if rough else {"k_psi": GuidanceGains().k_psi}
+    )
+    assert not rough or set(want) == {"theta_trim", "k_psi"}
     for k, v in want.items():
         assert getattr(seen["gains"], k) == pytest.approx(v)
     if rough:
-        assert seen["fgains"].lookahead == dict(setting.follower)["lookahead"]
+        assert seen["fgains"].lookahead == setting.follower.lookahead == 22.0
     else:
         assert seen["fgains"] is None
 
@@ -281,21 +288,21 @@ def test_track_flies_the_predictive_guidance_at_the_rough_air_setting_in_turbule
     tmp_path, track_calls
 ):
     """In turbulence the predictive guidance flies the rough-air setting too, with its planner's
-    fields (``morphology.RoughAir.planner``) under any planner flag given; in calm air not."""
-    from mjx_bird import planner
-    from mjx_bird.morphology import preset_flight
+    fields (``presets.RoughAir.planner``) under any planner flag given; in calm air not."""
+    from mjx_bird import presets
+    from mjx_bird.cosine import planner
 
     base = ["track", "--path", "straight_climb", "--guidance", "predictive", "--quiet"]
     runs = (["--turbulence", "light"], ["--turbulence", "light", "--horizon", "2"], [])
     for i, extra in enumerate(runs):
         assert cli.main(base + extra + ["--out", str(tmp_path / f"o{i}")]) == 2
     seen = [(kw["frequency"], kw["planner_config"]) for kw in track_calls]
-    setting = preset_flight("seagull_vehicle").rough_air
-    rough = dict(setting.planner)
-    assert rough["v_min"] != planner.PlannerConfig().v_min
-    assert seen[0] == (setting.frequency_hz, planner.PlannerConfig(**rough))
+    setting = presets.flight("seagull_vehicle").rough_air
+    rough = setting.planner
+    assert rough.v_min != planner.PlannerConfig().v_min
+    assert seen[0] == (setting.frequency_hz, rough)
     # a flag given wins over the setting
-    assert seen[1] == (setting.frequency_hz, planner.PlannerConfig(**{**rough, "horizon_beats": 2}))
+    assert seen[1] == (setting.frequency_hz, dataclasses.replace(rough, horizon_beats=2))
     assert seen[2] == (None, None)
 
 
@@ -321,7 +328,7 @@ def test_track_horizon_reaches_the_planner(tmp_path, track_calls):
     """--horizon N flies the predictive guidance with futures of N wingbeats, --generations G
     with G CMA-ES generations a wingbeat (the planner's other settings its defaults); without
     them the planner's own defaults."""
-    from mjx_bird import planner
+    from mjx_bird.cosine import planner
 
     base = ["track", "--path", "straight_climb", "--guidance", "predictive", "--quiet"]
     for extra in (["--horizon", "3"], ["--horizon", "3", "--generations", "4"], []):

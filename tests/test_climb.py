@@ -1,11 +1,11 @@
-"""Climb measurement (``mjx_bird.climb``) on hand-made trajectories of known climb angle."""
+"""Climb measurement (``mjx_bird.studies.climb``) on hand-made trajectories of known climb angle."""
 
 import math
 
 import numpy as np
 import pytest
 
-from mjx_bird import climb
+from mjx_bird.studies import climb
 
 
 def _trajectory(angle_deg: float, speed: float, f: float = 1.5, seconds: float = 8.0):
@@ -89,7 +89,7 @@ def test_ramp_reference_by_hand(bird):
     """z_ref = z0 + c max(t - t0, 0) and vz_ref = c from t0 on."""
     import jax.numpy as jnp
 
-    from mjx_bird import sim
+    from mjx_bird.physics import sim
 
     ref_fn = climb.ramp_reference(10.0)
     rs = (jnp.asarray(2.0), jnp.asarray(5.0))

@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_bird import contact, landing, model, sim
-from mjx_bird.frames import euler_rpy
+from mjx_bird.physics import contact, model, sim
+from mjx_bird.physics.frames import euler_rpy
+from mjx_bird.runs import landing
 
 #: Rest height of a body on the ground, MJX against C MuJoCo (same MJCF, same CG solver): 10 um
 #: (measured 0.4 um: float32 against float64 and the solver's 1e-5 tolerance).
@@ -394,9 +395,9 @@ def test_the_landing_guidance_senses_the_air(bird):
     reads it: after one step in a steady 3 m/s crosswind the guidance's wind estimate has moved
     dt / tau_wind of the way to it (``guidance.command``); in still air it stays 0, and in an air
     of zero wind the joint targets are those of still air."""
-    from mjx_bird import wind
     from mjx_bird.cosine import guidance as G
     from mjx_bird.cosine import landing as L
+    from mjx_bird.physics import wind
 
     g = G.GuidanceGains()
     ctrl = L.controller(g)

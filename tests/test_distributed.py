@@ -24,7 +24,7 @@ import time
 import numpy as np
 import pytest
 
-from mjx_bird import parallel
+from mjx_bird.runtime import parallel
 
 WORKER = pathlib.Path(__file__).with_name("distributed_worker.py")
 #: From launch. About 1.5 min on an idle 2-core machine (imports, two compilations per process:

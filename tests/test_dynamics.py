@@ -17,7 +17,11 @@ import pytest
 from mujoco import mjx
 from mujoco.mjx._src import support
 
-from mjx_bird import dynamics, model, sim
+from mjx_bird.physics import (
+    dynamics,
+    model,
+    sim,
+)
 
 #: Tree vs MJX, float32 on both sides, same formulas, different summation order: fields of
 #: magnitude O(1-10) agree to a few float32 ulps (measured <= 2e-6 absolute on qfrc_bias ~ 10).

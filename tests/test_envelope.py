@@ -5,9 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_bird import envelope as E
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.cosine.guidance import GuidanceGains
+from mjx_bird.studies import envelope as E
 
 
 def test_mean_delta_reads_the_latched_delta_back_from_the_targets(bird):

@@ -13,9 +13,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_bird import executable_store as store
-from mjx_bird import executables, model, sim, timeline
 from mjx_bird.cosine import guidance as G
+from mjx_bird.physics import model, sim
+from mjx_bird.runtime import executable_store as store
+from mjx_bird.runtime import executables, timeline
 
 
 @pytest.fixture
@@ -172,7 +173,8 @@ def test_a_start_up_loads_neither_other_subcommands_nor_mjx_meshes():
 _FROM_JAX_CACHE = """
 import json, sys
 import jax, jax.numpy as jnp
-from mjx_bird import executable_store as store, executables
+from mjx_bird.runtime import executable_store as store
+from mjx_bird.runtime import executables
 executables.use_persistent_cache(sys.argv[1])
 f = jax.jit(lambda x: jnp.sort(x)[::-1] * 2.0)
 exe, _ = executables.compiled(f, {}, jnp.arange(7.0), name="tests.sorted_twice")

@@ -6,9 +6,14 @@ import os
 import numpy as np
 import pytest
 
-from mjx_bird import flight, model, record, sim
 from mjx_bird.cosine import guidance as G
-from mjx_bird.morphology import FLIES, FLYING_PRESETS, PRESETS, preset, preset_flight
+from mjx_bird.io import record
+from mjx_bird.physics import model, sim
+from mjx_bird.physics.morphology import PRESETS, preset
+from mjx_bird.presets import FLIGHT, FLYING_PRESETS
+from mjx_bird.presets import flight as preset_flight
+from mjx_bird.presets import gains as preset_gains
+from mjx_bird.runs import flight
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +32,7 @@ def preset_flights(compiled, flown):
         if name not in flights:
             settings = model.Physics(flap_frequency_hz=preset_flight(name).flap_frequency_hz)
             bird = model.build(preset(name), settings).bird
-            rec, summary = flight.fly(bird, 60.0, gains=G.preset_gains(name), progress=False)
+            rec, summary = flight.fly(bird, 60.0, gains=preset_gains(name), progress=False)
             flights[name] = (bird, rec, summary)
     return flights
 
@@ -35,7 +40,7 @@ def preset_flights(compiled, flown):
 def test_every_offered_preset_flies_60_s(compiled, preset_flights):
     """The command line offers only presets that fly; each one flies 60 s here, with its own
     settings, holding its height and attitude after the take-off."""
-    assert set(FLIES) == set(PRESETS)
+    assert set(FLIGHT) == set(PRESETS)
     assert FLYING_PRESETS[0] == compiled.bird.morph.name
     assert set(preset_flights) == set(FLYING_PRESETS)
     for name, (bird, rec, summary) in preset_flights.items():
@@ -53,9 +58,9 @@ def test_every_offered_preset_flies_60_s(compiled, preset_flights):
 
 
 def test_presets_fly_with_their_own_settings():
-    assert G.preset_gains("seagull_vehicle") == G.GuidanceGains()
+    assert preset_gains("seagull_vehicle") == G.GuidanceGains()
     assert preset_flight("seagull_vehicle").flap_frequency_hz == model.Physics().flap_frequency_hz
-    gull = G.preset_gains("herring_gull")
+    gull = preset_gains("herring_gull")
     assert gull.v_ref > G.GuidanceGains().v_ref  # its wing loading flies faster
     assert preset_flight("herring_gull").flap_frequency_hz == 3.33
     with pytest.raises(ValueError, match="unknown morphology preset"):
@@ -93,7 +98,7 @@ def test_joints_stay_inside_their_limits_in_flight(compiled, flown):
 
 
 def _names():
-    from mjx_bird.constants import JOINT_NAMES
+    from mjx_bird.physics.constants import JOINT_NAMES
 
     return JOINT_NAMES
 

@@ -8,8 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_bird import sim
 from mjx_bird.cosine.frequency import constant_frequency, with_frequency
+from mjx_bird.physics import sim
 from tests.conftest import hold_controller
 
 N = 700

@@ -34,10 +34,10 @@ def accepted(monkeypatch):
     def stop(*args, **kwargs):
         raise Built
 
-    monkeypatch.setattr("mjx_bird.model.build", stop)
+    monkeypatch.setattr("mjx_bird.physics.model.build", stop)
     for mod in ("common", "fly", "track", "info"):
         monkeypatch.setattr(f"mjx_bird.cli.{mod}.build_model", stop)
-    monkeypatch.setattr("mjx_bird.plots.time_series", stop)
+    monkeypatch.setattr("mjx_bird.viz.plots.time_series", stop)
 
 
 def valid_csv(rng) -> str:
@@ -103,7 +103,7 @@ def mutate_argv(rng, argv: list[str]) -> list[str]:
 
 
 def test_fuzz_cli_and_path_files(tmp_path, accepted, capsys, monkeypatch):
-    from mjx_bird import model
+    from mjx_bird.physics import model
 
     monkeypatch.chdir(tmp_path)
     mj, xml = model.compile_mj()

@@ -19,16 +19,18 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_bird import cli, model, record, sim
-from mjx_bird.constants import GENE_JOINTS, NGENE, NJOINT
+from mjx_bird import cli
 from mjx_bird.cosine.generator import CosineParams, amplitudes
-from mjx_bird.executables import compiled
 from mjx_bird.ga import algorithm as A
 from mjx_bird.ga import checkpoint, search
 from mjx_bird.ga import config as config_mod
 from mjx_bird.ga import evaluate as E
 from mjx_bird.ga import reference as R
 from mjx_bird.ga.result import RECORD_FIELDS
+from mjx_bird.io import record
+from mjx_bird.physics import model, sim
+from mjx_bird.physics.constants import GENE_JOINTS, NGENE, NJOINT
+from mjx_bird.runtime.executables import compiled
 
 P, G, N_DEG = 8, 3, 4
 DELTA = 0.3
@@ -498,7 +500,8 @@ def test_runner_end_to_end(tmp_path, reference, full_run):
     assert _ga(resume=str(out), seed=4) == 2  # conflicting option
     # The comparison reads the run folder: its costs against the cosine's, and the cheapest run
     # within a bound is the equal-accuracy ratio (an error bound below every run: none).
-    from mjx_bird import ga_runs, plots
+    from mjx_bird.runs import ga_runs
+    from mjx_bird.viz import plots
 
     row = ga_runs.load_run(str(out))
     assert row["evaluations"] == m["ga"]["evaluations"] and row["degrees"] == N_DEG
@@ -709,7 +712,7 @@ def test_bad_references_are_refused(flight_record, bird):
         R.from_record(bird, rec, mj, t0, 720)
     with pytest.raises(ValueError, match="start time must be within the record"):
         R.from_record(bird, rec, mj, t0 + 100.0, 1)
-    from mjx_bird.morphology import herring_gull
+    from mjx_bird.physics.morphology import herring_gull
 
     other, _ = model.compile_mj(herring_gull())
     with pytest.raises(ValueError, match="another model|timestep"):

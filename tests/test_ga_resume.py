@@ -11,8 +11,8 @@ import time
 
 import numpy as np
 
-from mjx_bird import record
 from mjx_bird.ga import checkpoint
+from mjx_bird.io import record
 
 P, G = 8, 3  # as tests/test_ga.py
 #: The targets: the perch height, straight ahead at the start speed of ``mjx-bird ga`` (7 m/s),

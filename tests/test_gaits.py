@@ -11,10 +11,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_bird.constants import JOINT_NAMES
 from mjx_bird.cosine import gaits
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
+from mjx_bird.physics.constants import JOINT_NAMES
 
 #: Wingbeat angles of one wingbeat at the default physics (one step per degree).
 THETA = np.radians(np.arange(360.0)).astype(np.float32)

@@ -15,10 +15,7 @@ import numpy as np
 import optax
 import pytest
 
-from mjx_bird import sim
-from mjx_bird.constants import NGENE
 from mjx_bird.cosine.generator import CosineParams, joint_targets
-from mjx_bird.executables import compiled
 from mjx_bird.grad.guidance_tuning import path_distance_sq, tuning_path
 from mjx_bird.grad.loss import (
     REMAT_MODES,
@@ -30,6 +27,9 @@ from mjx_bird.grad.loss import (
 )
 from mjx_bird.grad.memory import residual_bytes
 from mjx_bird.grad.optimize import OptimizeConfig, loss_and_grad, make_optimizer
+from mjx_bird.physics import sim
+from mjx_bird.physics.constants import NGENE
+from mjx_bird.runtime.executables import compiled
 
 #: Short horizon of the gradient tests: 30 degrees (56 ms of flight at 1.5 Hz), started 2 m up:
 #: the dynamics do not depend on altitude, and float32 positions near 2 m round to 2.4e-7 m
@@ -160,8 +160,8 @@ def test_remat_reduces_backward_memory(bird, problem):
 def test_tuning_path_and_distance():
     # The guidance-tuning path is flyable (paths.validate: turn radius >= 25 m) and the loss's
     # distance to it agrees with metrics.distance_to_path (NumPy).
-    from mjx_bird import paths
-    from mjx_bird.metrics import distance_to_path
+    from mjx_bird.cosine import paths
+    from mjx_bird.runs.metrics import distance_to_path
 
     com = np.array([120.0, -3.0, 10.5])
     pts = tuning_path(com, heading=0.3, radius=40.0, sign=-1.0, climb=1.0)

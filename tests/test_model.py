@@ -9,11 +9,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_bird import model
-from mjx_bird.morphology import herring_gull, preset, seagull_vehicle
+from mjx_bird.physics import model
+from mjx_bird.physics.morphology import herring_gull, preset, seagull_vehicle
 
 # Table 2 of the paper, joints 1-6 (right wing) and 13-15 (tail), written out here rather than
-# taken from mjx_bird.constants so that a renumbering in the package is caught.
+# taken from mjx_bird.physics.constants so that a renumbering in the package is caught.
 TABLE2_WING = (
     "arm_dihedral",
     "arm_sweep",

@@ -22,7 +22,7 @@ import math
 import numpy as np
 import pytest
 
-from mjx_bird import pennycuick as P
+from mjx_bird.studies import pennycuick as P
 
 M, B, S = 1.0, 2.2, 0.52
 

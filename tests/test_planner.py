@@ -1,4 +1,4 @@
-"""The predictive guidance (``mjx_bird.planner``): its adjustment by hand, u = 0 is the cascade's
+"""The predictive guidance (``mjx_bird.cosine.planner``): its adjustment by hand, u = 0 is the cascade's
 command exactly, the path it scores against, and one short planned flight: every plan at least
 as good as the cascade on the planner's own model, inside its bounds, and a record that replays
 in C MuJoCo (the planner adds no force and no state)."""
@@ -8,8 +8,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_bird import planner, record, wind
+from mjx_bird.cosine import planner
 from mjx_bird.cosine.generator import CosineParams
+from mjx_bird.io import record
+from mjx_bird.physics import wind
 
 
 def test_adjustment_by_hand():
@@ -90,7 +92,7 @@ def test_a_planned_flight_at_another_frequency_plans_once_a_wingbeat_and_with_no
     """At 2 Hz the planner plans once per 2 Hz wingbeat (270 steps, not the physics' 360), and
     with every adjustment bounded to 0 its flight is the cascade's own flight at 2 Hz
     (``tracking.track``, a different program: the same physics to float32 rounding)."""
-    from mjx_bird import tracking
+    from mjx_bird.runs import tracking
 
     bird = compiled.bird
     pts = np.array([[60.0, 0.0, 10.0], [100.0, 0.0, 10.0], [140.0, 5.0, 10.0]], np.float32)

@@ -1,4 +1,4 @@
-"""Plots (mjx_bird.plots): each function writes a non-empty PNG; helpers agree with the JAX code.
+"""Plots (mjx_bird.viz.plots): each function writes a non-empty PNG; helpers agree with the JAX code.
 
 Uses a synthetic record (qpos0 with a flapping dihedral; one wingbeat in 48 steps), so no MJX step
 is compiled.
@@ -12,10 +12,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_bird import plots
-from mjx_bird.constants import JOINT_NAMES
-from mjx_bird.model import build_mjcf
-from mjx_bird.record import save_record
+from mjx_bird.io.record import save_record
+from mjx_bird.physics.constants import JOINT_NAMES
+from mjx_bird.physics.model import build_mjcf
+from mjx_bird.viz import plots
 
 N_STEPS, STEPS_PER_BEAT = 60, 48
 
@@ -123,7 +123,7 @@ def test_record_folder_input(tmp_path, rec, mj):
 
 
 def test_euler_matches_frames():
-    from mjx_bird.frames import euler_rpy
+    from mjx_bird.physics.frames import euler_rpy
 
     rng = np.random.default_rng(0)
     q = rng.normal(size=(50, 4))

@@ -4,7 +4,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_bird import flight, power
+from mjx_bird.runs import flight
+from mjx_bird.studies import power
 
 
 @pytest.fixture(scope="module")

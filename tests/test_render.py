@@ -1,9 +1,9 @@
-"""Rendering: contact sheet, frames, videos, tail fan (mjx_bird.render).
+"""Rendering: contact sheet, frames, videos, tail fan (mjx_bird.viz.render).
 
 A synthetic record (the model's qpos0 with a flapping dihedral, an opening tail and a forward
 drift; one wingbeat in 48 steps) stands in for a flight, so no MJX step is compiled. Tests that
 draw skip when no OpenGL context can be made; with MUJOCO_GL=egl (the default set by
-mjx_bird.render) they run headless.
+mjx_bird.viz.render) they run headless.
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_bird import render  # defaults MUJOCO_GL to egl (switching the GL context if needed)
-from mjx_bird.constants import JOINT_NAMES
-from mjx_bird.model import build_mjcf
-from mjx_bird.record import save_record
+from mjx_bird.io.record import save_record
+from mjx_bird.physics.constants import JOINT_NAMES
+from mjx_bird.physics.model import build_mjcf
+from mjx_bird.viz import render  # defaults MUJOCO_GL to egl (switching the GL context if needed)
 
 N_STEPS = 60
 STEPS_PER_BEAT = 48
@@ -120,7 +120,7 @@ def test_tail_fan_follows_spread(record_dir):
 
 
 def test_load_does_not_touch_callers_model(record_dir):
-    from mjx_bird.record import load_record
+    from mjx_bird.io.record import load_record
 
     rec, mj = load_record(record_dir)
     before = mj.geom_group.copy()
@@ -155,7 +155,7 @@ def test_video_frame_count(record_dir, gl, tmp_path, ext):
     import imageio.v2 as iio2
     import imageio.v3 as iio3
 
-    from mjx_bird.record import load_record
+    from mjx_bird.io.record import load_record
 
     rec, _ = load_record(record_dir)
     des = rec["com"] + np.array([0.0, 0.3, 0.0])

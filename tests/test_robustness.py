@@ -13,8 +13,11 @@ import numpy as np
 import pytest
 from records import fake_record
 
-from mjx_bird import cli, paths, record, runfolder, sim
+from mjx_bird import cli
 from mjx_bird.cli import common
+from mjx_bird.cosine import paths
+from mjx_bird.io import record, runfolder, writers
+from mjx_bird.physics import sim
 
 
 class Built(BaseException):
@@ -33,7 +36,7 @@ def no_build(monkeypatch):
     for mod in ("fly", "track", "info"):
         monkeypatch.setattr(f"mjx_bird.cli.{mod}.build_model", refuse)
     monkeypatch.setattr(common, "build_model", refuse)
-    monkeypatch.setattr("mjx_bird.model.build", refuse)
+    monkeypatch.setattr("mjx_bird.physics.model.build", refuse)
 
 
 def run_cli(argv, capsys):
@@ -161,7 +164,7 @@ def test_huge_path_files_are_refused_fast(tmp_path, capsys, no_build, what):
 
 @pytest.fixture(scope="module")
 def model_xml(tmp_path_factory):
-    from mjx_bird import model
+    from mjx_bird.physics import model
 
     mj, xml = model.compile_mj()
     return mj, xml
@@ -285,7 +288,7 @@ def test_render_traces_only_a_path_its_record_s_run_wrote(tmp_path, model_xml):
 
     mj, xml = model_xml
     folder = fake_record(tmp_path / "r", mj, xml)
-    paths.save_csv(os.path.join(folder, "path.csv"), [[100, 0, 10], [200, 0, 10]])
+    writers.write_path_csv(os.path.join(folder, "path.csv"), [[100, 0, 10], [200, 0, 10]])
     args = SimpleNamespace(path=None)
     write(os.path.join(folder, "summary.json"), json.dumps({"command": "fly", "files": ["a"]}))
     assert _desired_path(args, folder) is None  # a stale path.csv of an earlier track
@@ -294,7 +297,7 @@ def test_render_traces_only_a_path_its_record_s_run_wrote(tmp_path, model_xml):
 
 
 def test_a_failed_write_leaves_no_half_file(tmp_path, monkeypatch):
-    from mjx_bird import writers
+    from mjx_bird.io import writers
 
     target = tmp_path / "record.npz"
     write(target, b"previous")

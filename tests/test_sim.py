@@ -12,9 +12,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_bird import model, record, sim
-from mjx_bird import numpy_aero as ref
 from mjx_bird.cosine.generator import CosineParams
+from mjx_bird.io import record
+from mjx_bird.physics import model, sim
+from mjx_bird.physics.aero import paper_numpy as ref
 
 #: MJX (float32) vs C MuJoCo (float64), aero off, 300 steps of the same PD law. Positions sit
 #: ~10 m from the origin, where a float32 ulp is ~1e-6 m; measured drift is <= 2e-6 in qpos and

@@ -11,7 +11,8 @@ import math
 
 import pytest
 
-from mjx_bird import cli, sweep
+from mjx_bird import cli
+from mjx_bird.studies import sweep
 
 SPEC = {
     "seconds": 0.5,

@@ -3,7 +3,10 @@
 import numpy as np
 import pytest
 
-from mjx_bird import metrics, paths, sim, tracking
+from mjx_bird.cosine import paths
+from mjx_bird.io import writers
+from mjx_bird.physics import sim
+from mjx_bird.runs import metrics, tracking
 
 
 def _write(tmp_path, text, name="p.csv"):
@@ -80,7 +83,7 @@ def test_missing_path_file(tmp_path):
 def test_good_path_file_roundtrip(tmp_path):
     p = paths.builtin_path("turn_left")
     f = str(tmp_path / "left.csv")
-    paths.save_csv(f, p)
+    writers.write_path_csv(f, p)
     np.testing.assert_allclose(paths.load_csv(f), p, atol=1e-6)
 
 

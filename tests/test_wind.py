@@ -1,4 +1,4 @@
-"""The air (``mjx_bird.wind``): still air leaves the aerodynamics untouched, a steady wind is a
+"""The air (``mjx_bird.physics.wind``): still air leaves the aerodynamics untouched, a steady wind is a
 Galilean shift, the 1 - cosine gust and the Dryden field against their closed forms, seeds,
 populations, gradients, and records whose air velocity reproduces their aerodynamic wrenches."""
 
@@ -15,9 +15,12 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_bird import aero, cli, model, record, sim, wind
-from mjx_bird import numpy_aero as ref
+from mjx_bird import cli
 from mjx_bird.cosine.generator import CosineParams
+from mjx_bird.io import record
+from mjx_bird.physics import model, sim, wind
+from mjx_bird.physics.aero import paper as aero
+from mjx_bird.physics.aero import paper_numpy as ref
 
 #: Galilean check in float64: both sides compute the same quantities from velocities that differ
 #: by W, so only float64 rounding separates them.

@@ -50,7 +50,7 @@ EPILOG = "exit codes:\n" + "\n".join(f"  {code:>3}  {what}" for code, what in EX
 
 def exit_code(e: BaseException) -> int:
     """The exit code of an exception (``EXIT_CODES``)."""
-    from mjx_bird.sim import SimulationDiverged
+    from mjx_bird.physics.sim import SimulationDiverged
 
     if isinstance(e, KeyboardInterrupt):
         return 130
@@ -117,7 +117,7 @@ def main(argv=None) -> int:
     cmd = None
     try:
         # Start-up (imports of JAX and MuJoCo, a few seconds) can be interrupted too.
-        from mjx_bird import parallel
+        from mjx_bird.runtime import parallel
 
         parallel.use_all_cores(quiet=True)  # one CPU device per core, if JAX has not started
         name = _subcommand(argv)
@@ -125,7 +125,7 @@ def main(argv=None) -> int:
             parallel.initialize_distributed()  # before the parser's imports start JAX
         args = build_parser(only=name).parse_args(argv)
         cmd = args.cmd
-        from mjx_bird import executables
+        from mjx_bird.runtime import executables
 
         cache = None if args.no_cache else (args.cache_dir or executables.default_cache_dir())
         executables.use_persistent_cache(cache)

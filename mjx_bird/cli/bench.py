@@ -9,7 +9,7 @@ from mjx_bird.cli.common import default_of
 
 
 def add_arguments(p) -> None:
-    from mjx_bird.bench import run
+    from mjx_bird.bench.run import run
 
     def d(name):
         return default_of(run, name)
@@ -78,7 +78,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from mjx_bird import bench
+    from mjx_bird.bench.run import run as bench
 
     try:
         batches = tuple(int(b) for b in args.batches.split(","))

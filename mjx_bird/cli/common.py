@@ -104,7 +104,7 @@ def add_out_args(p, default: str | None, what: str = "output folder") -> None:
 
 
 def add_seconds_arg(p, default, help: str) -> None:
-    from mjx_bird.flight import MAX_SECONDS, MIN_SECONDS
+    from mjx_bird.runs.flight import MAX_SECONDS, MIN_SECONDS
 
     p.add_argument(
         "--seconds",
@@ -123,18 +123,18 @@ def physics(args):
     """The ``model.Physics`` of the --morphology preset's frequency (which sets the physics step;
     --frequency commands the wingbeat, ``wingbeat_frequency``) and --steps-per-degree (nothing
     compiled)."""
-    from mjx_bird import model
-    from mjx_bird.morphology import preset_flight
+    from mjx_bird import presets
+    from mjx_bird.physics import model
 
-    f = preset_flight(args.morphology).flap_frequency_hz
+    f = presets.flight(args.morphology).flap_frequency_hz
     return model.Physics(flap_frequency_hz=f, steps_per_degree=int(args.steps_per_degree))
 
 
 def frequency_range(args) -> tuple[float, float]:
     """``model.frequency_range`` (Hz) of the --morphology preset: compiles the C MuJoCo model
     only (milliseconds)."""
-    from mjx_bird import model
-    from mjx_bird.morphology import preset
+    from mjx_bird.physics import model
+    from mjx_bird.physics.morphology import preset
 
     morph = preset(args.morphology)
     return model.frequency_range(model.compile_mj(morph, physics(args))[0], morph)
@@ -143,7 +143,7 @@ def frequency_range(args) -> tuple[float, float]:
 def wingbeat_frequency(args) -> float | None:
     """--frequency (Hz, None if not given), refused (CliError, one line) outside the vehicle's
     range ``frequency_range``."""
-    from mjx_bird.morphology import preset
+    from mjx_bird.physics.morphology import preset
 
     f = getattr(args, "frequency", None)
     if f is None:
@@ -160,12 +160,13 @@ def wingbeat_frequency(args) -> float | None:
 
 
 def preset_gains(args):
-    """The guidance gains of the --morphology preset (``morphology.FLIGHT``); with
+    """The guidance gains of the --morphology preset (``presets.FLIGHT``); with
     --vary-frequency, its frequency law on (``guidance.FREQUENCY_LAW_GAIN``) over the vehicle's
     ``model.frequency_range``."""
-    from mjx_bird.cosine.guidance import FREQUENCY_LAW_GAIN, preset_gains
+    from mjx_bird import presets
+    from mjx_bird.cosine.guidance import FREQUENCY_LAW_GAIN
 
-    g = preset_gains(args.morphology)
+    g = presets.gains(args.morphology)
     if getattr(args, "vary_frequency", False):
         lo, hi = frequency_range(args)
         g = g.replace(k_f=FREQUENCY_LAW_GAIN, f_min=lo, f_max=hi)
@@ -188,7 +189,7 @@ def plan_flight(cmd: str, args, seconds: float) -> dict:
     its size and a rough wall time when it is long."""
     import sys
 
-    from mjx_bird import flight
+    from mjx_bird.runs import flight
 
     est = flight.plan(physics(args), seconds, force=bool(getattr(args, "force", False)))
     if est["wall_s"] > 120 or est["record_bytes"] > 2**28:
@@ -203,8 +204,8 @@ def plan_flight(cmd: str, args, seconds: float) -> dict:
 
 def add_model_args(p) -> None:
     """--morphology, --frequency, --steps-per-degree (defaults: ``model.Physics``)."""
-    from mjx_bird.model import Physics
-    from mjx_bird.morphology import FLIGHT, FLYING_PRESETS
+    from mjx_bird.physics.model import Physics
+    from mjx_bird.presets import FLIGHT, FLYING_PRESETS
 
     p.add_argument(
         "--morphology",
@@ -221,7 +222,7 @@ def add_model_args(p) -> None:
         help=f"wingbeat frequency, Hz, commanded from release (default: the preset's, {own}, "
         "which also sets the physics step, kept at any --frequency); allowed from 0.7 x "
         "Pennycuick's Eq. (1) frequency to a quarter of the servo bandwidth (seagull_vehicle "
-        "1.18-2.0 Hz; mjx_bird.model.frequency_range)",
+        "1.18-2.0 Hz; mjx_bird.physics.model.frequency_range)",
     )
     p.add_argument(
         "--steps-per-degree",
@@ -242,8 +243,8 @@ def add_eq5_arg(p, help: str) -> None:
 
 def build_model(args):
     """The compiled model of --morphology and --steps-per-degree (at the preset's frequency)."""
-    from mjx_bird import model
-    from mjx_bird.morphology import preset
+    from mjx_bird.physics import model
+    from mjx_bird.physics.morphology import preset
 
     return model.build(preset(args.morphology), physics(args))
 
@@ -261,7 +262,7 @@ def interrupted(e, out: str) -> KeyboardInterrupt:
 
 
 def _wind_vector(text):
-    from mjx_bird.wind import MAX_WIND
+    from mjx_bird.physics.wind import MAX_WIND
 
     parts = text.split(",")
     try:
@@ -283,7 +284,7 @@ def _gust(text):
     START ``t=30`` (a gust in time, from 30 s, penetrated at the cruise speed) or ``x=120``
     (fixed in space, starting at the plane x = 120 m, penetrated along +x; also y=, z=), and the
     direction of the gust velocity (default 0,0,1: up)."""
-    from mjx_bird.wind import GustSpec
+    from mjx_bird.physics.wind import GustSpec
 
     parts = [p.strip() for p in text.split(",")]
     if len(parts) not in (3, 6):
@@ -311,7 +312,7 @@ def _gust(text):
 
 
 def _onset(text):
-    from mjx_bird.wind import MAX_TIME
+    from mjx_bird.physics.wind import MAX_TIME
 
     try:
         v = tuple(float(p) for p in text.split(","))
@@ -326,10 +327,10 @@ def _onset(text):
 
 def add_air_args(p) -> None:
     """--wind, --gust, --turbulence, --wind-seed, --air: the air the vehicle flies in (default
-    still air). Ranges: ``mjx_bird.wind``."""
-    from mjx_bird import wind
+    still air). Ranges: ``mjx_bird.physics.wind``."""
+    from mjx_bird.physics import wind
 
-    g = p.add_argument_group("air (default still air; mjx_bird.wind)")
+    g = p.add_argument_group("air (default still air; mjx_bird.physics.wind)")
     g.add_argument(
         "--wind",
         type=_wind_vector,
@@ -393,7 +394,7 @@ def air_spec(args, altitude: float):
     """The ``wind.AirSpec`` of the air options (None: still air); ValueError (exit 2) on a bad
     file or value. ``altitude`` (m): where the turbulence scales are taken."""
 
-    from mjx_bird.wind import AirSpec, TurbulenceSpec
+    from mjx_bird.physics.wind import AirSpec, TurbulenceSpec
 
     flags = [f for f in ("wind", "gust", "turbulence", "wind_onset") if getattr(args, f, None)]
     if getattr(args, "air", None):

@@ -24,7 +24,7 @@ from mjx_bird.cli.common import (
 
 
 def add_arguments(p) -> None:
-    from mjx_bird import flight
+    from mjx_bird.runs import flight
 
     add_model_args(p)
     add_frequency_law_arg(p)
@@ -57,9 +57,10 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from mjx_bird import flight, sim
-    from mjx_bird.morphology import preset
-    from mjx_bird.runfolder import RunFolder
+    from mjx_bird.io.runfolder import RunFolder
+    from mjx_bird.physics import sim
+    from mjx_bird.physics.morphology import preset
+    from mjx_bird.runs import flight
 
     if args.gait != "continuous" and args.eq5 != "range":
         raise ValueError(f"--gait {args.gait} flies with --eq5 range only")

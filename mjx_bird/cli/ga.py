@@ -7,7 +7,7 @@ at the first wingbeat start, and wants the recorded mass centre after every degr
 ``--waypoints FILE`` (one position per degree); otherwise the open-loop cosine generator
 (``--delta``) flown from the start state. The search is the receding-horizon GA by default
 (``ga.SearchConfig``); ``--literal`` runs Algorithm 5.1 as printed. The files written are listed
-in ``mjx_bird.ga_runs``; ``--resume DIR`` continues a killed run and ends as the uninterrupted run
+in ``mjx_bird.runs.ga_runs``; ``--resume DIR`` continues a killed run and ends as the uninterrupted run
 would. A folder holding another GA run is refused unless ``--resume`` or ``--overwrite``.
 """
 
@@ -18,11 +18,11 @@ import json
 import math
 import os
 
-from mjx_bird import writers
 from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS
 from mjx_bird.ga.config import ALIASES, SearchConfig, canonical_optimizer
 from mjx_bird.ga.evaluate import SCORES
 from mjx_bird.ga.reference import ALIGNMENTS
+from mjx_bird.io import writers
 
 _TRACE = SearchConfig()
 #: Defaults of the settings (None on the command line = not given, so --resume can tell).
@@ -211,7 +211,7 @@ def _check_out(out: str, overwrite: bool) -> None:
     folder; ``--resume`` is the way to continue one."""
     if os.path.exists(out) and not os.path.isdir(out):
         raise ValueError(f"--out {out} exists and is not a folder")
-    from mjx_bird.ga_runs import OUTPUTS
+    from mjx_bird.runs.ga_runs import OUTPUTS
 
     found = [f for f in OUTPUTS if os.path.exists(os.path.join(out, f))]
     if found and not overwrite:
@@ -342,9 +342,10 @@ def run(args) -> int:
     ``sim.SimulationDiverged`` (3): ``mjx_bird.cli`` reports them."""
     import numpy as np
 
-    from mjx_bird import ga_runs, model
     from mjx_bird.cosine.generator import CosineParams
     from mjx_bird.ga import checkpoint, search
+    from mjx_bird.physics import model
+    from mjx_bird.runs import ga_runs
 
     settings, out, resume = resolve_settings(args)
     bird = model.build().bird

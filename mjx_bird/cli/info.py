@@ -13,16 +13,16 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from mjx_bird import model
-    from mjx_bird.morphology import FLIES, FLIGHT
+    from mjx_bird.physics import model
+    from mjx_bird.presets import FLIGHT
 
     f = wingbeat_frequency(args)
     c = build_model(args)
     d = model.describe(c)
     d["wingbeat_frequency_hz"] = d["flap_frequency_hz"] if f is None else f
     d["presets"] = {
-        name: {"flies": flies, "flap_frequency_hz": FLIGHT[name].flap_frequency_hz, "note": note}
-        for name, (flies, note) in FLIES.items()
+        name: {"flies": f.flies, "flap_frequency_hz": f.flap_frequency_hz, "note": f.note}
+        for name, f in FLIGHT.items()
     }
     if args.json:
         print(json.dumps(d, indent=2))

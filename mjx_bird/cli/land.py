@@ -10,7 +10,7 @@ from mjx_bird.cli.common import CliError, add_air_args, add_out_args, air_spec, 
 
 
 def add_arguments(p) -> None:
-    from mjx_bird import landing
+    from mjx_bird.runs import landing
 
     p.add_argument(
         "--target",
@@ -38,7 +38,7 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--plan",
         metavar="FILE.json",
-        help="landing plan fields over the default landing plan (mjx_bird.landing.PLAN), a "
+        help="landing plan fields over the default landing plan (mjx_bird.runs.landing.PLAN), a "
         "JSON object of mjx_bird.cosine.landing.LandingPlan fields (finite numbers; not "
         "target, cruise_z, release_z); a plan that names every field flies as it is, e.g. "
         "docs/results/landing/plan_straight.json (the straight approach)",
@@ -49,9 +49,10 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from mjx_bird import landing, model
-    from mjx_bird.morphology import seagull_vehicle
-    from mjx_bird.runfolder import RunFolder
+    from mjx_bird.io.runfolder import RunFolder
+    from mjx_bird.physics import model
+    from mjx_bird.physics.morphology import seagull_vehicle
+    from mjx_bird.runs import landing
 
     morph = seagull_vehicle()
     cruise_z = morph.perch_height if args.cruise_z is None else args.cruise_z
@@ -84,7 +85,7 @@ def run(args) -> int:
 
 def _plan(path: str) -> dict:
     """The checked plan overrides of a plan file (CliError or FileNotFoundError: exit 2)."""
-    from mjx_bird import landing
+    from mjx_bird.runs import landing
 
     d = read_json(path, "plan")
     try:

@@ -15,12 +15,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mjx_bird import writers
 from mjx_bird.cli.common import add_out_args, default_of, finite, positive, seed_arg
 from mjx_bird.grad.baselines import CMAConfig
 from mjx_bird.grad.guidance_tuning import TuneConfig
 from mjx_bird.grad.loss import REMAT_MODES, Problem
 from mjx_bird.grad.optimize import OPTIMIZERS, OptimizeConfig
+from mjx_bird.io import writers
 
 SUMMARY_NOTES = {
     "evaluation": "one evaluation = one vehicle advanced one degree; a gradient step "
@@ -277,7 +277,7 @@ class _Run:
     """One ``mjx-bird optimize``: its summary.json, rewritten after every stage."""
 
     def __init__(self, args, bird, cfg, folder):
-        from mjx_bird import runinfo
+        from mjx_bird.io import runinfo
 
         self.args, self.bird, self.cfg, self.out = args, bird, cfg, args.out
         self.folder, self.t0 = folder, time.time() - 1.0  # mtime resolution
@@ -298,9 +298,9 @@ class _Run:
         self.folder.finish(self.summary)
 
     def write_results(self, results, desired) -> list[dict]:
-        from mjx_bird import plots
         from mjx_bird.grad.loss import cosine_genes
         from mjx_bird.grad.optimize import describe, table_rows
+        from mjx_bird.viz import plots
 
         problem, s = self.cfg["problem"], self.summary
         title = (
@@ -395,7 +395,6 @@ class _Run:
             )
 
     def guidance(self) -> None:
-        from mjx_bird import paths
         from mjx_bird.grad.guidance_tuning import tune_guidance
 
         _log("guidance tuning")
@@ -410,7 +409,7 @@ class _Run:
         g["tuned_gains"] = {k: float(v) for k, v in tuned["gains"].__dict__.items()}
         g["tuned_follower"] = {k: float(v) for k, v in tuned["follower"].__dict__.items()}
         self.summary["guidance"] = g
-        paths.save_csv(os.path.join(self.out, "tuning_path.csv"), tuned["points"])
+        writers.write_path_csv(os.path.join(self.out, "tuning_path.csv"), tuned["points"])
         self.save()
         _log(
             f"  {tuned['before']} -> {tuned['after']}; loss {tuned['loss_before_m2']:.4g}"
@@ -420,7 +419,7 @@ class _Run:
             self.tracking(tuned)
 
     def tracking(self, tuned: dict) -> None:
-        from mjx_bird.tracking import tracking_before_after
+        from mjx_bird.runs.tracking import tracking_before_after
 
         rows = tracking_before_after(self.bird, tuned)
         self.summary["guidance"]["tracking"] = rows
@@ -439,8 +438,8 @@ class _Run:
 
 
 def run(args) -> int:
-    from mjx_bird import model
-    from mjx_bird.runfolder import RunFolder
+    from mjx_bird.io.runfolder import RunFolder
+    from mjx_bird.physics import model
 
     cfg = settings(args)
     folder = RunFolder(args.out, "optimize", overwrite=args.overwrite)

@@ -13,7 +13,7 @@ MAX_PIXELS = 4096
 
 
 def add_arguments(p) -> None:
-    from mjx_bird.render import render_all
+    from mjx_bird.viz.render import render_all
 
     p.add_argument("--record", required=True, help="record.npz (or its folder, with model.xml)")
     add_out_args(p, None, "output folder (default: <record folder>/render)")
@@ -87,8 +87,8 @@ def _window(rec: dict, start, duration) -> dict:
 def _desired_path(args, rdir: str):
     """The path to draw: --path, or path.csv beside the record if its run wrote it (a path.csv
     left by another run in a reused folder is not this flight's)."""
-    from mjx_bird import paths
-    from mjx_bird.runfolder import read_manifest
+    from mjx_bird.cosine import paths
+    from mjx_bird.io.runfolder import read_manifest
 
     if args.path:
         return paths.load_csv(args.path)
@@ -102,8 +102,9 @@ def _desired_path(args, rdir: str):
 
 
 def run(args) -> int:
-    from mjx_bird import plots, record, render
-    from mjx_bird.runfolder import RunFolder
+    from mjx_bird.io import record
+    from mjx_bird.io.runfolder import RunFolder
+    from mjx_bird.viz import plots, render
 
     rec, mj = record.load_record(args.record)
     rdir = args.record if os.path.isdir(args.record) else os.path.dirname(args.record)

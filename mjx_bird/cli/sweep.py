@@ -29,8 +29,9 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from mjx_bird import parallel, sweep
     from mjx_bird.cli.common import CliError
+    from mjx_bird.runtime import parallel
+    from mjx_bird.studies import sweep
 
     if not args.out:
         raise CliError("--out is required")

@@ -7,7 +7,7 @@ import json
 import os
 import sys
 
-from mjx_bird import paths
+from mjx_bird import presets
 from mjx_bird.cli.common import (
     CliError,
     add_air_args,
@@ -24,6 +24,7 @@ from mjx_bird.cli.common import (
     preset_gains,
     wingbeat_frequency,
 )
+from mjx_bird.cosine import paths
 
 #: the longest future --horizon allows, wingbeats
 MAX_HORIZON = 6
@@ -54,7 +55,7 @@ def add_arguments(p) -> None:
         choices=("auto", "cascade", "predictive"),
         default="auto",
         help="cascade: the guidance law alone; predictive: the cascade adjusted every "
-        "wingbeat by a CMA-ES search over simulated futures (mjx_bird.planner; 1.2-3.2 s of "
+        "wingbeat by a CMA-ES search over simulated futures (mjx_bird.cosine.planner; 1.2-3.2 s of "
         "wall time per simulated second on 2 cores: docs/results/planner); auto (default): "
         "predictive in turbulence, where it flew every light-turbulence case of the paper's "
         "paths, cascade elsewhere",
@@ -82,7 +83,7 @@ def add_arguments(p) -> None:
         help="the preset's rough-air setting (seagull_vehicle: 2 Hz, about 10 m/s, with its "
         "gains, and for the predictive guidance its planner's horizon, speed floor and rate "
         "penalty; "
-        "morphology.RoughAir): auto (default) flies it in turbulence only, on always, off "
+        "presets.RoughAir): auto (default) flies it in turbulence only, on always, off "
         "never; --frequency still sets the frequency",
     )
     p.add_argument("--no-plot", action="store_true", help="skip the 3D plot")
@@ -91,9 +92,10 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from mjx_bird import sim, tracking
-    from mjx_bird.morphology import preset
-    from mjx_bird.runfolder import RunFolder
+    from mjx_bird.io.runfolder import RunFolder
+    from mjx_bird.physics import sim
+    from mjx_bird.physics.morphology import preset
+    from mjx_bird.runs import tracking
 
     perch = preset(args.morphology).perch_height
     name, pts = paths.get_path(args.path, perch)
@@ -103,7 +105,7 @@ def run(args) -> int:
     frequency = wingbeat_frequency(args)
     gains, fgains = preset_gains(args), None
     rough = args.rough_air == "on" or (args.rough_air == "auto" and tracking.is_rough(air))
-    setting = tracking.rough_air(args.morphology, gains) if rough else None
+    setting = presets.rough_air(args.morphology, gains) if rough else None
     if args.rough_air == "on" and setting is None:
         raise CliError(
             f"--rough-air on: {args.morphology} has no rough-air setting (use --rough-air off)"
@@ -125,9 +127,9 @@ def run(args) -> int:
     if chosen and guidance != "predictive":
         raise CliError(f"{' and '.join(chosen)}: only with --guidance predictive")
     if setting is not None and guidance == "predictive":
-        planner_config = tracking.rough_planner(args.morphology)
+        planner_config = presets.rough_planner(args.morphology)
     if chosen:
-        from mjx_bird.planner import PlannerConfig
+        from mjx_bird.cosine.planner import PlannerConfig
 
         planner_config = dataclasses.replace(
             planner_config or PlannerConfig(), **dict(chosen.values())
@@ -163,7 +165,7 @@ def run(args) -> int:
     summary["rough_air"] = setting is not None
     tracking.write_track_outputs(folder, c.bird, pts, rec, m, summary, finish=False)
     if not args.no_plot:
-        from mjx_bird import plots  # matplotlib: after the flight, not before its first step
+        from mjx_bird.viz import plots  # matplotlib: after the flight, not before its first step
 
         plot = plots.path_3d(
             pts,

@@ -16,8 +16,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import pytree
 from mjx_bird.cosine import guidance as G
+from mjx_bird.physics import pytree
 
 
 @pytree.dataclass

@@ -31,9 +31,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import pytree
-from mjx_bird.constants import JOINT_NAMES, JOINT_SHAPE
 from mjx_bird.cosine.generator import _GROUP
+from mjx_bird.physics import pytree
+from mjx_bird.physics.constants import JOINT_NAMES, JOINT_SHAPE
 
 GAITS = ("continuous", "vortex_ring")
 DEG = math.pi / 180.0

@@ -23,8 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import pytree
-from mjx_bird.constants import JOINT_SHAPE, NJOINT
+from mjx_bird.physics import pytree
+from mjx_bird.physics.constants import JOINT_SHAPE, NJOINT
 
 EQ5_VARIANTS = ("range", "printed")
 _IS_SIN = np.array([s == "sin" for s in JOINT_SHAPE])

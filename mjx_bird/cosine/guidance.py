@@ -42,7 +42,7 @@ Structure (cascaded loops, all gains in ``GuidanceGains``):
             trim and floor of Delta blended alike. Without one (the default) the continuous gait.
 
 Gains were set by hand on the default vehicle (``scripts`` in docs/design.md), and can be tuned
-by gradients (``mjx_bird.grad``); other presets fly with their own (``preset_gains``). Pure
+by gradients (``mjx_bird.grad``); other presets fly with their own (``presets.gains``). Pure
 functions; the controller state is a pytree.
 """
 
@@ -55,13 +55,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import pytree
 from mjx_bird.cosine import gaits
-from mjx_bird.cosine.frequency import rate_scale
+from mjx_bird.cosine.frequency import constant_frequency, rate_scale, with_frequency
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
-from mjx_bird.frames import euler_rpy, wrap_angle
-from mjx_bird.morphology import preset_flight
-from mjx_bird.wind import velocity as air_velocity
+from mjx_bird.physics import pytree
+from mjx_bird.physics.frames import euler_rpy, wrap_angle
+from mjx_bird.physics.wind import velocity as air_velocity
 
 DEG = math.pi / 180.0
 #: rad: the largest pitch reference the sensed vertical air takes off (``GuidanceGains.k_wz``)
@@ -157,12 +156,6 @@ def batched_gains(cls, rows: list[dict]):
             for f in dataclasses.fields(cls)
         }
     )
-
-
-def preset_gains(name: str) -> GuidanceGains:
-    """The gains morphology preset ``name`` flies with: the defaults above (set on the default
-    vehicle) with the preset's own (``morphology.FLIGHT``)."""
-    return GuidanceGains(**dict(preset_flight(name).gains))
 
 
 @pytree.dataclass
@@ -489,3 +482,15 @@ def hold_reference(z: float, psi: float = 0.0):
         return ref, rstate
 
     return ref_fn
+
+
+def frequency_controller(bird, ctrl, gains: GuidanceGains, frequency: float | None):
+    """The guidance controller ``ctrl`` flown from the wingbeat frequency ``frequency`` (Hz):
+    held there (``cosine.frequency``) unless the gains vary it (``guidance.varies_frequency``).
+    Returns (controller, frequency), the frequency None where it is the physics' own and the
+    gains keep it (today's controller, unchanged)."""
+    if frequency is not None and float(frequency) == bird.physics.flap_frequency_hz:
+        frequency = None
+    if frequency is not None and not varies_frequency(gains):
+        ctrl = with_frequency(ctrl, constant_frequency(frequency))
+    return ctrl, frequency

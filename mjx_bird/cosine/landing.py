@@ -38,10 +38,10 @@ import math
 import jax
 import jax.numpy as jnp
 
-from mjx_bird import pytree
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine.frequency import rate_scale
 from mjx_bird.cosine.generator import cosine_targets
+from mjx_bird.physics import pytree
 
 DEG = math.pi / 180.0
 
@@ -282,7 +282,7 @@ def controller(
 
     ``cruise`` (None: ``gains``) are the cruise phase's gains and ``cruise_frequency`` (Hz; None:
     the physics' own) its wingbeat frequency: a cruise at another setting (the rough-air one,
-    ``tracking.rough_air``) before an approach at the physics' frequency and ``gains``. With a
+    ``presets.rough_air``) before an approach at the physics' frequency and ``gains``. With a
     cruise frequency the controller commands the frequency (``sim.step``'s ``freq_cmd``): that
     one in the cruise, the physics' own from the approach on, each from the next wingbeat."""
 

@@ -14,7 +14,7 @@
 - ``checkpoint``: the search's atomic checkpoints and their fingerprint.
 
 Floor 2 of the house (controllers and optimisers): imports the physics core only; may be
-imported by the runs-and-reports floor (``mjx_bird.ga_runs``: files, summaries, the comparison)
+imported by the runs-and-reports floor (``mjx_bird.runs.ga_runs``: files, summaries, the comparison)
 and the command line (``mjx_bird.cli.ga``).
 """
 

@@ -44,7 +44,7 @@ from evosax.core.fitness_shaping import identity_fitness_shaping_fn
 from evosax.types import Fitness, Population, Solution
 from flax import struct
 
-from mjx_bird.constants import GENE_JOINTS, NGENE, NJOINT
+from mjx_bird.physics.constants import GENE_JOINTS, NGENE, NJOINT
 
 #: Mutation steps of ``PaperGA``: the paper's fixed step, or one self-adapted per individual.
 STEP_ADAPTATIONS = ("fixed", "self_adaptive")

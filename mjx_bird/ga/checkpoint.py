@@ -20,8 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import sim
 from mjx_bird.ga.config import SearchConfig
+from mjx_bird.physics import sim
 
 CHECKPOINT_VERSION = 2
 

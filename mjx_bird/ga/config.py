@@ -12,9 +12,9 @@ import dataclasses
 
 from evosax.algorithms import algorithms as EVOSAX_ALGORITHMS
 
-from mjx_bird import parallel
 from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS, n_genes
 from mjx_bird.ga.evaluate import SCORES
+from mjx_bird.runtime import parallel
 
 #: Short names kept for evosax's algorithms that the command line has always offered.
 ALIASES = {"simple_ga": "SimpleGA", "cma_es": "CMA_ES", "de": "DifferentialEvolution"}

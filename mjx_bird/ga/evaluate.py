@@ -28,9 +28,9 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from mjx_bird import sim
 from mjx_bird.cosine.generator import CosineParams, cosine_controller, joint_targets
 from mjx_bird.ga.algorithm import genes_to_amplitudes
+from mjx_bird.physics import sim
 
 #: How a horizon is scored: the mean error over its degrees, or the error at its end.
 SCORES = ("sum", "end")

@@ -14,7 +14,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from mjx_bird import sim
+from mjx_bird.physics import sim
 
 #: MjModel fields that must agree for a record to be of this vehicle (sizes, inertia, joints,
 #: actuators, timestep).

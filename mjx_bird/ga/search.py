@@ -56,8 +56,6 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from mjx_bird import parallel, sim
-from mjx_bird.executables import compiled
 from mjx_bird.ga import checkpoint as ckpt
 from mjx_bird.ga.config import SearchConfig
 from mjx_bird.ga.evaluate import (
@@ -75,6 +73,9 @@ from mjx_bird.ga.optimizers import (
     population_based,
 )
 from mjx_bird.ga.result import SearchResult, empty_result, resume_into
+from mjx_bird.physics import sim
+from mjx_bird.runtime import parallel
+from mjx_bird.runtime.executables import compiled
 
 # ---------------------------------------------------------------------------------------------
 # Jitted pieces: initialisation, one generation, one degree

@@ -14,11 +14,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import sim
-from mjx_bird.constants import NGENE
-from mjx_bird.executables import jit_compile
 from mjx_bird.grad.loss import Problem, decode, reference, start_state, wingbeat_loss
 from mjx_bird.grad.optimize import OptimizeConfig, Result, Trace, optimize
+from mjx_bird.physics import sim
+from mjx_bird.physics.constants import NGENE
+from mjx_bird.runtime.executables import jit_compile
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,9 +18,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from mjx_bird import sim
 from mjx_bird.cosine.follower import FollowerGains, path_follower
-from mjx_bird.executables import jit_compile
+from mjx_bird.physics import sim
+from mjx_bird.runtime.executables import jit_compile
 
 #: Gains tuned by default: heading -> bank, roll, sideslip (cosine.guidance) and the pure-pursuit
 #: look-ahead (FollowerGains). All positive, tuned in log space: g = g0 exp(w).
@@ -208,7 +208,7 @@ def tune_guidance(
     the full loss at w = 0, eps = 0.05), wall times, the path and the start state's figures.
     """
     from mjx_bird.cosine import guidance as G
-    from mjx_bird.frames import euler_rpy
+    from mjx_bird.physics.frames import euler_rpy
 
     config.validate()
     gains = gains or G.GuidanceGains()

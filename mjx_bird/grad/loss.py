@@ -32,8 +32,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird import sim
 from mjx_bird.cosine.generator import CosineParams, amplitudes, joint_targets
+from mjx_bird.physics import sim
 
 #: Rematerialisation of the rollout in the backward pass (see the module docstring).
 REMAT_MODES = ("none", "step", "nested")
@@ -220,8 +220,8 @@ def reference(bird, state: sim.State, problem: Problem, n_degrees: int | None = 
     """The cosine reference (``ga.cosine_reference``, jitted): desired positions (n, 3) m.
 
     Returns (positions as NumPy, run seconds, compile seconds)."""
-    from mjx_bird.executables import compiled
     from mjx_bird.ga import search
+    from mjx_bird.runtime.executables import compiled
 
     n = problem.n_degrees if n_degrees is None else n_degrees
     params = problem.cosine_params()

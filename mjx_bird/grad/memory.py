@@ -16,10 +16,10 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 
-from mjx_bird import sim
-from mjx_bird.constants import NGENE
-from mjx_bird.executables import jit_compile
 from mjx_bird.grad.loss import REMAT_MODES, Problem, reference, start_state, wingbeat_loss
+from mjx_bird.physics import sim
+from mjx_bird.physics.constants import NGENE
+from mjx_bird.runtime.executables import jit_compile
 
 
 def residual_bytes(
@@ -66,7 +66,7 @@ def measure_memory(wingbeats: int, remat: str, segment_degrees: int = 30) -> dic
     """In this process: compile value-and-gradient of the loss over ``wingbeats`` wingbeats,
     then measure the peak RSS of one evaluation (VmHWM reset after compilation) and XLA's
     compiled memory analysis. Meant to run in a fresh subprocess (``memory_report``)."""
-    from mjx_bird import model
+    from mjx_bird.physics import model
 
     bird = model.build().bird
     problem = Problem(wingbeats=wingbeats)

@@ -17,10 +17,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from mjx_bird import sim
-from mjx_bird.constants import NGENE
-from mjx_bird.executables import compiled
 from mjx_bird.grad.loss import REMAT_MODES, decode, wingbeat_loss
+from mjx_bird.physics import sim
+from mjx_bird.physics.constants import NGENE
+from mjx_bird.runtime.executables import compiled
 
 OPTIMIZERS = ("adam", "adamw", "sgd", "lbfgs")
 

@@ -1,0 +1,144 @@
+"""Flight records: ``record.npz`` + ``model.xml``, replayable in C MuJoCo.
+
+``record.npz`` holds, for every physics step k: ``time[k]`` (s), the state the step started from
+``qpos[k]``, ``qvel[k]`` (the state its aerodynamics were computed from), the ``ctrl[k]`` (N m) and
+``xfrc_applied[k]`` (nbody x 6, N and N m) applied during it, plus ``q_d[k]`` (rad), ``theta[k]``
+(rad) and ``com[k]`` (m, the mass centre of that state); a flight in moving air (``wind.Air``)
+also holds ``air_velocity[k]`` (9 x 3, m/s), the air velocity at each surface centre that step's
+aerodynamics met (a record without it was flown in still air); a flight whose wingbeat frequency was
+commanded (``cosine.frequency``) holds ``freq[k]`` (Hz), the frequency of step k's wingbeat (a record
+without it flapped at ``Physics.flap_frequency_hz``); a flight with contact (``Physics.contact``)
+holds ``contact_force[k]`` (N) and ``contact_dist[k]`` (m) of its state. ``model.xml`` is the
+exact MJCF used.
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+
+import mujoco
+import numpy as np
+
+from mjx_bird.io.writers import write_npz, write_text
+from mjx_bird.physics.constants import NSURFACE
+
+RECORD_KEYS = (
+    "time",
+    "qpos",
+    "qvel",
+    "ctrl",
+    "xfrc_applied",
+    "q_d",
+    "theta",
+    "com",
+    "air_velocity",
+    "freq",
+    "contact_force",
+    "contact_dist",
+)
+
+
+def save_record(out_dir: str, recs: dict, xml: str, extra: dict | None = None) -> str:
+    """Write ``out_dir/record.npz`` and ``out_dir/model.xml``; returns the npz path."""
+    os.makedirs(out_dir, exist_ok=True)
+    arrays = {k: np.asarray(recs[k]) for k in RECORD_KEYS if k in recs}
+    if extra:
+        arrays.update({k: np.asarray(v) for k, v in extra.items()})
+    path = write_npz(os.path.join(out_dir, "record.npz"), arrays)
+    write_text(os.path.join(out_dir, "model.xml"), xml)
+    return path
+
+
+def read_record(path: str) -> tuple[dict, str, str]:
+    """The arrays of ``record.npz`` (a file or its folder), its path and the path of the
+    ``model.xml`` beside it; raises FileNotFoundError naming what is missing."""
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        path = os.path.join(path, "record.npz")
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"no flight record at {path!r} (expected record.npz)")
+    xml_path = os.path.join(os.path.dirname(path), "model.xml")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if not hasattr(z, "files"):
+                raise ValueError("a single array, not an .npz archive")
+            rec = {k: z[k] for k in z.files}
+    except (ValueError, EOFError, OSError, zipfile.BadZipFile, KeyError) as e:
+        if isinstance(e, (IsADirectoryError, PermissionError)):
+            raise
+        what = " ".join(str(e).split()) or type(e).__name__
+        raise ValueError(
+            f"{path}: not a readable flight record (empty or truncated?): {what}"
+        ) from None
+    if not os.path.exists(xml_path):
+        raise FileNotFoundError(f"{xml_path} missing: a record needs the model it was flown with")
+    return rec, path, xml_path
+
+
+def load_record(path: str) -> tuple[dict, mujoco.MjModel]:
+    """Load ``record.npz`` (a file or its folder) and the ``model.xml`` beside it."""
+    rec, path, xml_path = read_record(path)
+    missing = [k for k in ("time", "qpos", "qvel", "ctrl", "xfrc_applied") if k not in rec]
+    if missing:
+        raise ValueError(f"{path}: record lacks {missing}")
+    mj = mujoco.MjModel.from_xml_path(xml_path)
+    check_record(rec, mj, path)
+    return rec, mj
+
+
+def check_record(rec: dict, mj: mujoco.MjModel, source: str = "record") -> None:
+    """Raise ValueError unless ``rec`` is a flight of model ``mj``: numeric arrays, one row per
+    step (at least 2), the model's qpos/qvel sizes, increasing time, finite states."""
+    t = rec["time"]
+    if t.ndim != 1 or len(t) < 2 or not np.issubdtype(t.dtype, np.number):
+        raise ValueError(f"{source}: 'time' must be a numeric 1-D array of >= 2 steps")
+    sizes = {"qpos": mj.nq, "qvel": mj.nv, "ctrl": mj.nu}
+    for k in ("qpos", "qvel", "ctrl"):
+        a = rec[k]
+        if not np.issubdtype(a.dtype, np.number) or a.shape != (len(t), sizes[k]):
+            raise ValueError(
+                f"{source}: {k!r} has shape {a.shape}, expected ({len(t)}, {sizes[k]}) "
+                f"for model.xml"
+            )
+    if "air_velocity" in rec:
+        a = rec["air_velocity"]
+        if not np.issubdtype(a.dtype, np.number) or a.shape != (len(t), NSURFACE, 3):
+            raise ValueError(
+                f"{source}: 'air_velocity' has shape {a.shape}, expected ({len(t)}, {NSURFACE}, 3)"
+            )
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError(f"{source}: 'time' is not finite and increasing")
+    for k in ("qpos", "qvel"):
+        bad = np.argwhere(~np.isfinite(rec[k]).all(axis=1))
+        if len(bad):
+            k0 = int(bad[0][0])
+            raise ValueError(
+                f"{source}: {k} is not finite from step {k0} (t = {t[k0]:.3f} s): the flight "
+                "diverged there; nothing to draw after it"
+            )
+
+
+def replay_c(mj: mujoco.MjModel, rec: dict, start: int = 0, n: int = 100) -> dict:
+    """Replay steps [start, start + n) in C MuJoCo from the recorded state at ``start``.
+
+    Sets ctrl and xfrc_applied as recorded and calls ``mj_step``; returns the C trajectory
+    (qpos, qvel after each step) beside the recorded states it should match.
+    """
+    d = mujoco.MjData(mj)
+    d.qpos[:] = rec["qpos"][start]
+    d.qvel[:] = rec["qvel"][start]
+    d.time = float(rec["time"][start])
+    qpos, qvel = [], []
+    for k in range(start, start + n):
+        d.ctrl[:] = rec["ctrl"][k]
+        d.xfrc_applied[:] = rec["xfrc_applied"][k]
+        mujoco.mj_step(mj, d)
+        qpos.append(d.qpos.copy())
+        qvel.append(d.qvel.copy())
+    return {
+        "qpos": np.array(qpos),
+        "qvel": np.array(qvel),
+        "qpos_rec": rec["qpos"][start + 1 : start + n + 1],
+        "qvel_rec": rec["qvel"][start + 1 : start + n + 1],
+    }

@@ -1,0 +1,458 @@
+"""Runs and reports of the GA (floor 3): the problem of a run, its files, its summary, and the
+GA-vs-cosine comparison table.
+
+A run's desired positions are, in order of preference: a recorded cosine flight
+(``reference``: ``record.npz`` of ``mjx-bird fly`` or ``track``, the paper's Fig. 18 reference;
+the GA starts from the recorded state at the first degree boundary at or after a start time),
+waypoints (one per degree), or the open-loop cosine generator flown from the start state.
+
+A run folder holds ``record.npz`` and ``model.xml`` (the committed flight, the format of
+``mjx-bird fly``, on the reference's clock), ``per_degree.csv``, ``trajectory.csv`` and
+``trajectory.png`` (the GA beside the reference), ``summary.json`` (costs of both methods in
+evaluations and simulated degrees, wall times, ratios, errors) and the search's
+``settings.json`` / ``checkpoint.npz``. The comparison (``write_comparison``) reads run folders:
+the cosine generator reproduces its own flight exactly at 360 evaluations (= 360 simulated
+degrees) per wingbeat; the GA/cosine cost ratio at equal accuracy is that of the cheapest GA run
+whose error stays within a bound at every degree.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+
+import jax
+import numpy as np
+
+from mjx_bird.cosine.generator import CosineParams
+from mjx_bird.ga import reference as ga_reference
+from mjx_bird.ga.search import reference as cosine_flight
+from mjx_bird.io import writers
+from mjx_bird.io.record import load_record, save_record
+from mjx_bird.io.runfolder import KNOWN_OUTPUTS
+from mjx_bird.io.runinfo import package_versions
+from mjx_bird.physics import sim
+from mjx_bird.runtime import timeline
+from mjx_bird.runtime.executables import compiled
+from mjx_bird.viz import plots
+
+#: The paper's figures (Sec. 5.3): GA 100 individuals x 1000 generations x 360 degrees.
+PAPER_POPULATION, PAPER_GENERATIONS = 100, 1000
+PAPER_GA_EVALUATIONS = PAPER_POPULATION * PAPER_GENERATIONS * 360  # 3.6e7
+PAPER_COSINE_EVALUATIONS = 360
+PAPER_RATIO = PAPER_GA_EVALUATIONS / PAPER_COSINE_EVALUATIONS  # 1e5
+
+#: Every file a GA run folder may hold.
+OUTPUTS = KNOWN_OUTPUTS["ga"]
+
+
+def clear_run(out: str) -> list[str]:
+    """Remove the files a GA run writes (``OUTPUTS``) from ``out``; returns those removed."""
+    gone = []
+    for f in OUTPUTS:
+        path = os.path.join(out, f)
+        if os.path.isfile(path):
+            os.remove(path)
+            gone.append(path)
+    return gone
+
+
+def load_waypoints(path: str) -> np.ndarray:
+    """(n, 3) desired positions, m, from a .npy or a .csv (x, y, z columns; a header is skipped)."""
+    if path.endswith(".npy"):
+        w = np.load(path)
+    else:
+        try:
+            w = np.loadtxt(path, delimiter=",", ndmin=2)
+        except ValueError:
+            w = np.loadtxt(path, delimiter=",", ndmin=2, skiprows=1)
+    w = np.asarray(w, np.float32)
+    if w.ndim != 2 or w.shape[1] != 3 or len(w) == 0:
+        raise ValueError(f"--waypoints {path}: need an (n, 3) array of x, y, z in m, got {w.shape}")
+    return w
+
+
+def start_state(bird, start: str | None = None, start_speed: float = 7.0):
+    """The start state: an npz with qpos, qvel (and theta), else the perch pose moving forward
+    at ``start_speed`` (m/s)."""
+    if start:
+        try:
+            with np.load(start, allow_pickle=False) as z:
+                theta = float(z["theta"]) if "theta" in z.files else 0.0
+                qpos, qvel = z["qpos"], z["qvel"]
+        except (OSError, ValueError, KeyError) as e:
+            raise ValueError(f"--start {start}: not an npz with qpos, qvel ({e})") from None
+        if qpos.shape != (bird.mx.nq,) or qvel.shape != (bird.mx.nv,):
+            raise ValueError(
+                f"--start {start}: qpos {qpos.shape} / qvel {qvel.shape}, need "
+                f"({bird.mx.nq},) / ({bird.mx.nv},)"
+            )
+        return sim.init(bird, qpos=qpos, qvel=qvel, theta=theta)
+    qvel = np.zeros(bird.mx.nv)
+    qvel[0] = start_speed
+    return sim.init(bird, qvel=qvel)
+
+
+@dataclasses.dataclass
+class Problem:
+    """What the search gets (start, desired) and what it is compared with afterwards."""
+
+    start: object  # sim.State
+    desired: np.ndarray  # (m >= n, 3) m
+    n_degrees: int
+    ref_pos: np.ndarray  # (n, 3) m, the reference flight after each degree
+    ref_times: np.ndarray  # (n,) s
+    source: str  # what the reference is
+
+
+def build_problem(
+    bird,
+    wingbeats: int,
+    reference: str | None = None,
+    start_time: float | None = None,
+    align: str = "degree",
+    waypoints: str | None = None,
+    start: str | None = None,
+    start_speed: float = 7.0,
+) -> Problem:
+    """The start state and desired positions of a run (see the module docstring); without a
+    reference or waypoints ``desired`` is None until ``cosine_cost`` flies the cosine."""
+    n = 360 * wingbeats
+    if reference:
+        rec, mj = load_record(reference)
+        t0 = float(rec["time"][0]) if start_time is None else start_time
+        ref = ga_reference.from_record(bird, rec, mj, t0, n, source=reference, align=align)
+        t_start = float(ref.start.data.time)
+        return Problem(
+            ref.start,
+            ref.desired,
+            n,
+            ref.desired[:n],
+            ref.times[:n],
+            f"recorded flight {reference} from t = {t_start:.4f} s",
+        )
+    s = start_state(bird, start, start_speed)
+    if waypoints:
+        w = load_waypoints(waypoints)
+        return Problem(s, w, len(w), w, np.full(len(w), np.nan), f"waypoints {waypoints}")
+    return Problem(s, None, n, None, None, "open-loop cosine generator")
+
+
+def cosine_cost(bird, problem: Problem, params: CosineParams) -> dict:
+    """The cosine generator flown from the run's start over its degrees, timed apart from its
+    compilation: its cost (1 evaluation = 1 simulated degree per degree), and the desired
+    positions of a run without a reference or waypoints (``SimulationDiverged`` if it fails)."""
+    fn, compile_s = compiled(
+        cosine_flight, {"n_degrees": problem.n_degrees}, bird, problem.start, params
+    )
+    timeline.note_once("first step starts")
+    t0 = time.perf_counter()
+    ref = jax.block_until_ready(fn(bird, problem.start, params))
+    run_s = time.perf_counter() - t0
+    if problem.desired is None:
+        sim.check(ref.final, "the cosine reference")
+        problem.desired = problem.ref_pos = np.asarray(ref.positions)
+        problem.ref_times = np.asarray(ref.times)
+    return {"evaluations": int(ref.evaluations), "run_s": run_s, "compile_s": compile_s}
+
+
+def write_tables(out: str, res, ref_pos, ref_times, theta0_deg: float) -> None:
+    n = res.degrees_done
+    err = np.linalg.norm(res.com[:n] - ref_pos[:n], axis=1)
+    genes = [f"gene_{i:02d}_rad" for i in range(res.genes.shape[1])]
+    writers.write_rows(
+        os.path.join(out, "per_degree.csv"),
+        [
+            "degree",
+            "theta_deg",
+            "time_s",
+            "best_fitness_m2",
+            "evaluations",
+            "generations",
+            "simulated_degrees",
+            "desired_x_m",
+            "desired_y_m",
+            "desired_z_m",
+            "ga_x_m",
+            "ga_y_m",
+            "ga_z_m",
+        ]
+        + genes,
+        (
+            [
+                d,
+                (theta0_deg + d) % 360.0,
+                float(res.times[d]),
+                float(res.fitness[d]),
+                int(res.evaluations[d] + res.population_evaluations[d]),
+                int(res.generations[d]),
+                int(res.degrees[d]) + 1,
+                *map(float, res.desired[d]),
+                *map(float, res.com[d]),
+                *map(float, res.genes[d]),
+            ]
+            for d in range(n)
+        ),
+    )
+    writers.write_rows(
+        os.path.join(out, "trajectory.csv"),
+        [
+            "degree",
+            "time_s",
+            "reference_x_m",
+            "reference_y_m",
+            "reference_z_m",
+            "ga_x_m",
+            "ga_y_m",
+            "ga_z_m",
+            "error_m",
+        ],
+        (
+            [
+                d,
+                float(res.times[d]),
+                *map(float, ref_pos[d]),
+                *map(float, res.com[d]),
+                float(err[d]),
+            ]
+            for d in range(n)
+        ),
+    )
+
+
+def make_summary(settings: dict, config, params, res, cosine: dict, problem: Problem, bird) -> dict:
+    """summary.json of a run: settings, costs of both methods, ratios, errors, projection."""
+    cos_evals, cos_run_s, cos_compile_s = (
+        cosine["evaluations"],
+        cosine["run_s"],
+        cosine["compile_s"],
+    )
+    n = res.degrees_done
+    ref_pos = problem.ref_pos
+    err = np.linalg.norm(res.com[:n] - ref_pos[:n], axis=1)
+    track = np.linalg.norm(res.com[:n] - res.desired[:n], axis=1)
+    rate = res.ga_evaluations / max(res.run_s, 1e-12)
+    wingbeats = n / 360.0
+    cos_n = cos_evals * n / problem.n_degrees  # the cosine's cost over the degrees done
+    return {
+        "settings": settings,
+        "reference": problem.source,
+        "config": dataclasses.asdict(config),
+        "optimizer_params": {
+            f.name: np.asarray(getattr(params, f.name)).tolist() for f in dataclasses.fields(params)
+        },
+        "seed": settings["seed"],
+        "versions": package_versions(),
+        "physics": {
+            "steps_per_degree": bird.physics.steps_per_degree,
+            "timestep_s": bird.dt,
+            "flap_frequency_hz": bird.physics.flap_frequency_hz,
+        },
+        "evaluation": (
+            "one evaluation = one individual flown from the current state for horizon_degrees "
+            "degrees and scored; GA evaluations = initial population + P x G per degree (+ P per "
+            "degree with reevaluate; fewer generations where tolerance stopped a degree); "
+            "simulated degrees = horizon_degrees per evaluation + 1 committed degree per degree; "
+            "the paper's 3.6e7 counts only P x G x 360 at horizon 1. The cosine generator costs 1 "
+            "evaluation = 1 simulated degree per degree"
+        ),
+        "complete": res.complete,
+        "degrees": n,
+        "sessions": res.sessions,
+        "measured": {
+            "ga": {
+                "evaluations": res.ga_evaluations,
+                "init_evaluations": res.init_evaluations,
+                "generation_evaluations": res.generation_evaluations,
+                "reevaluations": res.reevaluations,
+                "failed_evaluations": res.failed,
+                "simulated_degrees": res.simulated_degrees,
+                "generations_run": int(np.sum(res.generations[:n])),
+                "run_s": res.run_s,
+                "compile_s": res.compile_s,
+                "checkpoint_s": res.checkpoint_s,
+                "evaluations_per_s": rate,
+                "simulated_degrees_per_s": res.simulated_degrees / max(res.run_s, 1e-12),
+                "evaluations_per_wingbeat": res.ga_evaluations / wingbeats,
+                "simulated_degrees_per_wingbeat": res.simulated_degrees / wingbeats,
+            },
+            "cosine": {
+                "evaluations": cos_evals,
+                "simulated_degrees": cos_evals,
+                "run_s": cos_run_s,
+                "compile_s": cos_compile_s,
+                "evaluations_per_wingbeat": 360,
+            },
+            "ratio": {
+                "evaluations": res.ga_evaluations / max(cos_n, 1e-12),
+                "generation_evaluations": res.generation_evaluations / max(cos_n, 1e-12),
+                "simulated_degrees": res.simulated_degrees / max(cos_n, 1e-12),
+                "wall": res.run_s / max(cos_run_s * n / problem.n_degrees, 1e-12),
+                "paper": PAPER_RATIO,
+            },
+            "position_error_m": {
+                "mean": float(np.mean(err)) if n else None,
+                "rms": float(np.sqrt(np.mean(err**2))) if n else None,
+                "max": float(np.max(err)) if n else None,
+                "final": float(err[-1]) if n else None,
+            },
+            "tracking_error_m": {
+                # GA against its desired positions (the reference's unless --waypoints)
+                "max": float(np.max(track)) if n else None,
+                "final": float(track[-1]) if n else None,
+            },
+            "best_fitness_m2": {
+                "median": float(np.median(res.fitness[:n])) if n else None,
+                "max": float(np.max(res.fitness[:n])) if n else None,
+            },
+            "projection": {
+                "paper_ga_evaluations_per_wingbeat": PAPER_GA_EVALUATIONS,
+                "paper_scale_wingbeat_s": PAPER_GA_EVALUATIONS / rate,
+                "note": "P=100, G=1000, 360 degrees at this run's evaluations/s (valid near "
+                "P=100 and this run's horizon)",
+            },
+        },
+    }
+
+
+def write_outputs(out: str, bird, res, problem: Problem, summary: dict, title: str) -> list[str]:
+    """The run's record.npz + model.xml, tables, figure and, last, summary.json, whose
+    ``files`` lists every file of the run (the manifest of ``runfolder``); returns the paths."""
+    save_record(out, res.flight(), bird.xml)
+    write_tables(
+        out, res, problem.ref_pos, problem.ref_times, float(np.degrees(problem.start.theta))
+    )
+    n = res.degrees_done
+    plots.ga_trajectory(out, res.com[:n], problem.ref_pos[:n], res.fitness[:n], title)
+    files = [f for f in OUTPUTS if f == "summary.json" or os.path.exists(os.path.join(out, f))]
+    summary = {"command": "ga", **summary, "files": files}
+    writers.write_json(os.path.join(out, "summary.json"), summary, indent=1)
+    return [os.path.join(out, f) for f in files]
+
+
+# ---------------------------------------------------------------------------------------------
+# The comparison of several runs
+# ---------------------------------------------------------------------------------------------
+
+COLUMNS = (
+    "case",
+    "optimizer",
+    "genes",
+    "P",
+    "G",
+    "H",
+    "score",
+    "step",
+    "degrees",
+    "evaluations",
+    "simulated_degrees",
+    "run_s",
+    "max_error_m",
+    "mean_error_m",
+    "evaluation_ratio",
+    "degree_ratio",
+    "wall_ratio",
+)
+
+
+def load_run(folder: str) -> dict:
+    """One GA run's row (``COLUMNS``) from its folder, plus its trajectory."""
+    with open(os.path.join(folder, "summary.json")) as f:
+        s = json.load(f)
+    m, c = s["measured"], s["config"]
+    traj = np.loadtxt(os.path.join(folder, "trajectory.csv"), delimiter=",", skiprows=1, ndmin=2)
+    return {
+        "case": os.path.basename(os.path.normpath(folder)),
+        "optimizer": c["optimizer"],
+        "genes": c["genes"],
+        "P": c["population_size"],
+        "G": c["generations"],
+        "H": c["horizon_degrees"],
+        "score": c["score"],
+        "step": c["step"] if c["optimizer"] == "paper_ga" else "-",
+        "degrees": s["degrees"],
+        "evaluations": m["ga"]["evaluations"],
+        "simulated_degrees": m["ga"]["simulated_degrees"],
+        "run_s": m["ga"]["run_s"],
+        "max_error_m": m["position_error_m"]["max"],
+        "mean_error_m": m["position_error_m"]["mean"],
+        "evaluation_ratio": m["ratio"]["evaluations"],
+        "degree_ratio": m["ratio"]["simulated_degrees"],
+        "wall_ratio": m["ratio"]["wall"],
+        "cosine_run_s": m["cosine"]["run_s"],
+        "trajectory": traj,
+    }
+
+
+def equal_accuracy_ratio(rows: list[dict], bound_m: float) -> dict | None:
+    """The cheapest run (in simulated degrees) whose max error is within ``bound_m``, and its
+    cost ratios to the cosine generator; None if no run is."""
+    ok = [r for r in rows if r["max_error_m"] is not None and r["max_error_m"] <= bound_m]
+    if not ok:
+        return None
+    best = min(ok, key=lambda r: r["simulated_degrees"])
+    return {
+        "bound_m": bound_m,
+        "case": best["case"],
+        "evaluation_ratio": best["evaluation_ratio"],
+        "degree_ratio": best["degree_ratio"],
+        "wall_ratio": best["wall_ratio"],
+    }
+
+
+def write_comparison(out: str, rows: list[dict], bounds=(0.10, 0.05)) -> dict:
+    """comparison.csv, comparison.md (the table and the GA/cosine cost ratios at equal
+    accuracy) and comparison.json; returns what comparison.json holds."""
+    os.makedirs(out, exist_ok=True)
+    table = [{k: r.get(k, "") for k in COLUMNS} for r in rows]
+    writers.write_dicts(os.path.join(out, "comparison.csv"), table)
+    ratios = {f"{b:g}": equal_accuracy_ratio(rows, b) for b in bounds}
+    lines = [writers.markdown_table(table), ""]
+    for b, r in ratios.items():
+        if r is None:
+            lines.append(f"No GA run stays within {b} m of the reference at every degree.")
+        else:
+            lines.append(
+                f"GA/cosine cost at equal accuracy (every degree within {b} m): {r['case']}, "
+                f"{r['evaluation_ratio']:.3g}x in evaluations, {r['degree_ratio']:.3g}x in "
+                f"simulated degrees, {r['wall_ratio']:.3g}x in wall time."
+            )
+    writers.write_text(os.path.join(out, "comparison.md"), "\n".join(lines) + "\n")
+    summary = {"rows": table, "equal_accuracy": ratios}
+    writers.write_json(os.path.join(out, "comparison.json"), summary, indent=1)
+    return summary
+
+
+def whole_wingbeat_row(case: str, result, desired, times, cosine_s_per_degree: float) -> dict:
+    """A comparison row (``COLUMNS``) of a whole-wingbeat method of ``mjx_bird.grad``
+    (``grad.Result``: CMA-ES or gradient descent over one gene set per wingbeat) on the same
+    desired positions. Its evaluations are vehicles advanced one degree, so they count both
+    units; its wall ratio is against the cosine generator's time per degree."""
+    com = np.asarray(result.com)
+    n = len(com)
+    ref = np.asarray(desired)[:n]
+    err = np.linalg.norm(com - ref, axis=1)
+    traj = np.column_stack([np.arange(n), np.asarray(times)[:n], ref, com, err])
+    return {
+        "case": case,
+        "optimizer": result.method,
+        "genes": "mirrored",
+        "P": result.settings.get("population_size", "-"),
+        "G": result.settings.get("generations", result.settings.get("steps", "-")),
+        "H": "wingbeat",
+        "score": "sum",
+        "step": "-",
+        "degrees": n,
+        "evaluations": int(result.evaluations),
+        "simulated_degrees": int(result.evaluations),
+        "run_s": float(result.run_s),
+        "max_error_m": float(err.max()),
+        "mean_error_m": float(err.mean()),
+        "evaluation_ratio": result.evaluations / n,
+        "degree_ratio": result.evaluations / n,
+        "wall_ratio": result.run_s / max(cosine_s_per_degree * n, 1e-12),
+        "cosine_run_s": cosine_s_per_degree * n,
+        "trajectory": traj,
+    }

@@ -1,0 +1,6 @@
+"""Floor 0, runtime: how programs run, not what they compute.
+
+``parallel`` (one CPU device per core, splitting a population over them), ``executables`` (the
+compile cache of jitted functions) and ``executable_store`` (compiled programs kept on disk),
+``timeline`` (start-up milestones). Imports nothing of the package; every floor above may import it.
+"""
