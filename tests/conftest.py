@@ -330,7 +330,33 @@ LONGEST_FIRST = (
 )
 
 
+#: The quick tier (``python -m pytest -m "not slow"``) leaves out these files: the GA, gradient,
+#: distributed, planner and whole-flight files whose compiles and flights take most of the
+#: full suite's time.
+SLOW_FILES = frozenset(
+    {
+        "test_ga.py",
+        "test_ga_resume.py",
+        "test_distributed.py",
+        "test_grad.py",
+        "test_bench.py",
+        "test_planner.py",
+        "test_flight.py",
+        "test_sweep.py",
+        "test_air_guidance.py",
+        "test_robustness.py",
+        "test_contact.py",
+        "test_render.py",
+        "test_wind.py",
+        "test_dynamics.py",
+    }
+)
+
+
 def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name in SLOW_FILES:
+            item.add_marker(pytest.mark.slow)
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: file order kept
 

@@ -100,7 +100,7 @@ def decode(config: SearchConfig, bird, solutions: jax.Array) -> jax.Array:
     return jnp.clip(lo + jnp.clip(solutions, 0.0, 1.0) * (hi - lo), lo, hi)
 
 
-def _initial_solutions(config: SearchConfig, algo, key, params):
+def initial_solutions(config: SearchConfig, algo, key, params):
     if config.algorithm == "paper_ga":
         return algo.sample_population(key, params)
     return jax.random.uniform(key, (config.population_size, config.n_genes))

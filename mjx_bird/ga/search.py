@@ -66,7 +66,7 @@ from mjx_bird.ga.evaluate import (
     horizon_weights,
 )
 from mjx_bird.ga.optimizers import (
-    _initial_solutions,
+    initial_solutions,
     decode,
     make_optimizer,
     optimizer_params,
@@ -147,7 +147,7 @@ def init_search(params, key, *, config: SearchConfig):
     if not population_based(config):
         return algo.init(key, jnp.full((config.n_genes,), 0.5), params)
     k_pop, k_init = jax.random.split(key)
-    solutions = _initial_solutions(config, algo, k_pop, params)
+    solutions = initial_solutions(config, algo, k_pop, params)
     return algo.init(k_init, solutions, jnp.full((config.population_size,), jnp.inf), params)
 
 
