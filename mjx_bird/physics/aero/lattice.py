@@ -1,0 +1,141 @@
+"""Horseshoe vortex lattice over N strips (Weissinger's lifting-surface method, one chordwise
+panel per strip). Pure JAX, float32-clean, jittable, vmappable, reverse-mode differentiable.
+
+Strip j carries a horseshoe of circulation Gamma_j (m^2/s): a bound vortex on its quarter-chord
+segment a_j -> b_j and two trailing legs, from far upstream of the wake into a_j and from b_j out
+to the far wake, both along one trailing direction t of the whole lattice and ``far`` metres long
+(about 100 spans: the legs' missing tail changes the induced velocity at the wing by far^-2,
+~1e-4 of it). The flow-tangency (Kutta) condition is met at each strip's control point, the
+3/4-chord point on the chord through the segment's midpoint (Weissinger's 1/4-3/4 rule, which
+gives thin-airfoil theory's 2 pi lift slope in the 2D limit).
+
+Sign convention: the circulation is that of the vortex line a_j -> b_j (right-hand rule), so the
+Kutta-Joukowski force is ``rho Gamma_j v x (b_j - a_j)`` with v the air velocity relative to the
+segment (``unsteady.py``).
+
+One trailing direction for all strips, not each strip's own local stream: neighbouring strips
+share a node (b_j = a_{j+1}) and their trailing legs there must coincide so that equal
+circulations cancel; legs pointing along different local streams would leave spurious vorticity
+between every pair of strips on a flapping wing. The caller chooses t (``unsteady.trail_direction``
+uses the area-weighted mean relative stream, which in flight is the flight path, with the body's
+-x axis as the fallback at zero airspeed).
+
+The Biot-Savart law carries a Scully (algebraic) vortex core of radius r_c: the 1/h velocity at a
+distance h from a line becomes h / (h^2 + r_c^2), finite and smooth when a point lies on a segment
+or its extension, and within (r_c/h)^2 of the singular law elsewhere. One r_c for the whole
+lattice, ``CORE_FRACTION`` of the smallest chord or width of any strip (plus ``_CORE_FLOOR``), so
+the control points (c/2 from their own bound vortex, w/2 from their own legs) see a 0.16 %
+smoothing at most, and so coincident legs of neighbouring strips (b_j = a_{j+1}) cancel exactly:
+a core per strip would leave a wide strip's smoothed leg beside a narrow one's sharp leg, and the
+difference, at a narrow strip's w/2, doubles its downwash (measured: e of the vehicle's
+planform fell from 0.99 to 0.83 between n_sub = 8 and 32 with a core per strip).
+
+Linear solve: Gauss-Jordan elimination without pivoting in a ``lax.fori_loop`` (no LAPACK: a
+batched LAPACK factorisation can hang on CPU at batch >= 150; no ``while_loop``, so reverse mode
+works). Without pivoting is safe here because the AIC is dominated by its diagonal (a strip's own
+bound vortex, c/2 from its control point, outweighs all others); a pivot smaller than
+``_TINY_PIVOT`` is replaced by it, so a degenerate strip (zero chord) gives zero, not NaN.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+CORE_FRACTION = 0.02  # r_c / min(chord, width), dimensionless
+FAR_SPANS = 100.0  # trailing-leg length in spans (sum of strip widths)
+_CORE_FLOOR = 1e-6  # m: r_c at a degenerate (zero-width) strip
+_EPS_LEN = 1e-6  # m: guard of |r| at a segment's endpoint
+_TINY_PIVOT = 1e-12  # m^-1 (AIC units 1/m): smallest pivot used
+
+_INV_4PI = 1.0 / (4.0 * math.pi)
+
+
+def _norm(x: jax.Array, eps: float) -> jax.Array:
+    return jnp.sqrt(jnp.sum(x * x, axis=-1) + eps * eps)
+
+
+def segment_velocity(p: jax.Array, a: jax.Array, b: jax.Array, core: jax.Array) -> jax.Array:
+    """Velocity at points p induced by the vortex segment a -> b of unit circulation, m/s per m^2/s.
+
+    Biot-Savart for a straight segment (Katz & Plotkin, Low-Speed Aerodynamics, 2nd ed., Sec. 10.4.5)
+    with a Scully core: v = (r1 x r2) / (4 pi (|r1 x r2|^2 + r_c^2 |r0|^2)) r0 . (r1/|r1| - r2/|r2|),
+    r0 = b - a, r1 = p - a, r2 = p - b. |r1 x r2| = h |r0|, so the core enters as h^2 + r_c^2.
+
+    Args: p (..., 3) m; a, b (..., 3) m; core (...,) r_c in m; all broadcast together.
+    Returns: (..., 3).
+    """
+    r0 = b - a
+    r1 = p - a
+    r2 = p - b
+    cross = jnp.cross(r1, r2)
+    den = jnp.sum(cross * cross, axis=-1) + core**2 * jnp.sum(r0 * r0, axis=-1)
+    e1 = r1 / _norm(r1, _EPS_LEN)[..., None]
+    e2 = r2 / _norm(r2, _EPS_LEN)[..., None]
+    k = _INV_4PI * jnp.sum(r0 * (e1 - e2), axis=-1) / den
+    return k[..., None] * cross
+
+
+def core_radius(a: jax.Array, b: jax.Array, chord: jax.Array) -> jax.Array:
+    """r_c (N,) m, the same for every strip: ``CORE_FRACTION`` of the smallest chord or width."""
+    width = jnp.sqrt(jnp.sum((b - a) ** 2, axis=-1))
+    rc = CORE_FRACTION * jnp.min(jnp.minimum(chord, width)) + _CORE_FLOOR
+    return jnp.broadcast_to(rc, chord.shape)
+
+
+def far_length(a: jax.Array, b: jax.Array) -> jax.Array:
+    """Trailing-leg length, m: ``FAR_SPANS`` times the lattice's span (sum of strip widths)."""
+    return FAR_SPANS * jnp.sum(jnp.sqrt(jnp.sum((b - a) ** 2, axis=-1)))
+
+
+def influence(
+    points: jax.Array, a: jax.Array, b: jax.Array, trail: jax.Array, core: jax.Array, far
+) -> jax.Array:
+    """Velocity at each point induced by each horseshoe of unit circulation, (P, N, 3).
+
+    Args:
+      points: (P, 3) m, where the velocity is wanted.
+      a, b: (N, 3) m, bound-vortex endpoints (quarter-chord segment, vortex line a -> b).
+      trail: (3,) unit trailing direction (downstream).
+      core: (N,) m, core radius of each horseshoe's three segments.
+      far: trailing-leg length, m.
+    """
+    fa = a + far * trail
+    fb = b + far * trail
+    p = points[:, None, :]
+    rc = core[None, :]
+    return (
+        segment_velocity(p, fa, a, rc)  # trailing leg in from the far wake
+        + segment_velocity(p, a, b, rc)  # bound vortex
+        + segment_velocity(p, b, fb, rc)  # trailing leg out to the far wake
+    )
+
+
+def aic(w_cp: jax.Array, normal: jax.Array) -> jax.Array:
+    """Normal-wash aerodynamic influence coefficients A_ij = w_ij(cp_i) . n_i, (N, N), 1/m."""
+    return jnp.einsum("ijk,ik->ij", w_cp, normal)
+
+
+def solve(A: jax.Array, B: jax.Array) -> jax.Array:
+    """x with A x = B: Gauss-Jordan elimination without pivoting, pure JAX (see module doc).
+
+    A (N, N); B (N,) or (N, m). Cost N^2 (N + m) multiply-adds; differentiable in both.
+    """
+    n = A.shape[0]
+    vec = B.ndim == 1
+    M = jnp.concatenate([A, B[:, None] if vec else B], axis=1)
+    eye = jnp.eye(n, dtype=A.dtype)
+
+    def body(k, M):
+        row = M[k]
+        piv = row[k]
+        piv = jnp.where(jnp.abs(piv) > _TINY_PIVOT, piv, _TINY_PIVOT)
+        row = row / piv
+        col = M[:, k] * (1.0 - eye[k])  # every row but k
+        return (M - col[:, None] * row[None, :]).at[k].set(row)
+
+    M = jax.lax.fori_loop(0, n, body, M)
+    x = M[:, n:]
+    return x[:, 0] if vec else x
