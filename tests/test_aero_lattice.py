@@ -1,0 +1,89 @@
+"""Horseshoe lattice: the pure-JAX solve against LAPACK and at batch 1000, the regularised
+Biot-Savart, and Prandtl's elliptic wing."""
+
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_bird.physics.aero import lattice, planform, stall, unsteady
+
+
+def _vehicle_aic(n_sub=4, dihedral=0.3):
+    a, b, c = planform.vehicle_strips(n_sub)
+    # Bend the wings up (a flapping pose) so the AIC is not that of a flat wing.
+    for p in (a, b):
+        p[:, 2] = np.abs(p[:, 1]) * math.sin(dihedral)
+    g = planform.flat_geom(a, b, c, math.radians(4.0))
+    span, width, q, cp, _ = unsteady._frame(g)
+    infl = lattice.influence(
+        cp, g.a, g.b, unsteady.trail_direction(g), lattice.core_radius(g.a, g.b, g.chord),
+        lattice.far_length(g.a, g.b),
+    )  # fmt: skip
+    return np.asarray(lattice.aic(infl, g.normal))
+
+
+def test_solve_matches_lapack():
+    A = _vehicle_aic()
+    B = np.random.default_rng(0).normal(size=(A.shape[0], 2)).astype(np.float32)
+    x = np.asarray(jax.jit(lattice.solve)(jnp.asarray(A), jnp.asarray(B)))
+    ref = np.linalg.solve(A.astype(np.float64), B.astype(np.float64))
+    # float32: relative error ~ cond(A) eps = 30 x 6e-8; 1e-5 leaves a margin of 5.
+    assert np.abs(x - ref).max() / np.abs(ref).max() < 1e-5
+
+
+def test_solve_batched_1000_in_a_subprocess():
+    code = textwrap.dedent("""
+        import jax, jax.numpy as jnp, numpy as np
+        from mjx_bird.physics.aero import lattice
+        A = np.load("A.npy"); n = A.shape[0]
+        rng = np.random.default_rng(1)
+        As = jnp.asarray(A[None] * (1 + 0.01 * rng.normal(size=(1000, n, n))), jnp.float32)
+        Bs = jnp.asarray(rng.normal(size=(1000, n)), jnp.float32)
+        x = jax.jit(jax.vmap(lattice.solve))(As, Bs).block_until_ready()
+        ref = np.linalg.solve(np.asarray(As, np.float64), np.asarray(Bs, np.float64)[..., None])[..., 0]
+        print(float(np.abs(np.asarray(x) - ref).max() / np.abs(ref).max()))
+    """)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        np.save(os.path.join(d, "A.npy"), _vehicle_aic(n_sub=2))
+        env = {**os.environ, "PYTHONPATH": os.getcwd(), "JAX_PLATFORMS": "cpu"}
+        r = subprocess.run(
+            [sys.executable, "-c", code], cwd=d, env=env, capture_output=True, text=True, timeout=120
+        )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert float(r.stdout.strip().splitlines()[-1]) < 1e-4
+
+
+def test_segment_velocity_regular_on_and_off_the_line():
+    a, b = jnp.array([0.0, 0.0, 0.0]), jnp.array([1000.0, 0.0, 0.0])
+    # Off the line, a long segment is an infinite line: 1/(2 pi h) at h = 0.1 m (core 1e-4 m).
+    v = lattice.segment_velocity(jnp.array([500.0, 0.1, 0.0]), a, b, jnp.float32(1e-4))
+    np.testing.assert_allclose(float(v[2]), 1 / (2 * math.pi * 0.1), rtol=1e-4)
+
+    def speed(p):
+        return jnp.sum(lattice.segment_velocity(p, jnp.array([0.0, 0, 0]), jnp.array([1.0, 0, 0]), 1e-3) ** 2)
+
+    for p in ([0.5, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]):  # on, extension, ends
+        val, grad = jax.value_and_grad(speed)(jnp.array(p))
+        assert np.isfinite(float(val)) and np.all(np.isfinite(np.asarray(grad))), p
+
+
+def test_prandtl_elliptic_wing():
+    # Near-field Kutta-Joukowski converges as e = 1 + 1.26 / n (1.031 at n = 40, 1.015 at 80).
+    ar, n, span = 8.0, 64, 1.0
+    y = -span / 2 * np.cos(np.linspace(0, np.pi, n + 1))  # cosine spacing
+    ym = 0.5 * (y[1:] + y[:-1])
+    chord = 4 * span / (math.pi * ar) * np.sqrt(1 - (2 * ym / span) ** 2)
+    zero = np.zeros(n)
+    a, b = np.stack([zero, y[:-1], zero], 1), np.stack([zero, y[1:], zero], 1)
+    fig = planform.planform_figures(a, b, chord, alpha=math.radians(4.0))
+    assert abs(fig["e"] - 1.0) < 0.03
+    ar_strips = fig["AR"]
+    assert abs(fig["lift_slope"] / (2 * math.pi * ar_strips / (ar_strips + 2)) - 1) < 0.05
