@@ -15,6 +15,10 @@ import mjx_bird, which needs JAX/MuJoCo):
 
 ``--cases quick`` runs one flapping case (the corner alpha 5, f 2, A 30, U 8) and the steady
 cases only; ``--convergence`` adds a run of one case with panels and time steps doubled.
+``--skip-existing`` keeps every case whose CSV and cases.json entry are already in ``--out``
+(and the convergence check if cases.json has one) and merges the new ones into cases.json;
+``--no-steady`` keeps steady.json. Every file is written to a temporary name and renamed, so
+an interrupted run leaves no half-written file.
 
 What it writes in ``--out``:
 
@@ -29,11 +33,12 @@ What it writes in ``--out``:
   span efficiency), the variant with a gap instead of the carry-through panel, and a planar
   elliptic AR 8 wing as PteraSoftware's own span-efficiency check.
 
-Geometry (SI; mjx_bird body frame x forward, y left, z up). Source: ``mjx_bird/morphology.py``
-(Morphology defaults: shoulder_y, shoulder_z, wing_incidence, seg_length, seg_chord) and
-``mjx_bird/model.py`` (``_wing_xml``: the upper-arm body carries the incidence rotation and
-the shoulder joints sit in that pitched frame, so the dihedral hinge axis is the wing's chord
-(x) direction through the shoulder point; quarter-chord line at x = 0 in the link frames).
+Geometry (SI; mjx_bird body frame x forward, y left, z up). Source:
+``mjx_bird/physics/morphology.py`` (Morphology defaults: shoulder_y, shoulder_z, wing_incidence,
+seg_length, seg_chord) and ``mjx_bird/physics/model.py`` (``_wing_xml``: the upper-arm body
+carries the incidence rotation and the shoulder joints sit in that pitched frame, so the
+dihedral hinge axis is the wing's chord (x) direction through the shoulder point; quarter-chord
+line at x = 0 in the link frames).
 PteraSoftware's geometry axes are x aft, y right, z up: x_G = -x_b, y_G = -y_b, z_G = z_b.
 """
 
@@ -42,12 +47,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-# --- mjx_bird geometry (mjx_bird/morphology.py Morphology defaults, mjx_bird/model.py) ---
+# --- mjx_bird geometry (mjx_bird/physics/morphology.py defaults, mjx_bird/physics/model.py) ---
 SHOULDER_Y = 0.06  # m, shoulder hinge |y| (Morphology.shoulder_y)
 SHOULDER_Z = 0.02  # m, shoulder hinge z above the trunk centre (Morphology.shoulder_z)
 INCIDENCE_DEG = 4.0  # wing incidence, nose-up, about the quarter-chord line (wing_incidence)
@@ -341,6 +347,9 @@ def summarize(rows, case, spc):
         mean_thrust_N=float(thrust.mean()),
         mean_side_N=float(last[:, 5].mean()),
         reduced_frequency_k=math.pi * f * C_REF / U,
+        # largest step-to-step kink of the lift over the last cycle (periodic): a lift sample
+        # minus the mean of its two neighbours; flags a one-step spike in the series
+        lift_max_kink_N=float(np.max(np.abs(lift - 0.5 * (np.roll(lift, 1) + np.roll(lift, -1))))),
         last_cycle_time_s=[float(last[0, 0]), float(last[-1, 0])],
     )
     if prev is not None:
@@ -351,7 +360,16 @@ def summarize(rows, case, spc):
 
 def write_csv(path, rows):
     hdr = "time_s,phase_deg,dihedral_deg,lift_N,thrust_N,side_N"
-    np.savetxt(path, rows, delimiter=",", header=hdr, comments="", fmt="%.6g")
+    tmp = path.with_name(path.name + ".tmp")
+    np.savetxt(tmp, rows, delimiter=",", header=hdr, comments="", fmt="%.6g")
+    os.replace(tmp, path)
+
+
+def write_json(path, obj):
+    """Write ``obj`` to a temporary file beside ``path`` and rename it into place."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1))
+    os.replace(tmp, path)
 
 
 # ----------------------------------------------------------------------------- steady
@@ -392,7 +410,7 @@ def coefficients(lift, drag, U, S, b):
     )
 
 
-def run_steady(ps, nc, n_per_m, eps, ring_nc_series=(6, 12, 24, 32)):
+def run_steady(ps, nc, n_per_m, eps, tunnel_eps, ring_nc_series=(6, 12, 24, 32)):
     """Steady wing at U = 10 m/s, alpha 0/5 deg: CL, CL_alpha, CDi, e (horseshoe VLM).
 
     The horseshoe solver is sensitive to very thin spanwise strips next to wide panels (the
@@ -400,7 +418,7 @@ def run_steady(ps, nc, n_per_m, eps, ring_nc_series=(6, 12, 24, 32)):
     use wider step strips (``eps``, default 2 cm; same planform area), where CL, CDi and e
     are settled to < 1 % in panel counts. The ring-VLM CL (the solver family of the tunnel
     cases) is given for several chordwise panel counts to show its slow convergence of the
-    camber (zero-lift) term.
+    camber (zero-lift) term, on the tunnel cases' geometry (25 panels/m, ``tunnel_eps``).
     """
     out = {
         "solver": "steady horseshoe VLM (CL, CDi, e); steady ring VLM CL for comparison",
@@ -434,13 +452,14 @@ def run_steady(ps, nc, n_per_m, eps, ring_nc_series=(6, 12, 24, 32)):
     for n in ring_nc_series:
         cl = []
         for alpha in (0.0, 5.0):
-            ap, _ = build_airplane(ps, n, 25.0, 0.002)
+            ap, _ = build_airplane(ps, n, 25.0, tunnel_eps)
             lift_r, _ = steady_ring(ps, ap, alpha)
             cl.append(lift_r / (0.5 * RHO * 100.0 * S_REF))
         series[str(n)] = dict(CL_a0=cl[0], CL_a5=cl[1])
         print("ring nc", n, cl, flush=True)
     out["ring_CL_vs_chordwise_panels"] = dict(
-        note="steady ring VLM, 25 spanwise panels/m, 2 mm step strips (the tunnel geometry)",
+        note="steady ring VLM, 25 spanwise panels/m, the tunnel cases' step strips",
+        step_strip_m=tunnel_eps,
         **series,
     )
     ap, S_e, b_e = build_elliptic(ps, nc=8, n_strips=40)
@@ -472,8 +491,9 @@ def main():
     ap.add_argument(
         "--step-strip",
         type=float,
-        default=0.002,
-        help="width (m) of the single-panel strip that makes each chord step",
+        default=0.02,
+        help="width (m) of the single-panel strip that makes each chord step (2 mm strips "
+        "put one-step lift spikes of up to 30 N into the unsteady series)",
     )
     ap.add_argument("--steps-per-cycle", type=int, default=40)
     ap.add_argument("--cycles", type=int, default=3)
@@ -487,6 +507,11 @@ def main():
         help="also run the corner case with panels and steps doubled",
     )
     ap.add_argument("--only", default=None, help="run only the case with this name")
+    ap.add_argument(
+        "--skip-existing",
+        action="store_true",
+        help="keep the cases (and the convergence check) already in --out; run the rest",
+    )
     ap.add_argument(
         "--max-wake-cycles",
         type=int,
@@ -518,7 +543,8 @@ def main():
             thin_airfoil_alpha0_deg=alpha0,
         ),
         geometry=dict(
-            source="mjx_bird/morphology.py (Morphology defaults), mjx_bird/model.py",
+            source="mjx_bird/physics/morphology.py (Morphology defaults), "
+            "mjx_bird/physics/model.py",
             shoulder_y_m=SHOULDER_Y,
             shoulder_z_m=SHOULDER_Z,
             incidence_deg=INCIDENCE_DEG,
@@ -548,11 +574,15 @@ def main():
     if not args.no_steady:
         t0 = time.time()
         steady = run_steady(
-            ps, args.steady_chordwise, args.steady_span_density, args.steady_step_strip
+            ps,
+            args.steady_chordwise,
+            args.steady_span_density,
+            args.steady_step_strip,
+            args.step_strip,
         )
         steady["wall_time_s"] = time.time() - t0
         steady["meta"] = meta
-        (args.out / "steady.json").write_text(json.dumps(steady, indent=1))
+        write_json(args.out / "steady.json", steady)
 
     cases = {"all": CASES_ALL, "quick": [CASE_CORNER], "none": []}[args.cases]
     if args.only:
@@ -563,6 +593,9 @@ def main():
     record.setdefault("cases", {})
     for c in cases:
         name = case_name(c)
+        if args.skip_existing and name in record["cases"] and (args.out / f"{name}.csv").exists():
+            print(name, "kept", flush=True)
+            continue
         rows, wall, npan, geo = run_case(
             ps,
             c,
@@ -590,9 +623,9 @@ def main():
             entry["geometry_check"] = geo
         record["cases"][name] = entry
         print(name, f"{wall:.1f}s", entry["summary_last_cycle"], flush=True)
-        cases_path.write_text(json.dumps(record, indent=1))
+        write_json(cases_path, record)
 
-    if args.convergence:
+    if args.convergence and not (args.skip_existing and "convergence" in record):
         c = CASE_CORNER
         res = {}
         for label, mult in (("base", 1), ("doubled", 2)):
@@ -628,7 +661,7 @@ def main():
             max_wake_cycles=args.convergence_wake_cycles,
             **res,
         )
-        cases_path.write_text(json.dumps(record, indent=1))
+        write_json(cases_path, record)
 
 
 if __name__ == "__main__":
