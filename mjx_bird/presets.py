@@ -109,16 +109,23 @@ FLIGHT = {
 #: The presets the command line offers: those that fly.
 FLYING_PRESETS = tuple(name for name, f in FLIGHT.items() if f.flies)
 
+#: The flight settings per aerodynamic model (``model.AERO_MODELS``): the paper's model flies
+#: ``FLIGHT``; a preset the unsteady model has no entry for flies its paper settings.
+UNSTEADY_FLIGHT: dict[str, PresetFlight] = {}
+BY_AERO = {"paper": FLIGHT, "unsteady": UNSTEADY_FLIGHT}
 
-def flight(name: str) -> PresetFlight:
-    """The flight settings of morphology preset ``name`` (``FLIGHT``)."""
+
+def flight(name: str, aero: str = "paper") -> PresetFlight:
+    """The flight settings of morphology preset ``name`` with aerodynamic model ``aero``."""
     morphology_preset(name)  # the same error for an unknown name
-    return FLIGHT[name]
+    if aero not in BY_AERO:
+        raise ValueError(f"aero must be one of {', '.join(BY_AERO)}, got {aero!r}")
+    return BY_AERO[aero].get(name, FLIGHT[name])
 
 
-def gains(name: str) -> GuidanceGains:
-    """The guidance gains of morphology preset ``name``."""
-    return flight(name).gains
+def gains(name: str, aero: str = "paper") -> GuidanceGains:
+    """The guidance gains of morphology preset ``name`` with aerodynamic model ``aero``."""
+    return flight(name, aero).gains
 
 
 def changed_fields(new, base) -> dict:

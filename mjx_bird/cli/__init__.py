@@ -1,5 +1,5 @@
 """``mjx-bird``: the command line. One module per subcommand (``info``, ``fly``, ``track``,
-``ga``, ``optimize``, ``render``, ``bench``, ``sweep``, ``land``), each with ``add_arguments(parser)`` and
+``ga``, ``optimize``, ``render``, ``bench``, ``sweep``, ``land``, ``tunnel``), each with ``add_arguments(parser)`` and
 ``run(args) -> int``; ``common`` holds the shared options and the flag helpers.
 
 Floor 4: imports every floor below and is imported by nothing of the package. Each subcommand
@@ -26,6 +26,7 @@ SUBCOMMANDS = {
     "optimize": "gradient-based wingbeat optimisation vs GA and CMA-ES",
     "sweep": "a grid or random sample of guidance, gait and path parameters, resumable",
     "land": "approach, flare and touch down on a target on the ground or a perch (contact)",
+    "tunnel": "wind tunnel: the trunk held in a stream, the wings moved, the forces measured",
 }
 #: Subcommands that split their work across the processes of a multi-process job
 #: (``parallel.initialize_distributed``: only where the environment names one).

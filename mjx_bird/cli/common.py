@@ -126,8 +126,11 @@ def physics(args):
     from mjx_bird import presets
     from mjx_bird.physics import model
 
-    f = presets.flight(args.morphology).flap_frequency_hz
-    return model.Physics(flap_frequency_hz=f, steps_per_degree=int(args.steps_per_degree))
+    aero = getattr(args, "aero", "paper")
+    f = presets.flight(args.morphology, aero).flap_frequency_hz
+    return model.Physics(
+        flap_frequency_hz=f, steps_per_degree=int(args.steps_per_degree), aero=aero
+    )
 
 
 def frequency_range(args) -> tuple[float, float]:
@@ -166,7 +169,7 @@ def preset_gains(args):
     from mjx_bird import presets
     from mjx_bird.cosine.guidance import FREQUENCY_LAW_GAIN
 
-    g = presets.gains(args.morphology)
+    g = presets.gains(args.morphology, getattr(args, "aero", "paper"))
     if getattr(args, "vary_frequency", False):
         lo, hi = frequency_range(args)
         g = g.replace(k_f=FREQUENCY_LAW_GAIN, f_min=lo, f_max=hi)
@@ -202,8 +205,22 @@ def plan_flight(cmd: str, args, seconds: float) -> dict:
     return est
 
 
+def add_aero_arg(p) -> None:
+    """--aero: the aerodynamic model (``model.AERO_MODELS``)."""
+    from mjx_bird.physics.model import AERO_MODELS
+
+    p.add_argument(
+        "--aero",
+        choices=list(AERO_MODELS),
+        default="paper",
+        help="aerodynamic model: 'paper' (the paper's quasi-steady flat plates, Eqs. 6-12; "
+        "default) or 'unsteady' (finite-span strips with circulation lag, added mass, dynamic "
+        "stall, profile and body drag; docs/results/aero)",
+    )
+
+
 def add_model_args(p) -> None:
-    """--morphology, --frequency, --steps-per-degree (defaults: ``model.Physics``)."""
+    """--morphology, --aero, --frequency, --steps-per-degree (defaults: ``model.Physics``)."""
     from mjx_bird.physics.model import Physics
     from mjx_bird.presets import FLIGHT, FLYING_PRESETS
 
@@ -214,6 +231,7 @@ def add_model_args(p) -> None:
         help="vehicle preset (default: %(default)s, 2.2 m span, 1.0 kg); only presets that fly "
         "(see mjx-bird info); each flies with its own frequency and guidance gains",
     )
+    add_aero_arg(p)
     own = ", ".join(f"{n} {FLIGHT[n].flap_frequency_hz:g} Hz" for n in FLYING_PRESETS)
     p.add_argument(
         "--frequency",

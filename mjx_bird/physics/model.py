@@ -42,6 +42,10 @@ from mjx_bird.physics.constants import (
 from mjx_bird.physics.morphology import Morphology, seagull_vehicle
 
 
+#: The aerodynamic models ``Physics.aero`` may name.
+AERO_MODELS = ("paper", "unsteady")
+
+
 @dataclasses.dataclass(frozen=True)
 class Physics:
     """Environment and integration settings (SI)."""
@@ -74,6 +78,10 @@ class Physics:
     # float32 floor) and of its line search.
     contact_iterations: int = 6
     contact_ls_iterations: int = 6
+    # Aerodynamic model (``AERO_MODELS``): "paper", the paper's quasi-steady flat plates, Eqs.
+    # (6)-(12) (``aero.paper``); "unsteady", finite-span strips with circulation lag, added mass,
+    # dynamic stall and parasite drag (``aero.unsteady``, ``aero.vehicle``).
+    aero: str = "paper"
 
     @property
     def timestep(self) -> float:
@@ -118,6 +126,8 @@ class Physics:
                 "contact needs dynamics='mjx' (MJX's collision and constraint solve; the 'tree' "
                 "dynamics has no constraint rows)"
             )
+        if self.aero not in AERO_MODELS:
+            raise ValueError(f"aero must be one of {', '.join(AERO_MODELS)}, got {self.aero!r}")
         if not self.air_density >= 0:
             raise ValueError(f"air_density must be >= 0 kg/m^3, got {self.air_density}")
 

@@ -68,6 +68,8 @@ class State:
     fail_time: jax.Array  # s, time of the first failure (nan if none)
     freq: jax.Array | None = None  # Hz, wingbeat frequency of the current wingbeat
     freq_cmd: jax.Array | None = None  # Hz, frequency of the next wingbeat
+    # The unsteady aerodynamic model's state (``aero.unsteady.StripState``; None with "paper")
+    aero: object | None = None
 
     @property
     def time(self):
@@ -75,11 +77,20 @@ class State:
 
 
 def init(
-    bird, qpos=None, qvel=None, theta: float = 0.0, time: float = 0.0, frequency=None
+    bird,
+    qpos=None,
+    qvel=None,
+    theta: float = 0.0,
+    time: float = 0.0,
+    frequency=None,
+    aero_state=None,
 ) -> State:
     """State at rest at the model's reference pose (the perch), or at the given qpos/qvel,
     wingbeat angle theta (rad), time (s) and wingbeat frequency (Hz; default
-    ``Physics.flap_frequency_hz``).
+    ``Physics.flap_frequency_hz``). With the unsteady aerodynamic model, ``aero_state`` is its
+    state (an ``aero.unsteady.StripState``, or its ``aero.vehicle.pack``ed array as a record
+    holds it); default: the fully developed flow about the start state (``vehicle.initial_state``:
+    at rest, no circulation).
 
     Raises ValueError for a qpos/qvel of the wrong shape or any non-finite input: a rollout from
     such a state would only report a NaN one step later.
@@ -101,7 +112,7 @@ def init(
         d = d.replace(qvel=jax.device_put(jnp.asarray(qvel, d.qvel.dtype), d.qvel.sharding))
     if time:
         d = d.replace(time=jax.device_put(jnp.asarray(time, d.time.dtype), d.time.sharding))
-    return State(
+    state = State(
         data=d,
         theta=jnp.asarray(theta, d.time.dtype),
         fail=jnp.asarray(OK, jnp.int32),
@@ -109,6 +120,22 @@ def init(
         freq=jnp.asarray(f0 if frequency is None else frequency, d.time.dtype),
         freq_cmd=jnp.asarray(f0 if frequency is None else frequency, d.time.dtype),
     )
+    if bird.physics.aero == "unsteady":
+        from mjx_bird.physics.aero import vehicle
+
+        if aero_state is None:
+            aero_state = vehicle.initial_state(bird, kinematics(bird, d))
+        elif not hasattr(aero_state, "wagner"):
+            aero_state = vehicle.unpack(aero_state)
+        state = state.replace(aero=jax.tree.map(lambda x: jnp.asarray(x, d.time.dtype), aero_state))
+    return state
+
+
+def kinematics(bird, d):
+    """``d`` after the position and velocity stages (what the aerodynamics read)."""
+    if bird.physics.dynamics == "tree":
+        return dynamics.velocity(bird.mx, dynamics.position(bird.mx, d))
+    return mjx.fwd_velocity(bird.mx, mjx.fwd_position(bird.mx, d))
 
 
 def _check_input(name: str, value, shape: tuple) -> None:
@@ -135,14 +162,21 @@ def mass_centre_of(bird, d) -> jax.Array:
     return d.subtree_com[bird.trunk_id]
 
 
-def _dynamics(bird, d, ctrl, aero_on: bool, air=None):
+def _dynamics(bird, d, ctrl, aero_on: bool, air=None, aero_state=None):
     m = bird.mx
     tree = bird.physics.dynamics == "tree"
     d = d.replace(ctrl=ctrl)
     d = dynamics.position(m, d) if tree else mjx.fwd_position(m, d)
     d = dynamics.velocity(m, d) if tree else mjx.fwd_velocity(m, d)
     extra = {}
-    if aero_on:
+    if aero_on and bird.physics.aero == "unsteady":
+        from mjx_bird.physics.aero import vehicle
+
+        a, extra["aero_state"] = vehicle.aero(bird, d, aero_state, air=air)
+        xfrc = a["xfrc"]
+        if air is not None:
+            extra["air_velocity"] = a["air_velocity"]
+    elif aero_on:
         a = aero(bird, d) if air is None else aero(bird, d, air=air)
         xfrc = a["xfrc"]
         if air is not None:
@@ -188,7 +222,8 @@ def step(
     """
     d0 = state.data
     ctrl = pd_torque(bird, d0.qpos, d0.qvel, q_d, qd_dot)
-    d, xfrc, com, extra = _dynamics(bird, d0, ctrl, aero_on, air)
+    d, xfrc, com, extra = _dynamics(bird, d0, ctrl, aero_on, air, state.aero)
+    new_aero = extra.pop("aero_state", state.aero)
     theta, freq, pending = wingbeat_advance(bird, state, freq_cmd)
     code = jnp.where(
         ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))),
@@ -207,6 +242,7 @@ def step(
         fail_time=jnp.where(first, d0.time, state.fail_time),
         freq=freq,
         freq_cmd=pending,
+        aero=new_aero,
     )
     if bird.physics.contact:
         from mjx_bird.physics.contact import step_contact
@@ -294,6 +330,10 @@ def rollout(
                     rec[k] = info[k]
             if f_cmd and s.freq is not None:
                 rec["freq"] = s.freq
+            if s.aero is not None:
+                from mjx_bird.physics.aero.vehicle import pack
+
+                rec["aero_state"] = pack(s.aero)
         return (s1, cs), rec
 
     (state, ctrl_state), recs = jax.lax.scan(body, (state, ctrl_state), None, length=n_steps)

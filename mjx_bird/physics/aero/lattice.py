@@ -23,17 +23,25 @@ uses the area-weighted mean relative stream, which in flight is the flight path,
 The Biot-Savart law carries a Scully (algebraic) vortex core of radius r_c: the 1/h velocity at a
 distance h from a line becomes h / (h^2 + r_c^2), finite and smooth when a point lies on a segment
 or its extension, and within (r_c/h)^2 of the singular law elsewhere. One r_c for the whole
-lattice, ``CORE_FRACTION`` of the smallest chord or width of any strip (plus ``_CORE_FLOOR``), so
-the control points (c/2 from their own bound vortex, w/2 from their own legs) see a 0.16 %
-smoothing at most, and so coincident legs of neighbouring strips (b_j = a_{j+1}) cancel exactly:
-a core per strip would leave a wide strip's smoothed leg beside a narrow one's sharp leg, and the
-difference, at a narrow strip's w/2, doubles its downwash (measured: e of the vehicle's
-planform fell from 0.99 to 0.83 between n_sub = 8 and 32 with a core per strip).
+lattice, ``CORE_FRACTION`` (0.1) of the smallest chord or width of any strip (plus
+``_CORE_FLOOR``), so coincident legs of neighbouring strips (b_j = a_{j+1}) cancel exactly (a core
+per strip would leave a wide strip's smoothed leg beside a narrow one's sharp leg, and the
+difference, at a narrow strip's w/2, doubles its downwash: measured, e of the vehicle's planform
+fell from 0.99 to 0.83 between n_sub = 8 and 32 with a core per strip). The control points, c/2
+from their own bound vortex and w/2 from their own legs, see at most 4 % smoothing (the vehicle
+planform's e and lift slope move by 0.4 % and 0.5 % from a core of 0.02 to 0.1 at n_sub = 2,
+0.1 % at n_sub = 32). The core is that large because on a flapping vehicle a strip's control point
+can pass close to another strip's trailing leg (a hand swept back past 45 deg against the stream,
+a trunk strip behind a swept root): with a core of 0.02 the lattice's circulations alternated in
+sign from strip to strip there and diverged within a few steps; 0.1 keeps the influence of any
+leg below 1 / (8 pi r_c) per unit circulation, the order of a strip's own.
 
-Linear solve: Gauss-Jordan elimination without pivoting in a ``lax.fori_loop`` (no LAPACK: a
-batched LAPACK factorisation can hang on CPU at batch >= 150; no ``while_loop``, so reverse mode
-works). Without pivoting is safe here because the AIC is dominated by its diagonal (a strip's own
-bound vortex, c/2 from its control point, outweighs all others); a pivot smaller than
+Linear solve: Gauss-Jordan elimination with partial pivoting in a ``lax.fori_loop`` (no LAPACK:
+a batched LAPACK factorisation can hang on CPU at batch >= 150; no ``while_loop``, so reverse
+mode works). Pivoting, because the AIC is not always dominated by its diagonal: on a folded or
+sideslipping wing a neighbour's coincident trailing leg can outweigh a strip's own horseshoe,
+and elimination in the strips' order then amplified rounding into a left-right asymmetry (seen:
+a yaw rate of 0.07 rad/s after 0.1 s of symmetric flapping). A pivot smaller than
 ``_TINY_PIVOT`` is replaced by it, so a degenerate strip (zero chord) gives zero, not NaN.
 """
 
@@ -44,7 +52,7 @@ import math
 import jax
 import jax.numpy as jnp
 
-CORE_FRACTION = 0.02  # r_c / min(chord, width), dimensionless
+CORE_FRACTION = 0.1  # r_c / min(chord, width), dimensionless
 FAR_SPANS = 100.0  # trailing-leg length in spans (sum of strip widths)
 _CORE_FLOOR = 1e-6  # m: r_c at a degenerate (zero-width) strip
 _EPS_LEN = 1e-6  # m: guard of |r| at a segment's endpoint
@@ -91,7 +99,13 @@ def far_length(a: jax.Array, b: jax.Array) -> jax.Array:
 
 
 def influence(
-    points: jax.Array, a: jax.Array, b: jax.Array, trail: jax.Array, core: jax.Array, far
+    points: jax.Array,
+    a: jax.Array,
+    b: jax.Array,
+    trail: jax.Array,
+    core: jax.Array,
+    far,
+    te: jax.Array | None = None,
 ) -> jax.Array:
     """Velocity at each point induced by each horseshoe of unit circulation, (P, N, 3).
 
@@ -99,17 +113,34 @@ def influence(
       points: (P, 3) m, where the velocity is wanted.
       a, b: (N, 3) m, bound-vortex endpoints (quarter-chord segment, vortex line a -> b).
       trail: (3,) unit trailing direction (downstream).
-      core: (N,) m, core radius of each horseshoe's three segments.
+      core: (N,) m, core radius of each horseshoe's segments.
       far: trailing-leg length, m.
+      te: optional (N, 3) m, each strip's offset from its quarter chord to its trailing edge
+        (-3/4 c c_hat). Given, the legs first run along the strip's own chord to its trailing
+        edge and only then along ``trail`` (Katz & Plotkin's horseshoe on a lifting surface), so
+        a strip's control point lies between its own legs however the strip is swept or folded
+        against the stream; without, they leave the bound vortex along ``trail`` (the same
+        horseshoe when the stream lies along the chord).
     """
-    fa = a + far * trail
-    fb = b + far * trail
     p = points[:, None, :]
     rc = core[None, :]
+    if te is None:
+        fa = a + far * trail
+        fb = b + far * trail
+        return (
+            segment_velocity(p, fa, a, rc)  # trailing leg in from the far wake
+            + segment_velocity(p, a, b, rc)  # bound vortex
+            + segment_velocity(p, b, fb, rc)  # trailing leg out to the far wake
+        )
+    ta, tb = a + te, b + te
+    fa = ta + far * trail
+    fb = tb + far * trail
     return (
-        segment_velocity(p, fa, a, rc)  # trailing leg in from the far wake
+        segment_velocity(p, fa, ta, rc)  # in from the far wake to the trailing edge
+        + segment_velocity(p, ta, a, rc)  # along the chord to the quarter chord
         + segment_velocity(p, a, b, rc)  # bound vortex
-        + segment_velocity(p, b, fb, rc)  # trailing leg out to the far wake
+        + segment_velocity(p, b, tb, rc)  # along the chord to the trailing edge
+        + segment_velocity(p, tb, fb, rc)  # out to the far wake
     )
 
 
@@ -119,7 +150,7 @@ def aic(w_cp: jax.Array, normal: jax.Array) -> jax.Array:
 
 
 def solve(A: jax.Array, B: jax.Array) -> jax.Array:
-    """x with A x = B: Gauss-Jordan elimination without pivoting, pure JAX (see module doc).
+    """x with A x = B: Gauss-Jordan elimination with partial pivoting, pure JAX (see module doc).
 
     A (N, N); B (N,) or (N, m). Cost N^2 (N + m) multiply-adds; differentiable in both.
     """
@@ -127,8 +158,16 @@ def solve(A: jax.Array, B: jax.Array) -> jax.Array:
     vec = B.ndim == 1
     M = jnp.concatenate([A, B[:, None] if vec else B], axis=1)
     eye = jnp.eye(n, dtype=A.dtype)
+    rows = jnp.arange(n)
 
     def body(k, M):
+        # Partial pivoting: the largest |M[i, k]| of the rows not yet used (i >= k) swaps into
+        # row k, so the result does not depend on the strips' order (mirror symmetry holds to
+        # rounding) when a strip's own influence is not the largest of its column.
+        col_k = jnp.where(rows >= k, jnp.abs(M[:, k]), -1.0)
+        p = jnp.argmax(col_k)
+        rk, rp = M[k], M[p]
+        M = M.at[p].set(rk).at[k].set(rp)
         row = M[k]
         piv = row[k]
         piv = jnp.where(jnp.abs(piv) > _TINY_PIVOT, piv, _TINY_PIVOT)
@@ -139,3 +178,19 @@ def solve(A: jax.Array, B: jax.Array) -> jax.Array:
     M = jax.lax.fori_loop(0, n, body, M)
     x = M[:, n:]
     return x[:, 0] if vec else x
+
+
+def solve_regularised(A: jax.Array, B: jax.Array, damping: float) -> jax.Array:
+    """The damped least-squares solution of A x = B: (A^T A + damping^2 I) x = A^T B.
+
+    A flapping vehicle's lattice can come near a singular configuration (a strip meeting the air
+    from its dorsal side while the shared wake leaves toward that side, a hand swept far back):
+    its smallest singular values fall toward 0 and the exact solution grows an alternating
+    strip-to-strip mode without bound. Damping by ``damping`` (1/m, against the 1-10 1/m of a
+    strip's own influence) leaves a well-conditioned solve within (damping / s_min)^2 of the
+    exact one and caps the near-singular modes. 0: the exact solve."""
+    if damping <= 0:
+        return solve(A, B)
+    n = A.shape[0]
+    At = A.T
+    return solve(At @ A + (damping * damping) * jnp.eye(n, dtype=A.dtype), At @ B)

@@ -17,7 +17,10 @@ Per step, for strip i (width w = |b - a|, area S = c w):
    control point, split by where the velocity comes from: the motion part
    w_m = v_motion . n + sin(-alpha_0) |u_c| (camber carried by the motion part, u_c = -v . c_hat
    the chordwise airspeed) and the air part w_a = v_air . n. With ``finite_span``: the lattice's
-   A Gamma = -sigma w (``lattice.py``); without: 2D strip theory Gamma = -sigma pi c w s
+   A Gamma = -sigma w (``lattice.py``), its wake along the flight path (``trail_direction``),
+   solved with a small Tikhonov damping (``lattice.solve_regularised``, ``lattice_damping``)
+   that caps the near-singular modes a flapping vehicle's poses can reach; without: 2D strip
+   theory Gamma = -sigma pi c w s
    (s = (c_hat x e) . n, the strip's handedness, e = (b - a)/w). sigma = smooth sign(u_c): in
    reversed flow (air from behind) the Kutta condition sits at the geometric leading edge, which
    fixed control points cannot follow; mirroring the normal wash keeps the 2D plate's lift sign.
@@ -73,6 +76,12 @@ class Config:
     # Added-mass derivative low-pass, s: 4 ms, 2.5 % of the 1.5-2 Hz wingbeat's period
     # (~3 deg of phase at 2 Hz), stable with the hand's added-mass ratio (added_mass_force).
     am_tau: float = pytree.field(pytree_node=False, default=4e-3)
+    # The lattice's trailing direction (``trail_direction``): "flight_path", the air relative to
+    # the vehicle's trunk (``StripGeom.stream``) where given; "mean_stream", the strips'
+    # area-weighted mean relative stream, flapping included.
+    wake: str = pytree.field(pytree_node=False, default="flight_path")
+    # Tikhonov damping of the lattice solve, 1/m (``lattice.solve_regularised``; 0: exact).
+    lattice_damping: float = pytree.field(pytree_node=False, default=0.1)
     stall: stall.StallParams = pytree.field(pytree_node=False, default=stall.StallParams())
     wagner: indicial.Lag = pytree.field(pytree_node=False, default=indicial.WAGNER)
     kuessner: indicial.Lag = pytree.field(pytree_node=False, default=indicial.KUESSNER)
@@ -89,6 +98,8 @@ class StripGeom:
     v_motion_cp, v_motion_mid: (N, 3) m/s, minus the velocity of the strip's 3/4-chord point and
       mid-chord point (on the chord through the segment's midpoint).
     v_air_cp, v_air_mid: (N, 3) m/s, the air's own velocity there (steady wind + gusts).
+    stream: optional (3,) m/s, the air's velocity relative to the vehicle (at its trunk's mass
+      centre): the lattice's trailing direction, the flight path (``trail_direction``).
     """
 
     a: jax.Array
@@ -100,6 +111,7 @@ class StripGeom:
     v_air_cp: jax.Array
     v_motion_mid: jax.Array
     v_air_mid: jax.Array
+    stream: jax.Array | None = None
 
 
 @pytree.dataclass
@@ -130,14 +142,24 @@ def _safe_norm(x, eps=_EPS_V):
     return jnp.sqrt(_dot(x, x) + eps * eps)
 
 
-def trail_direction(geom: StripGeom) -> jax.Array:
-    """The lattice's trailing direction (3,): the area-weighted mean relative stream at the control
-    points (in flight, the flight path), with a 1 cm/s weight of the mean -c_hat (the body's -x
-    axis on a flat wing) so it is defined at zero airspeed (1e-3 rad of bias at 10 m/s)."""
-    area = geom.chord * jnp.sqrt(_dot(geom.b - geom.a, geom.b - geom.a))
-    wgt = area / (jnp.sum(area) + 1e-12)
-    v = jnp.sum(wgt[:, None] * (geom.v_motion_cp + geom.v_air_cp), axis=0)
-    back = -jnp.sum(wgt[:, None] * geom.chord_dir, axis=0)
+def trail_direction(geom: StripGeom, wake: str = "flight_path") -> jax.Array:
+    """The lattice's trailing direction (3,): the flight path, ``geom.stream`` (the air relative
+    to the vehicle's trunk) when given, else the area-weighted mean relative stream at the control
+    points; with a 1 cm/s weight of the mean -c_hat (the body's -x axis on a flat wing) so it is
+    defined at zero airspeed (1e-3 rad of bias at 10 m/s).
+
+    The flight path, not the strips' own flapping velocities: the wake is shed along it, and
+    legs tilted by a down-stroke toward a wing's normal would make the horseshoes degenerate at
+    low airspeed (the legs along the normal add no normal wash at the control points).
+    """
+    back = -jnp.mean(geom.chord_dir, axis=0)
+    if geom.stream is not None and wake == "flight_path":
+        v = geom.stream
+    else:
+        area = geom.chord * jnp.sqrt(_dot(geom.b - geom.a, geom.b - geom.a))
+        wgt = area / (jnp.sum(area) + 1e-12)
+        v = jnp.sum(wgt[:, None] * (geom.v_motion_cp + geom.v_air_cp), axis=0)
+        back = -jnp.sum(wgt[:, None] * geom.chord_dir, axis=0)
     t = v + _TRAIL_FALLBACK * back / _safe_norm(back, 1e-6)
     return t / _safe_norm(t, 1e-9)
 
@@ -170,11 +192,17 @@ def quasi_steady_circulation(config: Config, geom: StripGeom):
     rhs = -sigma[:, None] * w
     n = geom.chord.shape[0]
     if config.finite_span:
-        trail = trail_direction(geom)
+        trail = trail_direction(geom, config.wake)
         core = lattice.core_radius(geom.a, geom.b, geom.chord)
         far = lattice.far_length(geom.a, geom.b)
-        infl = lattice.influence(jnp.concatenate([cp, q]), geom.a, geom.b, trail, core, far)
-        gamma = lattice.solve(lattice.aic(infl[:n], geom.normal), rhs)
+        # Relative to the strips' centre: in float32 a lattice far from the world's origin would
+        # put each quarter-chord point off its own bound vortex by rounding (noise ~ Gamma
+        # ulp(|x|) / r_c^2 in the local velocity); the influences depend on differences only.
+        o = jnp.mean(q, axis=0)
+        pts = jnp.concatenate([cp, q]) - o
+        infl = lattice.influence(pts, geom.a - o, geom.b - o, trail, core, far)
+        A = lattice.aic(infl[:n], geom.normal)
+        gamma = lattice.solve_regularised(A, rhs, config.lattice_damping)
         w_q = infl[n:]
     else:
         gamma = (math.pi * geom.chord * handed)[:, None] * rhs
