@@ -36,6 +36,12 @@ def add_arguments(p) -> None:
     )
     p.add_argument("--cycles", type=positive(int, 50, "--cycles"), default=3, help="wingbeats (default 3, at most 50)")
     add_aero_arg(p)
+    p.add_argument(
+        "--inviscid",
+        action="store_true",
+        help="with --aero unsteady: attached, inviscid flow (no separation, no profile or body "
+        "drag), what a vortex-lattice solver sees",
+    )
     p.add_argument("--steps-per-degree", type=positive(int, 64, "--steps-per-degree"), default=1, help="time steps per degree of wingbeat (default 1)")
     add_out_args(p, "runs/tunnel")
 
@@ -46,6 +52,8 @@ def run(args) -> int:
     from mjx_bird.physics import model
     from mjx_bird.runs import tunnel
 
+    if args.inviscid and args.aero != "unsteady":
+        raise ValueError("--inviscid needs --aero unsteady (the paper's model has no such terms)")
     kin = tunnel.load_kinematics(args.kinematics) if args.kinematics else None
     folder = RunFolder(args.out, "tunnel", overwrite=args.overwrite)
     physics = model.Physics(
@@ -54,7 +62,9 @@ def run(args) -> int:
     bird = model.build(physics=physics).bird
     print(f"mjx-bird tunnel: {args.cycles} cycles at {args.frequency:g} Hz, {args.speed:g} m/s, "
           f"alpha {args.alpha:g} deg, {args.aero} model (prescribed motion, no flight)...", file=sys.stderr)
-    res = tunnel.run(bird, args.speed, args.alpha, args.frequency, args.amplitude, args.cycles, kin)
+    res = tunnel.run(
+        bird, args.speed, args.alpha, args.frequency, args.amplitude, args.cycles, kin, args.inviscid
+    )
     header, rows = tunnel.force_rows(res)
     writers.write_rows(folder.file("forces.csv"), header, rows)
     summary = {
@@ -62,6 +72,7 @@ def run(args) -> int:
         "note": "wind tunnel: the trunk is held and the joints follow the given kinematics; the "
         "forces are the aerodynamic model's, no dynamics were integrated and this is not a flight",
         "aero": args.aero,
+        "inviscid": bool(args.inviscid),
         "speed_m_s": args.speed,
         "alpha_deg": args.alpha,
         "frequency_hz": args.frequency,
