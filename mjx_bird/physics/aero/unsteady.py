@@ -195,12 +195,7 @@ def quasi_steady_circulation(config: Config, geom: StripGeom):
         trail = trail_direction(geom, config.wake)
         core = lattice.core_radius(geom.a, geom.b, geom.chord)
         far = lattice.far_length(geom.a, geom.b)
-        # Relative to the strips' centre: in float32 a lattice far from the world's origin would
-        # put each quarter-chord point off its own bound vortex by rounding (noise ~ Gamma
-        # ulp(|x|) / r_c^2 in the local velocity); the influences depend on differences only.
-        o = jnp.mean(q, axis=0)
-        pts = jnp.concatenate([cp, q]) - o
-        infl = lattice.influence(pts, geom.a - o, geom.b - o, trail, core, far)
+        infl = lattice.influence(jnp.concatenate([cp, q]), geom.a, geom.b, trail, core, far)
         A = lattice.aic(infl[:n], geom.normal)
         gamma = lattice.solve_regularised(A, rhs, config.lattice_damping)
         w_q = infl[n:]

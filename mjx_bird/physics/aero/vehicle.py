@@ -108,18 +108,33 @@ def _frames(bird, lay: Layout, d):
     return pos, rot
 
 
-def point_velocity(bird, d, body, p):
-    """Velocity (m/s) of points p (N, 3) fixed to bodies ``body`` (N,), from MJX's ``cvel``."""
+def point_velocity(bird, d, body, p, origin=None):
+    """Velocity (m/s) of points p (N, 3) fixed to bodies ``body`` (N,), from MJX's ``cvel``; p
+    relative to ``origin`` (3,) when given (world frame otherwise)."""
     cvel = d.cvel[jnp.asarray(body)]
     com = d.subtree_com[bird.trunk_id]
+    if origin is not None:
+        com = com - origin
     return cvel[:, 3:] + jnp.cross(cvel[:, :3], p - com)
+
+
+def origin_of(bird, d):
+    """The point (3,) m the strips are placed from: the trunk's frame origin."""
+    return d.xpos[bird.trunk_id]
 
 
 def geometry(bird, lay: Layout, d, wind=None, air=None):
     """The strips' ``unsteady.StripGeom`` of the current state (after the position and velocity
-    stages), their bodies (N,), and the air's velocity (N + 1, 3) m/s at each strip's
-    quarter-chord point and, last, at the trunk's mass centre."""
+    stages), positions relative to ``origin_of``, their bodies (N,), and the air's velocity
+    (N + 1, 3) m/s at each strip's quarter-chord point and, last, at the trunk's mass centre."""
     pos, rot = _frames(bird, lay, d)
+    # The strips are placed relative to the trunk (``origin_of``): in float32 a strip built in
+    # world coordinates far from the origin has its quarter-chord point off its own bound vortex
+    # by rounding, and the vortex core turns that into noise in its local velocity (measured:
+    # 4e-3 of the forces 500 m out); relative to the trunk the strip is exact, and only the
+    # smooth placement of the whole vehicle carries the world's rounding.
+    o = origin_of(bird, d)
+    pos = pos - o
     x, y, z = rot[:, :, 0], rot[:, :, 1], rot[:, :, 2]
     y0 = jnp.asarray(lay.y0, pos.dtype)
     y1 = jnp.asarray(lay.y1, pos.dtype)
@@ -135,8 +150,8 @@ def geometry(bird, lay: Layout, d, wind=None, air=None):
     cp = q - 0.5 * chord[:, None] * x
     mid = q - 0.25 * chord[:, None] * x
     body = strip_bodies(bird, lay)
-    u_cp = point_velocity(bird, d, body, cp)
-    u_mid = point_velocity(bird, d, body, mid)
+    u_cp = point_velocity(bird, d, body, cp, o)
+    u_mid = point_velocity(bird, d, body, mid, o)
     # ... and moves without the spread hinge's rate (a turn of the fan about its centroid, on
     # the hinge axis through the site, not a motion of the surface through the air).
     w_spread = d.qvel[bird.dof_adr[-1]] * z
@@ -148,7 +163,7 @@ def geometry(bird, lay: Layout, d, wind=None, air=None):
         wind = jnp.asarray(bird.physics.wind, pos.dtype)
     w = jnp.broadcast_to(wind, q.shape)
     if air is not None:
-        w = w + air_velocity(air, d.time, q).astype(pos.dtype)
+        w = w + air_velocity(air, d.time, q + o).astype(pos.dtype)
     # The flight path: the air at the trunk's mass centre relative to it (the lattice's wake).
     p_t = d.xipos[bird.trunk_id][None]
     u_t = point_velocity(bird, d, np.array([bird.trunk_id]), p_t)[0]
@@ -205,11 +220,12 @@ def aero(bird, d, state: unsteady.StripState, wind=None, air=None, config=None):
     geom, body, w = geometry(bird, lay, d, wind, air)
     out, new = unsteady.strip_forces(config, geom, state, bird.dt)
     drag = _trunk_drag(bird, geom, config) if config.profile_drag else jnp.zeros(3, geom.a.dtype)
+    o = origin_of(bird, d)
     force = jnp.concatenate([out["force"], drag[None]])
-    point = jnp.concatenate([out["point"], d.xipos[bird.trunk_id][None]])
+    point = jnp.concatenate([out["point"], (d.xipos[bird.trunk_id] - o)[None]])
     moment = jnp.concatenate([out["moment"], jnp.zeros_like(drag)[None]])
     bodies = np.concatenate([body, [bird.trunk_id]])
-    torque = jnp.cross(point - d.xipos[jnp.asarray(bodies)], force) + moment
+    torque = jnp.cross(point - (d.xipos[jnp.asarray(bodies)] - o), force) + moment
     wrench = jnp.concatenate([force, torque], axis=-1)
     xfrc = jax.ops.segment_sum(wrench, jnp.asarray(bodies), num_segments=bird.nbody)
     res = {
@@ -218,7 +234,7 @@ def aero(bird, d, state: unsteady.StripState, wind=None, air=None, config=None):
         "drag": out["drag"],
         "force": out["force"],
         "alpha": out["alpha_eff"],
-        "pos": out["point"],
+        "pos": out["point"] + o,
         "gamma": out["gamma"],
         "trunk_drag": drag,
     }
