@@ -255,9 +255,15 @@ def test_a_folder_of_another_run_is_refused_then_overwritten(tmp_path, capsys, n
     assert sorted(os.listdir(out)) == sorted(
         ["path.csv", "path_points.csv", "record.npz", "summary.json", "notes.txt"]
     )
+    before = sorted(os.listdir(out))
     with pytest.raises(Built):
         cli.main(["fly", "--seconds", "2", "--out", out, "--overwrite"])
-    assert os.listdir(out) == ["notes.txt"]  # only what the track run wrote is gone
+    assert sorted(os.listdir(out)) == before  # a run that failed removed nothing
+    folder = runfolder.RunFolder(out, "fly", overwrite=True)
+    write(folder.file("trajectory.csv"), "t\n")
+    folder.finish({})
+    # only what the track run wrote is gone, once the new run finished
+    assert sorted(os.listdir(out)) == ["notes.txt", "summary.json", "trajectory.csv"]
 
 
 def test_files_of_no_run_are_refused_and_kept(tmp_path, capsys, no_build):
@@ -270,7 +276,7 @@ def test_files_of_no_run_are_refused_and_kept(tmp_path, capsys, no_build):
 
 
 def test_a_rerun_removes_the_stale_files_of_the_previous_run(tmp_path):
-    out = _run_folder(tmp_path / "o", "track", ["path.csv", "old.png", "summary.json"])
+    out = _run_folder(tmp_path / "o", "track", ["path.csv", "path_3d.png", "summary.json"])
     render = _run_folder(tmp_path / "o" / "render", "render", [], extra=("time_series.png",))
     write(os.path.join(render, "render.json"), json.dumps({"command": "render"}))
     folder = runfolder.RunFolder(out, "track")

@@ -103,7 +103,11 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 def report(cmd: str, e: BaseException) -> int:
     """Print ``mjx-bird <cmd>: error: ...`` (one line) and return the exit code of ``e``."""
     code = exit_code(e)
-    what = " ".join(str(e).split()) or type(e).__name__
+    text = str(e)
+    if isinstance(e, OSError) and e.strerror:
+        # no raw "[Errno N]": the reason, and the file it is about
+        text = e.strerror + (f": {e.filename}" if e.filename else "")
+    what = " ".join(text.split()) or type(e).__name__
     if code == 130:
         what = " ".join(str(e).split()) or "interrupted"
     elif code == 1:
@@ -134,8 +138,19 @@ def main(argv=None) -> int:
     except (Exception, KeyboardInterrupt) as e:
         return report(cmd or "", e)
     finally:
+        _close_run_folders()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _close_run_folders() -> None:
+    """Release the --out locks of this run and remove the staged files of a run that did not
+    finish (its folder stays as it was before)."""
+    import sys as _sys
+
+    rf = _sys.modules.get("mjx_bird.io.runfolder")
+    if rf is not None:
+        rf.close_all()
 
 
 def _subcommand(argv) -> str | None:

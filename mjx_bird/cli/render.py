@@ -119,7 +119,12 @@ def run(args) -> int:
             f"{args.speed:g}) is more than {MAX_FRAMES:,}; shorten --duration or raise --speed"
         )
     out = args.out or os.path.join(rdir, "render")
-    folder = RunFolder(out, "render", overwrite=args.overwrite, manifest="render.json")
+    # what this render reads beside the record is never removed by --overwrite
+    inputs = [os.path.join(rdir, n) for n in ("record.npz", "model.xml", "path.csv", "per_degree.csv")]
+    inputs += [args.record] + ([args.path] if args.path else [])
+    folder = RunFolder(
+        out, "render", overwrite=args.overwrite, manifest="render.json", inputs=inputs
+    )
     files = {}
     print(
         f"mjx-bird render: {len(win['time'])} steps "
@@ -147,7 +152,7 @@ def run(args) -> int:
         files.update(
             render.render_all(
                 (win, mj),
-                out,
+                folder.dir,
                 desired_path=desired,
                 fps=args.fps,
                 width=args.width,

@@ -14,13 +14,30 @@ the files the run wrote. ``RunFolder``:
 Every file is written atomically by ``writers``; a run killed half-way leaves its temporary files
 (``.<name>.*.tmp*``), never half a result file, and the previous manifest still names the previous
 run's complete files.
+
+- **Lock**: a folder is held by one run at a time (``FolderLock``: ``.mjx-bird.lock``, an
+  ``flock`` held for the run's duration, holding the holder's pid). A second run into it is
+  refused (``FolderLocked``, exit 2, naming the pid); a lock left by a process that died is
+  taken over (the kernel drops an ``flock`` with its process).
+- **Staging** (``STAGED``: the commands whose outputs are one set: fly, track, land, render): the
+  files are written into a hidden staging folder inside ``--out`` and moved into place by
+  ``finish`` only, the manifest last; a run that fails leaves the folder as it was before
+  (``abort`` removes the staging folder). The previous run's files (or, with ``overwrite``, the
+  other run's) are removed at ``finish`` too, never before.
+- **Whose files**: only a manifest of this project (its ``command`` one of ``KNOWN_OUTPUTS``)
+  names files that may be removed, and of those only the command's known outputs; ``inputs``
+  (the files a run reads, e.g. a render's record) are never removed: a folder whose removal
+  would take one is refused.
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import errno
 import json
 import os
+import shutil
 import tempfile
 
 from mjx_bird.io import writers
@@ -84,8 +101,115 @@ MANIFESTS = ("summary.json", "render.json", "sweep.json")
 SUBFOLDERS = ("render",)
 
 
+#: Commands whose files are staged and moved into place at ``finish`` (the others, ``sweep``
+#: and ``optimize``, keep files live: a sweep resumes from its chunk files, optimize lists what
+#: it wrote so far).
+STAGED = ("fly", "track", "land", "render", "slowdown")
+#: The lock file of a run folder (hidden: never listed as a file of a run).
+LOCK_NAME = ".mjx-bird.lock"
+#: Prefix of the staging folder inside a run folder.
+STAGING_PREFIX = ".mjx-bird-staging."
+
+
 class FolderInUse(ValueError):
     """``--out`` holds a different run: reported as bad usage (exit code 2)."""
+
+
+class FolderLocked(FolderInUse):
+    """``--out`` is being written by another run now (exit code 2)."""
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except (OverflowError, ValueError, OSError):
+        return False
+    return True
+
+
+class FolderLock:
+    """An exclusive lock on a folder for one run: ``.mjx-bird.lock`` holding the holder's pid,
+    ``flock``-ed while held (where the file system has no ``flock``, the pid alone: a lock whose
+    pid is not a live process is stale and taken over)."""
+
+    def __init__(self, folder: str):
+        self.folder = folder
+        self.path = os.path.join(folder, LOCK_NAME)
+        self.fd = None
+
+    def acquire(self) -> "FolderLock":
+        import fcntl
+
+        for _ in range(20):
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except OSError as e:
+                    if e.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                        raise  # no flock here: fall back to the pid below
+                    raise FolderLocked(self._refusal(fd)) from None
+                # the file may have been removed (released) and made anew between open and flock
+                try:
+                    same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+                except FileNotFoundError:
+                    same = False
+                if not same:
+                    os.close(fd)
+                    continue
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())
+                self.fd = fd
+                _HELD.append(self)
+                return self
+            except BaseException:
+                if self.fd is None:
+                    os.close(fd)
+                raise
+        raise FolderLocked(f"--out {self.folder} is in use by another run (its lock keeps changing)")
+
+    def _refusal(self, fd) -> str:
+        try:
+            text = os.pread(fd, 64, 0).decode("ascii", "replace").strip()
+        except OSError:
+            text = ""
+        pid = text if text.isdigit() else "unknown"
+        return (
+            f"--out {self.folder} is in use by another mjx-bird run (pid {pid}); wait for it to "
+            "end or choose another folder"
+        )
+
+    def release(self) -> None:
+        if self.fd is None:
+            return
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+        with contextlib.suppress(OSError):
+            os.close(self.fd)
+        self.fd = None
+        with contextlib.suppress(ValueError):
+            _HELD.remove(self)
+
+
+#: Locks held and run folders not finished by this process (``close_all`` ends them).
+_HELD: list = []
+_OPEN: list = []
+
+
+def close_all() -> None:
+    """Abort every run folder of this process that did not finish (its staged files removed,
+    the folder as it was) and release every lock: the command line calls it as it exits."""
+    for folder in list(_OPEN):
+        folder.abort()
+    for lock in list(_HELD):
+        lock.release()
+
+
+atexit.register(close_all)
 
 
 def read_manifest(folder: str) -> tuple[str | None, list[str] | None]:
@@ -105,14 +229,30 @@ def read_manifest(folder: str) -> tuple[str | None, list[str] | None]:
         command = m.get("command")
         if command is None and os.path.exists(os.path.join(folder, "settings.json")):
             command = "ga"
+        if not isinstance(command, str) or command not in KNOWN_OUTPUTS:
+            # not a manifest of this project: it names no file this project may remove
+            return None, None
         files = m.get("files")
-        files = [f for f in files if isinstance(f, str)] if isinstance(files, list) else None
-        return (command if isinstance(command, str) else None), files
+        files = (
+            [f for f in files if isinstance(f, str) and is_known_output(command, f)]
+            if isinstance(files, list)
+            else None
+        )
+        return command, files
     if os.path.exists(os.path.join(folder, "settings.json")) or os.path.exists(
         os.path.join(folder, "checkpoint.npz")
     ):
         return "ga", None
     return None, None
+
+
+def is_known_output(command: str, name: str) -> bool:
+    """Whether ``name`` is a file a run of ``command`` may write (a sweep's chunk files too)."""
+    import re
+
+    if name in KNOWN_OUTPUTS.get(command, ()):
+        return True
+    return command == "sweep" and re.fullmatch(r"chunk_\d{5,}\.json", name) is not None
 
 
 def known_outputs(command: str | None) -> tuple[str, ...]:
@@ -125,39 +265,79 @@ def _safe_name(name: str) -> bool:
 
 
 class RunFolder:
-    """The output folder of one run of ``command``; checked (and created) on construction.
+    """The output folder of one run of ``command``; checked (and created, and locked) on
+    construction.
 
-    Raises ``FolderInUse`` (a ValueError) for a folder of a different run without ``overwrite``,
-    ``NotADirectoryError`` or ``PermissionError`` (OSError) for a file or an unwritable folder.
+    Raises ``FolderInUse`` (a ValueError) for a folder of a different run without ``overwrite``
+    or one whose removal would take one of ``inputs``, ``FolderLocked`` (a FolderInUse) for a
+    folder another run is writing now, ``NotADirectoryError`` or ``PermissionError`` (OSError)
+    for a file or an unwritable folder. ``staged`` (default: ``command`` in ``STAGED``): files
+    are written to ``dir``, a staging folder, and moved into ``path`` by ``finish``.
     """
 
-    def __init__(self, path: str, command: str, overwrite: bool = False, manifest="summary.json"):
+    def __init__(
+        self,
+        path: str,
+        command: str,
+        overwrite: bool = False,
+        manifest="summary.json",
+        inputs=(),
+        staged: bool | None = None,
+    ):
         self.path = os.fspath(path)
+        if not self.path:
+            raise ValueError("--out must name a folder, got ''")
         self.command = command
         self.manifest = manifest
         self.written: list[str] = []
         self.previous: list[str] = []
+        self.remove: list[str] = []  # the other run's files, removed at finish (--overwrite)
+        self.inputs = [os.path.realpath(os.fspath(i)) for i in inputs]
+        self.lock = None
+        self.staged = command in STAGED if staged is None else bool(staged)
+        self.dir = self.path
+        self.finished = False
         self._check(overwrite)
+        if self.staged:
+            self.dir = tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=self.path)
+        _OPEN.append(self)
 
     # -- before the run ---------------------------------------------------------------------------
 
     def _check(self, overwrite: bool) -> None:
         out = self.path
         if os.path.exists(out) and not os.path.isdir(out):
-            raise NotADirectoryError(f"--out {out} exists and is not a folder")
-        os.makedirs(out, exist_ok=True)
+            raise NotADirectoryError(errno.ENOTDIR, f"--out {out} exists and is not a folder")
+        try:
+            os.makedirs(out, exist_ok=True)
+        except OSError as e:
+            why = "a loop of symbolic links" if e.errno == errno.ELOOP else e.strerror or str(e)
+            raise type(e)(e.errno, f"--out {out}: cannot make the folder ({why})") from None
         try:
             fd, probe = tempfile.mkstemp(dir=out, prefix=".write-test.", suffix=".tmp")
             os.close(fd)
             os.unlink(probe)
         except OSError as e:
             raise type(e)(e.errno, f"--out {out} is not writable ({e.strerror})") from None
+        self.lock = FolderLock(out).acquire()
+        try:
+            self._check_contents(overwrite)
+        except BaseException:
+            self.lock.release()
+            raise
+
+    def _is_input(self, name: str) -> bool:
+        return os.path.realpath(os.path.join(self.path, name)) in self.inputs
+
+    def _check_contents(self, overwrite: bool) -> None:
+        out = self.path
         command, files = read_manifest(out)
         entries = [e for e in os.listdir(out) if not e.startswith(".")]
         known = known_outputs(command)
         theirs = files if files is not None else [e for e in entries if e in known]
+        theirs = [f for f in theirs if _safe_name(f)]
         if command == self.command:
-            self.previous = [f for f in theirs if _safe_name(f)]
+            self.previous = [f for f in theirs if not self._is_input(f)]
             return
         others = [e for e in entries if e not in SUBFOLDERS]
         if not others:
@@ -171,35 +351,69 @@ class RunFolder:
         if command is None:
             # Unknown files are the user's: keep them, and write beside them.
             return
-        for name in theirs:
-            if _safe_name(name):
-                with contextlib.suppress(FileNotFoundError, IsADirectoryError):
-                    os.unlink(os.path.join(out, name))
+        read = [f for f in theirs if self._is_input(f)]
+        if read:
+            raise FolderInUse(
+                f"--out {out} holds the {command} run this {self.command} reads ({', '.join(read)}); "
+                "--overwrite would remove it: choose another folder"
+            )
+        self.remove = list(theirs)
 
     # -- during the run ---------------------------------------------------------------------------
 
     def file(self, name: str) -> str:
-        """The path of output ``name``, recorded in the manifest."""
+        """The path to write output ``name`` to (in the staging folder of a staged run),
+        recorded in the manifest."""
         if name not in self.written:
             self.written.append(name)
-        return os.path.join(self.path, name)
+        return os.path.join(self.dir, name)
 
     # -- after the run ----------------------------------------------------------------------------
 
     def finish(self, manifest: dict) -> str:
-        """Write the manifest (``manifest`` + command + files) last, then remove the previous run's
-        files that this run did not write again. Returns the manifest's path."""
+        """Move the staged files into place, write the manifest (``manifest`` + command + files)
+        last, then remove the previous run's files that this run did not write again (and, with
+        ``overwrite``, the other run's). Returns the manifest's path."""
         self.file(self.manifest)
         manifest = {"command": self.command, **manifest, "files": sorted(self.written)}
-        path = writers.write_json(os.path.join(self.path, self.manifest), manifest)
-        for name in self.previous:
-            if name not in self.written:
+        if self.staged:
+            writers.write_json(os.path.join(self.dir, self.manifest), manifest)
+            missing = [n for n in self.written if not os.path.exists(os.path.join(self.dir, n))]
+            if missing:
+                raise RuntimeError(f"{self.command}: listed but never written: {missing}")
+            # the manifest last: until it moves, the previous manifest names the previous files
+            for name in sorted(self.written, key=lambda n: n == self.manifest):
+                os.replace(os.path.join(self.dir, name), os.path.join(self.path, name))
+            path = os.path.join(self.path, self.manifest)
+        else:
+            path = writers.write_json(os.path.join(self.path, self.manifest), manifest)
+        for name in self.previous + self.remove:
+            if name not in self.written and not self._is_input(name):
                 with contextlib.suppress(FileNotFoundError, IsADirectoryError):
                     os.unlink(os.path.join(self.path, name))
-        if self.previous and self.command != "render":
+        if (self.previous or self.remove) and self.command != "render":
             for sub in SUBFOLDERS:  # a render of the previous run's record is stale too
                 _remove_run(os.path.join(self.path, sub), "render")
+        self.previous = [n for n in self.written]
+        self.remove = []
+        if self.staged:
+            self._close()
         return path
+
+    def abort(self) -> None:
+        """End a run that failed: its staged files removed (the folder as it was before), the
+        lock released. Does nothing to a finished run but release its lock."""
+        self._close()
+
+    def _close(self) -> None:
+        if self.staged and self.dir != self.path:
+            shutil.rmtree(self.dir, ignore_errors=True)
+            self.dir = self.path
+        self.finished = True
+        if self.lock is not None:
+            self.lock.release()
+        with contextlib.suppress(ValueError):
+            _OPEN.remove(self)
 
 
 def _remove_run(folder: str, command: str) -> None:

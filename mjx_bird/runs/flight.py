@@ -134,7 +134,7 @@ def write_outputs(out, bird, records, summary: dict, finish: bool = True) -> Run
     files written, into ``out`` (a folder name or a checked ``RunFolder``)."""
     folder = out if isinstance(out, RunFolder) else RunFolder(out, summary["command"])
     writers.write_columns(folder.file("trajectory.csv"), trajectory_table(records, bird.dt))
-    save_record(folder.path, records, bird.xml)
+    save_record(folder.dir, records, bird.xml)
     folder.file("record.npz")
     folder.file("model.xml")
     if finish:

@@ -535,7 +535,7 @@ def land(
     if out_dir:
         folder = out_dir if isinstance(out_dir, RunFolder) else RunFolder(out_dir, "land")
         writers.write_columns(folder.file("trajectory.csv"), approach_table(records, bird.dt))
-        save_record(folder.path, records, bird.xml)
+        save_record(folder.dir, records, bird.xml)
         folder.file("record.npz")
         folder.file("model.xml")
         folder.finish(summary)
