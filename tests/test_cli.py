@@ -46,7 +46,7 @@ def test_every_subcommand_is_registered():
             ["track", "--path", "combined", "--guidance", "predictive", "--horizon", "7"],
             "--horizon must be in (0, 6]",
         ),
-        (["track", "--path", "combined", "--horizon", "2.5"], "--horizon must be a int"),
+        (["track", "--path", "combined", "--horizon", "2.5"], "--horizon must be an integer"),
         (
             ["track", "--path", "combined", "--horizon", "3", "--generations", "4"],
             "--horizon and --generations: only with --guidance",

@@ -19,7 +19,6 @@ from mjx_bird import cli
 from mjx_bird.cli import common
 from mjx_bird.io import runfolder
 
-
 BIRD = SimpleNamespace(morph=SimpleNamespace(perch_height=10.0), dt=0.01)
 
 
@@ -204,3 +203,318 @@ def test_a_rerun_that_finishes_replaces_every_file(tmp_path):
     assert os.listdir(out) != ["record.npz"]  # staged, not in place yet
     folder.finish({"n": 1})
     assert sorted(os.listdir(out)) == ["record.npz", "summary.json"]
+
+
+# ---------------------------------------------------------------------------------------------
+# 4. Every bad file or value: one line naming the file and the key or row, exit 2
+# ---------------------------------------------------------------------------------------------
+
+DEEP = "[" * 100_000 + "]" * 100_000
+
+
+def ga_settings(**change) -> dict:
+    from mjx_bird.cli.ga import DEFAULTS
+
+    return {**DEFAULTS, **change}
+
+
+def write(path, content) -> str:
+    os.makedirs(os.path.dirname(str(path)), exist_ok=True)
+    mode = "wb" if isinstance(content, bytes) else "w"
+    with open(path, mode) as f:
+        f.write(content)
+    return str(path)
+
+
+def _ga_folder(tmp, settings_text, checkpoint=None) -> str:
+    d = tmp / "ga"
+    write(d / "settings.json", settings_text)
+    if checkpoint is not None:
+        np.savez(d / "checkpoint.npz", **checkpoint)
+    return str(d)
+
+
+@pytest.mark.parametrize(
+    "case, match",
+    [
+        ("settings_list", "settings.json: the GA settings must be a JSON object"),
+        ("settings_deep", "nested 100000 deep, more than the 64"),
+        ("settings_four", 'settings.json: population must be an integer, got "four"'),
+        ("settings_bool", "settings.json: population must be an integer, got true"),
+        ("settings_choice", "settings.json: score must be one of"),
+        ("fingerprint_list", "its fingerprint is a JSON list"),
+        ("checkpoint_npy", "not a readable GA checkpoint"),
+    ],
+)
+def test_a_broken_ga_folder_is_one_line_exit_2(tmp_path, capsys, no_build, case, match):
+    good = json.dumps(ga_settings())
+    ckpt = {"fingerprint": np.asarray("[1, 2]"), "degree": np.asarray(3), "fitness": np.zeros(9)}
+    folder = {
+        "settings_list": lambda: _ga_folder(tmp_path, "[1, 2]"),
+        "settings_deep": lambda: _ga_folder(tmp_path, DEEP),
+        "settings_four": lambda: _ga_folder(tmp_path, json.dumps(ga_settings(population="four"))),
+        "settings_bool": lambda: _ga_folder(tmp_path, json.dumps(ga_settings(population=True))),
+        "settings_choice": lambda: _ga_folder(tmp_path, json.dumps(ga_settings(score="best"))),
+        "fingerprint_list": lambda: _ga_folder(tmp_path, good, ckpt),
+        "checkpoint_npy": lambda: _ga_folder(tmp_path, good),
+    }[case]()
+    if case == "checkpoint_npy":
+        np.save(os.path.join(folder, "c.npy"), np.zeros(3))
+        os.replace(os.path.join(folder, "c.npy"), os.path.join(folder, "checkpoint.npz"))
+    rc, err = run_cli(["ga", "--resume", folder, "--no-progress"], capsys)
+    assert rc == 2 and match in one_error_line(err), err
+
+
+def test_a_ga_start_state_of_the_wrong_shape_is_refused(tmp_path):
+    from mjx_bird.runs import ga_runs
+
+    bird = SimpleNamespace(mx=SimpleNamespace(nq=22, nv=21))
+    bad = {
+        "qpos2d": dict(qpos=np.zeros((2, 22)), qvel=np.zeros(21)),
+        "theta3": dict(qpos=np.zeros(22), qvel=np.zeros(21), theta=np.zeros(3)),
+        "nan": dict(qpos=np.full(22, np.nan), qvel=np.zeros(21)),
+        "text": dict(qpos=np.array(["a"] * 22), qvel=np.zeros(21)),
+        "missing": dict(qpos=np.zeros(22)),
+    }
+    for name, arrays in bad.items():
+        np.savez(tmp_path / f"{name}.npz", **arrays)
+        with pytest.raises(ValueError, match=rf"--start {tmp_path}/{name}.npz: "):
+            ga_runs.start_state(bird, str(tmp_path / f"{name}.npz"))
+
+
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        ("x,y,z\n1,2,3\nnan,2,3\n", "row 3 column x = 'nan' is not a number"),
+        ("1,2,3\n4,5\n", "row 2 has 2 fields"),
+        ("1,2,3\n1_00,5,6\n", "row 2 column x = '1_00' is not a number"),
+        ("1,2,3\n1e9,5,6\n", "row 2 column x = 1e+09 is not a finite number within"),
+        ("", "need an (n, 3) array"),
+    ],
+)
+def test_bad_ga_waypoints_name_the_file_and_row(tmp_path, content, match):
+    from mjx_bird.runs import ga_runs
+
+    f = write(tmp_path / "w.csv", content)
+    with pytest.raises(ValueError, match=re_escape(f"--waypoints {f}: ") + ".*" + re_escape(match)):
+        ga_runs.load_waypoints(f)
+
+
+def re_escape(text: str) -> str:
+    import re
+
+    return re.escape(text)
+
+
+def test_ga_out_a_file_is_an_output_error(tmp_path, capsys, no_build):
+    f = write(tmp_path / "file", "x")
+    rc, err = run_cli(["ga", "--out", f], capsys)
+    assert rc == 4 and "exists and is not a folder" in one_error_line(err)
+
+
+def test_a_ga_run_that_failed_before_its_first_checkpoint_does_not_block_its_rerun(tmp_path):
+    from mjx_bird.cli import ga
+
+    out = tmp_path / "g"
+    write(out / "settings.json", json.dumps(ga_settings()))
+    ga._check_out(str(out), False, ga_settings())  # its own leftover: no refusal
+    with pytest.raises(ValueError, match="holds another GA run"):
+        ga._check_out(str(out), False, ga_settings(population=8))
+
+
+@pytest.mark.parametrize("flag", ["--air", "--spec", "--plan"])
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        (DEEP, "nested 100000 deep, more than the 64 allowed"),
+        ('{"a": 1, "a": 2}', "the key 'a' appears twice"),
+        ("[1e400]", "[0] is 1e400; every number must be finite"),
+        ("[NaN]", "[0] is NaN; every number must be finite"),
+        ("[1e39]", "outside the range of float32 numbers"),
+        (b"\xff\xfe[]", "not a UTF-8 text file"),
+    ],
+)
+def test_bad_json_inputs_are_one_line_exit_2(tmp_path, capsys, no_build, flag, content, match):
+    f = write(tmp_path / "in.json", content)
+    argv = {
+        "--air": ["fly", "--seconds", "1", "--air", f],
+        "--spec": ["sweep", "--spec", f],
+        "--plan": ["land", "--target", "300", "0", "0", "--plan", f],
+    }[flag]
+    rc, err = run_cli([*argv, "--out", str(tmp_path / "o")], capsys)
+    line = one_error_line(err)
+    assert rc == 2 and match in line and f in line, line
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    "spec, match",
+    [
+        ('{"parameters": {"k_v": [0.1]}, "sample": "random", "samples": Infinity}', "samples is"),
+        ('{"parameters": {"k_v": [0.1]}, "chunk_size": 1e400}', "chunk_size is 1e400"),
+        ('{"parameters": {"k_v": [NaN]}}', "parameters.k_v[0] is NaN"),
+        ('{"parameters": {"k_v": [1e308]}}', "parameters.k_v[0] = 1e+308 is outside the range"),
+        ('{"parameters": {"k_v": [true]}}', "parameters.k_v[0] must be a number, got true"),
+    ],
+)
+def test_bad_sweep_numbers_name_the_key(tmp_path, capsys, spec, match):
+    f = write(tmp_path / "s.json", spec)
+    rc, err = run_cli(["sweep", "--spec", f, "--out", str(tmp_path / "o")], capsys)
+    assert rc == 2 and match in one_error_line(err)
+
+
+@pytest.mark.parametrize(
+    "kind, match",
+    [
+        ("fifo", "not a regular file"),
+        ("devfull", "not a regular file"),
+        ("folder", "is a folder"),
+    ],
+)
+@pytest.mark.parametrize("flag", ["--air", "--spec", "--plan", "--path", "--record"])
+def test_special_files_are_refused_without_being_read(
+    tmp_path, capsys, no_build, kind, match, flag
+):
+    f = {"fifo": str(tmp_path / "fifo"), "devfull": "/dev/full", "folder": str(tmp_path / "d")}[
+        kind
+    ]
+    if kind == "fifo":
+        os.mkfifo(f)
+    if kind == "folder":
+        os.mkdir(f)
+        if flag == "--record":
+            pytest.skip("a folder is a record's folder")
+    argv = {
+        "--air": ["fly", "--seconds", "1", "--air", f],
+        "--spec": ["sweep", "--spec", f],
+        "--plan": ["land", "--target", "300", "0", "0", "--plan", f],
+        "--path": ["track", "--path", f],
+        "--record": ["render", "--record", f, "--no-video"],
+    }[flag]
+    rc, err = run_cli([*argv, "--out", str(tmp_path / "o")], capsys)
+    assert rc == 2 and match in one_error_line(err)
+
+
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        ("x,y,z,z\n100,0,10,1\n110,0,10,1\n", "names column 'z' twice"),
+        ("x,y,z\n1_00,0,10\n110,0,10\n", "row 1 column x = '1_00' is not a number"),
+        ("x,y,z\n0x10,0,10\n110,0,10\n", "row 1 column x = '0x10' is not a number"),
+        ("x,y,z\ninf,0,10\n110,0,10\n", "row 1 column x = 'inf' is not a number"),
+    ],
+)
+def test_path_files_are_read_strictly(tmp_path, capsys, no_build, content, match):
+    f = write(tmp_path / "p.csv", content)
+    rc, err = run_cli(["track", "--path", f, "--out", str(tmp_path / "o")], capsys)
+    assert rc == 2 and match in one_error_line(err)
+
+
+def test_a_misspelt_built_in_path_lists_the_built_in_names(capsys, no_build, tmp_path):
+    rc, err = run_cli(["track", "--path", "Straight_Climb", "--out", str(tmp_path / "o")], capsys)
+    line = one_error_line(err)
+    assert rc == 2 and "straight_climb, turn_right, turn_left, combined" in line
+    assert "did you mean straight_climb" in line
+
+
+def test_booleans_in_the_air_are_not_numbers(tmp_path, capsys, no_build):
+    f = write(tmp_path / "a.json", '{"steady": [true, 0, 0]}')
+    rc, err = run_cli(["fly", "--seconds", "1", "--air", f, "--out", str(tmp_path / "o")], capsys)
+    assert rc == 2 and f"{f}: steady[0] is true, not a number" in one_error_line(err)
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["fly", "--seconds", "1_0"], "--seconds must be a number, got '1_0'"),
+        (["fly", "--wind", "1_0,0,0"], "--wind must be VX,VY,VZ"),
+        (["ga", "--population", "1_0"], "--population must be an integer, got '1_0'"),
+        (["ga", "--tolerance", "nan"], "--tolerance must be a finite number"),
+        (["bench", "--cosine-seconds", "nan"], "--cosine-seconds must be in (0, 3600]"),
+        (["bench", "--reps", "0"], "--reps must be in (0, 1000]"),
+        (["bench", "--batches", "1_0"], "--batches must be comma-separated integers"),
+        (["render", "--record", "r", "--fps", "0x10"], "--fps must be a number"),
+    ],
+)
+def test_command_line_numbers_are_read_strictly(argv, match, capsys, no_build):
+    rc, err = run_cli(argv, capsys)
+    assert rc == 2 and match in one_error_line(err)
+
+
+@pytest.mark.parametrize("case", ["no_theta", "xfrc_rank", "npy", "bad_xml", "com_shape"])
+def test_a_broken_record_is_one_line_naming_the_file(tmp_path, capsys, model_xml, case):
+    mj, xml = model_xml
+    f = fake_record(
+        tmp_path / "r",
+        mj,
+        xml,
+        **{
+            "xfrc_rank": dict(xfrc_applied=np.zeros((5, 6))),
+            "com_shape": dict(com=np.zeros(5)),
+        }.get(case, {}),
+    )
+    rec = os.path.join(f, "record.npz")
+    if case == "no_theta":
+        z = dict(np.load(rec))
+        z.pop("theta")
+        np.savez(rec, **z)
+    elif case == "npy":
+        np.save(os.path.join(f, "x.npy"), np.zeros(3))
+        os.replace(os.path.join(f, "x.npy"), rec)
+    elif case == "bad_xml":
+        write(os.path.join(f, "model.xml"), "<mujoco><worldbody>")
+    match = {
+        "no_theta": "record lacks ['theta']",
+        "xfrc_rank": "'xfrc_applied' has shape (5, 6), expected (5, 11, 6)",
+        "npy": "a single .npy array, not an .npz archive",
+        "bad_xml": "model.xml: not a MuJoCo model",
+        "com_shape": "'com' has shape (5,), expected (5, 3)",
+    }[case]
+    rc, err = run_cli(
+        ["render", "--record", rec, "--no-video", "--out", str(tmp_path / "o")], capsys
+    )
+    line = one_error_line(err)
+    assert rc == 2 and match in line and f in line, line
+
+
+@pytest.mark.parametrize(
+    "out, code, match",
+    [
+        ("", 2, "--out must name a folder, got ''"),
+        ("loop", 4, "a loop of symbolic links"),
+        ("dangling", 4, "which does not exist"),
+        ("/proc/self", 4, "is not writable"),
+        ("file", 4, "exists and is not a folder"),
+    ],
+)
+def test_bad_output_folders_are_one_line(tmp_path, capsys, no_build, out, code, match):
+    if out == "loop":
+        os.symlink(tmp_path / "loop2", tmp_path / "loop")
+        os.symlink(tmp_path / "loop", tmp_path / "loop2")
+    elif out == "dangling":
+        os.symlink(tmp_path / "nowhere", tmp_path / "dangling")
+    elif out == "file":
+        write(tmp_path / "file", "x")
+    path = out if out in ("", "/proc/self") else str(tmp_path / out)
+    rc, err = run_cli(["fly", "--seconds", "1", "--out", path], capsys)
+    line = one_error_line(err)
+    assert rc == code and match in line and "Errno" not in line, line
+
+
+def test_a_folder_as_a_plan_is_bad_input(tmp_path, capsys, no_build):
+    rc, err = run_cli(["land", "--target", "300", "0", "0", "--plan", str(tmp_path)], capsys)
+    assert rc == 2 and "is a folder" in one_error_line(err)
+
+
+def test_a_closed_stdout_is_not_an_error():
+    env = {**os.environ, "PYTHONPATH": os.getcwd(), "MUJOCO_GL": "egl"}
+    p = subprocess.Popen(
+        [sys.executable, "-m", "mjx_bird.cli", "info"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
+    p.stdout.read(10)
+    p.stdout.close()  # as `mjx-bird info | head -c 10` does
+    err = p.stderr.read().decode()
+    assert p.wait(120) == 0 and "error" not in err.lower(), err

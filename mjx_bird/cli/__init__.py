@@ -10,6 +10,7 @@ exit code from ``EXIT_CODES``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import signal
@@ -38,12 +39,16 @@ EXIT_CODES = (
     (1, "anything unexpected (a bug: please report it)"),
     (
         2,
-        "bad usage or input (argparse, ValueError: a bad value, a bad or missing input file, "
-        "an --out holding a different run)",
+        "bad usage or input: a bad value (the line names it and its range), a bad or missing "
+        "input file, an `--out` holding a different run",
     ),
-    (3, "the simulation diverged (sim.SimulationDiverged)"),
-    (4, "input/output error (OSError: --out a file or not writable, a full disk, ...)"),
-    (130, "interrupted (Ctrl-C or SIGTERM; fly and track save a partial record first)"),
+    (3, "the simulation diverged (NaN or runaway velocities: `sim.SimulationDiverged`)"),
+    (4, "input/output error (`--out` a file or not writable, a full disk, ...)"),
+    (
+        130,
+        "interrupted (Ctrl-C or SIGTERM; `fly` and `track` save the whole chunks flown as a "
+        "partial record)",
+    ),
 )
 
 EPILOG = "exit codes:\n" + "\n".join(f"  {code:>3}  {what}" for code, what in EXIT_CODES)
@@ -116,9 +121,58 @@ def report(cmd: str, e: BaseException) -> int:
     return code
 
 
+class _ClosedPipeSafe:
+    """A console stream whose reader may go away (``mjx-bird fly | head``): once a write meets
+    a broken pipe, the rest of the output is dropped (the file descriptor is pointed at
+    /dev/null, so that the interpreter's last flush finds no broken pipe either) and the run
+    goes on; its exit code is that of the run."""
+
+    def __init__(self, stream):
+        self._stream, self._closed = stream, False
+
+    def _drop(self) -> None:
+        self._closed = True
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError):
+            pass
+
+    def write(self, text):
+        if not self._closed:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._drop()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self._closed:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._drop()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _guard_console() -> tuple:
+    """Wrap the process's own stdout and stderr (not a caller's replacement) in
+    ``_ClosedPipeSafe``; returns what to restore."""
+    saved = (sys.stdout, sys.stderr)
+    if sys.stdout is sys.__stdout__ and sys.stdout is not None:
+        sys.stdout = _ClosedPipeSafe(sys.stdout)
+    if sys.stderr is sys.__stderr__ and sys.stderr is not None:
+        sys.stderr = _ClosedPipeSafe(sys.stderr)
+    return saved
+
+
 def main(argv=None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     previous = _sigterm_interrupts()
+    console = _guard_console()
     cmd = None
     try:
         # Start-up (imports of JAX and MuJoCo, a few seconds) can be interrupted too.
@@ -141,6 +195,10 @@ def main(argv=None) -> int:
         _close_run_folders()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        sys.stdout, sys.stderr = console
 
 
 def _close_run_folders() -> None:

@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import os
+import re
 import sys
 
-from mjx_bird.cli.common import default_of
+from mjx_bird.cli.common import default_of, positive
+
+#: Bounds of the counts and lengths a bench run is given.
+MAX_BATCH = 100_000
+MAX_STEPS = 360_000
+MAX_C_STEPS = 100_000_000
 
 
 def add_arguments(p) -> None:
@@ -21,32 +27,38 @@ def add_arguments(p) -> None:
         help="comma-separated batch sizes (default %(default)s)",
     )
     p.add_argument(
-        "--reps", type=int, default=d("reps"), help="timed repetitions per figure (median)"
+        "--reps",
+        type=positive(int, 1000, "--reps"),
+        default=d("reps"),
+        help="timed repetitions per figure (median)",
     )
     p.add_argument(
         "--steps",
-        type=int,
+        type=positive(int, MAX_STEPS, "--steps"),
         default=d("n_steps"),
         help="steps per batched rollout (default one wingbeat)",
     )
     p.add_argument(
-        "--c-steps", type=int, default=d("c_steps"), help="C MuJoCo steps per repetition"
+        "--c-steps",
+        type=positive(int, MAX_C_STEPS, "--c-steps"),
+        default=d("c_steps"),
+        help="C MuJoCo steps per repetition",
     )
     p.add_argument(
         "--cosine-seconds",
-        type=float,
+        type=positive(float, 3600.0, "--cosine-seconds"),
         default=d("cosine_seconds"),
         help="simulated seconds, one vehicle",
     )
     p.add_argument(
         "--rollout-vehicles",
-        type=int,
+        type=positive(int, MAX_BATCH, "--rollout-vehicles"),
         default=d("rollout_vehicles"),
         help="vehicles of the C MuJoCo rollout on every core (default %(default)s)",
     )
     p.add_argument(
         "--aero-steps",
-        type=int,
+        type=positive(int, MAX_STEPS, "--aero-steps"),
         default=d("aero_steps"),
         help="C MuJoCo steps with NumPy aerodynamics per repetition (default %(default)s)",
     )
@@ -58,19 +70,19 @@ def add_arguments(p) -> None:
     )
     p.add_argument(
         "--ga-generations",
-        type=int,
+        type=positive(int, 100_000, "--ga-generations"),
         default=d("ga_generations"),
         help="generations per degree of the GA rate",
     )
     p.add_argument(
         "--ga-degrees",
-        type=int,
+        type=positive(int, MAX_STEPS, "--ga-degrees", lower=0),
         default=d("ga_degrees"),
         help="degrees the GA rate is measured over (0: skip)",
     )
     p.add_argument(
         "--ga-horizon",
-        type=int,
+        type=positive(int, 360, "--ga-horizon", lower=2),
         default=d("ga_horizon"),
         help="horizon (degrees) of the receding-horizon GA timed beside the literal one "
         "(default %(default)s)",
@@ -81,10 +93,15 @@ def run(args) -> int:
     from mjx_bird.bench.run import run as bench
 
     try:
-        batches = tuple(int(b) for b in args.batches.split(","))
+        batches = tuple(
+            int(b) if re.fullmatch(r"\s*\d+\s*", b) else -1 for b in args.batches.split(",")
+        )
+        if not all(1 <= b <= MAX_BATCH for b in batches):
+            raise ValueError
     except ValueError:
         raise ValueError(
-            f"--batches must be comma-separated integers, got {args.batches!r}"
+            f"--batches must be comma-separated integers in [1, {MAX_BATCH:,}], got "
+            f"{args.batches!r}"
         ) from None
     counts = (args.reps, args.steps, args.c_steps, args.rollout_vehicles, args.aero_steps)
     if any(b < 1 for b in batches) or min(counts) < 1:
@@ -96,6 +113,10 @@ def run(args) -> int:
         raise ValueError(
             "--ga-generations must be >= 1, --ga-degrees >= 0, --ga-horizon in [2, 360]"
         )
+    from mjx_bird.io import runfolder
+
+    runfolder.check_output_folder(args.out)
+    runfolder.FolderLock(args.out).acquire()  # released as the command ends
     print(
         "mjx-bird bench: compiling each configuration first; timings are medians after compile.",
         file=sys.stderr,

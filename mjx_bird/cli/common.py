@@ -11,10 +11,47 @@ import argparse
 import dataclasses
 import inspect
 import math
+import re
 
 
 class CliError(ValueError):
     """Bad input: reported as one line, exit code 2."""
+
+
+#: How a number on the command line may be spelt: decimal digits (an integer), or decimal
+#: notation with a point and an exponent (a float); no ``1_000``, no hex.
+_INT = re.compile(r"\s*[+-]?\d+\s*")
+_FLOAT = re.compile(
+    r"\s*[+-]?(?:(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?|nan|inf|infinity)\s*", re.I
+)
+
+
+def _parse(kind, text: str):
+    """``kind(text)`` (int or float), refusing what Python accepts but a user does not mean
+    (``1_000``, ``0x10``); ValueError otherwise."""
+    if not isinstance(text, str):
+        return kind(text)
+    if not (_INT if kind is int else _FLOAT).fullmatch(text):
+        raise ValueError(text)
+    return kind(text)
+
+
+def number(kind=float, name: str = "value"):
+    """An argparse type: an int, or a finite float, strictly spelt (no range: the command
+    checks it)."""
+
+    def parse(text):
+        try:
+            v = _parse(kind, text)
+        except (ValueError, OverflowError):
+            raise argparse.ArgumentTypeError(
+                f"{name} must be {'an integer' if kind is int else 'a number'}, got {text!r}"
+            ) from None
+        if kind is float and not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number, got {text}")
+        return v
+
+    return parse
 
 
 def default_of(owner, name: str):
@@ -37,10 +74,10 @@ def positive(kind=float, upper=None, name="value", lower=None):
 
     def parse(text):
         try:
-            v = kind(text)
+            v = _parse(kind, text)
         except (ValueError, OverflowError):
             raise argparse.ArgumentTypeError(
-                f"{name} must be a {kind.__name__}, got {text!r}"
+                f"{name} must be a{'n integer' if kind is int else ' number'}, got {text!r}"
             ) from None
         low_ok = v > 0 if lower is None else v >= lower
         if not (low_ok and math.isfinite(v)) or (upper is not None and v > upper):
@@ -59,7 +96,7 @@ MAX_SEED = 2**32 - 1
 def seed_arg(text):
     """An argparse type: an integer seed in [0, 2**32 - 1]."""
     try:
-        v = int(text)
+        v = _parse(int, text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"--seed must be an integer, got {text!r}") from None
     if not 0 <= v <= MAX_SEED:
@@ -72,7 +109,7 @@ def finite(name="value", lower=None, upper=None):
 
     def parse(text):
         try:
-            v = float(text)
+            v = _parse(float, text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
         if (
@@ -284,7 +321,7 @@ def _wind_vector(text):
 
     parts = text.split(",")
     try:
-        v = tuple(float(p) for p in parts)
+        v = tuple(_parse(float, p) for p in parts)
     except ValueError:
         v = ()
     if len(v) != 3 or not all(math.isfinite(x) and abs(x) <= MAX_WIND for x in v):
@@ -308,10 +345,10 @@ def _gust(text):
     if len(parts) not in (3, 6):
         raise argparse.ArgumentTypeError(f"--gust must be {_GUST_FORM}, got {text!r}")
     try:
-        u, h = float(parts[0]), float(parts[1])
-        direction = tuple(float(p) for p in parts[3:]) or (0.0, 0.0, 1.0)
+        u, h = _parse(float, parts[0]), _parse(float, parts[1])
+        direction = tuple(_parse(float, p) for p in parts[3:]) or (0.0, 0.0, 1.0)
         key, _, value = parts[2].rpartition("=")
-        start = float(value)
+        start = _parse(float, value)
     except ValueError:
         raise argparse.ArgumentTypeError(f"--gust must be {_GUST_FORM}, got {text!r}") from None
     if key in ("", "t"):
@@ -333,7 +370,7 @@ def _onset(text):
     from mjx_bird.physics.wind import MAX_TIME
 
     try:
-        v = tuple(float(p) for p in text.split(","))
+        v = tuple(_parse(float, p) for p in text.split(","))
     except ValueError:
         v = ()
     if len(v) not in (1, 2) or not all(math.isfinite(x) and 0 <= x <= MAX_TIME for x in v):
@@ -397,15 +434,9 @@ def add_air_args(p) -> None:
 def read_json(path: str, what: str):
     """The JSON value of the ``what`` file at ``path``: FileNotFoundError or CliError (exit 2,
     one line) if it is missing or not JSON."""
-    import json
+    from mjx_bird.io import readers
 
-    try:
-        with open(path, encoding="utf-8") as f:
-            return json.load(f)
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{what} file {path!r} does not exist") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CliError(f"{path}: not a JSON file ({e})") from None
+    return readers.read_json(path, what)
 
 
 def air_spec(args, altitude: float):
@@ -419,7 +450,10 @@ def air_spec(args, altitude: float):
         if flags:
             names = ", ".join("--" + f.replace("_", "-") for f in flags)
             raise CliError(f"--air cannot be combined with {names}")
+        from mjx_bird.io.readers import reject_booleans
+
         d = read_json(args.air, "air")
+        reject_booleans(d, args.air)
         try:
             spec = AirSpec.from_dict(d)
         except (TypeError, ValueError) as e:

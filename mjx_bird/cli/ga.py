@@ -14,10 +14,12 @@ would. A folder holding another GA run is refused unless ``--resume`` or ``--ove
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import math
 import os
 
+from mjx_bird.cli.common import number
 from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS
 from mjx_bird.ga.config import ALIASES, SearchConfig, canonical_optimizer
 from mjx_bird.ga.evaluate import SCORES
@@ -77,18 +79,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the ``ga`` subcommand's options to ``parser`` (defaults: ``SearchConfig()``)."""
     a = parser.add_argument
     d = DEFAULTS
-    a("--wingbeats", type=int, help="wingbeats to search, 360 degrees each (default 1)")
+    a(
+        "--wingbeats",
+        type=number(int, "--wingbeats"),
+        help="wingbeats to search, 360 degrees each (default 1)",
+    )
     a(
         "--population",
-        type=int,
+        type=number(int, "--population"),
         help=f"individuals P per generation, >= 2 (default {d['population']})",
     )
     a(
         "--generations",
-        type=int,
+        type=number(int, "--generations"),
         help=f"generations G per degree, >= 1 (default {d['generations']}; paper 1000)",
     )
-    a("--seed", type=int, help="random seed, in [0, 2**31) (default 0)")
+    a("--seed", type=number(int, "--seed"), help="random seed, in [0, 2**31) (default 0)")
     a(
         "--optimizer",
         help=f"paper_ga (default), {', '.join(ALIASES)}, or any evosax algorithm by name "
@@ -99,12 +105,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     a("--overwrite", action="store_true", help="replace another GA run's files in --out")
     a(
         "--elitism",
-        type=int,
+        type=number(int, "--elitism"),
         help=f"paper_ga: best individuals kept unchanged (default {d['elitism']}; 0 = paper)",
     )
     a(
         "--horizon",
-        type=int,
+        type=number(int, "--horizon"),
         help=f"degrees each individual is flown and scored over, in [1, 360] "
         f"(default {d['horizon']}; 1 = Algorithm 5.1)",
     )
@@ -135,19 +141,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     )
     a(
         "--wingbeat-generations",
-        type=int,
+        type=number(int, "--wingbeat-generations"),
         help="generations at the first degree of the run and of every wingbeat, where the "
         f"mutation steps restart (default {d['wingbeat_generations']}; 0: --generations)",
     )
     a(
         "--tolerance",
-        type=float,
+        type=number(float, "--tolerance"),
         help="m: stop a degree's generations once the best RMS error over the horizon is below "
         f"it, in [0, 10) (default {d['tolerance']}; 0: always G)",
     )
     a(
         "--min-generations",
-        type=int,
+        type=number(int, "--min-generations"),
         help="with --tolerance: generations every degree runs before the tolerance may stop it, "
         f"in [0, --generations] (default {d['min_generations']})",
     )
@@ -159,14 +165,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--no-wingbeat-horizon --wingbeat-generations 0 --tolerance 0 "
         "--elitism 0 --no-reevaluate (its fitness cannot tell genes apart: see the README)",
     )
-    a("--crossover-rate", type=float, help="in [0, 1] (paper_ga default 0.8)")
-    a("--mutation-rate", type=float, help="paper_ga: per-gene rate in [0, 1] (default 1/18)")
+    a(
+        "--crossover-rate",
+        type=number(float, "--crossover-rate"),
+        help="in [0, 1] (paper_ga default 0.8)",
+    )
+    a(
+        "--mutation-rate",
+        type=number(float, "--mutation-rate"),
+        help="paper_ga: per-gene rate in [0, 1] (default 1/18)",
+    )
     a(
         "--mutation-scale",
-        type=float,
+        type=number(float, "--mutation-scale"),
         help="paper_ga: (first) step std / gene range, in [0, 1] (default 0.1)",
     )
-    a("--selection-pressure", type=float, help="paper_ga: linear ranking s in [1, 2] (default 1.5)")
+    a(
+        "--selection-pressure",
+        type=number(float, "--selection-pressure"),
+        help="paper_ga: linear ranking s in [1, 2] (default 1.5)",
+    )
     a(
         "--reference",
         metavar="RECORD",
@@ -174,7 +192,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     )
     a(
         "--start-time",
-        type=float,
+        type=number(float, "--start-time"),
         help="s: with --reference, start at the first degree boundary at or after it (default: "
         "the record's start)",
     )
@@ -184,10 +202,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help="with --reference: start at the first degree boundary (default) or the first "
         "wingbeat start at or after --start-time",
     )
-    a("--start-speed", type=float, help="start state forward speed, m/s (default 7)")
+    a(
+        "--start-speed",
+        type=number(float, "--start-speed"),
+        help="start state forward speed, m/s (default 7)",
+    )
     a("--start", metavar="NPZ", help="start state: npz with qpos, qvel (and theta, rad)")
-    a("--delta", type=float, help="cosine reference Delta of both wings, in (0, 1] (default 0.3)")
-    a("--delta-tail", type=float, help="cosine reference Delta of the tail, in [0, 1] (default 0)")
+    a(
+        "--delta",
+        type=number(float, "--delta"),
+        help="cosine reference Delta of both wings, in (0, 1] (default 0.3)",
+    )
+    a(
+        "--delta-tail",
+        type=number(float, "--delta-tail"),
+        help="cosine reference Delta of the tail, in [0, 1] (default 0)",
+    )
     a(
         "--waypoints",
         metavar="FILE",
@@ -206,19 +236,70 @@ def _given(args) -> dict:
     return {k: getattr(args, k) for k in DEFAULTS if getattr(args, k, None) is not None}
 
 
-def _check_out(out: str, overwrite: bool) -> None:
+def _check_out(out: str, overwrite: bool, settings: dict | None = None) -> None:
     """Refuse a folder that holds another GA run (unless ``overwrite``) or that is not a
-    folder; ``--resume`` is the way to continue one."""
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise ValueError(f"--out {out} exists and is not a folder")
+    folder; ``--resume`` is the way to continue one. A run of the same ``settings`` that failed
+    before its first checkpoint (a settings.json alone) is this run's own leftover: not refused."""
+    from mjx_bird.io.runfolder import OutputError
     from mjx_bird.runs.ga_runs import OUTPUTS
 
+    if os.path.lexists(out) and not os.path.isdir(out):
+        raise OutputError(errno.ENOTDIR, f"--out {out} exists and is not a folder")
     found = [f for f in OUTPUTS if os.path.exists(os.path.join(out, f))]
+    if found == ["settings.json"] and settings is not None and not overwrite:
+        from mjx_bird.io import readers
+
+        try:
+            same = readers.read_json(os.path.join(out, "settings.json"), "GA settings") == settings
+        except (OSError, ValueError):
+            same = False
+        if same:
+            return
     if found and not overwrite:
         raise ValueError(
             f"--out {out} holds another GA run ({', '.join(found[:3])}); continue it with "
             "--resume, or pass --overwrite to replace it"
         )
+
+
+#: The type of every setting (settings.json of a resumed run is checked against it):
+#: int, float, bool, str, or "path" (a file name or null); a float setting may be null where its
+#: default is.
+_TYPES = {
+    **{k: int for k in ("wingbeats", "population", "generations", "seed", "elitism", "horizon")},
+    **{k: int for k in ("wingbeat_generations", "min_generations")},
+    **{k: float for k in ("tolerance", "start_speed", "delta", "delta_tail", "start_time")},
+    **{k: float for k in _OPT_PARAMS},
+    **{k: bool for k in ("reevaluate", "wingbeat_horizon", "literal")},
+    **{k: str for k in ("optimizer", "score", "step", "genes", "align")},
+    **{k: "path" for k in ("start", "waypoints", "reference")},
+}
+_CHOICES = {"score": SCORES, "step": STEP_ADAPTATIONS, "genes": GENE_LAYOUTS, "align": ALIGNMENTS}
+
+
+def check_types(settings: dict, source: str) -> None:
+    """ValueError (one line naming ``source`` and the key) unless every setting has its type
+    (``_TYPES``) and every choice is one of its values."""
+    for k, kind in _TYPES.items():
+        v = settings.get(k)
+        nullable = kind == "path" or (kind is float and DEFAULTS[k] is None)
+        if v is None and nullable:
+            continue
+        if kind == "path":
+            ok, want = isinstance(v, str), "a file name or null"
+        elif kind is bool:
+            ok, want = isinstance(v, bool), "true or false"
+        elif kind is int:
+            ok, want = isinstance(v, int) and not isinstance(v, bool), "an integer"
+        elif kind is float:
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            want = "a finite number" + (" or null" if nullable else "")
+        else:
+            ok, want = isinstance(v, str), "a string"
+        if ok and k in _CHOICES and v not in _CHOICES[k]:
+            ok, want = False, "one of " + ", ".join(_CHOICES[k])
+        if not ok:
+            raise ValueError(f"{source}: {k} must be {want}, got {json.dumps(v)}")
 
 
 def resolve_settings(args) -> tuple[dict, str, str | None]:
@@ -230,17 +311,25 @@ def resolve_settings(args) -> tuple[dict, str, str | None]:
         path = os.path.join(resume, "settings.json")
         if not os.path.exists(path):
             raise ValueError(f"--resume {resume}: no settings.json there (not a ga run folder)")
+        from mjx_bird.io import readers
+
         try:
-            with open(path) as f:
-                settings = json.load(f)
-        except (OSError, ValueError) as e:
-            raise ValueError(f"--resume {resume}: settings.json unreadable ({e})") from None
+            settings = readers.read_json(path, "GA settings")
+        except OSError as e:
+            raise ValueError(
+                f"--resume {resume}: settings.json unreadable ({e.strerror})"
+            ) from None
+        if not isinstance(settings, dict):
+            raise ValueError(
+                f"{path}: the GA settings must be a JSON object, got {type(settings).__name__}"
+            )
         missing = sorted(set(DEFAULTS) - set(settings))
         if missing:
             raise ValueError(
                 f"--resume {resume}: settings.json lacks {', '.join(missing)} (written by "
                 "another version of mjx_bird); start the run again in a new folder"
             )
+        check_types(settings, path)
         for k, v in given.items():
             if settings.get(k) != v:
                 raise ValueError(
@@ -258,7 +347,7 @@ def resolve_settings(args) -> tuple[dict, str, str | None]:
             given = {**LITERAL, **given}
         settings = {**DEFAULTS, **given}
         out = getattr(args, "out", None) or os.path.join("runs", "ga")
-        _check_out(out, bool(getattr(args, "overwrite", False)))
+        _check_out(out, bool(getattr(args, "overwrite", False)), settings)
     check_settings(settings)
     return settings, out, resume
 
@@ -318,6 +407,7 @@ def check_settings(settings: dict) -> None:
     _finite(settings, "delta_tail", 0.0, 1.0)
     _finite(settings, "start_speed", 0.0, 30.0)
     _finite(settings, "tolerance", 0.0, 10.0)
+    _finite(settings, "start_time", 0.0, 3600.0)
     if settings["optimizer"] != "paper_ga":
         bad = [
             k
@@ -344,10 +434,17 @@ def run(args) -> int:
 
     from mjx_bird.cosine.generator import CosineParams
     from mjx_bird.ga import checkpoint, search
+    from mjx_bird.io import runfolder
     from mjx_bird.physics import model
     from mjx_bird.runs import ga_runs
 
     settings, out, resume = resolve_settings(args)
+    runfolder.check_output_folder(out)
+    runfolder.FolderLock(out).acquire()  # released as the command ends (runfolder.close_all)
+    if not resume:  # checked again now that no other run can write there
+        _check_out(out, bool(getattr(args, "overwrite", False)), settings)
+    else:
+        checkpoint.load_checkpoint(os.path.join(out, "checkpoint.npz"))  # before any compile
     bird = model.build().bird
     config = search_config(settings)
     params = search.optimizer_params(config, bird, **param_overrides(settings))
@@ -361,7 +458,6 @@ def run(args) -> int:
         start=settings["start"],
         start_speed=settings["start_speed"],
     )
-    os.makedirs(out, exist_ok=True)
     if not resume:
         ga_runs.clear_run(out)  # --overwrite: no file of the replaced run stays
         writers.write_json(os.path.join(out, "settings.json"), settings, indent=1)

@@ -120,7 +120,9 @@ def run(args) -> int:
         )
     out = args.out or os.path.join(rdir, "render")
     # what this render reads beside the record is never removed by --overwrite
-    inputs = [os.path.join(rdir, n) for n in ("record.npz", "model.xml", "path.csv", "per_degree.csv")]
+    inputs = [
+        os.path.join(rdir, n) for n in ("record.npz", "model.xml", "path.csv", "per_degree.csv")
+    ]
     inputs += [args.record] + ([args.path] if args.path else [])
     folder = RunFolder(
         out, "render", overwrite=args.overwrite, manifest="render.json", inputs=inputs

@@ -18,8 +18,12 @@ stabilisation); its first point is where the lead-in ends.
 from __future__ import annotations
 
 import csv
+import errno
+import io
 import math
 import os
+import re
+import stat
 
 import numpy as np
 
@@ -156,24 +160,47 @@ def _resample_for_curvature(pts: np.ndarray, spacing: float = 10.0) -> np.ndarra
     return _resample(pts, n)
 
 
-def load_csv(path: str) -> np.ndarray:
-    """Way-points from a CSV with header ``x,y,z`` (m, world frame, >= 2 rows), validated."""
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"path file {path!r} does not exist")
-    if os.path.isdir(path):
+#: A coordinate as a path file may spell it: decimal notation only (no ``1_00``, no hex, no
+#: ``nan`` or ``inf``).
+_DECIMAL = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
+
+
+def _read_path_file(path: str) -> str:
+    """The text of a path file: a regular file (a FIFO, a device or a folder is refused
+    without being opened) of at most ``MAX_FILE_BYTES``, UTF-8 (a byte-order mark dropped)."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"path file {path!r} does not exist") from None
+    except OSError as e:
+        why = "a loop of symbolic links" if e.errno == errno.ELOOP else e.strerror or str(e)
+        raise ValueError(f"path file {path}: cannot be read ({why})") from None
+    if stat.S_ISDIR(st.st_mode):
         raise ValueError(f"path file {path!r} is a folder, not a CSV file")
-    size = os.path.getsize(path)
-    if size > MAX_FILE_BYTES:
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"path file {path} is not a regular file (a pipe, socket or device)")
+    if st.st_size > MAX_FILE_BYTES:
         raise ValueError(
-            f"{path}: {size / 2**20:.1f} MiB, larger than a path file of {MAX_POINTS:,} points "
-            f"may be ({MAX_FILE_BYTES / 2**20:.0f} MiB)"
+            f"{path}: {st.st_size / 2**20:.1f} MiB, larger than a path file of {MAX_POINTS:,} "
+            f"points may be ({MAX_FILE_BYTES / 2**20:.0f} MiB)"
         )
+    with open(path, "rb") as f:
+        data = f.read(MAX_FILE_BYTES + 1)
+    if len(data) > MAX_FILE_BYTES:
+        raise ValueError(f"{path}: larger than {MAX_FILE_BYTES / 2**20:.0f} MiB")
     try:
         # utf-8-sig: a byte-order mark (spreadsheets write one) is not part of the header.
-        with open(path, newline="", encoding="utf-8-sig") as f:
-            rows = list(csv.reader(f))
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise ValueError(f"{path}: not a UTF-8 text file (byte {e.start})") from None
+
+
+def load_csv(path: str) -> np.ndarray:
+    """Way-points from a CSV with header ``x,y,z`` (m, world frame, >= 2 rows), validated: no
+    column named twice, every coordinate a decimal number."""
+    text = _read_path_file(path)
+    try:
+        rows = list(csv.reader(io.StringIO(text, newline="")))
     except csv.Error as e:
         raise ValueError(f"{path}: not a CSV file ({e})") from None
     if not rows:
@@ -182,6 +209,9 @@ def load_csv(path: str) -> np.ndarray:
     missing = [c for c in ("x", "y", "z") if c not in header]
     if missing:
         raise ValueError(f"{path}: header {rows[0]} lacks column(s) {missing}; expected x,y,z")
+    twice = sorted({h for h in header if h and header.count(h) > 1})
+    if twice:
+        raise ValueError(f"{path}: the header names column {twice[0]!r} twice")
     idx = [header.index(c) for c in ("x", "y", "z")]
     pts = []
     for r, row in enumerate(rows[1:], start=1):
@@ -189,14 +219,14 @@ def load_csv(path: str) -> np.ndarray:
             continue
         if len(row) < len(header):
             raise ValueError(f"{path}: row {r} has {len(row)} fields, expected {len(header)}")
+        if len(pts) >= MAX_POINTS:
+            raise ValueError(f"{path}: more than the {MAX_POINTS:,} points a path may have")
         vals = []
         for i, c in zip(idx, "xyz"):
-            try:
-                vals.append(float(row[i]))
-            except ValueError:
-                raise ValueError(
-                    f"{path}: row {r} column {c} = {row[i]!r} is not a number"
-                ) from None
+            cell = row[i].strip()
+            if not _DECIMAL.fullmatch(cell):
+                raise ValueError(f"{path}: row {r} column {c} = {row[i]!r} is not a number")
+            vals.append(float(cell))
         pts.append(vals)
     return validate(np.array(pts, float).reshape(-1, 3), path)
 
@@ -205,6 +235,13 @@ def get_path(spec: str, z0: float = 10.0) -> tuple[str, np.ndarray]:
     """A built-in path name or a CSV file -> (name, validated points)."""
     if spec in BUILTIN:
         return spec, validate(builtin_path(spec, z0), spec)
+    if not os.path.lexists(spec):
+        near = [b for b in BUILTIN if b == spec.strip().lower().replace("-", "_")]
+        hint = f" (did you mean {near[0]}?)" if near else ""
+        raise FileNotFoundError(
+            f"--path {spec!r} is neither a built-in path ({', '.join(BUILTIN)}) nor a CSV "
+            f"file{hint}"
+        )
     return os.path.splitext(os.path.basename(spec))[0], load_csv(spec)
 
 

@@ -93,23 +93,43 @@ def load_checkpoint(path: str) -> dict:
     absent; ValueError if it is not a readable checkpoint of this format."""
     if not os.path.exists(path):
         raise FileNotFoundError(f"no checkpoint at {path!r}")
+    if not os.path.isfile(path):
+        raise ValueError(f"{path} is not a GA checkpoint (not a regular file)")
     try:
-        with np.load(path, allow_pickle=False) as z:
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise ValueError("a single .npy array, not an .npz archive")
+        with z:
             data = {k: z[k] for k in z.files}
         data["fingerprint"] = json.loads(str(data["fingerprint"]))
         degree = int(data["degree"])
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        n_degrees = len(data["fitness"])
+    except (
+        OSError,
+        ValueError,
+        TypeError,
+        KeyError,
+        EOFError,
+        RecursionError,
+        zipfile.BadZipFile,
+    ) as e:
         raise ValueError(
             f"{path} is not a readable GA checkpoint ({type(e).__name__}: {e})"
         ) from None
-    version = data["fingerprint"].get("version")
+    fp = data["fingerprint"]
+    if not isinstance(fp, dict):
+        raise ValueError(
+            f"{path}: its fingerprint is a JSON {type(fp).__name__}, not the object a GA "
+            "checkpoint holds: start the run again in a new folder"
+        )
+    version = fp.get("version")
     if version != CHECKPOINT_VERSION:
         raise ValueError(
             f"{path} is a GA checkpoint of format {version}; this version of mjx_bird reads "
             f"format {CHECKPOINT_VERSION} only: start the run again in a new folder"
         )
-    if not 0 <= degree <= len(data["fitness"]):
-        raise ValueError(f"{path}: degree {degree} outside [0, {len(data['fitness'])}]")
+    if not 0 <= degree <= n_degrees:
+        raise ValueError(f"{path}: degree {degree} outside [0, {n_degrees}]")
     return data
 
 

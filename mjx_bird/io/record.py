@@ -20,8 +20,9 @@ import zipfile
 import mujoco
 import numpy as np
 
+from mjx_bird.io.readers import MAX_RECORD_BYTES, InputError, check_file
 from mjx_bird.io.writers import write_npz, write_text
-from mjx_bird.physics.constants import NSURFACE
+from mjx_bird.physics.constants import NJOINT, NSURFACE
 
 RECORD_KEYS = (
     "time",
@@ -37,6 +38,10 @@ RECORD_KEYS = (
     "contact_force",
     "contact_dist",
 )
+
+
+#: The arrays every record holds (the others of ``RECORD_KEYS`` are optional).
+REQUIRED_KEYS = ("time", "qpos", "qvel", "ctrl", "xfrc_applied", "theta")
 
 
 def save_record(out_dir: str, recs: dict, xml: str, extra: dict | None = None) -> str:
@@ -56,13 +61,15 @@ def read_record(path: str) -> tuple[dict, str, str]:
     path = os.fspath(path)
     if os.path.isdir(path):
         path = os.path.join(path, "record.npz")
-    if not os.path.exists(path):
+    if not os.path.lexists(path):
         raise FileNotFoundError(f"no flight record at {path!r} (expected record.npz)")
+    check_file(path, "record", MAX_RECORD_BYTES)
     xml_path = os.path.join(os.path.dirname(path), "model.xml")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            if not hasattr(z, "files"):
-                raise ValueError("a single array, not an .npz archive")
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise ValueError("a single .npy array, not an .npz archive of arrays")
+        with z:
             rec = {k: z[k] for k in z.files}
     except (ValueError, EOFError, OSError, zipfile.BadZipFile, KeyError) as e:
         if isinstance(e, (IsADirectoryError, PermissionError)):
@@ -71,18 +78,25 @@ def read_record(path: str) -> tuple[dict, str, str]:
         raise ValueError(
             f"{path}: not a readable flight record (empty or truncated?): {what}"
         ) from None
-    if not os.path.exists(xml_path):
+    if not os.path.lexists(xml_path):
         raise FileNotFoundError(f"{xml_path} missing: a record needs the model it was flown with")
+    check_file(xml_path, "model")
     return rec, path, xml_path
 
 
 def load_record(path: str) -> tuple[dict, mujoco.MjModel]:
     """Load ``record.npz`` (a file or its folder) and the ``model.xml`` beside it."""
     rec, path, xml_path = read_record(path)
-    missing = [k for k in ("time", "qpos", "qvel", "ctrl", "xfrc_applied") if k not in rec]
+    missing = [k for k in REQUIRED_KEYS if k not in rec]
     if missing:
         raise ValueError(f"{path}: record lacks {missing}")
-    mj = mujoco.MjModel.from_xml_path(xml_path)
+    try:
+        mj = mujoco.MjModel.from_xml_path(xml_path)
+    except Exception as e:  # mujoco's ValueError: "XML Error: ..." over several lines
+        first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+        raise InputError(
+            f"{xml_path}: not a MuJoCo model the record can be drawn with ({first})"
+        ) from None
     check_record(rec, mj, path)
     return rec, mj
 
@@ -101,12 +115,25 @@ def check_record(rec: dict, mj: mujoco.MjModel, source: str = "record") -> None:
                 f"{source}: {k!r} has shape {a.shape}, expected ({len(t)}, {sizes[k]}) "
                 f"for model.xml"
             )
-    if "air_velocity" in rec:
-        a = rec["air_velocity"]
-        if not np.issubdtype(a.dtype, np.number) or a.shape != (len(t), NSURFACE, 3):
-            raise ValueError(
-                f"{source}: 'air_velocity' has shape {a.shape}, expected ({len(t)}, {NSURFACE}, 3)"
-            )
+    shapes = {
+        "xfrc_applied": (mj.nbody, 6),
+        "theta": (),
+        "com": (3,),
+        "q_d": (NJOINT,),
+        "freq": (),
+        "air_velocity": (NSURFACE, 3),
+    }
+    for k, tail in shapes.items():
+        if k not in rec:
+            continue
+        a = rec[k]
+        if not np.issubdtype(a.dtype, np.number) or a.shape != (len(t), *tail):
+            raise ValueError(f"{source}: {k!r} has shape {a.shape}, expected {(len(t), *tail)}")
+    for k in ("contact_force", "contact_dist"):
+        if k in rec:
+            a = rec[k]
+            if not np.issubdtype(a.dtype, np.number) or a.ndim < 1 or len(a) != len(t):
+                raise ValueError(f"{source}: {k!r} has shape {a.shape}, expected {len(t)} rows")
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise ValueError(f"{source}: 'time' is not finite and increasing")
     for k in ("qpos", "qvel"):

@@ -35,12 +35,11 @@ from __future__ import annotations
 import atexit
 import contextlib
 import errno
-import json
 import os
 import shutil
 import tempfile
 
-from mjx_bird.io import writers
+from mjx_bird.io import readers, writers
 
 #: The files a run of each command may write into its folder (read through
 #: ``known_outputs``).
@@ -111,6 +110,44 @@ LOCK_NAME = ".mjx-bird.lock"
 STAGING_PREFIX = ".mjx-bird-staging."
 
 
+class OutputError(OSError):
+    """``--out`` cannot hold a run (a file, a loop of symbolic links, not writable): an
+    input/output error (exit code 4), never a missing input (a FileNotFoundError is exit 2)."""
+
+
+def check_output_folder(out: str) -> None:
+    """Make ``out`` (a folder, created if missing) and check it is writable; ``OutputError``
+    (one line) otherwise."""
+    if not out:
+        raise ValueError("--out must name a folder, got ''")
+    if os.path.lexists(out):
+        try:
+            st = os.stat(out)
+        except OSError as e:
+            if e.errno == errno.ELOOP:
+                why = "a loop of symbolic links"
+            elif e.errno == errno.ENOENT:
+                why = f"a symbolic link to {os.readlink(out)!r}, which does not exist"
+            else:
+                why = e.strerror or str(e)
+            raise OutputError(e.errno, f"--out {out}: {why}") from None
+        import stat as _stat
+
+        if not _stat.S_ISDIR(st.st_mode):
+            raise OutputError(errno.ENOTDIR, f"--out {out} exists and is not a folder")
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as e:
+        why = "a loop of symbolic links" if e.errno == errno.ELOOP else e.strerror or str(e)
+        raise OutputError(e.errno, f"--out {out}: cannot make the folder ({why})") from None
+    try:
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".write-test.", suffix=".tmp")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise OutputError(e.errno, f"--out {out} is not writable ({e.strerror})") from None
+
+
 class FolderInUse(ValueError):
     """``--out`` holds a different run: reported as bad usage (exit code 2)."""
 
@@ -170,7 +207,9 @@ class FolderLock:
                 if self.fd is None:
                     os.close(fd)
                 raise
-        raise FolderLocked(f"--out {self.folder} is in use by another run (its lock keeps changing)")
+        raise FolderLocked(
+            f"--out {self.folder} is in use by another run (its lock keeps changing)"
+        )
 
     def _refusal(self, fd) -> str:
         try:
@@ -220,8 +259,7 @@ def read_manifest(folder: str) -> tuple[str | None, list[str] | None]:
         if not os.path.isfile(path):
             continue
         try:
-            with open(path) as f:
-                m = json.load(f)
+            m = readers.read_json(path, "manifest")
         except (OSError, ValueError):
             continue
         if not isinstance(m, dict):
@@ -270,7 +308,7 @@ class RunFolder:
 
     Raises ``FolderInUse`` (a ValueError) for a folder of a different run without ``overwrite``
     or one whose removal would take one of ``inputs``, ``FolderLocked`` (a FolderInUse) for a
-    folder another run is writing now, ``NotADirectoryError`` or ``PermissionError`` (OSError)
+    folder another run is writing now, ``OutputError`` (an OSError, exit code 4)
     for a file or an unwritable folder. ``staged`` (default: ``command`` in ``STAGED``): files
     are written to ``dir``, a staging folder, and moved into ``path`` by ``finish``.
     """
@@ -306,19 +344,7 @@ class RunFolder:
 
     def _check(self, overwrite: bool) -> None:
         out = self.path
-        if os.path.exists(out) and not os.path.isdir(out):
-            raise NotADirectoryError(errno.ENOTDIR, f"--out {out} exists and is not a folder")
-        try:
-            os.makedirs(out, exist_ok=True)
-        except OSError as e:
-            why = "a loop of symbolic links" if e.errno == errno.ELOOP else e.strerror or str(e)
-            raise type(e)(e.errno, f"--out {out}: cannot make the folder ({why})") from None
-        try:
-            fd, probe = tempfile.mkstemp(dir=out, prefix=".write-test.", suffix=".tmp")
-            os.close(fd)
-            os.unlink(probe)
-        except OSError as e:
-            raise type(e)(e.errno, f"--out {out} is not writable ({e.strerror})") from None
+        check_output_folder(out)
         self.lock = FolderLock(out).acquire()
         try:
             self._check_contents(overwrite)

@@ -22,6 +22,7 @@ import dataclasses
 import json
 import os
 import time
+import zipfile
 
 import jax
 import numpy as np
@@ -44,6 +45,10 @@ PAPER_GA_EVALUATIONS = PAPER_POPULATION * PAPER_GENERATIONS * 360  # 3.6e7
 PAPER_COSINE_EVALUATIONS = 360
 PAPER_RATIO = PAPER_GA_EVALUATIONS / PAPER_COSINE_EVALUATIONS  # 1e5
 
+#: Farthest a desired position may lie from the origin, m (as a path's way-point may).
+WAYPOINT_EXTENT_M = 20_000.0
+#: Most desired positions (degrees) of --waypoints: 1000 wingbeats, as --wingbeats allows.
+MAX_WAYPOINTS = 360 * 1000
 #: Every file a GA run folder may hold.
 OUTPUTS = KNOWN_OUTPUTS["ga"]
 
@@ -60,35 +65,92 @@ def clear_run(out: str) -> list[str]:
 
 
 def load_waypoints(path: str) -> np.ndarray:
-    """(n, 3) desired positions, m, from a .npy or a .csv (x, y, z columns; a header is skipped)."""
+    """(n, 3) desired positions, m, from a .npy or a .csv (x, y, z columns; a header is skipped),
+    read boundedly and strictly (``io.readers``); ValueError naming the file and the row."""
+    from mjx_bird.io import readers
+
+    what = f"--waypoints {path}"
     if path.endswith(".npy"):
-        w = np.load(path)
-    else:
+        readers.check_file(path, "--waypoints", readers.MAX_RECORD_BYTES)
         try:
-            w = np.loadtxt(path, delimiter=",", ndmin=2)
-        except ValueError:
-            w = np.loadtxt(path, delimiter=",", ndmin=2, skiprows=1)
-    w = np.asarray(w, np.float32)
+            w = np.load(path, allow_pickle=False)
+        except (ValueError, OSError, EOFError) as e:
+            why = " ".join(str(e).split())
+            raise ValueError(f"{what}: not a readable .npy array ({why})") from None
+        if not isinstance(w, np.ndarray) or not np.issubdtype(w.dtype, np.number):
+            raise ValueError(f"{what}: need an (n, 3) array of numbers")
+        first = 0
+    else:
+        text = readers.read_text(path, "--waypoints")
+        rows = [line.split(",") for line in text.splitlines()]
+        first = 0
+        if rows and rows[0] and not readers.DECIMAL.fullmatch(rows[0][0].strip()):
+            first = 1  # a header
+        w = []
+        for r, row in enumerate(rows[first:], start=first + 1):
+            if not "".join(row).strip():
+                continue
+            if len(row) != 3:
+                raise ValueError(f"{what}: row {r} has {len(row)} fields, expected 3 (x, y, z)")
+            w.append(
+                [
+                    readers.parse_number(c, what, f"row {r} column {'xyz'[i]}")
+                    for i, c in enumerate(row)
+                ]
+            )
+        w = np.asarray(w, np.float64).reshape(-1, 3) if w else np.zeros((0, 3))
     if w.ndim != 2 or w.shape[1] != 3 or len(w) == 0:
-        raise ValueError(f"--waypoints {path}: need an (n, 3) array of x, y, z in m, got {w.shape}")
-    return w
+        raise ValueError(f"{what}: need an (n, 3) array of x, y, z in m, got {w.shape}")
+    if len(w) > MAX_WAYPOINTS:
+        raise ValueError(
+            f"{what}: {len(w):,} positions, more than the {MAX_WAYPOINTS:,} degrees a GA run may "
+            "search (1000 wingbeats)"
+        )
+    bad = np.argwhere(~(np.isfinite(w) & (np.abs(w) <= WAYPOINT_EXTENT_M)))
+    if len(bad):
+        r, c = (int(i) for i in bad[0])
+        raise ValueError(
+            f"{what}: row {r + 1 + first} column {'xyz'[c]} = {w[r, c]:g} is not a finite "
+            f"number within {WAYPOINT_EXTENT_M:g} m"
+        )
+    return np.asarray(w, np.float32)
+
+
+def _start_array(z, key: str, shape: tuple, start: str) -> np.ndarray:
+    a = z[key]
+    if not np.issubdtype(a.dtype, np.number) or a.shape != shape:
+        raise ValueError(
+            f"--start {start}: {key!r} is a {a.dtype} array of shape {a.shape}, need shape {shape}"
+        )
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"--start {start}: {key!r} is not finite")
+    return a
 
 
 def start_state(bird, start: str | None = None, start_speed: float = 7.0):
     """The start state: an npz with qpos, qvel (and theta), else the perch pose moving forward
     at ``start_speed`` (m/s)."""
     if start:
+        from mjx_bird.io import readers
+
+        readers.check_file(start, "--start", readers.MAX_RECORD_BYTES)
         try:
-            with np.load(start, allow_pickle=False) as z:
-                theta = float(z["theta"]) if "theta" in z.files else 0.0
-                qpos, qvel = z["qpos"], z["qvel"]
-        except (OSError, ValueError, KeyError) as e:
+            z = np.load(start, allow_pickle=False)
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                raise ValueError("a single .npy array")
+            with z:
+                missing = [k for k in ("qpos", "qvel") if k not in z.files]
+                if missing:
+                    raise KeyError(", ".join(missing))
+                qpos = _start_array(z, "qpos", (bird.mx.nq,), start)
+                qvel = _start_array(z, "qvel", (bird.mx.nv,), start)
+                theta = float(_start_array(z, "theta", (), start)) if "theta" in z.files else 0.0
+        except (OSError, KeyError, EOFError, zipfile.BadZipFile) as e:
             raise ValueError(f"--start {start}: not an npz with qpos, qvel ({e})") from None
-        if qpos.shape != (bird.mx.nq,) or qvel.shape != (bird.mx.nv,):
-            raise ValueError(
-                f"--start {start}: qpos {qpos.shape} / qvel {qvel.shape}, need "
-                f"({bird.mx.nq},) / ({bird.mx.nv},)"
-            )
+        except ValueError as e:
+            if str(e).startswith("--start"):
+                raise
+            raise ValueError(f"--start {start}: not an npz with qpos, qvel ({e})") from None
         return sim.init(bird, qpos=qpos, qvel=qvel, theta=theta)
     qvel = np.zeros(bird.mx.nv)
     qvel[0] = start_speed

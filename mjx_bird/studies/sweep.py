@@ -227,21 +227,11 @@ def parse_spec(obj, source: str = "spec", folder: str = ".") -> Spec:
 
 def load_spec(path: str) -> Spec:
     """The spec in the JSON file ``path``; ValueError (FileNotFoundError) naming the problem."""
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"spec file {path!r} does not exist")
-    if os.path.isdir(path):
-        raise ValueError(f"spec file {path!r} is a folder, not a JSON file")
-    if os.path.getsize(path) > 4 * 2**20:
-        raise ValueError(f"{path}: larger than 4 MiB; a spec names ranges, not cases")
-    try:
-        with open(path, encoding="utf-8-sig") as f:
-            obj = json.load(f)
-    except UnicodeDecodeError as e:
-        raise ValueError(f"{path}: not a UTF-8 text file (byte {e.start})") from None
-    except json.JSONDecodeError as e:
-        raise ValueError(
-            f"{path}: not valid JSON ({e.msg} at line {e.lineno} column {e.colno})"
-        ) from None
+    from mjx_bird.io import readers
+
+    # a regular file of at most 4 MiB (a spec names ranges, not cases), strict JSON: no NaN or
+    # Infinity, nesting bounded, numbers within float32's range, each refusal naming the key
+    obj = readers.read_json(path, "spec", limit=4 * 2**20)
     return parse_spec(obj, path, os.path.dirname(os.path.abspath(path)))
 
 
