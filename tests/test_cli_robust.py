@@ -518,3 +518,109 @@ def test_a_closed_stdout_is_not_an_error():
     p.stdout.close()  # as `mjx-bird info | head -c 10` does
     err = p.stderr.read().decode()
     assert p.wait(120) == 0 and "error" not in err.lower(), err
+
+
+# ---------------------------------------------------------------------------------------------
+# 5. A crash is an outcome of the flight: its record up to the crash, crashed: true, exit 5
+# ---------------------------------------------------------------------------------------------
+
+
+def _ground_state(t: float):
+    from mjx_bird.physics import sim
+
+    return SimpleNamespace(fail=np.int32(sim.FAIL_GROUND), fail_time=np.float32(t))
+
+
+def test_check_flight_keeps_the_steps_up_to_the_crash():
+    from mjx_bird.physics import sim
+
+    n = 10
+    records = {"time": np.arange(n, dtype=np.float32) * 0.1, "com": np.ones((n, 3)) * [1, 2, 3]}
+    with pytest.raises(sim.SimulationCrashed) as e:
+        sim.check_flight(_ground_state(0.4), records, "fly")
+    c = e.value
+    assert len(c.records["time"]) == 5 and c.records["time"][-1] == np.float32(0.4)
+    assert c.time == pytest.approx(0.4) and c.place == (1.0, 2.0, 3.0)
+    assert "below the ground" in c.reason
+    text = str(c)
+    assert "crashed at t = 0.40 s at x = 1.0 m, y = 2.0 m" in text
+    assert "diverged" not in text and "timestep" not in text and "gains" not in text
+
+
+def test_a_numerical_fault_keeps_the_diverged_advice():
+    from mjx_bird.physics import sim
+
+    state = SimpleNamespace(fail=np.int32(sim.FAIL_QVEL), fail_time=np.float32(0.3))
+    with pytest.raises(sim.SimulationDiverged) as e:
+        sim.check_flight(state, {"time": np.zeros(3)}, "fly")
+    assert not isinstance(e.value, sim.SimulationCrashed)
+    assert "diverged at t = 0.3000 s" in str(e.value) and "timestep" in str(e.value)
+
+
+def test_a_batch_that_crashed_says_crashed_without_numerical_advice():
+    from mjx_bird.physics import sim
+
+    batch = SimpleNamespace(
+        fail=np.asarray([0, sim.FAIL_GROUND], np.int32), fail_time=np.asarray([np.nan, 1.5])
+    )
+    with pytest.raises(sim.SimulationCrashed, match=r"crashed at t = 1\.5000 s") as e:
+        sim.check(batch, "population")
+    assert "timestep" not in str(e.value) and e.value.records is None
+
+
+@pytest.fixture
+def crashing_flight(monkeypatch, model_xml):
+    """sim.simulate stubbed: a flight of 12 steps whose mass centre goes below the ground at
+    step 7 (sim.check_flight does the rest, as after a real flight)."""
+    from mjx_bird.physics import sim
+    from mjx_bird.runs import flight
+
+    mj, _ = model_xml
+
+    def fake_simulate(bird, state, controller, cstate, seconds, **kw):
+        n = 12
+        rec = {
+            "time": (np.arange(n) * bird.dt).astype(np.float32),
+            "qpos": np.tile(mj.qpos0, (n, 1)).astype(np.float32),
+            "qvel": np.zeros((n, mj.nv), np.float32),
+            "ctrl": np.zeros((n, mj.nu), np.float32),
+            "xfrc_applied": np.zeros((n, mj.nbody, 6), np.float32),
+            "q_d": np.zeros((n, 15), np.float32),
+            "theta": np.zeros(n, np.float32),
+            "com": np.column_stack([np.arange(n), np.zeros(n), 10.0 - np.arange(n)]),
+        }
+        crash = SimpleNamespace(fail=np.int32(sim.FAIL_GROUND), fail_time=rec["time"][7])
+        sim.check_flight(crash, rec, kw.get("desc", "flight"))
+
+    monkeypatch.setattr(flight.sim, "simulate", fake_simulate)
+    return fake_simulate
+
+
+def test_a_flight_that_crashes_writes_its_record_and_exits_5(tmp_path, capsys, crashing_flight):
+    from mjx_bird.io import record
+
+    out = tmp_path / "o"
+    rc, err = run_cli(["fly", "--seconds", "1", "--out", str(out), "--quiet"], capsys)
+    line = one_error_line(err)
+    assert rc == 5, err
+    assert "fly crashed at t = " in line and "below the ground" in line
+    assert f"the flight up to it is in {out}/ (summary.json crashed: true)" in line
+    assert "diverged" not in line and "timestep" not in line
+    s = json.loads((out / "summary.json").read_text())
+    assert s["crashed"] is True and s["crash"]["reason"].startswith("the mass centre went below")
+    assert s["crash"]["place_m"] == [7.0, 0.0, 3.0] and s["crash"]["time_s"] > 0
+    assert sorted(s["files"]) == ["model.xml", "record.npz", "summary.json", "trajectory.csv"]
+    rec, _ = record.load_record(str(out))  # a record render and ga can read
+    assert len(rec["time"]) == 8
+
+
+def test_a_tracked_flight_that_crashes_writes_its_outputs(tmp_path, capsys, crashing_flight):
+    from mjx_bird.runs import tracking
+
+    tracking.sim.simulate = crashing_flight  # the same module object as flight.sim
+    out = tmp_path / "o"
+    argv = ["track", "--path", "straight_climb", "--out", str(out), "--quiet", "--no-plot"]
+    rc, err = run_cli(argv, capsys)
+    assert rc == 5 and "track straight_climb crashed at t = " in one_error_line(err), err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["crashed"] is True and "path.csv" in s["files"] and "record.npz" in s["files"]

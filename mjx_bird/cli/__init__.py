@@ -45,6 +45,11 @@ EXIT_CODES = (
     (3, "the simulation diverged (NaN or runaway velocities: `sim.SimulationDiverged`)"),
     (4, "input/output error (`--out` a file or not writable, a full disk, ...)"),
     (
+        5,
+        "the vehicle crashed (its mass centre went below the ground: `sim.SimulationCrashed`); "
+        '`fly` and `track` write the flight up to the crash, `summary.json` `"crashed": true`',
+    ),
+    (
         130,
         "interrupted (Ctrl-C or SIGTERM; `fly` and `track` save the whole chunks flown as a "
         "partial record)",
@@ -56,10 +61,12 @@ EPILOG = "exit codes:\n" + "\n".join(f"  {code:>3}  {what}" for code, what in EX
 
 def exit_code(e: BaseException) -> int:
     """The exit code of an exception (``EXIT_CODES``)."""
-    from mjx_bird.physics.sim import SimulationDiverged
+    from mjx_bird.physics.sim import SimulationCrashed, SimulationDiverged
 
     if isinstance(e, KeyboardInterrupt):
         return 130
+    if isinstance(e, SimulationCrashed):
+        return 5
     if isinstance(e, SimulationDiverged):
         return 3
     if isinstance(e, (ValueError, FileNotFoundError)):

@@ -304,6 +304,19 @@ def build_model(args):
     return model.build(preset(args.morphology), physics(args))
 
 
+def crashed(e, out: str):
+    """The one line of a flight that crashed (``sim.SimulationCrashed``, exit code 5): when,
+    where, why, and where its record up to the crash was written."""
+    from mjx_bird.physics.sim import SimulationCrashed
+
+    saved = (
+        f"; the flight up to it is in {out}/ (summary.json crashed: true)"
+        if e.records is not None
+        else ""
+    )
+    return SimulationCrashed(f"{e}{saved}", None, e.time, e.place, e.reason)
+
+
 def interrupted(e, out: str) -> KeyboardInterrupt:
     """The one line of an interrupted flight: how far it got and whether it was saved."""
     if e.records is None:

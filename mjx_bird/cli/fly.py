@@ -14,6 +14,7 @@ from mjx_bird.cli.common import (
     add_seconds_arg,
     air_spec,
     build_model,
+    crashed,
     default_of,
     interrupted,
     plan_flight,
@@ -89,6 +90,8 @@ def run(args) -> int:
         )
     except sim.SimulationInterrupted as e:
         raise interrupted(e, args.out) from None
+    except sim.SimulationCrashed as e:
+        raise crashed(e, args.out) from None
     f = summary["flight"]
     skip = ("joint_limits", "wingbeat_frequency_hz")
     print(json.dumps({k: f[k] for k in f if k not in skip}, indent=2))

@@ -18,6 +18,7 @@ from mjx_bird.cli.common import (
     add_seconds_arg,
     air_spec,
     build_model,
+    crashed,
     interrupted,
     plan_flight,
     positive,
@@ -162,6 +163,11 @@ def run(args) -> int:
             e.summary["rough_air"] = setting is not None
             tracking.write_track_outputs(folder, c.bird, pts, e.records, e.metrics, e.summary)
         raise interrupted(e, out) from None
+    except sim.SimulationCrashed as e:
+        if e.records is not None:
+            e.summary["rough_air"] = setting is not None
+            tracking.write_track_outputs(folder, c.bird, pts, e.records, e.metrics, e.summary)
+        raise crashed(e, out) from None
     summary["rough_air"] = setting is not None
     tracking.write_track_outputs(folder, c.bird, pts, rec, m, summary, finish=False)
     if not args.no_plot:

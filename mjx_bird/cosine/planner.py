@@ -285,7 +285,8 @@ def track(
     as ``guidance.frequency_controller``); returns (records, plan
     log): records like ``tracking.track``'s (NumPy, one row per step) and the log {time, u
     (beats, 5), cost, cost_cascade, wall_s, fail, fail_time}. A failed flight raises
-    ``sim.SimulationDiverged`` (``check``; else it ends at the failure and the log says so);
+    ``sim.SimulationCrashed`` with the records up to a crash, ``sim.SimulationDiverged`` on a
+    numerical fault (``check``; else it ends at the failure and the log says so);
     ``oracle`` (a diagnostic, never a guidance: no vehicle knows the air ahead): the futures fly
     the flight's own air, gusts and turbulence ahead included, so the flight measures what the
     adjustments could do with a perfect forecast. Ctrl-C raises ``sim.SimulationInterrupted``
@@ -374,5 +375,5 @@ def track(
     log["fail"] = int(state.fail)
     log["fail_time"] = float(state.fail_time)
     if check:
-        sim.check(state, "planned flight")
+        sim.check_flight(state, records, "planned flight")
     return records, log

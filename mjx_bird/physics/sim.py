@@ -37,8 +37,26 @@ FAIL_REASON = {
 }
 
 
+#: Failures that are outcomes of the flight (the vehicle hit the ground), not numerical faults:
+#: ``SimulationCrashed``, whose message gives no numerical advice.
+CRASHES = (FAIL_GROUND,)
+
+
 class SimulationDiverged(RuntimeError):
-    """Raised by ``check`` when a rollout diverged."""
+    """Raised by ``check`` when a rollout diverged (NaN or inf, runaway velocities) or, as
+    ``SimulationCrashed``, crashed."""
+
+
+class SimulationCrashed(SimulationDiverged):
+    """The vehicle crashed (``CRASHES``: its mass centre went below the ground): an outcome of
+    the flight, not a numerical fault. ``time`` (s) and ``place`` (x, y, z m: the mass centre
+    at the first step found below the ground) say when and where, ``reason`` why; from a single
+    flight (``check_flight``), ``records`` hold every step up to and including that one (None
+    from a batch)."""
+
+    def __init__(self, message: str, records=None, time=None, place=None, reason=None):
+        super().__init__(message)
+        self.records, self.time, self.place, self.reason = records, time, place, reason
 
 
 class SimulationInterrupted(KeyboardInterrupt):
@@ -357,10 +375,42 @@ def check(state: State, what: str = "simulation") -> None:
     code = int(fail[first]) if fail.ndim else int(fail)
     t = float(np.asarray(state.fail_time)[first]) if fail.ndim else float(state.fail_time)
     member = f" (batch member {first})" if fail.ndim else ""
+    n_failed = f"{int(np.sum(fail != OK))} of {fail.size} runs failed"
+    if code in CRASHES:
+        raise SimulationCrashed(
+            f"{what} crashed at t = {t:.4f} s{member}: {FAIL_REASON[code]}; {n_failed}",
+            time=t,
+            reason=FAIL_REASON[code],
+        )
     raise SimulationDiverged(
         f"{what} diverged at t = {t:.4f} s{member}: {FAIL_REASON.get(code, code)}. "
         "Check the joint gains, the timestep (Physics.steps_per_degree) and the command; "
-        f"{int(np.sum(fail != OK))} of {fail.size} runs failed."
+        f"{n_failed}."
+    )
+
+
+def check_flight(state: State, records: dict, what: str = "flight") -> None:
+    """``check`` of a single flight with its records: a crash raises ``SimulationCrashed``
+    carrying the records up to it (every step up to the first one whose state is below the
+    ground, that one included), its time, place and reason; a numerical fault
+    ``SimulationDiverged``."""
+    code = int(np.asarray(state.fail))
+    if code not in CRASHES:
+        check(state, what)
+        return
+    t = float(state.fail_time)
+    time = np.asarray(records["time"])
+    n = max(min(2, len(time)), int(np.searchsorted(time, t, side="right")))
+    kept = {k: v[:n] for k, v in records.items()}
+    com = kept.get("com")
+    place = (math.nan,) * 3 if com is None or not len(com) else tuple(float(x) for x in com[-1])
+    raise SimulationCrashed(
+        f"{what} crashed at t = {t:.2f} s at x = {place[0]:.1f} m, y = {place[1]:.1f} m: "
+        f"{FAIL_REASON[code]}",
+        records=kept,
+        time=t,
+        place=place,
+        reason=FAIL_REASON[code],
     )
 
 
@@ -391,7 +441,8 @@ def simulate(
     ``wind.Air`` ``air``; returns (state, cstate, records).
 
     Records are NumPy arrays concatenated over chunks (see ``sim.rollout``). Raises
-    ``sim.SimulationDiverged`` naming the time and reason if the state fails.
+    ``sim.SimulationCrashed`` (with the records up to the crash) if the vehicle hits the ground,
+    ``sim.SimulationDiverged`` naming the time and reason if the state fails otherwise.
     """
     if not (seconds > 0 and math.isfinite(seconds)):
         raise ValueError(f"seconds must be a positive finite number, got {seconds}")
@@ -460,7 +511,7 @@ def simulate(
     if bar is not None:
         bar.close()
     records = concat_records(out)
-    check(state, desc)
+    check_flight(state, records, desc)
     return state, cstate, records
 
 

@@ -142,6 +142,20 @@ def write_outputs(out, bird, records, summary: dict, finish: bool = True) -> Run
     return folder
 
 
+def crashed_summary(e: sim.SimulationCrashed, summary: dict) -> dict:
+    """``summary`` of a flight that crashed: ``crashed: true``, when, where and why."""
+    return {
+        **summary,
+        "crashed": True,
+        "crash": {
+            "time_s": e.time,
+            "place_m": list(e.place),
+            "reason": e.reason,
+            "message": str(e),
+        },
+    }
+
+
 def interrupted_summary(e: sim.SimulationInterrupted, summary: dict) -> dict:
     """``summary`` marked partial: where the interrupted flight stopped."""
     t = e.records["time"]
@@ -169,7 +183,9 @@ def fly(
     through the guidance's gait switch; the range-preserving Eq. 5).
 
     On Ctrl-C the flight simulated so far is written to out_dir as a partial record (summary
-    ``partial: true``) and ``sim.SimulationInterrupted`` is raised again.
+    ``partial: true``) and ``sim.SimulationInterrupted`` is raised again. A crash (the ground)
+    writes the flight up to it (summary ``crashed: true``, ``crash``: time, place, reason) and
+    raises ``sim.SimulationCrashed`` again.
     """
     gains = gains or G.GuidanceGains()
     if gait not in gaits.GAITS:
@@ -230,6 +246,13 @@ def _run_flight(
             )
             summary = interrupted_summary(e, summary)
             write_outputs(out_dir, bird, e.records, summary)
+        raise
+    except sim.SimulationCrashed as e:
+        if out_dir and e.records is not None:
+            summary = _fly_summary(
+                bird, e.records, seconds, eq5, gains, t0, air, gait, cmd, frequency
+            )
+            write_outputs(out_dir, bird, e.records, crashed_summary(e, summary))
         raise
     summary = _fly_summary(bird, records, seconds, eq5, gains, t0, air, gait, cmd, frequency)
     if extra is not None:

@@ -71,7 +71,8 @@ def track(
     ``planner_config``; from the perch).
 
     On Ctrl-C raises ``sim.SimulationInterrupted`` whose ``summary`` and ``metrics`` describe the
-    flight simulated so far (``partial: true``); ``write_track_outputs`` saves it.
+    flight simulated so far (``partial: true``); on a crash ``sim.SimulationCrashed``, the same
+    of the flight up to it (``crashed: true``); ``write_track_outputs`` saves either.
     """
     points = paths.validate(points, name)
     gains = gains or G.GuidanceGains()
@@ -121,6 +122,11 @@ def track(
             e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0, air)
             e.summary = flight.interrupted_summary(e, s)
         raise
+    except sim.SimulationCrashed as e:
+        if e.records is not None:
+            e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0, air)
+            e.summary = flight.crashed_summary(e, s)
+        raise
     m, summary = _summary(bird, points, records, seconds, gains, fgains, name, t0, air)
     return records, m, summary
 
@@ -142,6 +148,11 @@ def _track_predictive(
         if e.records is not None:
             e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0, air)
             e.summary = flight.interrupted_summary(e, s)
+        raise
+    except sim.SimulationCrashed as e:
+        if e.records is not None:
+            e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0, air)
+            e.summary = flight.crashed_summary(e, s)
         raise
     flown = float(len(records["time"]) * bird.dt)
     m, summary = _summary(bird, points, records, flown, gains, fgains, name, t0, air)
