@@ -349,6 +349,7 @@ SLOW_FILES = frozenset(
         "test_render.py",
         "test_wind.py",
         "test_dynamics.py",
+        "test_interrupts.py",
     }
 )
 

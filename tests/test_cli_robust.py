@@ -624,3 +624,133 @@ def test_a_tracked_flight_that_crashes_writes_its_outputs(tmp_path, capsys, cras
     assert rc == 5 and "track straight_climb crashed at t = " in one_error_line(err), err
     s = json.loads((out / "summary.json").read_text())
     assert s["crashed"] is True and "path.csv" in s["files"] and "record.npz" in s["files"]
+
+
+# ---------------------------------------------------------------------------------------------
+# 6. Interrupts: at any moment, ended within seconds, exit 130, the finished work kept
+# ---------------------------------------------------------------------------------------------
+
+#: A program that takes XLA seconds to compile (an unrolled loop): where the main thread sits
+#: in C and Python runs no signal handler until the compile returns.
+BIG_COMPILE = """
+import os, signal, sys, time
+import jax, jax.numpy as jnp
+from mjx_bird import cli
+from mjx_bird.cli import info
+from mjx_bird.runtime import interrupts
+
+
+def f(x):
+    for i in range(3000):
+        x = jnp.sin(x[::-1]) * 1.0001 + jnp.cos(x) * i
+    return x
+
+
+def run(args):
+    lowered = jax.jit(f).lower(jnp.ones(1000))
+    print("compiling", file=sys.stderr, flush=True)
+    t0 = time.monotonic()
+    {compile}
+    print(f"compiled in {{time.monotonic() - t0:.1f}} s", file=sys.stderr, flush=True)
+    return 0
+
+
+info.run = run
+sys.argv = ["mjx-bird", "--no-cache", "info"]
+sys.exit(cli.main())
+"""
+
+
+def _interrupt_child(script: str, signals: int = 1, after_s: float = 0.5, limit_s: float = 120):
+    """Run ``script``, send ``signals`` SIGINTs ``after_s`` after it prints 'compiling';
+    returns (exit code, seconds from the first signal to the exit, stderr)."""
+    import signal
+    import time
+
+    env = {**os.environ, "PYTHONPATH": os.getcwd(), "MUJOCO_GL": "egl"}
+    p = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE, text=True, env=env)
+    lines = []
+    try:
+        for line in p.stderr:
+            lines.append(line)
+            if "compiling" in line:
+                break
+        time.sleep(after_s)
+        t0 = time.monotonic()
+        for _ in range(signals):
+            p.send_signal(signal.SIGINT)
+            time.sleep(0.3)
+        lines += p.stderr.readlines()
+        rc = p.wait(limit_s)
+        return rc, time.monotonic() - t0, "".join(lines)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
+def test_a_ctrl_c_during_a_compile_ends_the_run_at_once():
+    script = BIG_COMPILE.format(compile="interrupts.call(lowered.compile)")
+    rc, took, err = _interrupt_child(script, signals=3)
+    assert rc == 130, err
+    assert took < 3.0 + 0.6, (took, err)  # three signals 0.3 s apart, then at once
+    line = one_error_line(err)
+    assert line.startswith("mjx-bird info: error: interrupted") and "compiled in" not in err
+
+
+STUCK_IN_C = """
+import sys
+import zlib
+
+import numpy as np
+from mjx_bird import cli
+from mjx_bird.cli import info
+from mjx_bird.runtime import interrupts
+
+
+def run(args):
+    data = np.random.default_rng(0).integers(0, 4, 10_000_000, dtype=np.uint8).tobytes()
+    print("compiling", file=sys.stderr, flush=True)
+    # seconds in one C call that lets other threads run (as an XLA compile or a wait on a
+    # computation does) but runs no signal handler until it returns
+    zlib.compress(data, 9)
+    print("returned", file=sys.stderr, flush=True)
+    return 0
+
+
+info.run = run
+interrupts.GRACE_S = 1.0
+sys.argv = ["mjx-bird", "--no-cache", "info"]
+sys.exit(cli.main())
+"""
+
+
+def test_a_run_stuck_in_c_is_ended_by_the_watchdog():
+    rc, took, err = _interrupt_child(STUCK_IN_C)
+    if "returned" in err:
+        pytest.skip("the C call returned before the watchdog's second (a fast machine)")
+    assert rc == 130, err
+    assert took < 1.0 + 2.0, (took, err)
+    assert "did not stop within 1 s" in one_error_line(err)
+
+
+def test_later_signals_are_held_while_the_first_one_is_handled(monkeypatch):
+    import signal
+    import time
+
+    from mjx_bird.runtime import interrupts
+
+    monkeypatch.setattr(interrupts, "GRACE_S", 60.0)  # the watchdog must not end pytest
+    assert interrupts.install()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)
+        with interrupts.saving():  # the partial record being written: not cut short
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.2)
+        assert interrupts.requested()
+    finally:
+        interrupts.uninstall()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -13,7 +13,6 @@ import argparse
 import contextlib
 import importlib
 import os
-import signal
 import sys
 
 #: name -> one line of help; the module ``mjx_bird.cli.<name>`` implements it.
@@ -177,10 +176,18 @@ def _guard_console() -> tuple:
 
 
 def main(argv=None) -> int:
+    """Run the command line (``argv``: its words, default ``sys.argv[1:]``); returns the exit
+    code. Called as the program itself (``argv`` None), an interrupted run ends with
+    ``os._exit``: no interpreter teardown while a compile an interrupt left behind still runs
+    (``runtime.interrupts``)."""
+    from mjx_bird.runtime import interrupts
+
     os.environ.setdefault("MUJOCO_GL", "egl")
-    previous = _sigterm_interrupts()
+    handling = interrupts.install()  # SIGINT and SIGTERM: KeyboardInterrupt once, then held
+    interrupts.on_exit(_close_run_folders)
     console = _guard_console()
     cmd = None
+    code = 1
     try:
         # Start-up (imports of JAX and MuJoCo, a few seconds) can be interrupted too.
         from mjx_bird.runtime import parallel
@@ -191,21 +198,29 @@ def main(argv=None) -> int:
             parallel.initialize_distributed()  # before the parser's imports start JAX
         args = build_parser(only=name).parse_args(argv)
         cmd = args.cmd
+        interrupts.set_name(f"mjx-bird {cmd}")
         from mjx_bird.runtime import executables
 
         cache = None if args.no_cache else (args.cache_dir or executables.default_cache_dir())
         executables.use_persistent_cache(cache)
-        return int(_module(args.cmd).run(args) or 0)
+        code = int(_module(args.cmd).run(args) or 0)
+        return code
+    except SystemExit as e:  # argparse: --help (0) or bad usage (2)
+        code = e.code if isinstance(e.code, int) else 2
+        raise
     except (Exception, KeyboardInterrupt) as e:
-        return report(cmd or "", e)
+        code = report(cmd or "", e)
+        return code
     finally:
         _close_run_folders()
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        if handling:
+            interrupts.uninstall()
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(Exception):
                 stream.flush()
         sys.stdout, sys.stderr = console
+        if argv is None and code == 130:
+            os._exit(130)
 
 
 def _close_run_folders() -> None:
@@ -231,16 +246,3 @@ def _subcommand(argv) -> str | None:
         else:
             return words[i]
     return None
-
-
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt("terminated (SIGTERM)")
-
-
-def _sigterm_interrupts():
-    """Make SIGTERM end a run as Ctrl-C does (partial results saved, exit 130); returns the
-    previous handler (None where signals cannot be set: not the main thread)."""
-    try:
-        return signal.signal(signal.SIGTERM, _raise_interrupt)
-    except ValueError:
-        return None

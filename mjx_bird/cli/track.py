@@ -160,8 +160,11 @@ def run(args) -> int:
         )
     except sim.SimulationInterrupted as e:
         if e.records is not None:
-            e.summary["rough_air"] = setting is not None
-            tracking.write_track_outputs(folder, c.bird, pts, e.records, e.metrics, e.summary)
+            from mjx_bird.runtime import interrupts
+
+            with interrupts.saving():  # a second Ctrl-C waits for it
+                e.summary["rough_air"] = setting is not None
+                tracking.write_track_outputs(folder, c.bird, pts, e.records, e.metrics, e.summary)
         raise interrupted(e, out) from None
     except sim.SimulationCrashed as e:
         if e.records is not None:

@@ -37,7 +37,8 @@ from mjx_bird.cosine.follower import FollowerGains, path_follower
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.physics import sim
 from mjx_bird.physics.wind import Air, Turbulence, turbulence_modes, turbulence_velocity
-from mjx_bird.runtime.executables import cached_jit
+from mjx_bird.runtime import interrupts
+from mjx_bird.runtime.executables import cached_jit, compiled
 
 #: The adjustments, in the order of u.
 ADJUSTMENTS = ("delta", "delta_asymmetry", "twist", "tail_bend", "sweep")
@@ -339,13 +340,15 @@ def track(
         for k in range(n_beats):
             t = float(state.data.time)
             if t >= cfg.after_s:
-                u, f, f0 = planner(
-                    bird, state, cstate, jax.random.fold_in(rng, k), turb, futures_air
-                )
+                args = (bird, state, cstate, jax.random.fold_in(rng, k), turb, futures_air)
+                # compiled (in a thread an interrupt does not wait for) on the first wingbeat
+                # planned; waited on in steps (interrupts.wait)
+                u, f, f0 = interrupts.wait(compiled(planner, {}, *args)[0](*args))
                 new_cstate = (*cstate[:3], u)
             else:
                 u, f, f0, new_cstate = None, None, None, cstate
-            new_state, new_cstate, rec = fly(bird, state, new_cstate, true_air)
+            args = (bird, state, new_cstate, true_air)
+            new_state, new_cstate, rec = interrupts.wait(compiled(fly, {}, *args)[0](*args))
             rec = jax.tree.map(np.asarray, rec)
             # a wingbeat counts once it is whole on the host (as sim.simulate's chunks)
             out.append(rec)

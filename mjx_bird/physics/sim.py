@@ -25,7 +25,7 @@ from mujoco import mjx
 from mjx_bird.physics import dynamics, pytree
 from mjx_bird.physics.aero.paper import aero
 from mjx_bird.physics.control import pd_torque
-from mjx_bird.runtime import timeline
+from mjx_bird.runtime import interrupts, timeline
 from mjx_bird.runtime.executables import cached_jit, compiled
 
 # Failure codes of State.fail
@@ -486,7 +486,7 @@ def simulate(
             fn, name = program(take)
             exe, _ = compiled(fn, {}, *args, name=name)
             timeline.note_once("first step starts")
-            new_state, new_cstate, recs = exe(*args)
+            new_state, new_cstate, recs = interrupts.wait(exe(*args))
             recs = jax.tree.map(np.asarray, recs)
             # A chunk counts only once it is whole on the host: an interrupt before this line
             # leaves the records and the state of the previous chunk, consistent with each other.

@@ -21,6 +21,7 @@ from mjx_bird.io.runfolder import RunFolder
 from mjx_bird.physics import sim
 from mjx_bird.physics.constants import NJOINT
 from mjx_bird.physics.frames import euler_rpy
+from mjx_bird.runtime import interrupts
 
 #: Longest flight the command line runs, s (one hour).
 MAX_SECONDS = 3600.0
@@ -241,11 +242,12 @@ def _run_flight(
         )
     except sim.SimulationInterrupted as e:
         if out_dir and e.records is not None:
-            summary = _fly_summary(
-                bird, e.records, seconds, eq5, gains, t0, air, gait, cmd, frequency
-            )
-            summary = interrupted_summary(e, summary)
-            write_outputs(out_dir, bird, e.records, summary)
+            with interrupts.saving():  # a second Ctrl-C waits for it (runtime.interrupts)
+                summary = _fly_summary(
+                    bird, e.records, seconds, eq5, gains, t0, air, gait, cmd, frequency
+                )
+                summary = interrupted_summary(e, summary)
+                write_outputs(out_dir, bird, e.records, summary)
         raise
     except sim.SimulationCrashed as e:
         if out_dir and e.records is not None:

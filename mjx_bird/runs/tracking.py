@@ -21,6 +21,7 @@ from mjx_bird.io.runfolder import RunFolder
 from mjx_bird.physics import sim
 from mjx_bird.runs import flight
 from mjx_bird.runs.metrics import path_metrics, stabilisation_time
+from mjx_bird.runtime import interrupts
 
 #: The guidance a path can be tracked with (``track``).
 GUIDANCE = ("cascade", "predictive")
@@ -119,8 +120,11 @@ def track(
         )
     except sim.SimulationInterrupted as e:
         if e.records is not None:
-            e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0, air)
-            e.summary = flight.interrupted_summary(e, s)
+            with interrupts.saving():
+                e.metrics, s = _summary(
+                    bird, points, e.records, seconds, gains, fgains, name, t0, air
+                )
+                e.summary = flight.interrupted_summary(e, s)
         raise
     except sim.SimulationCrashed as e:
         if e.records is not None:
@@ -146,8 +150,11 @@ def _track_predictive(
         )
     except sim.SimulationInterrupted as e:
         if e.records is not None:
-            e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0, air)
-            e.summary = flight.interrupted_summary(e, s)
+            with interrupts.saving():
+                e.metrics, s = _summary(
+                    bird, points, e.records, seconds, gains, fgains, name, t0, air
+                )
+                e.summary = flight.interrupted_summary(e, s)
         raise
     except sim.SimulationCrashed as e:
         if e.records is not None:

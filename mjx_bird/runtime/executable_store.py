@@ -45,6 +45,8 @@ from importlib import metadata
 
 import jax
 
+from mjx_bird.runtime import interrupts
+
 #: Format of an entry; a different one is a mismatch (2: entries from JAX's cache never stored).
 FORMAT = 2
 _MAGIC = b"mjx_bird executable\n"
@@ -276,7 +278,8 @@ def load_or_compile(jitted, name: str, static: dict, args: tuple):
                 return exe
     _listen()
     hits = _JAX_CACHE_HITS[0]
-    exe = jitted.lower(*args, **static).compile()
+    # traced here, compiled in a thread an interrupt does not wait for (interrupts.call)
+    exe = interrupts.call(jitted.lower(*args, **static).compile)
     if _JAX_CACHE_HITS[0] != hits:
         stats["from_jax_cache"] += 1  # re-serialised it would lack kernels: not stored
     else:

@@ -15,7 +15,7 @@ second run in the same process share one compilation, and compile time is measur
   that a later process compiling the same programs loads them from disk (the command line turns
   it on by default: ``default_cache_dir``).
 
-Part of the physics core's floor: it imports only ``executable_store``.
+Part of the physics core's floor: it imports only ``executable_store`` and ``interrupts``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird.runtime import executable_store
+from mjx_bird.runtime import executable_store, interrupts
 
 _EXECUTABLES: dict = {}
 _JITTED: dict = {}
@@ -44,18 +44,27 @@ def compiled(fn, static: dict, *args, name: str | None = None) -> tuple[Callable
     qualified name, and a closure (whose captured values nothing names) is not stored.
     """
     leaves, treedef = jax.tree.flatten(args)
-    avals = tuple((np.shape(x), jnp.result_type(x)) for x in leaves)
+    avals = tuple((np.shape(x), jnp.result_type(x), _weak(x)) for x in leaves)
     key = (fn, tuple(sorted(static.items())), treedef, avals)
     if key in _EXECUTABLES:
         return _EXECUTABLES[key], 0.0
     t0 = time.perf_counter()
     name = name or _name_of(fn)
     if name is None:
-        exe = fn.lower(*args, **static).compile()
+        # traced here, compiled in a thread an interrupt does not wait for (interrupts.call)
+        exe = interrupts.call(fn.lower(*args, **static).compile)
     else:
         exe = executable_store.load_or_compile(fn, name, static, args)
     _EXECUTABLES[key] = exe
     return exe, time.perf_counter() - t0
+
+
+def _weak(x) -> bool:
+    """Whether ``x`` is weakly typed (a Python scalar, or an array made from one): a program
+    compiled for one kind is not called with the other."""
+    if isinstance(x, (bool, int, float, complex)):
+        return True
+    return bool(getattr(x, "weak_type", False))
 
 
 def _name_of(fn) -> str | None:
@@ -69,7 +78,7 @@ def _name_of(fn) -> str | None:
 def jit_compile(fn: Callable, *args) -> tuple[Callable, float]:
     """(executable, compile seconds) of ``jax.jit(fn)`` for these arguments, compiled now."""
     t0 = time.perf_counter()
-    exe = jax.jit(fn).lower(*args).compile()
+    exe = interrupts.call(jax.jit(fn).lower(*args).compile)
     return exe, time.perf_counter() - t0
 
 

@@ -56,8 +56,8 @@ from mjx_bird.io import runinfo, writers
 from mjx_bird.io.runfolder import FolderInUse, RunFolder
 from mjx_bird.physics import model, sim
 from mjx_bird.runs import metrics
-from mjx_bird.runtime import parallel
-from mjx_bird.runtime.executables import cached_jit
+from mjx_bird.runtime import interrupts, parallel
+from mjx_bird.runtime.executables import cached_jit, compiled
 
 #: Spec keys and their defaults (``seconds`` in s of simulated time per case).
 SPEC_DEFAULTS = {
@@ -373,7 +373,11 @@ def run_chunk(bird, spec: Spec, chunk: Chunk, table: list[dict]) -> list[dict]:
         G.batched_gains(FollowerGains, padded),
     )
     fn = _batch_fn(bird, points, n_steps, spec.eq5)
-    fail, fail_time, com, vel = parallel.gather(fn(*parallel.shard(inputs)))
+    sharded = parallel.shard(inputs)
+    # compiled in a thread and waited on in steps: a Ctrl-C during either ends the wait at once
+    # (runtime.interrupts); the finished chunks are on disk
+    exe, _ = compiled(fn, {}, *sharded)
+    fail, fail_time, com, vel = parallel.gather(interrupts.wait(exe(*sharded)))
     out = []
     for k, case in enumerate(chunk.case_ids):
         out.append(
