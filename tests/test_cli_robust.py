@@ -754,3 +754,54 @@ def test_later_signals_are_held_while_the_first_one_is_handled(monkeypatch):
     finally:
         interrupts.uninstall()
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+# ---------------------------------------------------------------------------------------------
+# 7. Bounded work: a sweep estimates its memory and time and needs --force past fly's bounds
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "spec, match",
+    [
+        (
+            {"parameters": {"k_v": [0.1]}, "steps_per_degree": 64, "seconds": 600},
+            "needs 29.7 GiB of memory (limit 4 GiB, as fly's)",
+        ),
+        (
+            {
+                "parameters": {"k_v": {"low": 0, "high": 1}},
+                "sample": "random",
+                "samples": 1_000_000,
+                "seconds": 600,
+            },
+            "1,000,000 cases x 324,000 steps is roughly 22,500 h of computing (limit 24 h)",
+        ),
+    ],
+)
+def test_a_sweep_past_the_bounds_needs_force(tmp_path, capsys, monkeypatch, spec, match):
+    from mjx_bird.studies import sweep
+
+    f = write(tmp_path / "s.json", json.dumps(spec))
+    out = tmp_path / "o"
+    rc, err = run_cli(["sweep", "--spec", f, "--out", str(out)], capsys)
+    line = one_error_line(err)
+    assert rc == 2 and match in line and "--force" in line, line
+    assert not out.exists()
+
+    def stop(*args, **kwargs):
+        raise Built
+
+    monkeypatch.setattr(sweep, "run_sweep", stop)
+    with pytest.raises(Built):  # --force gets past the bound (and says what it will take)
+        cli.main(["sweep", "--spec", f, "--out", str(out), "--force"])
+    assert "roughly" in capsys.readouterr().err
+
+
+def test_a_small_sweep_is_estimated_silently(tmp_path):
+    from mjx_bird.studies import sweep
+
+    spec = sweep.parse_spec({"parameters": {"k_v": [0.1, 0.2]}, "seconds": 2.0}, "s")
+    est = sweep.estimate(spec)
+    assert est["cases"] == 2 and est["steps_per_case"] == 1080  # 2 s at dt = 1.85 ms
+    assert est["chunk_bytes"] == 64 * 1080 * sweep.CHUNK_BYTES_PER_STEP

@@ -26,6 +26,13 @@ def add_arguments(p) -> None:
         help="stop after computing this many chunks (a rerun resumes)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="run a sweep whose chunk needs more memory than one fly may use "
+        "(flight.MAX_RECORD_BYTES, 4 GiB) or whose estimated time exceeds a day "
+        "(sweep.MAX_WALL_S)",
+    )
 
 
 def run(args) -> int:
@@ -36,6 +43,14 @@ def run(args) -> int:
     if not args.out:
         raise CliError("--out is required")
     spec = sweep.load_spec(args.spec)  # a bad spec fails here, before any folder is touched
+    est = sweep.estimate(spec, force=args.force)  # memory and time: before anything is built
+    if est["wall_s"] > 120 or est["chunk_bytes"] > 2**28:
+        print(
+            f"mjx-bird sweep: {est['cases']:,} cases x {est['steps_per_case']:,} steps, "
+            f"~{est['chunk_bytes'] / 2**20:,.0f} MiB per chunk, roughly "
+            f"{est['wall_s'] / 60:,.0f} min on one core",
+            file=sys.stderr,
+        )
 
     def say(msg: str) -> None:
         if not args.quiet and parallel.process_index() == 0:

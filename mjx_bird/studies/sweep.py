@@ -235,6 +235,55 @@ def load_spec(path: str) -> Spec:
     return parse_spec(obj, path, os.path.dirname(os.path.abspath(path)))
 
 
+#: Estimated wall time beyond which a sweep needs ``force``, s (a day: a sweep is meant to be long,
+#: a longer one is asked for explicitly).
+MAX_WALL_S = 24 * 3600.0
+#: Bytes a chunk holds per member and step: the mass centre (3 float32) on the device and its
+#: copy on the host.
+CHUNK_BYTES_PER_STEP = 2 * 3 * 4
+
+
+def n_cases(spec: Spec) -> int:
+    """How many cases ``spec`` has (without listing them)."""
+    if spec.sample == "random":
+        return int(spec.samples)
+    return math.prod(len(v) for v in spec.parameters.values())
+
+
+def estimate(spec: Spec, force: bool = False) -> dict:
+    """Cases, steps per case (at the highest frequency the spec flies: the smallest step), the
+    memory of one chunk (bytes) and a rough wall time (s, at ``flight.STEPS_PER_WALL_SECOND``
+    member-steps per second); raises ValueError where a chunk needs more than
+    ``flight.MAX_RECORD_BYTES`` (the bound of one ``fly``) or the sweep more than ``MAX_WALL_S``,
+    unless ``force``."""
+    from mjx_bird.runs import flight
+
+    freq = spec.parameters.get("frequency_hz", [_default_frequency()])
+    f_max = max(freq) if not isinstance(freq, tuple) else freq[1]
+    dt = model.Physics(flap_frequency_hz=float(f_max), steps_per_degree=spec.steps_per_degree)
+    steps = max(1, int(round(spec.seconds / dt.timestep)))
+    cases_n = n_cases(spec)
+    members = parallel.padded_size(spec.chunk_size)  # a chunk is padded to chunk_size (run_chunk)
+    chunk_bytes = members * steps * CHUNK_BYTES_PER_STEP
+    wall = cases_n * steps / flight.STEPS_PER_WALL_SECOND
+    est = {"cases": cases_n, "steps_per_case": steps, "chunk_bytes": chunk_bytes, "wall_s": wall}
+    if force:
+        return est
+    if chunk_bytes > flight.MAX_RECORD_BYTES:
+        raise ValueError(
+            f"a chunk of {members} cases x {steps:,} steps ({spec.seconds:g} s at dt = "
+            f"{dt.timestep * 1e3:.3g} ms) needs {chunk_bytes / 2**30:.1f} GiB of memory (limit "
+            f"{flight.MAX_RECORD_BYTES / 2**30:.0f} GiB, as fly's); lower chunk_size, seconds "
+            "or steps_per_degree, or pass --force"
+        )
+    if wall > MAX_WALL_S:
+        raise ValueError(
+            f"{cases_n:,} cases x {steps:,} steps is roughly {wall / 3600:,.0f} h of computing "
+            f"(limit {MAX_WALL_S / 3600:.0f} h); fewer cases or seconds, or pass --force"
+        )
+    return est
+
+
 def load_path(spec: Spec, name: str, source: str = "spec") -> tuple[str, np.ndarray]:
     """(name, way-points) of a built-in path or a CSV file (relative to the spec's folder)."""
     from mjx_bird.physics.morphology import preset
