@@ -103,6 +103,9 @@ def _set_xla_flags() -> None:
     os.environ["XLA_FLAGS"] = flags
 
 
+#: ``XLA_FLAGS`` as the user set it, before this package added its own (None: not set); the
+#: command line checks it (``parallel.xla_flags_problem``) and names the package's flags apart.
+USER_XLA_FLAGS = __import__("os").environ.get("XLA_FLAGS")
 _set_xla_flags()
 
 # mujoco.mjx prints "Failed to import warp" to stdout when the optional warp backend is absent;

@@ -805,3 +805,54 @@ def test_a_small_sweep_is_estimated_silently(tmp_path):
     est = sweep.estimate(spec)
     assert est["cases"] == 2 and est["steps_per_case"] == 1080  # 2 s at dt = 1.85 ms
     assert est["chunk_bytes"] == 64 * 1080 * sweep.CHUNK_BYTES_PER_STEP
+
+
+# ---------------------------------------------------------------------------------------------
+# 8. The environment: an unusable MJX_BIRD_CACHE warns once, a bad XLA_FLAGS is one line
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("how", ["env", "flag"])
+def test_an_unusable_cache_folder_is_one_warning_then_the_run(
+    tmp_path, capsys, no_build, monkeypatch, how
+):
+    from mjx_bird.runtime import executables
+
+    f = write(tmp_path / "file", "x")
+    argv = ["fly", "--seconds", "1", "--out", str(tmp_path / "o")]
+    if how == "env":  # conftest sets the suite's cache aside: the lookup of $MJX_BIRD_CACHE
+        monkeypatch.setenv("MJX_BIRD_CACHE", f)
+        monkeypatch.setattr(executables, "default_cache_dir", lambda: os.environ["MJX_BIRD_CACHE"])
+    else:
+        argv = ["--cache-dir", f, *argv]
+    with pytest.raises(Built):
+        cli.main(argv)
+    err = capsys.readouterr().err
+    warnings = [line for line in err.splitlines() if "warning:" in line]
+    assert len(warnings) == 1 and "error" not in err, err
+    source = "$MJX_BIRD_CACHE" if how == "env" else "--cache-dir"
+    assert f"{source} {f} cannot hold the compilation cache (not a folder)" in warnings[0]
+
+
+@pytest.mark.parametrize(
+    "flags, match",
+    [
+        ("--xla_bogus_flag=1", "Unknown flag in XLA_FLAGS: --xla_bogus_flag=1"),
+        ("xla_cpu_bogus", "flags must start with '--'"),
+    ],
+)
+def test_a_bad_xla_flags_is_one_mjx_bird_line(flags, match):
+    env = {**os.environ, "PYTHONPATH": os.getcwd(), "MUJOCO_GL": "egl", "XLA_FLAGS": flags}
+    p = subprocess.run(
+        [sys.executable, "-m", "mjx_bird.cli", "--no-cache", "info"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mjx-bird info: error: XLA refuses"), lines
+    assert match in lines[0] and repr(flags) in lines[0]
+    assert "mjx_bird adds " in lines[0]  # the package's own flags, named as such
+    assert "--xla_force_host_platform_device_count=" in lines[0].split("mjx_bird adds ")[1]

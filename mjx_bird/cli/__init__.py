@@ -194,6 +194,8 @@ def main(argv=None) -> int:
 
         parallel.use_all_cores(quiet=True)  # one CPU device per core, if JAX has not started
         name = _subcommand(argv)
+        cmd = name if name in SUBCOMMANDS else None
+        _check_xla_flags()
         if name in DISTRIBUTED:
             parallel.initialize_distributed()  # before the parser's imports start JAX
         args = build_parser(only=name).parse_args(argv)
@@ -202,7 +204,16 @@ def main(argv=None) -> int:
         from mjx_bird.runtime import executables
 
         cache = None if args.no_cache else (args.cache_dir or executables.default_cache_dir())
-        executables.use_persistent_cache(cache)
+        if cache and executables.use_persistent_cache(cache) is None:
+            source = "--cache-dir" if args.cache_dir else f"${executables.CACHE_ENV}"
+            if not args.cache_dir and executables.CACHE_ENV not in os.environ:
+                source = "the default cache folder"
+            print(
+                f"mjx-bird {cmd}: warning: {source} {cache} cannot hold the compilation cache "
+                f"({executables.cache_problem(cache)}); running without it (every program is "
+                "compiled anew)",
+                file=sys.stderr,
+            )
         code = int(_module(args.cmd).run(args) or 0)
         return code
     except SystemExit as e:  # argparse: --help (0) or bad usage (2)
@@ -221,6 +232,23 @@ def main(argv=None) -> int:
         sys.stdout, sys.stderr = console
         if argv is None and code == 130:
             os._exit(130)
+
+
+def _check_xla_flags() -> None:
+    """A user's ``XLA_FLAGS`` that XLA refuses: one line naming the flag (and the flags this
+    package adds, as its own), exit 2, instead of XLA stopping the process mid-start."""
+    import mjx_bird
+    from mjx_bird.runtime import parallel
+
+    user = (mjx_bird.USER_XLA_FLAGS or "").strip()
+    if not user:
+        return
+    why = parallel.xla_flags_problem()
+    if why is None:
+        return
+    own = [f for f in os.environ.get("XLA_FLAGS", "").split() if f not in user.split()]
+    ours = f" (mjx_bird adds {' '.join(own)} itself)" if own else ""
+    raise ValueError(f"XLA refuses the XLA_FLAGS you set, {user!r}: {why}{ours}")
 
 
 def _close_run_folders() -> None:

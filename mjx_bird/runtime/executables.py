@@ -117,6 +117,19 @@ def default_cache_dir() -> str | None:
     return os.path.join(base, "mjx_bird", "xla")
 
 
+def cache_problem(directory: str) -> str | None:
+    """Why ``directory`` cannot hold the persistent cache (made if missing), or None."""
+    try:
+        if os.path.lexists(directory) and not os.path.isdir(directory):
+            return "not a folder"
+        os.makedirs(directory, exist_ok=True)
+        if not os.access(directory, os.W_OK | os.X_OK):
+            return "not writable"
+    except OSError as e:
+        return e.strerror or str(e)
+    return None
+
+
 def use_persistent_cache(directory: str | None) -> str | None:
     """Turn on JAX's persistent compilation cache in ``directory`` (made if missing); None, or
     a folder that cannot be made or written, leaves it off. Returns the folder used, or None.
@@ -127,13 +140,7 @@ def use_persistent_cache(directory: str | None) -> str | None:
     executable (a run loaded from the cache repeats a compiled one bit for bit: tests/test_cli.py).
     """
     executable_store.set_directory(None)
-    if not directory:
-        return None
-    try:
-        os.makedirs(directory, exist_ok=True)
-        if not os.access(directory, os.W_OK | os.X_OK):
-            return None
-    except OSError:
+    if not directory or cache_problem(directory) is not None:
         return None
     jax.config.update("jax_compilation_cache_dir", os.path.abspath(directory))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)

@@ -82,6 +82,58 @@ def use_all_cores(n: int | None = None, quiet: bool = False) -> int:
     return n
 
 
+def xla_flags_problem() -> str | None:
+    """Why XLA's CPU backend does not start with this process's ``XLA_FLAGS`` (XLA's own first
+    error line, its log prefix dropped), or None where it starts. XLA stops a process at a flag
+    it refuses, so the backend is started in a forked child (about a second); nothing is
+    checked once this process's backend has started."""
+    if backend_started() or not hasattr(os, "fork"):
+        return None
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: start the backend, its messages into the pipe
+        try:
+            os.close(r)
+            os.dup2(w, 1)
+            os.dup2(w, 2)
+            jax.devices("cpu")
+            os._exit(0)
+        except BaseException:
+            os._exit(3)
+    os.close(w)
+    out, size = [], 0
+    while True:
+        b = os.read(r, 65536)
+        if not b:
+            break
+        if size < 2**20:
+            out.append(b)
+            size += len(b)
+    os.close(r)
+    _, status = os.waitpid(pid, 0)
+    if os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
+        return None
+    return _xla_reason(b"".join(out).decode("utf-8", "replace"))
+
+
+def _xla_reason(text: str) -> str:
+    import re
+
+    msgs = []
+    for line in text.splitlines():
+        m = re.match(r"[EF]\d{4} [\d:.]+\s+\d+ \S+\] (.*)", line)
+        if m:
+            msgs.append(m.group(1).strip())
+    for msg in msgs:
+        if "did not start with a" in msg:
+            return "flags must start with '--' (XLA took them for the name of a file of flags)"
+    for pattern in ("Unknown flag", "Couldn't interpret value"):
+        for msg in msgs:
+            if pattern in msg:
+                return msg
+    return msgs[0] if msgs else (text.strip().splitlines() or ["it stopped"])[0][:300]
+
+
 # ---------------------------------------------------------------------------------------------
 # Several processes
 # ---------------------------------------------------------------------------------------------
