@@ -167,7 +167,9 @@ def surface_areas(bird, qpos: jax.Array) -> jax.Array:
     m = bird.morph
     q15 = qpos[bird.qpos_adr[-1]]
     st = tail_area(q15, m.tail_length, m.tail_limits[1][1], m.tail_phi_gain)
-    return bird.site_area.at[TAIL_SURFACE].set(st)
+    # in the areas' own dtype: a float64 tail area (an x64 caller) is rounded as the scatter
+    # would round it anyway (JAX warns of the implicit cast, and will refuse it)
+    return bird.site_area.at[TAIL_SURFACE].set(st.astype(bird.site_area.dtype))
 
 
 def aero(bird, d, wind: jax.Array | None = None, air=None):
