@@ -856,3 +856,43 @@ def test_a_bad_xla_flags_is_one_mjx_bird_line(flags, match):
     assert match in lines[0] and repr(flags) in lines[0]
     assert "mjx_bird adds " in lines[0]  # the package's own flags, named as such
     assert "--xla_force_host_platform_device_count=" in lines[0].split("mjx_bird adds ")[1]
+
+
+def test_bad_ga_waypoints_fail_before_the_model_is_built(tmp_path, capsys, no_build):
+    f = write(tmp_path / "w.csv", "x,y,z\n1,2,3\nnan,2,3\n")
+    rc, err = run_cli(["ga", "--waypoints", f, "--out", str(tmp_path / "g")], capsys)
+    assert rc == 2 and f"--waypoints {f}: row 3 column x = 'nan'" in one_error_line(err)
+
+
+def test_a_predictive_flight_that_crashes_writes_its_outputs(
+    tmp_path, capsys, model_xml, monkeypatch
+):
+    from mjx_bird.cosine import planner
+    from mjx_bird.physics import sim
+
+    mj, _ = model_xml
+
+    def fake_track(bird, points, seconds, cfg, gains, fgains, air, progress, frequency=None):
+        n = 12
+        rec = {
+            "time": (np.arange(n) * bird.dt).astype(np.float32),
+            "qpos": np.tile(mj.qpos0, (n, 1)).astype(np.float32),
+            "qvel": np.zeros((n, mj.nv), np.float32),
+            "ctrl": np.zeros((n, mj.nu), np.float32),
+            "xfrc_applied": np.zeros((n, mj.nbody, 6), np.float32),
+            "theta": np.zeros(n, np.float32),
+            "com": np.column_stack([np.arange(n), np.zeros(n), 10.0 - np.arange(n)]),
+        }
+        crash = SimpleNamespace(fail=np.int32(sim.FAIL_GROUND), fail_time=rec["time"][9])
+        sim.check_flight(crash, rec, "planned flight")
+
+    monkeypatch.setattr(planner, "track", fake_track)
+    out = tmp_path / "o"
+    argv = ["track", "--path", "straight_climb", "--turbulence", "moderate", "--wind-seed", "777"]
+    rc, err = run_cli([*argv, "--out", str(out), "--quiet", "--no-plot"], capsys)
+    line = one_error_line(err)
+    assert rc == 5 and "planned flight crashed at t = " in line, err
+    assert "diverged" not in line and "timestep" not in line
+    s = json.loads((out / "summary.json").read_text())
+    assert s["crashed"] is True and s["crash"]["place_m"] == [9.0, 0.0, 1.0]
+    assert {"record.npz", "path.csv", "trajectory.csv"} <= set(s["files"])

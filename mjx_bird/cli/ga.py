@@ -445,6 +445,8 @@ def run(args) -> int:
         _check_out(out, bool(getattr(args, "overwrite", False)), settings)
     else:
         checkpoint.load_checkpoint(os.path.join(out, "checkpoint.npz"))  # before any compile
+    if settings["waypoints"]:
+        ga_runs.load_waypoints(settings["waypoints"])  # a bad file fails before the model is built
     bird = model.build().bird
     config = search_config(settings)
     params = search.optimizer_params(config, bird, **param_overrides(settings))
