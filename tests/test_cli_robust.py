@@ -896,3 +896,30 @@ def test_a_predictive_flight_that_crashes_writes_its_outputs(
     s = json.loads((out / "summary.json").read_text())
     assert s["crashed"] is True and s["crash"]["place_m"] == [9.0, 0.0, 1.0]
     assert {"record.npz", "path.csv", "trajectory.csv"} <= set(s["files"])
+
+
+def test_a_manifest_of_ours_holding_nan_is_still_ours(tmp_path, capsys, no_build):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "trajectory.csv").write_text("t\n0\n")
+    files = ["summary.json", "trajectory.csv"]
+    (out / "summary.json").write_text(
+        '{"command": "fly", "stabilisation_time_s": NaN, "files": %s}' % json.dumps(files)
+    )
+    assert runfolder.read_manifest(str(out)) == ("fly", files)
+    with pytest.raises(Built):  # the same command's rerun is not refused
+        cli.main(["fly", "--seconds", "1", "--out", str(out)])
+
+
+def test_a_per_degree_csv_beside_a_record_is_read_boundedly(tmp_path, capsys, model_xml):
+    mj, xml = model_xml
+    f = fake_record(tmp_path / "r", mj, xml)
+    os.mkfifo(os.path.join(f, "per_degree.csv"))
+    argv = ["render", "--record", f, "--no-video", "--out", str(tmp_path / "o")]
+    rc, err = run_cli(argv, capsys)
+    assert rc == 2 and "per_degree.csv" in one_error_line(err) and "not a regular file" in err
+    os.unlink(os.path.join(f, "per_degree.csv"))
+    write(os.path.join(f, "per_degree.csv"), "a,b\n1,2\n")
+    rc, err = run_cli(argv, capsys)
+    assert rc == 2 and "not a GA run's per_degree.csv" in one_error_line(err)
+    assert not (tmp_path / "o").exists() or not os.listdir(tmp_path / "o")

@@ -144,8 +144,15 @@ def run(args) -> int:
             desired, rec["com"], folder.file("path_3d.png"), title="desired vs flown"
         )
     ga_csv = os.path.join(rdir, "per_degree.csv")
-    if os.path.exists(ga_csv):
-        files["ga_fitness"] = plots.ga_fitness(ga_csv, folder.file("ga_fitness.png"))
+    if os.path.lexists(ga_csv):  # a GA run's: its fitness per degree
+        from mjx_bird.io import readers
+
+        readers.check_file(ga_csv, "per_degree.csv")
+        try:
+            files["ga_fitness"] = plots.ga_fitness(ga_csv, folder.file("ga_fitness.png"))
+        except (ValueError, IndexError, KeyError, TypeError) as e:
+            why = " ".join(str(e).split())[:200] or type(e).__name__
+            raise readers.InputError(f"{ga_csv}: not a GA run's per_degree.csv ({why})") from None
     if args.no_video:
         files["contact_sheet"] = render.contact_sheet((win, mj), folder.file("contact_sheet.png"))
     else:

@@ -122,8 +122,11 @@ def check_numbers(obj, source: str, keys=()) -> None:
             )
 
 
-def parse_json(text: str, source: str):
-    """Strict JSON of ``text`` (see the module's note); ``source`` names it in errors."""
+def parse_json(text: str, source: str, strict: bool = True):
+    """Strict JSON of ``text`` (see the module's note); ``source`` names it in errors. With
+    ``strict`` False (a file this package wrote: a manifest, a sweep's chunk, which may hold
+    ``NaN``), numbers and repeated keys are read as ``json`` reads them; the size and the
+    nesting stay bounded."""
     depth = _depth(text)
     if depth > MAX_JSON_DEPTH:
         raise InputError(
@@ -143,6 +146,8 @@ def parse_json(text: str, source: str):
         return dict(items)
 
     try:
+        if not strict:
+            return json.loads(text)
         obj = json.loads(
             text, parse_constant=_NonFinite, parse_float=number, object_pairs_hook=pairs
         )
@@ -156,9 +161,9 @@ def parse_json(text: str, source: str):
     return obj
 
 
-def read_json(path, what: str, limit: int = MAX_TEXT_BYTES):
-    """The strict JSON value of the ``what`` file at ``path`` (``check_file``, ``parse_json``)."""
-    return parse_json(read_text(path, what, limit), os.fspath(path))
+def read_json(path, what: str, limit: int = MAX_TEXT_BYTES, strict: bool = True):
+    """The JSON value of the ``what`` file at ``path`` (``check_file``, ``parse_json``)."""
+    return parse_json(read_text(path, what, limit), os.fspath(path), strict)
 
 
 def reject_booleans(obj, source: str, keys=(), allowed=()) -> None:

@@ -259,7 +259,7 @@ def read_manifest(folder: str) -> tuple[str | None, list[str] | None]:
         if not os.path.isfile(path):
             continue
         try:
-            m = readers.read_json(path, "manifest")
+            m = readers.read_json(path, "manifest", strict=False)  # ours may hold NaN
         except (OSError, ValueError):
             continue
         if not isinstance(m, dict):

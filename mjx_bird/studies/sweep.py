@@ -52,7 +52,7 @@ import numpy as np
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine import paths
 from mjx_bird.cosine.follower import FollowerGains, path_follower
-from mjx_bird.io import runinfo, writers
+from mjx_bird.io import readers, runinfo, writers
 from mjx_bird.io.runfolder import FolderInUse, RunFolder
 from mjx_bird.physics import model, sim
 from mjx_bird.runs import metrics
@@ -227,8 +227,6 @@ def parse_spec(obj, source: str = "spec", folder: str = ".") -> Spec:
 
 def load_spec(path: str) -> Spec:
     """The spec in the JSON file ``path``; ValueError (FileNotFoundError) naming the problem."""
-    from mjx_bird.io import readers
-
     # a regular file of at most 4 MiB (a spec names ranges, not cases), strict JSON: no NaN or
     # Infinity, nesting bounded, numbers within float32's range, each refusal naming the key
     obj = readers.read_json(path, "spec", limit=4 * 2**20)
@@ -476,9 +474,10 @@ def _finite(v) -> float | None:
 def _read_chunk(folder: str, chunk: Chunk, fp: str) -> list[dict] | None:
     """The rows of a finished chunk file of this sweep (None if absent or not this sweep's)."""
     path = os.path.join(folder, chunk.file)
-    try:
-        with open(path) as f:
-            data = json.load(f)
+    if not os.path.lexists(path):
+        return None
+    try:  # bounded: a regular file of at most 64 MiB (io.readers)
+        data = readers.read_json(path, "sweep chunk", strict=False)
     except (OSError, ValueError):
         return None
     ok = (
@@ -491,9 +490,10 @@ def _read_chunk(folder: str, chunk: Chunk, fp: str) -> list[dict] | None:
 
 
 def _previous_fingerprint(folder: str) -> str | None:
+    path = os.path.join(folder, "sweep.json")
     with contextlib.suppress(OSError, ValueError, AttributeError):
-        with open(os.path.join(folder, "sweep.json")) as f:
-            return json.load(f).get("fingerprint")
+        if os.path.lexists(path):
+            return readers.read_json(path, "sweep manifest", strict=False).get("fingerprint")
     return None
 
 
