@@ -923,3 +923,14 @@ def test_a_per_degree_csv_beside_a_record_is_read_boundedly(tmp_path, capsys, mo
     rc, err = run_cli(argv, capsys)
     assert rc == 2 and "not a GA run's per_degree.csv" in one_error_line(err)
     assert not (tmp_path / "o").exists() or not os.listdir(tmp_path / "o")
+
+
+def test_the_staging_folder_of_a_killed_run_is_cleared_by_the_next(tmp_path):
+    out = tmp_path / "o"
+    left = out / (runfolder.STAGING_PREFIX + "dead")
+    left.mkdir(parents=True)
+    (left / "trajectory.csv").write_text("half")
+    folder = runfolder.RunFolder(str(out), "fly")
+    assert not left.exists()
+    folder.abort()
+    assert os.listdir(out) == []

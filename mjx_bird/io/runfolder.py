@@ -346,6 +346,10 @@ class RunFolder:
         out = self.path
         check_output_folder(out)
         self.lock = FolderLock(out).acquire()
+        # a staging folder here now is a killed run's (this run holds the lock): never moved in
+        for name in os.listdir(out):
+            if name.startswith(STAGING_PREFIX):
+                shutil.rmtree(os.path.join(out, name), ignore_errors=True)
         try:
             self._check_contents(overwrite)
         except BaseException:
