@@ -934,3 +934,14 @@ def test_the_staging_folder_of_a_killed_run_is_cleared_by_the_next(tmp_path):
     assert not left.exists()
     folder.abort()
     assert os.listdir(out) == []
+
+
+def test_a_ga_search_past_a_day_needs_force(tmp_path, capsys, no_build):
+    out = str(tmp_path / "g")
+    rc, err = run_cli(["ga", "--wingbeats", "1000", "--out", out], capsys)
+    line = one_error_line(err)
+    assert rc == 2 and "h of computing (limit 24 h)" in line and "--force" in line
+    assert not os.path.exists(out)
+    for argv in (["ga", "--out", out], ["ga", "--wingbeats", "1000", "--force", "--out", out]):
+        with pytest.raises(Built):  # the default search, and a long one with --force
+            cli.main(argv)

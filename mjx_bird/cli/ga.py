@@ -224,7 +224,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help="desired positions (n, 3) m, .csv or .npy, one per degree",
     )
     a("--no-progress", action="store_true", help="no progress bar")
+    a(
+        "--force",
+        action="store_true",
+        help="run a search estimated to take more than a day (MAX_WALL_S)",
+    )
     return parser
+
+
+#: A search estimated to take longer than this (s) needs --force (as a sweep does).
+MAX_WALL_S = 24 * 3600.0
+
+
+def estimate(settings: dict, force: bool = False) -> dict:
+    """Simulated member-steps of a new search (degrees x generations x population x horizon
+    degrees x steps per degree) and a rough wall time (s, at ``flight.STEPS_PER_WALL_SECOND``);
+    ValueError past ``MAX_WALL_S`` unless ``force``."""
+    from mjx_bird.physics.model import Physics
+    from mjx_bird.runs import flight
+
+    degrees = 360 * settings["wingbeats"]
+    steps = (
+        degrees
+        * settings["generations"]
+        * settings["population"]
+        * settings["horizon"]
+        * Physics().steps_per_degree
+    )
+    wall = steps / flight.STEPS_PER_WALL_SECOND
+    if wall > MAX_WALL_S and not force:
+        raise ValueError(
+            f"{degrees:,} degrees x {settings['generations']:,} generations x "
+            f"{settings['population']:,} individuals x {settings['horizon']} degrees of horizon "
+            f"is roughly {wall / 3600:,.0f} h of computing (limit {MAX_WALL_S / 3600:.0f} h); "
+            "fewer wingbeats, generations or individuals, or pass --force"
+        )
+    return {"member_steps": steps, "wall_s": wall}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -439,6 +474,8 @@ def run(args) -> int:
     from mjx_bird.runs import ga_runs
 
     settings, out, resume = resolve_settings(args)
+    if not resume:
+        estimate(settings, force=bool(getattr(args, "force", False)))  # before any folder
     runfolder.check_output_folder(out)
     runfolder.FolderLock(out).acquire()  # released as the command ends (runfolder.close_all)
     if not resume:  # checked again now that no other run can write there
