@@ -154,7 +154,10 @@ def parse_json(text: str, source: str, strict: bool = True):
     except InputError:
         raise
     except json.JSONDecodeError as e:
-        raise InputError(f"{source}: not a JSON file ({e})") from None
+        raise InputError(
+            f"{source}: not a JSON file (not valid JSON: {e.msg} at line {e.lineno} column "
+            f"{e.colno})"
+        ) from None
     except (RecursionError, OverflowError, ValueError, MemoryError) as e:
         raise InputError(f"{source}: not a readable JSON file ({type(e).__name__})") from None
     check_numbers(obj, source)
