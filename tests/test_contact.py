@@ -464,7 +464,7 @@ def test_the_wings_lower_on_the_ground_by_dihedral_touch(bird):
         ('["lead", 3]', "JSON object of LandingPlan fields"),
         ('{"leed": 3}', "unknown plan field 'leed'; allowed: climb_rate"),
         ('{"lead": "3"}', "'lead' must be a finite number"),
-        ('{"lead": NaN}', "'lead' must be a finite number"),
+        ('{"lead": NaN}', "lead is NaN; every number must be finite"),
         ('{"lead": true}', "'lead' must be a finite number"),
         ('{"target": [1, 2, 3]}', "set by the command's options"),
     ],
