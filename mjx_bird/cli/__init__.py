@@ -10,9 +10,9 @@ exit code from ``EXIT_CODES``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
-import signal
 import sys
 
 #: name -> one line of help; the module ``mjx_bird.cli.<name>`` implements it.
@@ -38,12 +38,21 @@ EXIT_CODES = (
     (1, "anything unexpected (a bug: please report it)"),
     (
         2,
-        "bad usage or input (argparse, ValueError: a bad value, a bad or missing input file, "
-        "an --out holding a different run)",
+        "bad usage or input: a bad value (the line names it and its range), a bad or missing "
+        "input file, an `--out` holding a different run",
     ),
-    (3, "the simulation diverged (sim.SimulationDiverged)"),
-    (4, "input/output error (OSError: --out a file or not writable, a full disk, ...)"),
-    (130, "interrupted (Ctrl-C or SIGTERM; fly and track save a partial record first)"),
+    (3, "the simulation diverged (NaN or runaway velocities: `sim.SimulationDiverged`)"),
+    (4, "input/output error (`--out` a file or not writable, a full disk, ...)"),
+    (
+        5,
+        "the vehicle crashed (its mass centre went below the ground: `sim.SimulationCrashed`); "
+        '`fly` and `track` write the flight up to the crash, `summary.json` `"crashed": true`',
+    ),
+    (
+        130,
+        "interrupted (Ctrl-C or SIGTERM; `fly` and `track` save the whole chunks flown as a "
+        "partial record)",
+    ),
 )
 
 EPILOG = "exit codes:\n" + "\n".join(f"  {code:>3}  {what}" for code, what in EXIT_CODES)
@@ -51,10 +60,12 @@ EPILOG = "exit codes:\n" + "\n".join(f"  {code:>3}  {what}" for code, what in EX
 
 def exit_code(e: BaseException) -> int:
     """The exit code of an exception (``EXIT_CODES``)."""
-    from mjx_bird.physics.sim import SimulationDiverged
+    from mjx_bird.physics.sim import SimulationCrashed, SimulationDiverged
 
     if isinstance(e, KeyboardInterrupt):
         return 130
+    if isinstance(e, SimulationCrashed):
+        return 5
     if isinstance(e, SimulationDiverged):
         return 3
     if isinstance(e, (ValueError, FileNotFoundError)):
@@ -103,7 +114,11 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 def report(cmd: str, e: BaseException) -> int:
     """Print ``mjx-bird <cmd>: error: ...`` (one line) and return the exit code of ``e``."""
     code = exit_code(e)
-    what = " ".join(str(e).split()) or type(e).__name__
+    text = str(e)
+    if isinstance(e, OSError) and e.strerror:
+        # no raw "[Errno N]": the reason, and the file it is about
+        text = e.strerror + (f": {e.filename}" if e.filename else "")
+    what = " ".join(text.split()) or type(e).__name__
     if code == 130:
         what = " ".join(str(e).split()) or "interrupted"
     elif code == 1:
@@ -112,30 +127,138 @@ def report(cmd: str, e: BaseException) -> int:
     return code
 
 
+class _ClosedPipeSafe:
+    """A console stream whose reader may go away (``mjx-bird fly | head``): once a write meets
+    a broken pipe, the rest of the output is dropped (the file descriptor is pointed at
+    /dev/null, so that the interpreter's last flush finds no broken pipe either) and the run
+    goes on; its exit code is that of the run."""
+
+    def __init__(self, stream):
+        self._stream, self._closed = stream, False
+
+    def _drop(self) -> None:
+        self._closed = True
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError):
+            pass
+
+    def write(self, text):
+        if not self._closed:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._drop()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self._closed:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._drop()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _guard_console() -> tuple:
+    """Wrap the process's own stdout and stderr (not a caller's replacement) in
+    ``_ClosedPipeSafe``; returns what to restore."""
+    saved = (sys.stdout, sys.stderr)
+    if sys.stdout is sys.__stdout__ and sys.stdout is not None:
+        sys.stdout = _ClosedPipeSafe(sys.stdout)
+    if sys.stderr is sys.__stderr__ and sys.stderr is not None:
+        sys.stderr = _ClosedPipeSafe(sys.stderr)
+    return saved
+
+
 def main(argv=None) -> int:
+    """Run the command line (``argv``: its words, default ``sys.argv[1:]``); returns the exit
+    code. Called as the program itself (``argv`` None), an interrupted run ends with
+    ``os._exit``: no interpreter teardown while a compile an interrupt left behind still runs
+    (``runtime.interrupts``)."""
+    from mjx_bird.runtime import interrupts
+
     os.environ.setdefault("MUJOCO_GL", "egl")
-    previous = _sigterm_interrupts()
+    handling = interrupts.install()  # SIGINT and SIGTERM: KeyboardInterrupt once, then held
+    interrupts.on_exit(_close_run_folders)
+    console = _guard_console()
     cmd = None
+    code = 1
     try:
         # Start-up (imports of JAX and MuJoCo, a few seconds) can be interrupted too.
         from mjx_bird.runtime import parallel
 
         parallel.use_all_cores(quiet=True)  # one CPU device per core, if JAX has not started
         name = _subcommand(argv)
+        cmd = name if name in SUBCOMMANDS else None
+        _check_xla_flags()
         if name in DISTRIBUTED:
             parallel.initialize_distributed()  # before the parser's imports start JAX
         args = build_parser(only=name).parse_args(argv)
         cmd = args.cmd
+        interrupts.set_name(f"mjx-bird {cmd}")
         from mjx_bird.runtime import executables
 
         cache = None if args.no_cache else (args.cache_dir or executables.default_cache_dir())
-        executables.use_persistent_cache(cache)
-        return int(_module(args.cmd).run(args) or 0)
+        if cache and executables.use_persistent_cache(cache) is None:
+            source = "--cache-dir" if args.cache_dir else f"${executables.CACHE_ENV}"
+            if not args.cache_dir and executables.CACHE_ENV not in os.environ:
+                source = "the default cache folder"
+            print(
+                f"mjx-bird {cmd}: warning: {source} {cache} cannot hold the compilation cache "
+                f"({executables.cache_problem(cache)}); running without it (every program is "
+                "compiled anew)",
+                file=sys.stderr,
+            )
+        code = int(_module(args.cmd).run(args) or 0)
+        return code
+    except SystemExit as e:  # argparse: --help (0) or bad usage (2)
+        code = e.code if isinstance(e.code, int) else 2
+        raise
     except (Exception, KeyboardInterrupt) as e:
-        return report(cmd or "", e)
+        code = report(cmd or "", e)
+        return code
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        _close_run_folders()
+        if handling:
+            interrupts.uninstall()
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        sys.stdout, sys.stderr = console
+        if argv is None and code == 130:
+            os._exit(130)
+
+
+def _check_xla_flags() -> None:
+    """A user's ``XLA_FLAGS`` that XLA refuses: one line naming the flag (and the flags this
+    package adds, as its own), exit 2, instead of XLA stopping the process mid-start."""
+    import mjx_bird
+    from mjx_bird.runtime import parallel
+
+    user = (mjx_bird.USER_XLA_FLAGS or "").strip()
+    if not user:
+        return
+    why = parallel.xla_flags_problem()
+    if why is None:
+        return
+    own = [f for f in os.environ.get("XLA_FLAGS", "").split() if f not in user.split()]
+    ours = f" (mjx_bird adds {' '.join(own)} itself)" if own else ""
+    raise ValueError(f"XLA refuses the XLA_FLAGS you set, {user!r}: {why}{ours}")
+
+
+def _close_run_folders() -> None:
+    """Release the --out locks of this run and remove the staged files of a run that did not
+    finish (its folder stays as it was before)."""
+    import sys as _sys
+
+    rf = _sys.modules.get("mjx_bird.io.runfolder")
+    if rf is not None:
+        rf.close_all()
 
 
 def _subcommand(argv) -> str | None:
@@ -151,16 +274,3 @@ def _subcommand(argv) -> str | None:
         else:
             return words[i]
     return None
-
-
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt("terminated (SIGTERM)")
-
-
-def _sigterm_interrupts():
-    """Make SIGTERM end a run as Ctrl-C does (partial results saved, exit 130); returns the
-    previous handler (None where signals cannot be set: not the main thread)."""
-    try:
-        return signal.signal(signal.SIGTERM, _raise_interrupt)
-    except ValueError:
-        return None

@@ -119,7 +119,14 @@ def run(args) -> int:
             f"{args.speed:g}) is more than {MAX_FRAMES:,}; shorten --duration or raise --speed"
         )
     out = args.out or os.path.join(rdir, "render")
-    folder = RunFolder(out, "render", overwrite=args.overwrite, manifest="render.json")
+    # what this render reads beside the record is never removed by --overwrite
+    inputs = [
+        os.path.join(rdir, n) for n in ("record.npz", "model.xml", "path.csv", "per_degree.csv")
+    ]
+    inputs += [args.record] + ([args.path] if args.path else [])
+    folder = RunFolder(
+        out, "render", overwrite=args.overwrite, manifest="render.json", inputs=inputs
+    )
     files = {}
     print(
         f"mjx-bird render: {len(win['time'])} steps "
@@ -137,8 +144,15 @@ def run(args) -> int:
             desired, rec["com"], folder.file("path_3d.png"), title="desired vs flown"
         )
     ga_csv = os.path.join(rdir, "per_degree.csv")
-    if os.path.exists(ga_csv):
-        files["ga_fitness"] = plots.ga_fitness(ga_csv, folder.file("ga_fitness.png"))
+    if os.path.lexists(ga_csv):  # a GA run's: its fitness per degree
+        from mjx_bird.io import readers
+
+        readers.check_file(ga_csv, "per_degree.csv")
+        try:
+            files["ga_fitness"] = plots.ga_fitness(ga_csv, folder.file("ga_fitness.png"))
+        except (ValueError, IndexError, KeyError, TypeError) as e:
+            why = " ".join(str(e).split())[:200] or type(e).__name__
+            raise readers.InputError(f"{ga_csv}: not a GA run's per_degree.csv ({why})") from None
     if args.no_video:
         files["contact_sheet"] = render.contact_sheet((win, mj), folder.file("contact_sheet.png"))
     else:
@@ -147,7 +161,7 @@ def run(args) -> int:
         files.update(
             render.render_all(
                 (win, mj),
-                out,
+                folder.dir,
                 desired_path=desired,
                 fps=args.fps,
                 width=args.width,

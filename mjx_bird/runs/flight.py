@@ -21,6 +21,7 @@ from mjx_bird.io.runfolder import RunFolder
 from mjx_bird.physics import sim
 from mjx_bird.physics.constants import NJOINT
 from mjx_bird.physics.frames import euler_rpy
+from mjx_bird.runtime import interrupts
 
 #: Longest flight the command line runs, s (one hour).
 MAX_SECONDS = 3600.0
@@ -134,12 +135,26 @@ def write_outputs(out, bird, records, summary: dict, finish: bool = True) -> Run
     files written, into ``out`` (a folder name or a checked ``RunFolder``)."""
     folder = out if isinstance(out, RunFolder) else RunFolder(out, summary["command"])
     writers.write_columns(folder.file("trajectory.csv"), trajectory_table(records, bird.dt))
-    save_record(folder.path, records, bird.xml)
+    save_record(folder.dir, records, bird.xml)
     folder.file("record.npz")
     folder.file("model.xml")
     if finish:
         folder.finish(summary)
     return folder
+
+
+def crashed_summary(e: sim.SimulationCrashed, summary: dict) -> dict:
+    """``summary`` of a flight that crashed: ``crashed: true``, when, where and why."""
+    return {
+        **summary,
+        "crashed": True,
+        "crash": {
+            "time_s": e.time,
+            "place_m": list(e.place),
+            "reason": e.reason,
+            "message": str(e),
+        },
+    }
 
 
 def interrupted_summary(e: sim.SimulationInterrupted, summary: dict) -> dict:
@@ -169,7 +184,9 @@ def fly(
     through the guidance's gait switch; the range-preserving Eq. 5).
 
     On Ctrl-C the flight simulated so far is written to out_dir as a partial record (summary
-    ``partial: true``) and ``sim.SimulationInterrupted`` is raised again.
+    ``partial: true``) and ``sim.SimulationInterrupted`` is raised again. A crash (the ground)
+    writes the flight up to it (summary ``crashed: true``, ``crash``: time, place, reason) and
+    raises ``sim.SimulationCrashed`` again.
     """
     gains = gains or G.GuidanceGains()
     if gait not in gaits.GAITS:
@@ -225,11 +242,19 @@ def _run_flight(
         )
     except sim.SimulationInterrupted as e:
         if out_dir and e.records is not None:
+            with interrupts.saving():  # a second Ctrl-C waits for it (runtime.interrupts)
+                summary = _fly_summary(
+                    bird, e.records, seconds, eq5, gains, t0, air, gait, cmd, frequency
+                )
+                summary = interrupted_summary(e, summary)
+                write_outputs(out_dir, bird, e.records, summary)
+        raise
+    except sim.SimulationCrashed as e:
+        if out_dir and e.records is not None:
             summary = _fly_summary(
                 bird, e.records, seconds, eq5, gains, t0, air, gait, cmd, frequency
             )
-            summary = interrupted_summary(e, summary)
-            write_outputs(out_dir, bird, e.records, summary)
+            write_outputs(out_dir, bird, e.records, crashed_summary(e, summary))
         raise
     summary = _fly_summary(bird, records, seconds, eq5, gains, t0, air, gait, cmd, frequency)
     if extra is not None:

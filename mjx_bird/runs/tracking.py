@@ -21,6 +21,7 @@ from mjx_bird.io.runfolder import RunFolder
 from mjx_bird.physics import sim
 from mjx_bird.runs import flight
 from mjx_bird.runs.metrics import path_metrics, stabilisation_time
+from mjx_bird.runtime import interrupts
 
 #: The guidance a path can be tracked with (``track``).
 GUIDANCE = ("cascade", "predictive")
@@ -71,7 +72,8 @@ def track(
     ``planner_config``; from the perch).
 
     On Ctrl-C raises ``sim.SimulationInterrupted`` whose ``summary`` and ``metrics`` describe the
-    flight simulated so far (``partial: true``); ``write_track_outputs`` saves it.
+    flight simulated so far (``partial: true``); on a crash ``sim.SimulationCrashed``, the same
+    of the flight up to it (``crashed: true``); ``write_track_outputs`` saves either.
     """
     points = paths.validate(points, name)
     gains = gains or G.GuidanceGains()
@@ -118,8 +120,16 @@ def track(
         )
     except sim.SimulationInterrupted as e:
         if e.records is not None:
+            with interrupts.saving():
+                e.metrics, s = _summary(
+                    bird, points, e.records, seconds, gains, fgains, name, t0, air
+                )
+                e.summary = flight.interrupted_summary(e, s)
+        raise
+    except sim.SimulationCrashed as e:
+        if e.records is not None:
             e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0, air)
-            e.summary = flight.interrupted_summary(e, s)
+            e.summary = flight.crashed_summary(e, s)
         raise
     m, summary = _summary(bird, points, records, seconds, gains, fgains, name, t0, air)
     return records, m, summary
@@ -140,8 +150,16 @@ def _track_predictive(
         )
     except sim.SimulationInterrupted as e:
         if e.records is not None:
+            with interrupts.saving():
+                e.metrics, s = _summary(
+                    bird, points, e.records, seconds, gains, fgains, name, t0, air
+                )
+                e.summary = flight.interrupted_summary(e, s)
+        raise
+    except sim.SimulationCrashed as e:
+        if e.records is not None:
             e.metrics, s = _summary(bird, points, e.records, seconds, gains, fgains, name, t0, air)
-            e.summary = flight.interrupted_summary(e, s)
+            e.summary = flight.crashed_summary(e, s)
         raise
     flown = float(len(records["time"]) * bird.dt)
     m, summary = _summary(bird, points, records, flown, gains, fgains, name, t0, air)

@@ -52,12 +52,12 @@ import numpy as np
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine import paths
 from mjx_bird.cosine.follower import FollowerGains, path_follower
-from mjx_bird.io import runinfo, writers
+from mjx_bird.io import readers, runinfo, writers
 from mjx_bird.io.runfolder import FolderInUse, RunFolder
 from mjx_bird.physics import model, sim
 from mjx_bird.runs import metrics
-from mjx_bird.runtime import parallel
-from mjx_bird.runtime.executables import cached_jit
+from mjx_bird.runtime import interrupts, parallel
+from mjx_bird.runtime.executables import cached_jit, compiled
 
 #: Spec keys and their defaults (``seconds`` in s of simulated time per case).
 SPEC_DEFAULTS = {
@@ -227,22 +227,59 @@ def parse_spec(obj, source: str = "spec", folder: str = ".") -> Spec:
 
 def load_spec(path: str) -> Spec:
     """The spec in the JSON file ``path``; ValueError (FileNotFoundError) naming the problem."""
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"spec file {path!r} does not exist")
-    if os.path.isdir(path):
-        raise ValueError(f"spec file {path!r} is a folder, not a JSON file")
-    if os.path.getsize(path) > 4 * 2**20:
-        raise ValueError(f"{path}: larger than 4 MiB; a spec names ranges, not cases")
-    try:
-        with open(path, encoding="utf-8-sig") as f:
-            obj = json.load(f)
-    except UnicodeDecodeError as e:
-        raise ValueError(f"{path}: not a UTF-8 text file (byte {e.start})") from None
-    except json.JSONDecodeError as e:
-        raise ValueError(
-            f"{path}: not valid JSON ({e.msg} at line {e.lineno} column {e.colno})"
-        ) from None
+    # a regular file of at most 4 MiB (a spec names ranges, not cases), strict JSON: no NaN or
+    # Infinity, nesting bounded, numbers within float32's range, each refusal naming the key
+    obj = readers.read_json(path, "spec", limit=4 * 2**20)
     return parse_spec(obj, path, os.path.dirname(os.path.abspath(path)))
+
+
+#: Estimated wall time beyond which a sweep needs ``force``, s (a day: a sweep is meant to be long,
+#: a longer one is asked for explicitly).
+MAX_WALL_S = 24 * 3600.0
+#: Bytes a chunk holds per member and step: the mass centre (3 float32) on the device and its
+#: copy on the host.
+CHUNK_BYTES_PER_STEP = 2 * 3 * 4
+
+
+def n_cases(spec: Spec) -> int:
+    """How many cases ``spec`` has (without listing them)."""
+    if spec.sample == "random":
+        return int(spec.samples)
+    return math.prod(len(v) for v in spec.parameters.values())
+
+
+def estimate(spec: Spec, force: bool = False) -> dict:
+    """Cases, steps per case (at the highest frequency the spec flies: the smallest step), the
+    memory of one chunk (bytes) and a rough wall time (s, at ``flight.STEPS_PER_WALL_SECOND``
+    member-steps per second); raises ValueError where a chunk needs more than
+    ``flight.MAX_RECORD_BYTES`` (the bound of one ``fly``) or the sweep more than ``MAX_WALL_S``,
+    unless ``force``."""
+    from mjx_bird.runs import flight
+
+    freq = spec.parameters.get("frequency_hz", [_default_frequency()])
+    f_max = max(freq) if not isinstance(freq, tuple) else freq[1]
+    dt = model.Physics(flap_frequency_hz=float(f_max), steps_per_degree=spec.steps_per_degree)
+    steps = max(1, int(round(spec.seconds / dt.timestep)))
+    cases_n = n_cases(spec)
+    members = parallel.padded_size(spec.chunk_size)  # a chunk is padded to chunk_size (run_chunk)
+    chunk_bytes = members * steps * CHUNK_BYTES_PER_STEP
+    wall = cases_n * steps / flight.STEPS_PER_WALL_SECOND
+    est = {"cases": cases_n, "steps_per_case": steps, "chunk_bytes": chunk_bytes, "wall_s": wall}
+    if force:
+        return est
+    if chunk_bytes > flight.MAX_RECORD_BYTES:
+        raise ValueError(
+            f"a chunk of {members} cases x {steps:,} steps ({spec.seconds:g} s at dt = "
+            f"{dt.timestep * 1e3:.3g} ms) needs {chunk_bytes / 2**30:.1f} GiB of memory (limit "
+            f"{flight.MAX_RECORD_BYTES / 2**30:.0f} GiB, as fly's); lower chunk_size, seconds "
+            "or steps_per_degree, or pass --force"
+        )
+    if wall > MAX_WALL_S:
+        raise ValueError(
+            f"{cases_n:,} cases x {steps:,} steps is roughly {wall / 3600:,.0f} h of computing "
+            f"(limit {MAX_WALL_S / 3600:.0f} h); fewer cases or seconds, or pass --force"
+        )
+    return est
 
 
 def load_path(spec: Spec, name: str, source: str = "spec") -> tuple[str, np.ndarray]:
@@ -383,7 +420,11 @@ def run_chunk(bird, spec: Spec, chunk: Chunk, table: list[dict]) -> list[dict]:
         G.batched_gains(FollowerGains, padded),
     )
     fn = _batch_fn(bird, points, n_steps, spec.eq5)
-    fail, fail_time, com, vel = parallel.gather(fn(*parallel.shard(inputs)))
+    sharded = parallel.shard(inputs)
+    # compiled in a thread and waited on in steps: a Ctrl-C during either ends the wait at once
+    # (runtime.interrupts); the finished chunks are on disk
+    exe, _ = compiled(fn, {}, *sharded)
+    fail, fail_time, com, vel = parallel.gather(interrupts.wait(exe(*sharded)))
     out = []
     for k, case in enumerate(chunk.case_ids):
         out.append(
@@ -433,9 +474,10 @@ def _finite(v) -> float | None:
 def _read_chunk(folder: str, chunk: Chunk, fp: str) -> list[dict] | None:
     """The rows of a finished chunk file of this sweep (None if absent or not this sweep's)."""
     path = os.path.join(folder, chunk.file)
-    try:
-        with open(path) as f:
-            data = json.load(f)
+    if not os.path.lexists(path):
+        return None
+    try:  # bounded: a regular file of at most 64 MiB (io.readers)
+        data = readers.read_json(path, "sweep chunk", strict=False)
     except (OSError, ValueError):
         return None
     ok = (
@@ -448,9 +490,10 @@ def _read_chunk(folder: str, chunk: Chunk, fp: str) -> list[dict] | None:
 
 
 def _previous_fingerprint(folder: str) -> str | None:
+    path = os.path.join(folder, "sweep.json")
     with contextlib.suppress(OSError, ValueError, AttributeError):
-        with open(os.path.join(folder, "sweep.json")) as f:
-            return json.load(f).get("fingerprint")
+        if os.path.lexists(path):
+            return readers.read_json(path, "sweep manifest", strict=False).get("fingerprint")
     return None
 
 
