@@ -8,7 +8,7 @@ The reference is the paper's: the cosine + guidance flight of the combined path
 from the first degree boundary at or after --start-time (20 s: cruise, before the turn). Every case is one
 ``mjx-bird ga`` run into OUT/<case> (a finished case is not run again; an interrupted one resumes),
 then OUT/comparison.{csv,md,json} and the figures are written (``mjx_bird.runs.ga_runs``,
-``mjx_bird.viz.plots.ga_comparison``).
+``mjx_bird.viz.ga_plots.ga_comparison``).
 """
 
 import argparse
@@ -19,7 +19,7 @@ import numpy as np
 
 from mjx_bird import cli
 from mjx_bird.runs import ga_runs
-from mjx_bird.viz import plots
+from mjx_bird.viz import ga_plots
 
 #: The earlier default horizon (90 degrees), with which the variants below were measured.
 H90 = ["--horizon", "90"]
@@ -94,7 +94,7 @@ def main() -> int:
     rows = [ga_runs.load_run(f) for f in folders]
     rows += whole_wingbeat(ref, args, rows)
     summary = ga_runs.write_comparison(args.out, rows)
-    paths = plots.ga_comparison(args.out, rows, highlight="default")
+    paths = ga_plots.ga_comparison(args.out, rows, highlight="default")
     print(open(os.path.join(args.out, "comparison.md")).read())
     print("wrote", ", ".join(paths), summary["equal_accuracy"])
     return 0

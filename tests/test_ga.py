@@ -501,7 +501,7 @@ def test_runner_end_to_end(tmp_path, reference, full_run):
     # The comparison reads the run folder: its costs against the cosine's, and the cheapest run
     # within a bound is the equal-accuracy ratio (an error bound below every run: none).
     from mjx_bird.runs import ga_runs
-    from mjx_bird.viz import plots
+    from mjx_bird.viz import ga_plots
 
     row = ga_runs.load_run(str(out))
     assert row["evaluations"] == m["ga"]["evaluations"] and row["degrees"] == N_DEG
@@ -510,7 +510,7 @@ def test_runner_end_to_end(tmp_path, reference, full_run):
     assert cmp["equal_accuracy"]["1000"]["case"] == "run" and cmp["equal_accuracy"]["0"] is None
     for f in ("comparison.csv", "comparison.md", "comparison.json"):
         assert (tmp_path / "cmp" / f).exists(), f
-    assert all(os.path.exists(p) for p in plots.ga_comparison(str(tmp_path / "cmp"), [row]))
+    assert all(os.path.exists(p) for p in ga_plots.ga_comparison(str(tmp_path / "cmp"), [row]))
     # The folder holds a run: a new run there is refused unless --overwrite.
     assert _ga(population=P, generations=G, seed=3, out=str(out), waypoints=str(wp)) == 2
 

@@ -15,7 +15,7 @@ import pytest
 from mjx_bird.io.record import save_record
 from mjx_bird.physics.constants import JOINT_NAMES
 from mjx_bird.physics.model import build_mjcf
-from mjx_bird.viz import plots
+from mjx_bird.viz import figures, ga_plots, plots
 
 N_STEPS, STEPS_PER_BEAT = 60, 48
 
@@ -94,17 +94,17 @@ def test_aero_per_surface(tmp_path, rec, mj):
 
 def test_ga_fitness_inputs(tmp_path):
     best = np.geomspace(1e-2, 1e-6, 360)
-    _png_ok(plots.ga_fitness(best, str(tmp_path / "g1.png")))
+    _png_ok(ga_plots.ga_fitness(best, str(tmp_path / "g1.png")))
     hist = best[:, None] * np.geomspace(10, 1, 5)[None, :]
-    _png_ok(plots.ga_fitness(hist, str(tmp_path / "g2.png")))
+    _png_ok(ga_plots.ga_fitness(hist, str(tmp_path / "g2.png")))
     # a GA run's per_degree.csv layout
     csv = tmp_path / "per_degree.csv"
     rows = "\n".join(f"{d},{d % 360},{d / 540:.4f},{best[d]:.6e},100" for d in range(360))
     csv.write_text("degree,theta_deg,time_s,best_fitness_m2,evaluations\n" + rows + "\n")
-    deg, b, h = plots._load_ga(str(csv))
+    deg, b, h = ga_plots.load_ga(str(csv))
     np.testing.assert_allclose(b, best, rtol=1e-5)
     assert h is None and deg[-1] == 359
-    _png_ok(plots.ga_fitness(str(csv), str(tmp_path / "g3.png")))
+    _png_ok(ga_plots.ga_fitness(str(csv), str(tmp_path / "g3.png")))
     # long format with generations
     long = tmp_path / "hist.csv"
     long.write_text(
@@ -112,7 +112,7 @@ def test_ga_fitness_inputs(tmp_path):
         + "\n".join(f"{d},{g},{10.0 ** -(d + g)}" for d in range(3) for g in range(4))
         + "\n"
     )
-    deg, b, h = plots._load_ga(str(long))
+    deg, b, h = ga_plots.load_ga(str(long))
     assert h.shape == (3, 4)
     np.testing.assert_allclose(b, [1e-3, 1e-4, 1e-5])
 
@@ -128,14 +128,14 @@ def test_euler_matches_frames():
     rng = np.random.default_rng(0)
     q = rng.normal(size=(50, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
-    np.testing.assert_allclose(plots.euler_rpy_np(q), np.asarray(euler_rpy(q)), atol=1e-5)
+    np.testing.assert_allclose(figures.euler_rpy_np(q), np.asarray(euler_rpy(q)), atol=1e-5)
 
 
 def test_continuous_rpy_through_a_loop():
     """A pitch loop (rotation about y) reads as pitch running to 360 deg, roll and yaw at 0."""
     p = np.linspace(0, 2 * math.pi, 181)
     quat = np.stack([np.cos(p / 2), 0 * p, -np.sin(p / 2), 0 * p], axis=1)  # nose-up
-    rpy = plots.continuous_rpy(plots.euler_rpy_np(quat))
+    rpy = figures.continuous_rpy(figures.euler_rpy_np(quat))
     np.testing.assert_allclose(rpy[:, 1], p, atol=1e-6)
     np.testing.assert_allclose(rpy[:, [0, 2]], 0.0, atol=1e-6)
 

@@ -3,7 +3,7 @@
 A synthetic record (the model's qpos0 with a flapping dihedral, an opening tail and a forward
 drift; one wingbeat in 48 steps) stands in for a flight, so no MJX step is compiled. Tests that
 draw skip when no OpenGL context can be made; with MUJOCO_GL=egl (the default set by
-mjx_bird.viz.render) they run headless.
+mjx_bird.viz.scene) they run headless.
 """
 
 from __future__ import annotations
@@ -18,7 +18,11 @@ import pytest
 from mjx_bird.io.record import save_record
 from mjx_bird.physics.constants import JOINT_NAMES
 from mjx_bird.physics.model import build_mjcf
-from mjx_bird.viz import render  # defaults MUJOCO_GL to egl (switching the GL context if needed)
+from mjx_bird.viz import (
+    render,  # defaults MUJOCO_GL to egl (switching the GL context if needed)
+    wingbeats,
+)
+from mjx_bird.viz import scene as viz_scene
 
 N_STEPS = 60
 STEPS_PER_BEAT = 48
@@ -81,14 +85,14 @@ def gl(record_dir):
 
 def test_wingbeats_and_angles():
     theta = np.mod(np.arange(N_STEPS) * 2 * math.pi / STEPS_PER_BEAT, 2 * math.pi)
-    assert render.wingbeats(theta) == [(0, STEPS_PER_BEAT)]
-    assert render.pick_wingbeat(theta) == (0, STEPS_PER_BEAT, True)
-    ks = render.steps_at_angles(theta, 0, STEPS_PER_BEAT, render.SHEET_ANGLES)
+    assert wingbeats.wingbeats(theta) == [(0, STEPS_PER_BEAT)]
+    assert wingbeats.pick_wingbeat(theta) == (0, STEPS_PER_BEAT, True)
+    ks = wingbeats.steps_at_angles(theta, 0, STEPS_PER_BEAT, render.SHEET_ANGLES)
     np.testing.assert_array_equal(ks, np.arange(0, 48, 6))  # 45 deg = 6 steps of 7.5 deg
     # Without a complete beat: the whole record; a missing beat number is an error.
-    assert render.pick_wingbeat(theta[:20]) == (0, 20, False)
+    assert wingbeats.pick_wingbeat(theta[:20]) == (0, 20, False)
     with pytest.raises(ValueError):
-        render.pick_wingbeat(theta, 3)
+        wingbeats.pick_wingbeat(theta, 3)
 
 
 def test_frame_indices_count():
@@ -101,7 +105,7 @@ def test_frame_indices_count():
 
 def test_tail_fan_follows_spread(record_dir):
     """The fan's outer feathers span phi = 1.78 q15 + 30 deg (Eq. 12, aero.tail_area)."""
-    rp = render.load(record_dir)
+    rp = viz_scene.load(record_dir)
     d = mujoco.MjData(rp.mj)
     scene = mujoco.MjvScene(rp.mj, maxgeom=200)
     for q15_deg in (0.0, 20.0, 40.0):
@@ -109,12 +113,12 @@ def test_tail_fan_follows_spread(record_dir):
         d.qpos[rp.spread_qpos] = math.radians(q15_deg)
         mujoco.mj_forward(rp.mj, d)
         scene.ngeom = 0
-        render._add_tail_fan(scene, rp, d)
-        assert scene.ngeom == render.TAIL_FEATHERS
+        viz_scene.add_tail_fan(scene, rp, d)
+        assert scene.ngeom == viz_scene.TAIL_FEATHERS
         axes = [scene.geoms[i].mat[:, 0] for i in (0, scene.ngeom - 1)]  # feather long axes
         phi = math.degrees(math.acos(np.clip(np.dot(*axes), -1, 1)))
         assert phi == pytest.approx(1.78 * q15_deg + 30.0, abs=0.01)
-        assert math.degrees(render.fan_opening(rp, d.qpos)) == pytest.approx(phi, abs=0.01)
+        assert math.degrees(viz_scene.fan_opening(rp, d.qpos)) == pytest.approx(phi, abs=0.01)
     # The model's tail box is hidden behind the fan (geom group 3 is not drawn by default).
     assert np.all(rp.mj.geom_group[rp.mj.geom_bodyid == rp.tail_body] == 3)
 
@@ -124,7 +128,7 @@ def test_load_does_not_touch_callers_model(record_dir):
 
     rec, mj = load_record(record_dir)
     before = mj.geom_group.copy()
-    render.load((rec, mj))
+    viz_scene.load((rec, mj))
     np.testing.assert_array_equal(mj.geom_group, before)
 
 
@@ -132,7 +136,7 @@ def test_load_does_not_touch_callers_model(record_dir):
 
 
 def test_frame_size_and_not_blank(record_dir, gl):
-    img = render.frame(record_dir, step=10, width=160, height=120)
+    img = viz_scene.frame(record_dir, step=10, width=160, height=120)
     assert img.shape == (120, 160, 3) and img.dtype == np.uint8
     assert img.std() > 10.0
     # The vehicle is in the middle: the centre differs from the plain ground/sky around it.

@@ -37,7 +37,7 @@ from mjx_bird.io.runinfo import package_versions
 from mjx_bird.physics import sim
 from mjx_bird.runtime import timeline
 from mjx_bird.runtime.executables import compiled
-from mjx_bird.viz import plots
+from mjx_bird.viz import ga_plots
 
 #: The paper's figures (Sec. 5.3): GA 100 individuals x 1000 generations x 360 degrees.
 PAPER_POPULATION, PAPER_GENERATIONS = 100, 1000
@@ -387,7 +387,7 @@ def write_outputs(out: str, bird, res, problem: Problem, summary: dict, title: s
         out, res, problem.ref_pos, problem.ref_times, float(np.degrees(problem.start.theta))
     )
     n = res.degrees_done
-    plots.ga_trajectory(out, res.com[:n], problem.ref_pos[:n], res.fitness[:n], title)
+    ga_plots.ga_trajectory(out, res.com[:n], problem.ref_pos[:n], res.fitness[:n], title)
     files = [f for f in OUTPUTS if f == "summary.json" or os.path.exists(os.path.join(out, f))]
     summary = {"command": "ga", **summary, "files": files}
     writers.write_json(os.path.join(out, "summary.json"), summary, indent=1)

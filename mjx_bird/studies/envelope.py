@@ -195,9 +195,9 @@ def theory(mj) -> dict:
 
 def power_plot(rows: list[dict], th: dict, out: str) -> str:
     """Mechanical power (net and positive) against speed reached, with Pennycuick's curve."""
-    from mjx_bird.viz import plots
+    from mjx_bird.viz import figures
 
-    fig = plots.new_figure(6.4, 4.2)
+    fig = figures.new_figure(6.4, 4.2)
     ax = fig.add_subplot(111)
     ok = [r for r in rows if "speed_m_s" in r]
     v = np.array([r["speed_m_s"] for r in ok])
@@ -220,7 +220,7 @@ def power_plot(rows: list[dict], th: dict, out: str) -> str:
     ax.set_ylabel("power (W)")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
-    return plots.save_figure(fig, out)
+    return figures.save_figure(fig, out)
 
 
 def run(compiled, cfg: EnvelopeConfig, out: str, name: str = "envelope") -> dict:

@@ -1,5 +1,6 @@
 """Figures of a flight: paths (Figs. 15-18), time series, joint angles over a wingbeat (Fig. 5),
-the aerodynamic coefficients (Fig. 7), per-surface forces and GA convergence.
+the aerodynamic coefficients (Fig. 7) and per-surface forces. The GA's and the studies' figures
+are in ``mjx_bird.viz.ga_plots``; what the figures share in ``mjx_bird.viz.figures``.
 
 Each function writes one PNG and returns its path. Figures are drawn with matplotlib's
 object-oriented API on the Agg canvas (no pyplot, no global backend switch), so they work
@@ -12,98 +13,26 @@ headless and from threads. Angles are shown in degrees, everything else in SI un
 from __future__ import annotations
 
 import math
-import os
 
 import mujoco
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
-from mjx_bird.io import writers
 from mjx_bird.physics.constants import JOINT_NAMES, ROOT_JOINT, SITE_NAMES, SURFACES, TAIL_JOINTS
-from mjx_bird.viz.render import pick_wingbeat
+from mjx_bird.viz.figures import (
+    as_record,
+    continuous_rpy,
+    default_model,
+    euler_rpy_np,
+    new_figure,
+    save_figure,
+    shade_upstroke,
+    wingbeat_axis,
+)
 
-_DPI = 130
-_UPSTROKE = (90.0, 270.0)  # Eq. (4): bottom of the down-stroke at 90 deg, top at 270 deg
-
-
-def new_figure(w_in: float, h_in: float) -> Figure:
-    fig = Figure(figsize=(w_in, h_in), dpi=_DPI, facecolor="white")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def save_figure(fig: Figure, out: str) -> str:
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    with writers.atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=_DPI, facecolor="white")
-    return out
-
-
-def _as_record(rec, mj_model=None):
-    """(rec dict, MjModel or None) from a dict, a path/folder or a (rec, mj) pair."""
-    if isinstance(rec, (str, os.PathLike)):
-        from mjx_bird.io.record import load_record
-
-        rec, mj = load_record(os.fspath(rec))
-        return rec, mj_model if mj_model is not None else mj
-    if isinstance(rec, tuple):
-        rec, mj = rec
-        return dict(rec), mj_model if mj_model is not None else mj
-    return dict(rec), mj_model
-
-
-def _default_model() -> mujoco.MjModel:
-    from mjx_bird.physics.model import build_mjcf
-
-    return mujoco.MjModel.from_xml_string(build_mjcf())
-
-
-def euler_rpy_np(quat: np.ndarray) -> np.ndarray:
-    """NumPy twin of ``frames.euler_rpy``: (roll, pitch, yaw), rad, of quaternions (w, x, y, z)."""
-    q = np.asarray(quat, float)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = -np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=-1)
-
-
-def continuous_rpy(rpy: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (n, 3) rad made continuous in time, through the pitch = +/-90 deg gimbal.
-
-    (r, p, y) and (r + pi, pi - p, y + pi) are the same attitude; at each sample we keep the
-    equivalent triple (each angle shifted by whole turns) nearest to the previous one. A loop
-    then shows as pitch running past 90 deg instead of roll and yaw jumping by 180 deg.
-    """
-    rpy = np.asarray(rpy, float).reshape(-1, 3)
-    out = np.empty_like(rpy)
-    if len(rpy) == 0:
-        return out
-    out[0] = rpy[0]
-    two_pi = 2 * math.pi
-    for i in range(1, len(rpy)):
-        r, p, y = rpy[i]
-        best, dist = None, np.inf
-        for c in (np.array([r, p, y]), np.array([r + math.pi, math.pi - p, y + math.pi])):
-            c = c + two_pi * np.round((out[i - 1] - c) / two_pi)
-            dd = float(np.sum((c - out[i - 1]) ** 2))
-            if dd < dist:
-                best, dist = c, dd
-        out[i] = best
-    return out
-
-
-def _shade_upstroke(ax) -> None:
-    ax.axvspan(*_UPSTROKE, color="0.92", zorder=0, lw=0)
-
-
-def _wingbeat_axis(ax, label: bool = True) -> None:
-    ax.set_xlim(0, 360)
-    ax.set_xticks(range(0, 361, 90))
-    if label:
-        ax.set_xlabel("wingbeat angle \u0398 (deg)")
-
+# The GA's figures, by their old names here: ``mjx_bird.cli`` (render, optimize) draws them
+# through this module.
+from mjx_bird.viz.ga_plots import error_vs_evaluations, ga_fitness  # noqa: F401
+from mjx_bird.viz.wingbeats import pick_wingbeat
 
 # ----------------------------------------------------------------------------------------------
 # Paths, Figs. 15-18
@@ -200,7 +129,7 @@ def _root_qpos(mj) -> int:
 
 def time_series(rec, out: str, mj_model=None) -> str:
     """Mass-centre position (m) and trunk attitude (roll, pitch, yaw in deg) vs time (s)."""
-    rec, mj = _as_record(rec, mj_model)
+    rec, mj = as_record(rec, mj_model)
     t = np.asarray(rec["time"], float)
     qpos = np.asarray(rec["qpos"], float)
     adr = _root_qpos(mj)
@@ -260,8 +189,8 @@ def joints_wingbeat(
     complete one) against the wingbeat angle, one panel per joint; the model's joint ranges
     (``jnt_range``: the mechanical stops, u_min/u_max widened by ``Morphology.stop_margin``) as
     grey dotted lines, the up-stroke (90-270 deg) shaded."""
-    rec, mj = _as_record(rec, mj_model)
-    mj = mj if mj is not None else _default_model()
+    rec, mj = as_record(rec, mj_model)
+    mj = mj if mj is not None else default_model()
     theta = np.asarray(rec["theta"], float)
     a, b, complete = pick_wingbeat(theta, wingbeat)
     th = np.degrees(np.mod(theta[a:b], 2 * math.pi))
@@ -282,7 +211,7 @@ def joints_wingbeat(
         j = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n)
         if j < 0:
             raise ValueError(f"model has no joint {n!r}")
-        _shade_upstroke(ax)
+        shade_upstroke(ax)
         lo, hi = np.degrees(mj.jnt_range[j])
         ax.axhline(lo, color="0.45", ls=":", lw=1.0)
         ax.axhline(hi, color="0.45", ls=":", lw=1.0)
@@ -297,7 +226,7 @@ def joints_wingbeat(
         ax.set_title(f"{num}  {n}", fontsize=9.5, pad=3)
         pad = 0.08 * max(yhi - ylo, 1.0)
         ax.set_ylim(ylo - pad, yhi + pad)
-        _wingbeat_axis(ax, label=(r == nrow - 1) or (c == 2 and n == TAIL_JOINTS[-1]))
+        wingbeat_axis(ax, label=(r == nrow - 1) or (c == 2 and n == TAIL_JOINTS[-1]))
         ax.tick_params(labelsize=8)
         if c == 0:
             ax.set_ylabel("deg", fontsize=8)
@@ -423,8 +352,8 @@ def aero_per_surface(rec, mj_model, out: str, wingbeat: int | None = None) -> st
     """|F_aero| per surface (N) over one wingbeat (default the last complete one) vs wingbeat
     angle: right wing, left wing, tail, and the total force's forward and vertical components
     against the weight."""
-    rec, mj = _as_record(rec, mj_model)
-    mj = mj if mj is not None else _default_model()
+    rec, mj = as_record(rec, mj_model)
+    mj = mj if mj is not None else default_model()
     theta = np.asarray(rec["theta"], float)
     a, b, complete = pick_wingbeat(theta, wingbeat)
     th = np.degrees(np.mod(theta[a:b], 2 * math.pi))
@@ -439,7 +368,7 @@ def aero_per_surface(rec, mj_model, out: str, wingbeat: int | None = None) -> st
     colors = ("tab:blue", "tab:orange", "tab:green", "tab:red")
     groups = (("right wing", range(0, 4)), ("left wing", range(4, 8)), ("tail", range(8, 9)))
     for ax, (title, idx) in zip(axes, groups, strict=False):  # axes[3]: totals
-        _shade_upstroke(ax)
+        shade_upstroke(ax)
         for c, i in zip(colors, idx, strict=False):
             ax.plot(th, mag[:, i], color=c, lw=1.6, label=SURFACES[i])
         ax.set_title(title, fontsize=11)
@@ -447,7 +376,7 @@ def aero_per_surface(rec, mj_model, out: str, wingbeat: int | None = None) -> st
         ax.legend(fontsize=8.5, loc="upper right")
         ax.grid(alpha=0.3)
     ax = axes[3]
-    _shade_upstroke(ax)
+    shade_upstroke(ax)
     ax.plot(th, total[:, 0], color="tab:purple", lw=1.6, label="$F_x$ (world x)")
     ax.plot(th, total[:, 2], color="tab:brown", lw=1.6, label="$F_z$ (up)")
     ax.axhline(weight, color="k", ls="--", lw=1, label=f"weight {weight:.1f} N")
@@ -457,7 +386,7 @@ def aero_per_surface(rec, mj_model, out: str, wingbeat: int | None = None) -> st
     ax.legend(fontsize=8.5, loc="upper right")
     ax.grid(alpha=0.3)
     for ax in axes[2:]:
-        _wingbeat_axis(ax)
+        wingbeat_axis(ax)
     t = np.asarray(rec.get("time", np.arange(len(theta))), float)
     note = "" if complete else " (no complete wingbeat: whole record)"
     fig.suptitle(
@@ -467,223 +396,3 @@ def aero_per_surface(rec, mj_model, out: str, wingbeat: int | None = None) -> st
     )
     fig.subplots_adjust(left=0.07, right=0.98, top=0.91, bottom=0.08, hspace=0.22, wspace=0.18)
     return save_figure(fig, out)
-
-
-# ----------------------------------------------------------------------------------------------
-# GA
-# ----------------------------------------------------------------------------------------------
-
-_DEG_COLS = ("degree", "deg", "theta_deg", "theta", "wingbeat_angle")
-_FIT_COLS = ("best_fitness", "best", "fitness", "mse", "error")
-_GEN_COLS = ("generation", "gen")
-
-
-def _load_ga(csv_or_array):
-    """(degrees (D,), best (D,), history (D, G) or None) from an array or a CSV file.
-
-    Arrays: (D,) best per degree; (D, G) best so far per generation for each degree. CSV: with a
-    header naming a degree column and a fitness column (and optionally a generation column, long
-    format; a GA run's ``per_degree.csv`` reads as degree, best_fitness_m2), or
-    plain numbers: one column (best per degree) or two (degree, best).
-    """
-    if isinstance(csv_or_array, (str, os.PathLike)):
-        path = os.fspath(csv_or_array)
-        with open(path) as f:
-            first = f.readline()
-        has_header = any(
-            ch.isalpha()
-            for ch in first.replace("e-", "")
-            .replace("e+", "")
-            .replace("nan", "")
-            .replace("inf", "")
-        )
-        if has_header:
-            data = np.genfromtxt(path, delimiter=",", names=True, dtype=float)
-            cols = {n.lower(): n for n in data.dtype.names}
-            dcol = next((cols[c] for c in _DEG_COLS if c in cols), None)
-            fcol = next((cols[c] for c in _FIT_COLS if c in cols), None)
-            if fcol is None:  # e.g. a GA run's per_degree.csv: best_fitness_m2
-                fcol = next((cols[c] for c in cols if "fitness" in c), None)
-            gcol = next((cols[c] for c in _GEN_COLS if c in cols), None)
-            if fcol is None:
-                raise ValueError(f"{path}: no fitness column (one of {_FIT_COLS})")
-            fit = np.atleast_1d(data[fcol])
-            deg = np.atleast_1d(data[dcol]) if dcol else np.arange(len(fit), dtype=float)
-            if gcol is None:
-                return deg, fit, None
-            gen = np.atleast_1d(data[gcol]).astype(int)
-            degs = np.unique(deg)
-            G = gen.max() - gen.min() + 1
-            hist = np.full((len(degs), G), np.nan)
-            for d_, g_, f_ in zip(deg, gen - gen.min(), fit, strict=True):
-                hist[np.searchsorted(degs, d_), g_] = f_
-            hist = np.fmin.accumulate(np.where(np.isnan(hist), np.inf, hist), axis=1)
-            return degs, hist.min(axis=1), hist
-        arr = np.atleast_1d(np.loadtxt(path, delimiter=","))
-        if arr.ndim == 2 and arr.shape[1] >= 2:
-            return arr[:, 0], arr[:, 1], None
-        arr = arr.reshape(-1)
-        return np.arange(len(arr), dtype=float), arr, None
-    arr = np.asarray(csv_or_array, float)
-    if arr.ndim == 1:
-        return np.arange(len(arr), dtype=float), arr, None
-    if arr.ndim == 2:
-        hist = np.fmin.accumulate(np.where(np.isnan(arr), np.inf, arr), axis=1)
-        return np.arange(arr.shape[0], dtype=float), hist[:, -1], hist
-    raise ValueError(
-        f"GA fitness array must be (degrees,) or (degrees, generations), got {arr.shape}"
-    )
-
-
-def ga_fitness(csv_or_array, out: str) -> str:
-    """GA best fitness (minimised: mean squared position error, m^2) per degree of wingbeat
-    angle, log y; with a per-generation history, convergence curves of some degrees beside it."""
-    deg, best, hist = _load_ga(csv_or_array)
-    floor = 1e-12
-    fig = new_figure(12.0 if hist is not None else 8.0, 4.6)
-    axes = fig.subplots(1, 2 if hist is not None else 1, squeeze=False)[0]
-    ax = axes[0]
-    ok = np.isfinite(best)
-    ax.semilogy(deg[ok], np.maximum(best[ok], floor), color="tab:blue", lw=1.4, marker=".", ms=3)
-    ax.set_xlabel("wingbeat angle \u0398 (deg)")
-    ax.set_ylabel("best fitness (MSE, m$^2$)")
-    ax.set_title("GA best fitness per degree", fontsize=11)
-    ax.grid(alpha=0.3, which="both")
-    if len(deg) > 1 and 45 < deg.max() <= 360:
-        ax.set_xlim(0, 360)
-        ax.set_xticks(range(0, 361, 45))
-    if hist is not None:
-        ax2 = axes[1]
-        pick = np.unique(np.linspace(0, len(deg) - 1, min(8, len(deg))).round().astype(int))
-        from matplotlib import colormaps
-
-        cmap = colormaps["viridis"]
-        for n, i in enumerate(pick):
-            h = hist[i]
-            g = np.flatnonzero(np.isfinite(h))
-            ax2.semilogy(
-                g,
-                np.maximum(h[g], floor),
-                color=cmap(n / max(len(pick) - 1, 1)),
-                lw=1.3,
-                label=f"\u0398 = {deg[i]:g}\u00b0",
-            )
-        ax2.set_xlabel("generation")
-        ax2.set_ylabel("best fitness so far")
-        ax2.set_title("convergence", fontsize=11)
-        ax2.grid(alpha=0.3, which="both")
-        ax2.legend(fontsize=8, ncol=2)
-    fig.subplots_adjust(left=0.08, right=0.98, top=0.9, bottom=0.13, wspace=0.25)
-    return save_figure(fig, out)
-
-
-def error_vs_evaluations(out: str, curves, title: str = "") -> str:
-    """RMS position error (m, sqrt of the best loss so far) against evaluations, log-log, one
-    line per method. ``curves``: (label, evaluations, best loss m^2, note, degrees done) each; a
-    single point is a marker, an "x" where the method diverged (``note``)."""
-    fig = Figure(figsize=(8.5, 7.0), facecolor="white")
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    for label, evals, best, note, n_done in curves:
-        x = np.asarray(evals, float)
-        y = np.sqrt(np.maximum(np.asarray(best, float), 1e-30))
-        if len(x) > 1:
-            ax.loglog(x, y, "-", label=label)
-        elif note:
-            ax.loglog(
-                x,
-                y,
-                "x",
-                ms=9,
-                mew=2,
-                label=f"{label}: diverged after {n_done} deg (RMS over those)",
-            )
-        else:
-            ax.loglog(x, y, "o", ms=8, label=label)
-    ax.set(
-        xlabel="evaluations (vehicle advanced one degree)",
-        ylabel="RMS position error over the wingbeat (m), best so far",
-        title=title,
-    )
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13))
-    fig.tight_layout()
-    path = os.path.join(out, "error_vs_evaluations.png")
-    with writers.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    return path
-
-
-def ga_trajectory(out_dir: str, ga, ref, fitness, title: str = "") -> str:
-    """A GA run beside its reference: side and top views of the mass centre (m), the distance
-    between them per degree and the best fitness per degree (m^2). ``ga``/``ref`` (n, 3);
-    writes ``out_dir/trajectory.png``."""
-    ga, ref, fitness = np.asarray(ga), np.asarray(ref), np.asarray(fitness)
-    deg = np.arange(len(ga))
-    fig = new_figure(11.0, 8.0)
-    ax = fig.subplots(2, 2)
-    ax[0, 0].plot(ref[:, 0], ref[:, 2], label="reference (desired)", lw=2)
-    ax[0, 0].plot(ga[:, 0], ga[:, 2], "--", label="GA")
-    ax[0, 0].set(xlabel="x (m)", ylabel="z (m)", title="side view")
-    ax[0, 0].legend()
-    ax[0, 1].plot(ref[:, 0], ref[:, 1], lw=2)
-    ax[0, 1].plot(ga[:, 0], ga[:, 1], "--")
-    ax[0, 1].set(xlabel="x (m)", ylabel="y (m)", title="top view")
-    ax[1, 0].semilogy(deg, np.maximum(np.linalg.norm(ga - ref, axis=1), 1e-12))
-    ax[1, 0].set(xlabel="degree of wingbeat", ylabel="|GA - reference| (m)", title="position error")
-    ax[1, 1].semilogy(deg, np.maximum(fitness, 1e-20))
-    ax[1, 1].set(xlabel="degree of wingbeat", ylabel="best fitness (m^2)", title="per-degree best")
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return save_figure(fig, os.path.join(out_dir, "trajectory.png"))
-
-
-def ga_comparison(out_dir: str, rows: list[dict], highlight: str | None = None) -> list[str]:
-    """Figures of the GA-vs-cosine comparison (``ga_runs.load_run`` rows): the highlighted
-    (default: most accurate) run against the reference, side and top views; every run's error
-    per degree; max error against cost in simulated degrees. Returns the paths."""
-    best = next((r for r in rows if r["case"] == highlight), None) or min(
-        rows, key=lambda r: r["max_error_m"]
-    )
-    t = best["trajectory"]  # degree, time, reference xyz, GA xyz, error
-    fig = new_figure(12.0, 4.2)
-    ax = fig.subplots(1, 2)
-    ax[0].plot(t[:, 2], t[:, 4], lw=3, alpha=0.5, label="reference (cosine + guidance)")
-    ax[0].plot(t[:, 5], t[:, 7], "--", label=f"GA ({best['case']})")
-    ax[0].set(xlabel="x (m)", ylabel="z (m)", title="side view")
-    ax[0].legend()
-    ax[1].plot(t[:, 2], t[:, 3], lw=3, alpha=0.5)
-    ax[1].plot(t[:, 5], t[:, 6], "--")
-    ax[1].set(xlabel="x (m)", ylabel="y (m)", title="top view")
-    fig.tight_layout()
-    paths = [save_figure(fig, os.path.join(out_dir, "ga_vs_reference.png"))]
-
-    fig = new_figure(9.0, 4.5)
-    ax = fig.subplots()
-    for r in rows:
-        tr = r["trajectory"]
-        ax.semilogy(tr[:, 0], np.maximum(tr[:, 8], 1e-6), lw=1, label=r["case"])
-    ax.set(
-        xlabel="degree since the start",
-        ylabel="|GA - reference| (m)",
-        title="position error per degree",
-    )
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    paths.append(save_figure(fig, os.path.join(out_dir, "error_per_degree.png")))
-
-    fig = new_figure(7.5, 4.8)
-    ax = fig.subplots()
-    for r in rows:
-        ax.loglog(r["simulated_degrees"], r["max_error_m"], "o")
-        ax.annotate(r["case"], (r["simulated_degrees"], r["max_error_m"]), fontsize=7)
-    ax.set(
-        xlabel="cost (simulated degrees)",
-        ylabel="max error over every degree (m)",
-        title="GA error against cost (cosine: 360 degrees per wingbeat, error 0)",
-    )
-    ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    paths.append(save_figure(fig, os.path.join(out_dir, "error_vs_cost.png")))
-    return paths
