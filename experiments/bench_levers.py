@@ -36,7 +36,7 @@ import jax  # noqa: E402
 import mjx_bird  # noqa: E402
 from mjx_bird.bench.run import run as bench  # noqa: E402
 from mjx_bird.io import runinfo, writers  # noqa: E402
-from mjx_bird.physics import model  # noqa: E402
+from mjx_bird.physics import mjcf, model  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -57,9 +57,9 @@ def main(argv=None) -> int:
     c = model.build()
     cb = bench.CBaseline(c.mj, 100000)
     birds = {
-        "mjx": model.build(physics=model.Physics(dynamics="mjx")).bird,
+        "mjx": model.build(physics=mjcf.Physics(dynamics="mjx")).bird,
         "tree": c.bird,
-        "tree_ldl": model.build(physics=model.Physics(solve="ldl")).bird,
+        "tree_ldl": model.build(physics=mjcf.Physics(solve="ldl")).bird,
     }
     # the package's setting (``mjx_bird.XLA_CPU_FLAGS``, "--name=kind,...") as a per-executable
     # compiler option, where the enum is spelt in full

@@ -32,7 +32,7 @@ from landing_search import score, search, turbulence_cases
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine import landing as L
 from mjx_bird.io import writers
-from mjx_bird.physics import model, pytree, sim, wind
+from mjx_bird.physics import mjcf, model, pytree, sim, wind
 from mjx_bird.physics.morphology import seagull_vehicle
 from mjx_bird.runs import landing
 
@@ -161,7 +161,7 @@ if __name__ == "__main__":
     base = json.loads(args.plan)
     if float(base.get("floor_height", 0.0)) <= 0.0:
         raise SystemExit("--plan: the flare search needs a floor (floor_height > 0)")
-    c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
+    c = model.build(seagull_vehicle(), mjcf.Physics(contact=True, dynamics="mjx"))
     bird = c.bird
     branch_m = SPACE["flare_to_go"][1] + 6.0
     setting = (landing.rough_cruise(), True, False) if args.rough_orbit else ()

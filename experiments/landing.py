@@ -18,7 +18,7 @@ import numpy as np
 from landing_search import add_setting_options, setting
 
 from mjx_bird.io import writers
-from mjx_bird.physics import model, sim, wind
+from mjx_bird.physics import airfield, mjcf, model, sim
 from mjx_bird.physics.morphology import seagull_vehicle
 from mjx_bird.runs import landing
 from mjx_bird.viz import render
@@ -45,7 +45,7 @@ if __name__ == "__main__":
     )
     ap.add_argument(
         "--turbulence",
-        choices=list(wind.W20_KNOTS),
+        choices=list(airfield.W20_KNOTS),
         help="fly every case in Dryden turbulence of this intensity (MIL-F-8785C low altitude at "
         "the case's cruise altitude), from 6 s after release (or the start: --onset), ramped "
         "in over 4 s, as the robustness report's (default: still air)",
@@ -62,7 +62,7 @@ if __name__ == "__main__":
         bar = landing.perch_geometry(target) if perch else None
         if bar not in built:
             built[bar] = model.build(
-                seagull_vehicle(), model.Physics(contact=True, dynamics="mjx", perch=bar)
+                seagull_vehicle(), mjcf.Physics(contact=True, dynamics="mjx", perch=bar)
             )
         c = built[bar]
         air = None

@@ -23,7 +23,7 @@ import numpy as np
 
 from mjx_bird.cosine import landing as L
 from mjx_bird.io import writers
-from mjx_bird.physics import model, wind
+from mjx_bird.physics import mjcf, model, wind
 from mjx_bird.physics.morphology import seagull_vehicle
 from mjx_bird.runs import landing
 
@@ -308,7 +308,7 @@ if __name__ == "__main__":
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     cruise, _, in_cruise = setting(args)
-    c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
+    c = model.build(seagull_vehicle(), mjcf.Physics(contact=True, dynamics="mjx"))
     cases = {k: CASES[k] for k in args.cases}
     turb_cases, airs = turbulence_cases(
         c.bird, args.turbulence_seeds, args.onset == "start", json.loads(args.fix)

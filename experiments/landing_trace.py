@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_bird.cosine import landing as L
-from mjx_bird.physics import model
+from mjx_bird.physics import mjcf, model
 from mjx_bird.physics.frames import euler_rpy
 from mjx_bird.physics.morphology import seagull_vehicle
 from mjx_bird.runs import landing
@@ -27,7 +27,7 @@ if __name__ == "__main__":
     args = ap.parse_args()
     plan = json.loads(args.plan)
     cases = {k: CASES[k] for k in args.cases}
-    c = model.build(seagull_vehicle(), model.Physics(contact=True, dynamics="mjx"))
+    c = model.build(seagull_vehicle(), mjcf.Physics(contact=True, dynamics="mjx"))
     bird = c.bird
     members = [
         L.LandingPlan(

@@ -5,7 +5,7 @@ cases and plan.
 
 Floor 2.5: above the controllers whose settings it holds (``cosine``), below the runs, studies
 and command line that fly them. Nothing below it imports it; the physics core's own defaults
-(``model.Physics``, ``morphology.Morphology``) stay where they are defined.
+(``mjcf.Physics``, ``morphology.Morphology``) stay where they are defined.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ class RoughAir:
 @dataclasses.dataclass(frozen=True)
 class PresetFlight:
     """What a preset flies with unless told otherwise: its wingbeat frequency (Hz, the field of
-    ``model.Physics``), its guidance gains, and its rough-air setting (None: as in calm air)."""
+    ``mjcf.Physics``), its guidance gains, and its rough-air setting (None: as in calm air)."""
 
     flap_frequency_hz: float = 1.5
     gains: GuidanceGains = GuidanceGains()

@@ -25,7 +25,7 @@ import pytest
 
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
-from mjx_bird.physics import model, sim, wind
+from mjx_bird.physics import airfield, model, sim, wind
 from mjx_bird.physics.aero import unsteady_numpy as ref
 from mjx_bird.physics.aero import vehicle
 from mjx_bird.physics.morphology import seagull_vehicle
@@ -306,7 +306,7 @@ def test_gusty_air_record_replays(compiled, gusty_record):
         d = _data(mj, rec["qpos"][k], rec["qvel"][k])
         g = ref.strips(mj, d, bird.morph)
         pts = np.concatenate([g["q"], d.xipos[g["trunk"]][None]])
-        field = np.asarray(wind.velocity(air, jnp.asarray(rec["time"][k]), jnp.asarray(pts)))
+        field = np.asarray(airfield.velocity(air, jnp.asarray(rec["time"][k]), jnp.asarray(pts)))
         np.testing.assert_allclose(rec["air_velocity"][k], field, atol=1e-4)
     spread = rec["air_velocity"].max(axis=1) - rec["air_velocity"].min(axis=1)
     assert spread.max() > 0.01

@@ -13,7 +13,7 @@ import pytest
 from mjx_bird import presets
 from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine import paths
-from mjx_bird.physics import sim, wind
+from mjx_bird.physics import airfield, sim, wind
 from mjx_bird.studies import robustness
 
 V_GROUND = 6.0  # m/s along +x
@@ -86,7 +86,7 @@ def test_the_sensed_wind_follows_the_air_at_the_mass_centre_with_its_time_consta
 
 def test_zero_wind_gives_the_still_air_command_exactly(bird):
     state = _cruise_state(bird, 0.1)
-    zero = wind.AirSpec(steady=(0.0, 0.0, 0.0)).air() or wind.Air(steady=jnp.zeros(3))
+    zero = wind.AirSpec(steady=(0.0, 0.0, 0.0)).air() or airfield.Air(steady=jnp.zeros(3))
     _, p_air, _, _ = _command(bird, state, zero, [0.0, 0.0, 0.0])
     _, p_still, _, _ = _command(bird, state, None, [0.0, 0.0, 0.0])
     # (the Delta of the previous beat differs by construction; compare the new command's
@@ -120,7 +120,7 @@ def test_conditions_crosswind_across_the_first_leg_gust_peaking_mid_turn():
     p_mid, _ = robustness.mid_turn(pts)
     for name, amp in (("vertical_gust", 2.0), ("lateral_gust", 3.0)):
         air = specs[name].air()
-        v = np.asarray(wind.velocity(air, 0.0, jnp.asarray(p_mid)))
+        v = np.asarray(airfield.velocity(air, 0.0, jnp.asarray(p_mid)))
         assert np.linalg.norm(v) == pytest.approx(amp, rel=1e-5)  # the peak, s = H
     assert specs["light_turbulence_s1"].turbulence.seed == 1
     assert specs["moderate_turbulence_s0"].onset == presets.AIR_ONSET_S

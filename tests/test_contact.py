@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_bird.physics import contact, model, sim
+from mjx_bird.physics import contact, mjcf, model, sim
 from mjx_bird.physics.frames import euler_rpy
 from mjx_bird.runs import landing
 
@@ -31,12 +31,12 @@ REST_VS_HAND = 1e-5
 N_DROP = 300
 
 
-def drop_mjcf(physics: model.Physics) -> str:
-    """A small model with the vehicle's contact options (``model.contact_fields``): a frictionless
+def drop_mjcf(physics: mjcf.Physics) -> str:
+    """A small model with the vehicle's contact options (``mjcf.contact_fields``): a frictionless
     sphere (condim 1) and the vehicle's trunk ellipsoid carrying the vehicle's whole mass (condim 3,
     as in the vehicle), each dropped from 0.2 m above the ground; they touch the ground only, not
     each other."""
-    f = model.contact_fields(physics)
+    f = mjcf.contact_fields(physics)
     a, b, c = model.seagull_vehicle().trunk_semi_axes
     return textwrap.dedent(f"""
         <mujoco>
@@ -56,30 +56,30 @@ def drop_mjcf(physics: model.Physics) -> str:
 
 
 def test_flying_model_unchanged_without_contact():
-    xml = model.build_mjcf()
+    xml = mjcf.build_mjcf()
     # contact settings do nothing while contact is off: the MJCF is the flying model's
-    assert model.build_mjcf(physics=model.Physics(contact_iterations=9)) == xml
+    assert mjcf.build_mjcf(physics=mjcf.Physics(contact_iterations=9)) == xml
     assert '<flag contact="disable" constraint="disable"' in xml
     assert 'iterations="1">' in xml
     for absent in ("<contact>", "<pair", 'name="perch"', 'name="trunk_body"', "ls_iterations"):
         assert absent not in xml
-    with_contact = model.build_mjcf(
-        physics=model.Physics(contact=True, dynamics="mjx", perch=(5, 0, 1, 0.05, 1))
+    with_contact = mjcf.build_mjcf(
+        physics=mjcf.Physics(contact=True, dynamics="mjx", perch=(5, 0, 1, 0.05, 1))
     )
     pairs = with_contact.count("<pair ")
-    assert pairs == 2 * len(model.CONTACT_GEOMS)  # ground and perch, trunk and tail only
+    assert pairs == 2 * len(mjcf.CONTACT_GEOMS)  # ground and perch, trunk and tail only
     mj = mujoco.MjModel.from_xml_string(with_contact)
     wings = set(contact.wing_geoms(mj).tolist())
     assert not wings & set(mj.pair_geom1.tolist() + mj.pair_geom2.tolist())
     with pytest.raises(ValueError, match="dynamics='mjx'"):
-        model.Physics(contact=True).validate()
+        mjcf.Physics(contact=True).validate()
 
 
 def test_flying_step_takes_the_unconstrained_path(bird):
     """Without contact the step is today's flying step: the model has no constraint row (so
     ``sim._dynamics`` takes the unconstrained branch, qacc = qacc_smooth) and the step reports no
     contact figure."""
-    assert bird.physics == model.Physics() and not bird.physics.contact
+    assert bird.physics == mjcf.Physics() and not bird.physics.contact
     d = mjx.make_data(bird.mx, impl="jax")
     assert d._impl.efc_J.size == 0 and d._impl.contact.dist.size == 0
     state = sim.init(bird)
@@ -117,7 +117,7 @@ def drop(tmp_path_factory):
     """The drop model stepped by MJX at batch ``BATCH`` for ``N_DROP`` steps in a subprocess (a
     hang fails at the timeout instead of stalling the suite), and by C MuJoCo from the first
     member's state."""
-    physics = model.Physics(contact=True, dynamics="mjx")
+    physics = mjcf.Physics(contact=True, dynamics="mjx")
     xml = drop_mjcf(physics)
     out = tmp_path_factory.mktemp("drop") / "drop.npz"
     run = subprocess.run(
@@ -193,7 +193,7 @@ def _hand_made(mj, roll_deg: float):
 
 
 def test_landing_metrics_of_a_hand_made_trajectory():
-    mj = model.build(physics=model.Physics(contact=True, dynamics="mjx")).mj
+    mj = model.build(physics=mjcf.Physics(contact=True, dynamics="mjx")).mj
     weight = float(mj.body_mass.sum()) * 9.81
     rec, dt = _hand_made(mj, 4.0)
     m = landing.landing_metrics(mj, rec, (200.0, 0.0, 0.0), dt, weight)

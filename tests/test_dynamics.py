@@ -19,6 +19,7 @@ from mujoco.mjx._src import support
 
 from mjx_bird.physics import (
     dynamics,
+    mjcf,
     model,
     sim,
 )
@@ -157,7 +158,7 @@ def test_wingbeat_tree_equals_mjx_pipeline(cruise_flight, helpers):
     cruise flight) vs 'mjx' from the same start."""
     from mjx_bird.cosine.generator import CosineParams
 
-    bird_mjx = model.build(physics=dataclasses.replace(model.Physics(), dynamics="mjx")).bird
+    bird_mjx = model.build(physics=dataclasses.replace(mjcf.Physics(), dynamics="mjx")).bird
     n = helpers.n_wingbeat(bird_mjx)
     s_tree, rec_tree = cruise_flight
 
@@ -187,4 +188,4 @@ def test_unsupported_models_are_refused():
     with pytest.raises(ValueError, match="free and hinge joints only"):
         dynamics.check_model(ball)
     with pytest.raises(ValueError, match="dynamics must be 'tree' or 'mjx'"):
-        model.Physics(dynamics="fast").validate()
+        mjcf.Physics(dynamics="fast").validate()

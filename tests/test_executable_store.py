@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mjx_bird.cosine import guidance as G
-from mjx_bird.physics import model, sim
+from mjx_bird.physics import mjcf, model, sim
 from mjx_bird.runtime import executable_store as store
 from mjx_bird.runtime import executables, timeline
 
@@ -115,7 +115,7 @@ def test_the_key_follows_everything_that_changes_the_program(compiled):
     assert store.key("sim.chunk", (), (bird, sim.init(bird))) == base  # equal values, new objects
     assert store.key("sim.chunk.other", (), (bird, state)) != base
     assert store.key("sim.chunk", (("n", 2),), (bird, state)) != base
-    other = model.build(physics=model.Physics(flap_frequency_hz=2.0)).bird
+    other = model.build(physics=mjcf.Physics(flap_frequency_hz=2.0)).bird
     assert store.key("sim.chunk", (), (other, sim.init(other))) != base
     x = np.zeros(3, np.float32)
     k = store.key("f", (), (x,))

@@ -8,7 +8,7 @@ import pytest
 
 from mjx_bird.cosine import guidance as G
 from mjx_bird.io import record
-from mjx_bird.physics import model, sim
+from mjx_bird.physics import mjcf, model, sim
 from mjx_bird.physics.morphology import PRESETS, preset
 from mjx_bird.presets import FLIGHT, FLYING_PRESETS
 from mjx_bird.presets import flight as preset_flight
@@ -30,7 +30,7 @@ def preset_flights(compiled, flown):
     flights = {compiled.bird.morph.name: (compiled.bird, flown[1], flown[2])}
     for name in FLYING_PRESETS:
         if name not in flights:
-            settings = model.Physics(flap_frequency_hz=preset_flight(name).flap_frequency_hz)
+            settings = mjcf.Physics(flap_frequency_hz=preset_flight(name).flap_frequency_hz)
             bird = model.build(preset(name), settings).bird
             rec, summary = flight.fly(bird, 60.0, gains=preset_gains(name), progress=False)
             flights[name] = (bird, rec, summary)
@@ -59,7 +59,7 @@ def test_every_offered_preset_flies_60_s(compiled, preset_flights):
 
 def test_presets_fly_with_their_own_settings():
     assert preset_gains("seagull_vehicle") == G.GuidanceGains()
-    assert preset_flight("seagull_vehicle").flap_frequency_hz == model.Physics().flap_frequency_hz
+    assert preset_flight("seagull_vehicle").flap_frequency_hz == mjcf.Physics().flap_frequency_hz
     gull = preset_gains("herring_gull")
     assert gull.v_ref > G.GuidanceGains().v_ref  # its wing loading flies faster
     assert preset_flight("herring_gull").flap_frequency_hz == 3.33

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_bird.physics import model
+from mjx_bird.physics import mjcf, model
 from mjx_bird.physics.morphology import herring_gull, preset, seagull_vehicle
 
 # Table 2 of the paper, joints 1-6 (right wing) and 13-15 (tail), written out here rather than
@@ -103,7 +103,7 @@ def test_joint_limits_gains_and_actuators_match_morphology(mj, bird):
         # The MJCF range holds the mechanical stops, a margin outside [u_min, u_max].
         m = morph.stop_margin
         np.testing.assert_allclose(mj.jnt_range[j], (lo - m, hi + m), rtol=GEOM_RTOL, atol=1e-9)
-        assert not mj.jnt_limited[j]  # no constraint rows (see model.py)
+        assert not mj.jnt_limited[j]  # no constraint rows (see mjcf.py)
         np.testing.assert_allclose([bird.q_min[i], bird.q_max[i]], (lo, hi), rtol=1e-6, atol=1e-7)
         dof = mj.jnt_dofadr[j]
         assert mj.dof_armature[dof] == pytest.approx(morph.armature[i], rel=GEOM_RTOL)
@@ -201,7 +201,7 @@ def test_morphology_validation_names_the_bad_value():
 
     bad = dataclasses.replace(seagull_vehicle(), trunk_mass=-1.0)
     with pytest.raises(ValueError, match="trunk_mass"):
-        model.build_mjcf(bad)
+        mjcf.build_mjcf(bad)
 
 
 #: The MJCF text of four builds, kept as fixtures (tests/data/mjcf/): the template and the tree
@@ -210,7 +210,7 @@ FROZEN_MJCF = {
     "seagull_vehicle": {},
     "herring_gull": {"morph": "herring_gull"},
     "seagull_vehicle_spd3_f2_g9.7": {
-        "physics": model.Physics(steps_per_degree=3, flap_frequency_hz=2.0, gravity=9.7)
+        "physics": mjcf.Physics(steps_per_degree=3, flap_frequency_hz=2.0, gravity=9.7)
     },
     "seagull_vehicle_welded": {"free": False, "trunk_pitch": 0.1},
 }
@@ -243,7 +243,7 @@ def test_mjcf_matches_the_frozen_builds(case):
         kw["morph"] = preset(kw["morph"])
     with open(os.path.join(os.path.dirname(__file__), "data", "mjcf", f"{case}.xml")) as f:
         frozen = f.read()
-    xml = model.build_mjcf(**kw)
+    xml = mjcf.build_mjcf(**kw)
     old = _numeric_fields(mujoco.MjModel.from_xml_string(frozen))
     new = _numeric_fields(mujoco.MjModel.from_xml_string(xml))
     assert set(old) == set(new)

@@ -11,7 +11,7 @@ import pytest
 from mjx_bird.cosine import planner
 from mjx_bird.cosine.generator import CosineParams
 from mjx_bird.io import record
-from mjx_bird.physics import wind
+from mjx_bird.physics import airfield
 
 
 def test_adjustment_by_hand():
@@ -43,14 +43,16 @@ def test_the_scored_path_extends_the_first_and_last_segments():
 
 
 def test_a_sampled_field_conditioned_on_the_probe_reads_it_there_and_varies_as_before():
-    field = wind.turbulence_modes(jax.random.PRNGKey(3), (1.5, 1.5, 0.8), (67.0, 67.0, 10.0), 16)
+    field = airfield.turbulence_modes(
+        jax.random.PRNGKey(3), (1.5, 1.5, 0.8), (67.0, 67.0, 10.0), 16
+    )
     at = jnp.asarray([12.0, -3.0, 9.5])
     cond = planner.condition_on_probe(field, at)
-    np.testing.assert_allclose(wind.turbulence_velocity(cond, at), 0.0, atol=1e-5)
+    np.testing.assert_allclose(airfield.turbulence_velocity(cond, at), 0.0, atol=1e-5)
     x = jnp.asarray([[20.0, 1.0, 9.0], [40.0, -2.0, 11.0]])
     # the shift is one constant: differences between points are the field's own
-    want = wind.turbulence_velocity(field, x) - wind.turbulence_velocity(field, at)
-    np.testing.assert_allclose(wind.turbulence_velocity(cond, x), want, atol=1e-5)
+    want = airfield.turbulence_velocity(field, x) - airfield.turbulence_velocity(field, at)
+    np.testing.assert_allclose(airfield.turbulence_velocity(cond, x), want, atol=1e-5)
     assert float(jnp.max(jnp.abs(want))) > 0.1  # the field is not flat there
 
 

@@ -14,7 +14,7 @@ import pytest
 
 from mjx_bird.io.record import save_record
 from mjx_bird.physics.constants import JOINT_NAMES
-from mjx_bird.physics.model import build_mjcf
+from mjx_bird.physics.mjcf import build_mjcf
 from mjx_bird.viz import figures, ga_plots, plots
 
 N_STEPS, STEPS_PER_BEAT = 60, 48

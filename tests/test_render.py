@@ -17,7 +17,7 @@ import pytest
 
 from mjx_bird.io.record import save_record
 from mjx_bird.physics.constants import JOINT_NAMES
-from mjx_bird.physics.model import build_mjcf
+from mjx_bird.physics.mjcf import build_mjcf
 from mjx_bird.viz import (
     render,  # defaults MUJOCO_GL to egl (switching the GL context if needed)
     wingbeats,

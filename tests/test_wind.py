@@ -18,7 +18,7 @@ from mujoco import mjx
 from mjx_bird import cli
 from mjx_bird.cosine.generator import CosineParams
 from mjx_bird.io import record
-from mjx_bird.physics import model, sim, wind
+from mjx_bird.physics import airfield, model, sim, wind
 from mjx_bird.physics.aero import paper as aero
 from mjx_bird.physics.aero import paper_numpy as ref
 
@@ -43,7 +43,7 @@ N_STEPS = 60
 
 
 def test_mil_f_8785c_low_altitude_parameters_at_10_m():
-    (su, sv, sw), (lu, lv, lw) = wind.dryden_low_altitude(10.0, "light")
+    (su, sv, sw), (lu, lv, lw) = airfield.dryden_low_altitude(10.0, "light")
     h = 10.0 / 0.3048  # ft
     assert lw == pytest.approx(10.0)
     assert lu == lv == pytest.approx(h / (0.177 + 0.000823 * h) ** 1.2 * 0.3048)
@@ -52,13 +52,13 @@ def test_mil_f_8785c_low_altitude_parameters_at_10_m():
     assert su == sv == pytest.approx(sw / (0.177 + 0.000823 * h) ** 0.4)
     assert su == pytest.approx(1.457, abs=1e-3)
     for name, w20 in (("moderate", 30), ("severe", 45)):
-        assert wind.dryden_low_altitude(10.0, name)[0][2] == pytest.approx(0.1 * w20 * 0.514444)
+        assert airfield.dryden_low_altitude(10.0, name)[0][2] == pytest.approx(0.1 * w20 * 0.514444)
 
 
 @pytest.mark.parametrize("form", ["longitudinal", "transverse"])
 def test_dryden_psd_integrates_to_the_variance(form):
     omega = np.geomspace(1e-6, 1e6, 400_001)
-    psd = wind.dryden_psd(omega, 1.5, 20.0, form)
+    psd = airfield.dryden_psd(omega, 1.5, 20.0, form)
     assert np.trapezoid(psd, omega) == pytest.approx(1.5**2, rel=1e-3)
 
 
@@ -77,7 +77,7 @@ def test_one_minus_cosine_gust_by_hand():
         (2 * h, 0.0),
         (2 * h + 1.0, 0.0),
     ):
-        v = np.asarray(wind.velocity(air, jnp.asarray(t0 + s / c), x))
+        v = np.asarray(airfield.velocity(air, jnp.asarray(t0 + s / c), x))
         np.testing.assert_allclose(v, np.tile([0.0, 0.6, 0.8], (2, 1)) * expected, atol=2e-6)
     # Fixed in space: the plane x = 100 m penetrated along +x; the same at any time.
     g = wind.GustSpec(
@@ -86,7 +86,7 @@ def test_one_minus_cosine_gust_by_hand():
     air = wind.AirSpec(gusts=(g,)).validate().air()
     pts = jnp.asarray([[99.0, 0, 10], [105.0, 7, 10], [110.0, -5, 3], [125.0, 0, 10]])
     for t in (0.0, 50.0):
-        vz = np.asarray(wind.velocity(air, jnp.asarray(t), pts))[:, 2]
+        vz = np.asarray(airfield.velocity(air, jnp.asarray(t), pts))[:, 2]
         np.testing.assert_allclose(vz, [0.0, -1.5, -3.0, 0.0], atol=2e-6)
 
 
@@ -99,7 +99,7 @@ def test_onset_ramps_the_steady_wind_and_the_turbulence_in():
     full = wind.AirSpec((0.0, 3.0, 0.0), turbulence=turb).validate().air()
     air = spec.air()
     x = jnp.asarray([[30.0, 2.0, 10.0]])
-    at = lambda a, t: np.asarray(wind.velocity(a, jnp.asarray(t), x))[0]  # noqa: E731
+    at = lambda a, t: np.asarray(airfield.velocity(a, jnp.asarray(t), x))[0]  # noqa: E731
     np.testing.assert_allclose(at(air, 1.0), [0.0, 0.0, 2.0], atol=1e-6)  # the gust alone
     np.testing.assert_allclose(at(air, 14.9), 0.0, atol=1e-6)
     np.testing.assert_allclose(
@@ -147,11 +147,13 @@ def test_spec_json_round_trip_and_still_air():
 @pytest.fixture(scope="module")
 def dryden_lines():
     """Each component of 8 seeds' moderate turbulence along a 32 km line along x."""
-    sigma, scale = wind.dryden_low_altitude(10.0, "moderate")
+    sigma, scale = airfield.dryden_low_altitude(10.0, "moderate")
     keys = jax.random.split(jax.random.key(0), N_SEEDS)
     x = jnp.zeros((int(LINE_M / LINE_DX), 3)).at[:, 0].set(jnp.arange(LINE_M / LINE_DX) * LINE_DX)
     sample = jax.jit(
-        jax.vmap(lambda k: wind.turbulence_velocity(wind.turbulence_modes(k, sigma, scale), x))
+        jax.vmap(
+            lambda k: airfield.turbulence_velocity(airfield.turbulence_modes(k, sigma, scale), x)
+        )
     )
     return np.asarray(sample(keys), float), sigma, scale
 
@@ -165,7 +167,7 @@ def _band_ratios(u, sigma, scale, form):
     out = []
     for lo, hi in zip(edges[:-1], edges[1:]):
         m = (omega >= lo) & (omega < hi)
-        model_power = np.trapezoid(wind.dryden_psd(omega[m], sigma, scale, form), omega[m])
+        model_power = np.trapezoid(airfield.dryden_psd(omega[m], sigma, scale, form), omega[m])
         out.append(np.trapezoid(psd[m], omega[m]) / model_power)
     return np.array(out)
 
@@ -201,7 +203,7 @@ def test_the_field_differs_across_the_span_as_dryden_says():
         spec = wind.TurbulenceSpec("light", seed=seed)
         sigma_w = spec.parameters()[0][2]
         t = spec.modes()
-        dw = wind.turbulence_velocity(t, left) - wind.turbulence_velocity(t, right)
+        dw = airfield.turbulence_velocity(t, left) - airfield.turbulence_velocity(t, right)
         ratios.append(float(np.asarray(dw)[:, 2].std()) / sigma_w)
     assert np.mean(ratios) == pytest.approx(expected, rel=0.15), ratios
 
@@ -213,7 +215,7 @@ def test_same_seed_same_air_another_seed_differs():
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
         np.testing.assert_array_equal(x, y)
     pts = jnp.asarray([[10.0, 0.0, 10.0], [50.0, 3.0, 9.0]])
-    va, vc = wind.turbulence_velocity(a, pts), wind.turbulence_velocity(c, pts)
+    va, vc = airfield.turbulence_velocity(a, pts), airfield.turbulence_velocity(c, pts)
     assert np.abs(np.asarray(va - vc)).max() > 0.1  # m/s
 
 
@@ -372,7 +374,7 @@ def test_record_air_velocity_reproduces_the_recorded_wrench(mj, bird, flights_in
         np.testing.assert_allclose(x_rec[:, 3:], x_ref[:, 3:], rtol=1e-5, atol=2e-5 * scale)
         *_, x_still = ref.aero(mj, d, bird.morph, bird.physics.air_density)
         assert np.abs(x_still[:, :3] - x_rec[:, :3]).max() > 100 * 1e-5 * scale
-        field = wind.velocity(air, jnp.asarray(rec["time"][k]), jnp.asarray(d.site_xpos[sids]))
+        field = airfield.velocity(air, jnp.asarray(rec["time"][k]), jnp.asarray(d.site_xpos[sids]))
         np.testing.assert_allclose(rec["air_velocity"][k], np.asarray(field), atol=1e-4)
     # The surfaces meet different air: the field varies across the span.
     spread = rec["air_velocity"].max(axis=1) - rec["air_velocity"].min(axis=1)
@@ -499,7 +501,7 @@ def test_fly_in_wind_writes_the_spec_and_the_air_velocity(tmp_path, capsys, mj):
     for k in (0, n // 2, n - 1):
         d.qpos[:], d.qvel[:] = rec["qpos"][k], rec["qvel"][k]
         mujoco.mj_forward(mj_file, d)
-        v = wind.velocity(field, jnp.asarray(rec["time"][k]), jnp.asarray(d.site_xpos[sids]))
+        v = airfield.velocity(field, jnp.asarray(rec["time"][k]), jnp.asarray(d.site_xpos[sids]))
         np.testing.assert_allclose(rec["air_velocity"][k], np.asarray(v), atol=1e-4)
     replay = record.replay_c(mj_file, rec, start=0, n=n - 1)
     np.testing.assert_allclose(replay["qpos"], replay["qpos_rec"], atol=1e-4)

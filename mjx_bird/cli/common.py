@@ -157,17 +157,15 @@ def add_seconds_arg(p, default, help: str) -> None:
 
 
 def physics(args):
-    """The ``model.Physics`` of the --morphology preset's frequency (which sets the physics step;
+    """The ``mjcf.Physics`` of the --morphology preset's frequency (which sets the physics step;
     --frequency commands the wingbeat, ``wingbeat_frequency``) and --steps-per-degree (nothing
     compiled)."""
     from mjx_bird import presets
-    from mjx_bird.physics import model
+    from mjx_bird.physics import mjcf
 
     aero = getattr(args, "aero", "paper")
     f = presets.flight(args.morphology, aero).flap_frequency_hz
-    return model.Physics(
-        flap_frequency_hz=f, steps_per_degree=int(args.steps_per_degree), aero=aero
-    )
+    return mjcf.Physics(flap_frequency_hz=f, steps_per_degree=int(args.steps_per_degree), aero=aero)
 
 
 def frequency_range(args) -> tuple[float, float]:
@@ -243,8 +241,8 @@ def plan_flight(cmd: str, args, seconds: float) -> dict:
 
 
 def add_aero_arg(p) -> None:
-    """--aero: the aerodynamic model (``model.AERO_MODELS``)."""
-    from mjx_bird.physics.model import AERO_MODELS
+    """--aero: the aerodynamic model (``mjcf.AERO_MODELS``)."""
+    from mjx_bird.physics.mjcf import AERO_MODELS
 
     p.add_argument(
         "--aero",
@@ -257,8 +255,8 @@ def add_aero_arg(p) -> None:
 
 
 def add_model_args(p) -> None:
-    """--morphology, --aero, --frequency, --steps-per-degree (defaults: ``model.Physics``)."""
-    from mjx_bird.physics.model import Physics
+    """--morphology, --aero, --frequency, --steps-per-degree (defaults: ``mjcf.Physics``)."""
+    from mjx_bird.physics.mjcf import Physics
     from mjx_bird.presets import FLIGHT, FLYING_PRESETS
 
     p.add_argument(

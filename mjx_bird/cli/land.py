@@ -50,7 +50,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from mjx_bird.io.runfolder import RunFolder
-    from mjx_bird.physics import model
+    from mjx_bird.physics import mjcf, model
     from mjx_bird.physics.morphology import seagull_vehicle
     from mjx_bird.runs import landing
 
@@ -61,7 +61,7 @@ def run(args) -> int:
     air = air_spec(args, cruise_z)
     folder = RunFolder(args.out, "land", overwrite=args.overwrite)
     perch = landing.perch_geometry(args.target) if args.perch else None
-    c = model.build(morph, model.Physics(contact=True, dynamics="mjx", perch=perch))
+    c = model.build(morph, mjcf.Physics(contact=True, dynamics="mjx", perch=perch))
     print(
         f"mjx-bird land: target {tuple(args.target)} m{' on a perch bar' if perch else ''}; "
         "compiling the MJX step with contact first (~1-2 min)...",

@@ -59,8 +59,8 @@ from mjx_bird.cosine import gaits
 from mjx_bird.cosine.frequency import constant_frequency, rate_scale, with_frequency
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.physics import pytree
+from mjx_bird.physics.airfield import velocity as air_velocity
 from mjx_bird.physics.frames import euler_rpy, wrap_angle
-from mjx_bird.physics.wind import velocity as air_velocity
 
 DEG = math.pi / 180.0
 #: rad: the largest pitch reference the sensed vertical air takes off (``GuidanceGains.k_wz``)
@@ -210,7 +210,7 @@ def body_state(bird, state):
 def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains, air=None):
     """One guidance update: returns the cosine params for this step and the new guidance state.
 
-    In moving air (``air``, a ``wind.Air``; or a nonzero ``Physics.wind``) the vehicle senses the
+    In moving air (``air``, an ``airfield.Air``; or a nonzero ``Physics.wind``) the vehicle senses the
     air velocity at its mass centre now (an air-data probe; low-passed with ``tau_wind``), never
     the air ahead: the energy loop then holds the airspeed, the yaw loop aligns the body with the
     air-relative velocity, and the heading loop steers the ground course (the body crabs into a

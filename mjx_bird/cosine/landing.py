@@ -278,7 +278,7 @@ def controller(
     in_cruise: bool = True,
 ):
     """A ``sim.rollout`` controller over (guidance state, landing state, plan); in moving air
-    it is handed the ``wind.Air`` its probe reads (``guidance.command``).
+    it is handed the ``airfield.Air`` its probe reads (``guidance.command``).
 
     ``cruise`` (None: ``gains``) are the cruise phase's gains and ``cruise_frequency`` (Hz; None:
     the physics' own) its wingbeat frequency: a cruise at another setting (the rough-air one,

@@ -36,7 +36,7 @@ from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine.follower import FollowerGains, path_follower
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.physics import sim
-from mjx_bird.physics.wind import Air, Turbulence, turbulence_modes, turbulence_velocity
+from mjx_bird.physics.airfield import Air, Turbulence, turbulence_modes, turbulence_velocity
 from mjx_bird.runtime import interrupts
 from mjx_bird.runtime.executables import cached_jit, compiled
 

@@ -3,7 +3,7 @@
 ``record.npz`` holds, for every physics step k: ``time[k]`` (s), the state the step started from
 ``qpos[k]``, ``qvel[k]`` (the state its aerodynamics were computed from), the ``ctrl[k]`` (N m) and
 ``xfrc_applied[k]`` (nbody x 6, N and N m) applied during it, plus ``q_d[k]`` (rad), ``theta[k]``
-(rad) and ``com[k]`` (m, the mass centre of that state); a flight in moving air (``wind.Air``)
+(rad) and ``com[k]`` (m, the mass centre of that state); a flight in moving air (``airfield.Air``)
 also holds ``air_velocity[k]`` (9 x 3, m/s), the air velocity at each surface centre that step's
 aerodynamics met (a record without it was flown in still air); a flight whose wingbeat frequency was
 commanded (``cosine.frequency``) holds ``freq[k]`` (Hz), the frequency of step k's wingbeat (a record

@@ -2,7 +2,7 @@
 wings are relative to the surfaces.
 
 The contact itself is MuJoCo's soft contact, made and solved by MJX inside the step
-(``sim._dynamics``): the trunk, head, beak and tail fan (``model.CONTACT_GEOMS``) touch the ground
+(``sim._dynamics``): the trunk, head, beak and tail fan (``mjcf.CONTACT_GEOMS``) touch the ground
 plane and the perch bar; the wings carry no contact pairs and pass through both. Whether a wing
 *would* have touched is measured from the geometry (``wing_clearance``, C MuJoCo's
 ``mj_geomDistance`` on the recorded poses).

@@ -2,7 +2,7 @@
 
 Eq. (25), tau = (I + eta^2 I_m) qdd + (b + eta^2 b_m) qd with eta = 1 (direct drive), is the joint
 dynamics MuJoCo integrates: I_m is each joint's ``armature``, b + b_m its ``damping`` (both set
-from the morphology in model.py). This module computes the commanded torque of Eqs. (26)-(27):
+from the morphology in mjcf.py). This module computes the commanded torque of Eqs. (26)-(27):
 
     tau_i = kp_i e_i + kd_i de_i/dt,   e_i = q_d,i - q_i,
 

@@ -306,7 +306,7 @@ def euler(m, d, solve: str = "arrow"):
     it is what ``qacc`` and ``qacc_smooth`` hold here (MuJoCo's explicit M^-1 qfrc_smooth, which
     the step does not use, is not computed). The solve is ``solve_arrow`` for a free root with
     serial chains (the vehicle), MJX's sparse LDL otherwise or with ``solve="ldl"``
-    (``model.Physics.solve``). Needs no constraint rows.
+    (``mjcf.Physics.solve``). Needs no constraint rows.
     """
     qfrc = d.qfrc_passive - d.qfrc_bias + d.qfrc_actuator + d.qfrc_applied + xfrc_accumulate(m, d)
     M = d._impl.M

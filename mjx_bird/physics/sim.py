@@ -228,7 +228,7 @@ def step(
     freq_cmd=None,
 ):
     """Advance one physics step under joint targets q_d (rad) and their rates (rad/s), in still
-    air or in the ``wind.Air`` ``air`` (which changes only the aerodynamics' relative air
+    air or in the ``airfield.Air`` ``air`` (which changes only the aerodynamics' relative air
     velocity). ``freq_cmd`` (Hz, None: keep the pending one) is the wingbeat frequency wanted
     from the next wingbeat boundary on (``wingbeat_advance``).
 
@@ -295,7 +295,7 @@ def wingbeat_advance(bird, state: State, freq_cmd=None):
 
 # A controller maps (bird, state, controller_state) -> ((q_d, qd_dot), controller_state), or to
 # ((q_d, qd_dot, freq_cmd), controller_state) to command the wingbeat frequency (Hz) too; one
-# with ``senses_air = True`` is also handed the ``wind.Air`` (its own air-data probe reads it).
+# with ``senses_air = True`` is also handed the ``airfield.Air`` (its own air-data probe reads it).
 Controller = Callable
 
 
@@ -310,7 +310,7 @@ def rollout(
     air=None,
 ):
     """``lax.scan`` of ``step`` under a controller for n_steps (static, an int >= 1), in the
-    ``wind.Air`` ``air`` (None: still air, today's program).
+    ``airfield.Air`` ``air`` (None: still air, today's program).
 
     Returns (final_state, final_ctrl_state, records). Records (if ``record``) hold, for every step
     k, the state the step started from (time, qpos, qvel, theta, com) and the ctrl and
@@ -438,7 +438,7 @@ def simulate(
 ):
     """Run ``controller`` for ``seconds`` of simulated time in jitted chunks of ``chunk_seconds``
     (one compile, an optional progress bar on stderr, no giant scan), in still air or in the
-    ``wind.Air`` ``air``; returns (state, cstate, records).
+    ``airfield.Air`` ``air``; returns (state, cstate, records).
 
     Records are NumPy arrays concatenated over chunks (see ``sim.rollout``). Raises
     ``sim.SimulationCrashed`` (with the records up to the crash) if the vehicle hits the ground,

@@ -54,7 +54,7 @@ from mjx_bird.cosine import paths
 from mjx_bird.cosine.follower import FollowerGains, path_follower
 from mjx_bird.io import readers, runinfo, writers
 from mjx_bird.io.runfolder import FolderInUse, RunFolder
-from mjx_bird.physics import model, sim
+from mjx_bird.physics import mjcf, model, sim
 from mjx_bird.runs import metrics
 from mjx_bird.runtime import interrupts, parallel
 from mjx_bird.runtime.executables import cached_jit, compiled
@@ -352,7 +352,7 @@ def plan(spec: Spec, table: list[dict]) -> list[Chunk]:
 
 
 def _default_frequency() -> float:
-    return model.Physics().flap_frequency_hz
+    return mjcf.Physics().flap_frequency_hz
 
 
 def fingerprint(spec: Spec, table: list[dict]) -> str:
@@ -605,7 +605,7 @@ def run_sweep(
 def _model(spec: Spec, frequency_hz: float):
     from mjx_bird.physics.morphology import preset
 
-    physics = model.Physics(
+    physics = mjcf.Physics(
         flap_frequency_hz=float(frequency_hz), steps_per_degree=int(spec.steps_per_degree)
     )
     return model.build(preset(spec.morphology), physics).bird

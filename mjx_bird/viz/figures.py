@@ -49,7 +49,7 @@ def as_record(rec, mj_model=None):
 
 
 def default_model() -> mujoco.MjModel:
-    from mjx_bird.physics.model import build_mjcf
+    from mjx_bird.physics.mjcf import build_mjcf
 
     return mujoco.MjModel.from_xml_string(build_mjcf())
 

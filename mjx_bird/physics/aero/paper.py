@@ -12,8 +12,8 @@ Eqs. 11-12). The force on surface i, with v the air velocity relative to the sur
 - Eq. (10) F_aero = sum_i F_L^i + F_D^i, applied as a wrench on each site's body.
 
 v = w - u, with u the velocity of the surface centre and w the air velocity there: ``Physics.wind``
-plus, when a ``wind.Air`` is given, its steady wind, gusts and turbulence at the step's time and
-that point (``wind.velocity``). With no ``Air`` the wind term is skipped at trace time.
+plus, when an ``airfield.Air`` is given, its steady wind, gusts and turbulence at the step's time and
+that point (``airfield.velocity``). With no ``Air`` the wind term is skipped at trace time.
 
 The products are rearranged so no division by |v| or |d x n| appears unguarded: the function and
 its gradient are finite at |v| = 0 and at v parallel to n (tests/test_aero.py).
@@ -27,8 +27,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_bird.physics.airfield import velocity as air_velocity
 from mjx_bird.physics.constants import NSURFACE, TAIL_SURFACE
-from mjx_bird.physics.wind import velocity as air_velocity
 
 # Fig. 7 control points, (alpha [deg], coefficient). The printed "x_4 = (-90, 0.5)" duplicates
 # x_0's abscissa; read as (+90, 0.5), the only reading that gives a function of alpha.
@@ -176,7 +176,7 @@ def aero(bird, d, wind: jax.Array | None = None, air=None):
     """Aerodynamic forces of the current state.
 
     ``wind``: air velocity (3,) or per surface (9, 3), m/s (default ``Physics.wind``); ``air``: a
-    ``wind.Air`` whose velocity at the state's time and each surface centre is added to it (None:
+    ``airfield.Air`` whose velocity at the state's time and each surface centre is added to it (None:
     skipped, nothing is evaluated).
 
     Returns a dict with ``xfrc`` (nbody, 6): the wrench [force; torque about the body's centre of

@@ -12,8 +12,8 @@ Strips (``layout``, fixed when the model is built, N = 8 n_sub + 2):
   11-12, so the fan's opening changes its area as in the paper's model).
 
 Velocities of the strips' 3/4-chord and mid-chord points come from MJX's ``cvel`` exactly as the
-paper model's site velocities (``paper.surface_state``); the air (``Physics.wind`` and a
-``wind.Air``) is evaluated at each strip's quarter-chord point and held across its chord. Each
+paper model's site velocities (``paper.surface_state``); the air (``Physics.wind`` and an
+``airfield.Air``) is evaluated at each strip's quarter-chord point and held across its chord. Each
 strip's force acts at its quarter-chord point with its moment, summed per body as a wrench about
 the body's mass centre (``xipos``, where ``xfrc_applied`` acts). The trunk also carries its
 parasite drag at its mass centre (``unsteady.parasite_drag``).
@@ -29,8 +29,8 @@ import numpy as np
 
 from mjx_bird.physics import pytree
 from mjx_bird.physics.aero import paper, planform, unsteady
+from mjx_bird.physics.airfield import velocity as air_velocity
 from mjx_bird.physics.constants import NSURFACE, TAIL_SURFACE
-from mjx_bird.physics.wind import velocity as air_velocity
 
 #: The lattice's trailing direction on the vehicle (``unsteady.Config.wake``).
 WAKE = "flight_path"
