@@ -20,7 +20,7 @@ from landing_search import add_setting_options, setting
 from mjx_bird.io import writers
 from mjx_bird.physics import airfield, mjcf, model, sim
 from mjx_bird.physics.morphology import seagull_vehicle
-from mjx_bird.runs import landing
+from mjx_bird.runs import landing, touchdown
 from mjx_bird.viz import render
 
 #: name -> (target (x, y, z) m, perch, cruise altitude m): the start cases, and the perch bar
@@ -100,7 +100,7 @@ if __name__ == "__main__":
         with open(path) as f:
             rows = {**json.load(f), **rows}
     rows = {k: rows[k] for k in CASES if k in rows}
-    landing.write_results_table(os.path.join(args.out, "README.md"), rows)
+    touchdown.write_results_table(os.path.join(args.out, "README.md"), rows)
     writers.write_json(path, rows)
     # the flare to touchdown of the ground case, side and following views
     ground = rows.get("ground", {}).get("landing", {})
