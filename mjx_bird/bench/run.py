@@ -356,7 +356,7 @@ def run(
     finally:
         cr.close()
     if roofline:
-        from mjx_bird.bench.run import roofline as rl
+        from mjx_bird.bench import roofline as rl
 
         big = str(max(int(b) for b in batches))
         one_core = res.get("population_env_steps_per_s_one_core", res["population_env_steps_per_s"])
