@@ -128,7 +128,8 @@ def test_the_key_is_the_same_in_a_fresh_process(compiled):
     """MJX keeps NumPy arrays in its model's static fields, wrapped in objects whose repr shows
     their address: the key reads their contents instead."""
     child = (
-        "from mjx_bird import model, sim, executable_store as s; b = model.build().bird; "
+        "from mjx_bird.physics import model, sim; from mjx_bird.runtime import executable_store "
+        "as s; b = model.build().bird; "
         "print(s.key('sim.chunk', (), (b, sim.init(b))))"
     )
     out = subprocess.run(
