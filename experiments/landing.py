@@ -15,12 +15,12 @@ import json
 import os
 
 import numpy as np
-from landing_search import add_setting_options, setting
 
 from mjx_bird.io import writers
 from mjx_bird.physics import airfield, mjcf, model, sim
 from mjx_bird.physics.morphology import seagull_vehicle
 from mjx_bird.runs import landing, touchdown
+from mjx_bird.studies.landing_search import SETTING_OPTIONS, cruise_setting
 from mjx_bird.viz import render
 
 #: name -> (target (x, y, z) m, perch, cruise altitude m): the start cases, and the perch bar
@@ -51,9 +51,13 @@ if __name__ == "__main__":
         "in over 4 s, as the robustness report's (default: still air)",
     )
     ap.add_argument("--wind-seed", type=int, default=0, help="seed of the turbulence")
-    add_setting_options(ap)
+    for flag, kw in SETTING_OPTIONS:
+        ap.add_argument(flag, **kw)
     args = ap.parse_args()
-    cruise, orbit_in_cruise, in_cruise = setting(args)
+    try:
+        cruise, orbit_in_cruise, in_cruise = cruise_setting(args.rough, args.rough_orbit)
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
     overrides = landing.plan_overrides(json.loads(args.plan))
     rows = {}
     built = {}

@@ -7,7 +7,8 @@ fly_population``, the gait from the release on) and scores each member by the sp
 a member holds level flight if it flies the whole flight, stays in the perch band after 15 s,
 and its last two windows of ``--window`` wingbeats agree (climb rates within 0.05 m/s of each
 other and of 0, speeds within 3 %). The next round samples around the best members so far, in
-the unit box of the family's parameters, with a spread 0.6 times the last.
+the unit box of the family's parameters, with a spread 0.6 times the last
+(``mjx_bird.studies.slow_flight``).
 
 Families (all with the same guidance gains searched: v_ref, theta_trim, delta_min, k_psi):
 
@@ -20,133 +21,21 @@ Families (all with the same guidance gains searched: v_ref, theta_trim, delta_mi
 from __future__ import annotations
 
 import argparse
+import functools
 import json
-import math
 import os
-import time
 
-import jax
-import numpy as np
-
-from mjx_bird.cosine import gaits
-from mjx_bird.cosine import guidance as G
 from mjx_bird.io import writers
-from mjx_bird.physics import model, sim
+from mjx_bird.physics import model
 from mjx_bird.studies import envelope
+from mjx_bird.studies import slow_flight as slow
 
-DEG = math.pi / 180.0
-
-#: name -> (low, high) of each searched parameter; gains in SI (rad), gait bounds in degrees.
-GAINS = {
-    "v_ref": (2.0, 5.0),
-    "theta_trim": (-2.0 * DEG, 10.0 * DEG),
-    "delta_min": (0.03, 0.35),
-    "k_psi": (0.1, 0.5),
-}
-TWISTS = {
-    "arm_twist_hi": (0.0, 20.0),
-    "arm_twist_lo": (-30.0, 0.0),
-    "forearm_twist_hi": (0.0, 15.0),
-    "forearm_twist_lo": (-15.0, 0.0),
-}
-FOLD = {
-    "elbow_fold": (0.0, 10.0),
-    "wrist_fold": (0.0, 55.0),
-    "fold_sat": (0.1, 1.0),
-}
-FAMILIES = {
-    "continuous": GAINS,
-    "continuous_twists": {**GAINS, **TWISTS},
-    "vortex_ring": {**GAINS, **TWISTS, **FOLD},
-}
-
-
-def decode(family: str, u: np.ndarray, trim_max_deg: float = 10.0) -> dict:
-    """Parameters of a point u of the unit box (the pitch trim up to ``trim_max_deg``)."""
-    box = {**FAMILIES[family], "theta_trim": (GAINS["theta_trim"][0], trim_max_deg * DEG)}
-    return {k: float(lo + ui * (hi - lo)) for (k, (lo, hi)), ui in zip(box.items(), u)}
-
-
-def gait_of(bird, family: str, p: dict) -> gaits.Gait:
-    """The gait a member flies."""
-    if family == "continuous":
-        return gaits.continuous(bird)
-    g = gaits.continuous(bird)
-    lo, hi = np.array(g.u_min), np.array(g.u_max)
-    sin, sat = np.array(g.sin), np.array(g.delta_sat)
-    if family == "vortex_ring":
-        wing = dict(gaits.VORTEX_RING_WING)
-        wing["arm_twist"] = (p["arm_twist_hi"], p["arm_twist_lo"], "cos", 1.0)
-        wing["forearm_twist"] = (p["forearm_twist_hi"], p["forearm_twist_lo"], "cos", 1.0)
-        wing["elbow_bend"] = (0.0, p["elbow_fold"], "cos", p["fold_sat"])
-        wing["wrist_bend"] = (0.0, p["wrist_fold"], "cos", p["fold_sat"])
-        return gaits.vortex_ring(bird, wing)
-    # continuous_twists: the twists' bounds only (Eq. 5, as the continuous gait's)
-    for side in (0, 6):
-        hi[side + 2], lo[side + 2] = p["arm_twist_hi"] * DEG, p["arm_twist_lo"] * DEG
-        hi[side + 4], lo[side + 4] = p["forearm_twist_hi"] * DEG, p["forearm_twist_lo"] * DEG
-    return gaits.Gait(*(np.asarray(a, np.float32) for a in (hi, lo, sin, sat)))
-
-
-def population(bird, family: str, params: list[dict]):
-    """Per-member gains and gait switch (the member's gait from the release on)."""
-    gains = G.batched_gains(G.GuidanceGains, [{k: p[k] for k in GAINS} for p in params])
-    cruise = gaits.continuous(bird)
-    sws = [G.GaitSwitch(cruise, gait_of(bird, family, p), 5.5, 5.8, {}) for p in params]
-    sw = jax.tree.map(lambda *x: np.stack([np.asarray(a, np.float32) for a in x]), *sws)
-    return gains, sw
-
-
-def score(bird, flown: dict, cfg: envelope.EnvelopeConfig):
-    """Per member: dict of speed over the last window of ``cfg.measure_wingbeats`` wingbeats,
-    the two last windows' climb rates and speeds, and whether it holds level flight (in
-    ``cfg.band_m`` about the perch after ``cfg.settle_s``, the windows steady)."""
-    com, t = flown["com"], flown["time"]
-    window, band = cfg.measure_wingbeats, cfg.band_m
-    n_w = int(round(window * 360 * bird.physics.steps_per_degree))
-    dt = window / bird.physics.flap_frequency_hz
-    z0 = bird.morph.perch_height
-    out = []
-    for i in range(com.shape[0]):
-        row = {"fail": int(flown["fail"][i])}
-        if row["fail"] != sim.OK:
-            row["fail_time_s"] = float(flown["fail_time"][i])
-            row["holds"] = False
-            out.append(row)
-            continue
-        c = com[i]
-        a, b, e = c[-2 * n_w - 1], c[-n_w - 1], c[-1]
-        v1 = float(np.linalg.norm((b - a)[:2]) / dt)
-        v2 = float(np.linalg.norm((e - b)[:2]) / dt)
-        vz1, vz2 = float((b - a)[2] / dt), float((e - b)[2] / dt)
-        z = c[t >= cfg.settle_s, 2]
-        band_ok = bool(z0 + band[0] < z.min() and z.max() < z0 + band[1])
-        steady = abs(v2 - v1) < 0.03 * v2 and abs(vz1) < 0.05 and abs(vz2) < 0.05
-        row.update(
-            speed_m_s=v2,
-            speed_prev_m_s=v1,
-            climb_m_s=vz2,
-            climb_prev_m_s=vz1,
-            z_min_m=float(z.min()),
-            z_max_m=float(z.max()),
-            holds=bool(band_ok and steady),
-        )
-        out.append(row)
-    return out
-
-
-def cost(row: dict) -> float:
-    """Speed held (m/s); a member that does not hold level flight scores 100 + how badly."""
-    if row["holds"]:
-        return row["speed_m_s"]
-    if row["fail"] != sim.OK:
-        return 200.0 - row["fail_time_s"]
-    return 100.0 + abs(row["climb_m_s"]) + abs(row["speed_m_s"] - row["speed_prev_m_s"])
+log = functools.partial(print, flush=True)
 
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--family", choices=tuple(FAMILIES), required=True)
+    p.add_argument("--family", choices=tuple(slow.FAMILIES), required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--rounds", type=int, default=6)
     p.add_argument("--members", type=int, default=64)
@@ -160,66 +49,31 @@ def main(argv=None) -> dict:
     p.add_argument("--verify-seconds", type=float, default=120.0)
     a = p.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
-    c = model.build()
-    bird = c.bird
+    bird = model.build().bird
     cfg = envelope.EnvelopeConfig(
         speeds=(0.0,) * a.members, seconds=a.seconds, measure_wingbeats=a.window
     )
-    rng = np.random.default_rng(a.seed)
-    d = len(FAMILIES[a.family])
-    history, spread = [], a.spread
 
-    def save(**more):
+    def save(history, best, **more):
         doc = {"family": a.family, "args": vars(a), "history": history, "best": best, **more}
         writers.write_json(f"{a.out}/search.json", doc)
 
-    for r in range(a.rounds):
-        t0 = time.time()
-        if r == 0:
-            u = rng.uniform(size=(a.members, d))
-        else:
-            done = sorted(history, key=lambda h: h["cost"])[: a.elite]
-            centres = np.array([h["u"] for h in done])
-            pick = rng.integers(0, len(centres), size=a.members)
-            u = np.clip(centres[pick] + spread * rng.normal(size=(a.members, d)), 0.0, 1.0)
-            u[: len(centres)] = centres[: a.members]  # the elite flown again: same result
-            spread *= 0.6
-        params = [decode(a.family, ui, a.trim_max) for ui in u]
-        gains, sw = population(bird, a.family, params)
-        flown = envelope.fly_population(bird, cfg, gains, sw, gait=1.0, per_member=True)
-        rows = score(bird, flown, cfg)
-        for ui, pp, row in zip(u, params, rows):
-            history.append({"round": r, "u": ui.tolist(), "params": pp, **row, "cost": cost(row)})
-        best = min(history, key=lambda h: h["cost"])
-        held = sum(row["holds"] for row in rows)
-        print(
-            f"round {r}: {held}/{a.members} hold level flight; best so far "
-            f"{best['cost']:.3f} ({time.time() - t0:.0f} s)",
-            flush=True,
-        )
-        save()
+    history, best = slow.search(
+        bird,
+        a.family,
+        cfg,
+        rounds=a.rounds,
+        seed=a.seed,
+        elite=a.elite,
+        spread=a.spread,
+        trim_max=a.trim_max,
+        on_round=save,
+        log=log,
+    )
     verified = []
     if a.verify:
-        # The best distinct members, each flown alone (a population of one: another program,
-        # which rounds differently) for longer: a member that holds here holds its speed.
-        one = envelope.EnvelopeConfig(
-            speeds=(0.0,), seconds=a.verify_seconds, measure_wingbeats=a.window
-        )
-        seen, top = set(), []
-        for h in sorted(history, key=lambda h: h["cost"]):
-            key = tuple(round(x, 9) for x in h["u"])
-            if h["holds"] and key not in seen:
-                seen.add(key)
-                top.append(h)
-            if len(top) == a.verify:
-                break
-        for h in top:
-            gains, sw = population(bird, a.family, [h["params"]])
-            flown = envelope.fly_population(bird, one, gains, sw, gait=1.0, per_member=True)
-            row = score(bird, flown, one)[0]
-            verified.append({"params": h["params"], "search": h, "alone": row})
-            print(f"alone, {a.verify_seconds:.0f} s: {h['cost']:.3f} -> {row}", flush=True)
-        save(verified=verified)
+        verified = slow.verify(bird, a.family, history, a.verify, a.verify_seconds, a.window, log)
+        save(history, best, verified=verified)
     return {"best": best, "verified": verified}
 
 

@@ -237,9 +237,12 @@ def _controller(gains: G.GuidanceGains, cruise, orbit_in_cruise: bool, in_cruise
 
 
 @functools.lru_cache(maxsize=8)
-def _landings_chunk(
+def landings_chunk(
     n_steps: int, gains: G.GuidanceGains, cruise=None, orbit_in_cruise=False, in_cruise=True
 ):
+    """The jitted flight of ``n_steps`` of a population of landings (vmapped over state,
+    controller state and air; ``KEEP`` recorded) under ``gains`` and the cruise setting
+    (``fly_landing``); cached, so every chunk of one length is one program."""
     ctrl = _controller(gains, cruise, orbit_in_cruise, in_cruise)
 
     def member(bird, state, cstate, air):
@@ -285,7 +288,7 @@ def fly_landings(
     air = None if airs is None else population(airs)
 
     def run(take, state, cstate):
-        fn = _landings_chunk(take, gains, cruise, orbit_in_cruise, in_cruise)
+        fn = landings_chunk(take, gains, cruise, orbit_in_cruise, in_cruise)
         return fn(bird, state, cstate, air)
 
     n_total = int(round(seconds / bird.dt))
