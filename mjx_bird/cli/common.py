@@ -69,6 +69,23 @@ def default_of(owner, name: str):
     return p.default
 
 
+def opt(*flags: str, **kwargs) -> tuple[tuple[str, ...], dict]:
+    """An entry of an options table (``add_options``): ``add_argument``'s flags and keywords."""
+    return flags, kwargs
+
+
+def add_options(parser, table) -> None:
+    """Add a subcommand's options from a declarative table, in order: each entry an ``opt``, or a
+    callable that adds a shared group of options to the parser (``add_out_args`` with its
+    arguments bound, say)."""
+    for entry in table:
+        if callable(entry):
+            entry(parser)
+            continue
+        flags, kwargs = entry
+        parser.add_argument(*flags, **kwargs)
+
+
 def positive(kind=float, upper=None, name="value", lower=None):
     """An argparse type: a finite ``kind`` > 0 (and >= ``lower``, <= ``upper``)."""
 

@@ -19,7 +19,7 @@ import json
 import math
 import os
 
-from mjx_bird.cli.common import number
+from mjx_bird.cli.common import add_options, number, opt
 from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS
 from mjx_bird.ga.config import ALIASES, SearchConfig, canonical_optimizer
 from mjx_bird.ga.evaluate import SCORES
@@ -75,160 +75,169 @@ LITERAL = {
 }
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Add the ``ga`` subcommand's options to ``parser`` (defaults: ``SearchConfig()``)."""
-    a = parser.add_argument
-    d = DEFAULTS
-    a(
+#: The options of ``mjx-bird ga``, in --help order (``common.add_options``); a setting left out is
+#: None, so --resume can tell it from one given (``DEFAULTS``: what it then is).
+OPTIONS = (
+    opt(
         "--wingbeats",
         type=number(int, "--wingbeats"),
         help="wingbeats to search, 360 degrees each (default 1)",
-    )
-    a(
+    ),
+    opt(
         "--population",
         type=number(int, "--population"),
-        help=f"individuals P per generation, >= 2 (default {d['population']})",
-    )
-    a(
+        help=f"individuals P per generation, >= 2 (default {DEFAULTS['population']})",
+    ),
+    opt(
         "--generations",
         type=number(int, "--generations"),
-        help=f"generations G per degree, >= 1 (default {d['generations']}; paper 1000)",
-    )
-    a("--seed", type=number(int, "--seed"), help="random seed, in [0, 2**31) (default 0)")
-    a(
+        help=f"generations G per degree, >= 1 (default {DEFAULTS['generations']}; paper 1000)",
+    ),
+    opt("--seed", type=number(int, "--seed"), help="random seed, in [0, 2**31) (default 0)"),
+    opt(
         "--optimizer",
         help=f"paper_ga (default), {', '.join(ALIASES)}, or any evosax algorithm by name "
         "(e.g. CMA_ES, SAMR_GA, xNES; see evosax.algorithms.algorithms)",
-    )
-    a("--out", help="output folder (default runs/ga, or the --resume folder)")
-    a("--resume", metavar="DIR", help="continue the run whose checkpoint is in DIR")
-    a("--overwrite", action="store_true", help="replace another GA run's files in --out")
-    a(
+    ),
+    opt("--out", help="output folder (default runs/ga, or the --resume folder)"),
+    opt("--resume", metavar="DIR", help="continue the run whose checkpoint is in DIR"),
+    opt("--overwrite", action="store_true", help="replace another GA run's files in --out"),
+    opt(
         "--elitism",
         type=number(int, "--elitism"),
-        help=f"paper_ga: best individuals kept unchanged (default {d['elitism']}; 0 = paper)",
-    )
-    a(
+        help=f"paper_ga: best individuals kept unchanged (default {DEFAULTS['elitism']}; 0 = paper)",
+    ),
+    opt(
         "--horizon",
         type=number(int, "--horizon"),
         help=f"degrees each individual is flown and scored over, in [1, 360] "
-        f"(default {d['horizon']}; 1 = Algorithm 5.1)",
-    )
-    a("--score", choices=SCORES, help=f"horizon error summed or at its end (default {d['score']})")
-    a(
+        f"(default {DEFAULTS['horizon']}; 1 = Algorithm 5.1)",
+    ),
+    opt(
+        "--score",
+        choices=SCORES,
+        help=f"horizon error summed or at its end (default {DEFAULTS['score']})",
+    ),
+    opt(
         "--step",
         choices=STEP_ADAPTATIONS,
-        help=f"paper_ga mutation step: the paper's fixed one or self-adaptive (default {d['step']})",
-    )
-    a(
+        help=f"paper_ga mutation step: the paper's fixed one or self-adaptive (default {DEFAULTS['step']})",
+    ),
+    opt(
         "--genes",
         choices=GENE_LAYOUTS,
         help="mirrored: the paper's 18 genes; asymmetric: 30, each wing its own (turns) "
-        f"(default {d['genes']})",
-    )
-    a(
+        f"(default {DEFAULTS['genes']})",
+    ),
+    opt(
         "--reevaluate",
         action=argparse.BooleanOptionalAction,
         default=None,
         help="re-score the carried population at the start of every degree (default on)",
-    )
-    a(
+    ),
+    opt(
         "--wingbeat-horizon",
         action=argparse.BooleanOptionalAction,
         default=None,
         help="score the horizon only to the end of the current wingbeat, at least "
         f"{_TRACE.min_horizon_degrees} degrees (default off)",
-    )
-    a(
+    ),
+    opt(
         "--wingbeat-generations",
         type=number(int, "--wingbeat-generations"),
         help="generations at the first degree of the run and of every wingbeat, where the "
-        f"mutation steps restart (default {d['wingbeat_generations']}; 0: --generations)",
-    )
-    a(
+        f"mutation steps restart (default {DEFAULTS['wingbeat_generations']}; 0: --generations)",
+    ),
+    opt(
         "--tolerance",
         type=number(float, "--tolerance"),
         help="m: stop a degree's generations once the best RMS error over the horizon is below "
-        f"it, in [0, 10) (default {d['tolerance']}; 0: always G)",
-    )
-    a(
+        f"it, in [0, 10) (default {DEFAULTS['tolerance']}; 0: always G)",
+    ),
+    opt(
         "--min-generations",
         type=number(int, "--min-generations"),
         help="with --tolerance: generations every degree runs before the tolerance may stop it, "
-        f"in [0, --generations] (default {d['min_generations']})",
-    )
-    a(
+        f"in [0, --generations] (default {DEFAULTS['min_generations']})",
+    ),
+    opt(
         "--literal",
         action="store_const",
         const=True,
         help="Algorithm 5.1 as printed: --genes mirrored --horizon 1 --score end --step fixed "
         "--no-wingbeat-horizon --wingbeat-generations 0 --tolerance 0 "
         "--elitism 0 --no-reevaluate (its fitness cannot tell genes apart: see the README)",
-    )
-    a(
+    ),
+    opt(
         "--crossover-rate",
         type=number(float, "--crossover-rate"),
         help="in [0, 1] (paper_ga default 0.8)",
-    )
-    a(
+    ),
+    opt(
         "--mutation-rate",
         type=number(float, "--mutation-rate"),
         help="paper_ga: per-gene rate in [0, 1] (default 1/18)",
-    )
-    a(
+    ),
+    opt(
         "--mutation-scale",
         type=number(float, "--mutation-scale"),
         help="paper_ga: (first) step std / gene range, in [0, 1] (default 0.1)",
-    )
-    a(
+    ),
+    opt(
         "--selection-pressure",
         type=number(float, "--selection-pressure"),
         help="paper_ga: linear ranking s in [1, 2] (default 1.5)",
-    )
-    a(
+    ),
+    opt(
         "--reference",
         metavar="RECORD",
         help="record.npz of a cosine flight (mjx-bird fly/track): start state and desired positions",
-    )
-    a(
+    ),
+    opt(
         "--start-time",
         type=number(float, "--start-time"),
         help="s: with --reference, start at the first degree boundary at or after it (default: "
         "the record's start)",
-    )
-    a(
+    ),
+    opt(
         "--align",
         choices=ALIGNMENTS,
         help="with --reference: start at the first degree boundary (default) or the first "
         "wingbeat start at or after --start-time",
-    )
-    a(
+    ),
+    opt(
         "--start-speed",
         type=number(float, "--start-speed"),
         help="start state forward speed, m/s (default 7)",
-    )
-    a("--start", metavar="NPZ", help="start state: npz with qpos, qvel (and theta, rad)")
-    a(
+    ),
+    opt("--start", metavar="NPZ", help="start state: npz with qpos, qvel (and theta, rad)"),
+    opt(
         "--delta",
         type=number(float, "--delta"),
         help="cosine reference Delta of both wings, in (0, 1] (default 0.3)",
-    )
-    a(
+    ),
+    opt(
         "--delta-tail",
         type=number(float, "--delta-tail"),
         help="cosine reference Delta of the tail, in [0, 1] (default 0)",
-    )
-    a(
+    ),
+    opt(
         "--waypoints",
         metavar="FILE",
         help="desired positions (n, 3) m, .csv or .npy, one per degree",
-    )
-    a("--no-progress", action="store_true", help="no progress bar")
-    a(
+    ),
+    opt("--no-progress", action="store_true", help="no progress bar"),
+    opt(
         "--force",
         action="store_true",
         help="run a search estimated to take more than a day (MAX_WALL_S)",
-    )
+    ),
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the ``ga`` subcommand's options to ``parser`` (``OPTIONS``; defaults: ``SearchConfig()``)."""
+    add_options(parser, OPTIONS)
     return parser
 
 

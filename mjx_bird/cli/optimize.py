@@ -15,7 +15,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mjx_bird.cli.common import add_out_args, default_of, finite, positive, seed_arg
+from mjx_bird.cli.common import (
+    add_options,
+    add_out_args,
+    default_of,
+    finite,
+    opt,
+    positive,
+    seed_arg,
+)
 from mjx_bird.grad.baselines import CMAConfig
 from mjx_bird.grad.guidance_tuning import TuneConfig
 from mjx_bird.grad.loss import REMAT_MODES, Problem
@@ -30,152 +38,153 @@ SUMMARY_NOTES = {
 }
 
 
-def add_arguments(parser):
-    """Options of ``mjx-bird optimize``; defaults from Problem, OptimizeConfig, CMAConfig and
-    TuneConfig."""
-    a = parser.add_argument
-
-    def d(cls, name):
-        return default_of(cls, name)
-
-    a(
+#: The options of ``mjx-bird optimize``, in --help order (``common.add_options``); defaults from
+#: Problem, OptimizeConfig, CMAConfig and TuneConfig.
+OPTIONS = (
+    opt(
         "--wingbeats",
         type=positive(int, 20, "--wingbeats"),
-        default=d(Problem, "wingbeats"),
+        default=default_of(Problem, "wingbeats"),
         help="horizon in wingbeats, 360 degrees each (default %(default)s)",
-    )
-    a(
+    ),
+    opt(
         "--steps",
         type=positive(int, 100_000, "--steps"),
-        default=d(OptimizeConfig, "steps"),
+        default=default_of(OptimizeConfig, "steps"),
         help="gradient steps (default %(default)s)",
-    )
-    a(
+    ),
+    opt(
         "--optimizer",
-        default=d(OptimizeConfig, "optimizer"),
+        default=default_of(OptimizeConfig, "optimizer"),
         help=f"one of {', '.join(OPTIMIZERS)} (default %(default)s)",
-    )
-    a(
+    ),
+    opt(
         "--lr",
         type=positive(float, 1e3, "--lr"),
-        default=d(OptimizeConfig, "learning_rate"),
+        default=default_of(OptimizeConfig, "learning_rate"),
         help="learning rate in z units (default %(default)s; lbfgs: 1)",
-    )
-    a(
+    ),
+    opt(
         "--clip-norm",
         type=positive(float, 1e6, "--clip-norm"),
-        default=d(OptimizeConfig, "clip_norm"),
+        default=default_of(OptimizeConfig, "clip_norm"),
         help="clip_by_global_norm of the gradient of the normalised loss (default %(default)g)",
-    )
-    a(
+    ),
+    opt(
         "--remat",
         "--checkpoint",
         dest="remat",
-        default=d(OptimizeConfig, "remat"),
+        default=default_of(OptimizeConfig, "remat"),
         help=f"rematerialisation of the backward pass: one of {', '.join(REMAT_MODES)} "
         "(default %(default)s)",
-    )
-    a(
+    ),
+    opt(
         "--segment-degrees",
         type=positive(int, 7200, "--segment-degrees"),
-        default=d(OptimizeConfig, "segment_degrees"),
+        default=default_of(OptimizeConfig, "segment_degrees"),
         help="segment length of --remat nested",
-    )
-    a(
+    ),
+    opt(
         "--init-std",
         type=finite("--init-std", 0.0, 10.0),
-        default=d(OptimizeConfig, "init_std"),
+        default=default_of(OptimizeConfig, "init_std"),
         help="z0 ~ N(0, std) (default %(default)g: genes at the centre of their ranges)",
-    )
-    a(
+    ),
+    opt(
         "--seed",
         type=seed_arg,
-        default=d(OptimizeConfig, "seed"),
+        default=default_of(OptimizeConfig, "seed"),
         help="seed of z0 and of the GA / CMA-ES baselines",
-    )
-    add_out_args(parser, os.path.join("runs", "optimize"))
-    a(
+    ),
+    lambda p: add_out_args(p, os.path.join("runs", "optimize")),
+    opt(
         "--start-speed",
         type=finite("--start-speed", 0.0, 30.0),
-        default=d(Problem, "start_speed"),
+        default=default_of(Problem, "start_speed"),
         help="start state forward speed, m/s (default %(default)g)",
-    )
-    a(
+    ),
+    opt(
         "--delta",
         type=finite("--delta", 0.0, 1.0),
-        default=d(Problem, "delta"),
+        default=default_of(Problem, "delta"),
         help="cosine reference Delta (default %(default)s)",
-    )
-    a(
+    ),
+    opt(
         "--compare",
         action="store_true",
         help="also run the baselines: whole-wingbeat CMA-ES and the per-degree GA / CMA-ES",
-    )
-    a(
+    ),
+    opt(
         "--cma-population",
         type=positive(int, 4096, "--cma-population", lower=2),
-        default=d(CMAConfig, "population_size"),
+        default=default_of(CMAConfig, "population_size"),
         help="whole-wingbeat CMA-ES P (default %(default)s)",
-    )
-    a(
+    ),
+    opt(
         "--cma-generations",
         type=positive(int, 10_000, "--cma-generations"),
-        default=d(CMAConfig, "generations"),
+        default=default_of(CMAConfig, "generations"),
         help="whole-wingbeat CMA-ES G (default %(default)s)",
-    )
-    a(
+    ),
+    opt(
         "--ga-settings",
         default="16x5",
         help="per-degree searches, comma-separated PxG (population x generations; default "
         "%(default)s)",
-    )
-    a(
+    ),
+    opt(
         "--per-degree",
         default="paper_ga,cma_es",
         help="per-degree optimisers of mjx_bird.ga, comma-separated ('' for none)",
-    )
-    a(
+    ),
+    opt(
         "--memory",
         action="store_true",
         help="measure backward-pass memory with and without rematerialisation (subprocesses)",
-    )
-    a("--memory-wingbeats", default="1,2", help="horizons of --memory (default %(default)s)")
-    a(
+    ),
+    opt("--memory-wingbeats", default="1,2", help="horizons of --memory (default %(default)s)"),
+    opt(
         "--tune-guidance",
         action="store_true",
         help="tune guidance gains by gradients, then track the paper's paths before/after (slow)",
-    )
-    a(
+    ),
+    opt(
         "--tune-gains",
-        default=",".join(d(TuneConfig, "gains")),
+        default=",".join(default_of(TuneConfig, "gains")),
         help="gains to tune, comma-separated",
-    )
-    a(
+    ),
+    opt(
         "--tune-steps",
         type=positive(int, 10_000, "--tune-steps"),
-        default=d(TuneConfig, "steps"),
+        default=default_of(TuneConfig, "steps"),
         help="Adam steps of --tune-guidance (default %(default)s)",
-    )
-    a(
+    ),
+    opt(
         "--tune-seconds",
         type=positive(float, 600.0, "--tune-seconds"),
-        default=d(TuneConfig, "seconds"),
+        default=default_of(TuneConfig, "seconds"),
         help="tuning flight, s (default %(default)g)",
-    )
-    a(
+    ),
+    opt(
         "--tune-window",
         type=finite("--tune-window", 0.0, 600.0),
-        default=d(TuneConfig, "window_s") or 0.0,
+        default=default_of(TuneConfig, "window_s") or 0.0,
         help="truncated back-propagation window, s (default %(default)g = the whole flight)",
-    )
-    a(
+    ),
+    opt(
         "--tune-lr",
         type=positive(float, 10.0, "--tune-lr"),
-        default=d(TuneConfig, "learning_rate"),
+        default=default_of(TuneConfig, "learning_rate"),
         help="Adam rate on log-gains (default %(default)s)",
-    )
-    a("--no-tracking", action="store_true", help="--tune-guidance without the tracking flights")
-    a("--skip-optimize", action="store_true", help="skip the wingbeat optimisation")
+    ),
+    opt("--no-tracking", action="store_true", help="--tune-guidance without the tracking flights"),
+    opt("--skip-optimize", action="store_true", help="skip the wingbeat optimisation"),
+)
+
+
+def add_arguments(parser):
+    """Options of ``mjx-bird optimize`` (``OPTIONS``)."""
+    add_options(parser, OPTIONS)
     return parser
 
 
@@ -205,7 +214,7 @@ def settings(args) -> dict:
 
     problem = Problem(wingbeats=args.wingbeats, start_speed=args.start_speed, delta=args.delta)
     problem.validate()
-    opt = OptimizeConfig(
+    opt_config = OptimizeConfig(
         steps=args.steps,
         optimizer=args.optimizer,
         learning_rate=args.lr,
@@ -215,8 +224,8 @@ def settings(args) -> dict:
         init_std=args.init_std,
         seed=args.seed,
     )
-    opt.validate()
-    if opt.remat == "nested" and problem.n_degrees % args.segment_degrees:
+    opt_config.validate()
+    if opt_config.remat == "nested" and problem.n_degrees % args.segment_degrees:
         raise ValueError(f"--segment-degrees must divide {problem.n_degrees}")
     cma = CMAConfig(args.cma_population, args.cma_generations, seed=args.seed)
     if cma.population_size < 2 or cma.generations < 1:
@@ -235,7 +244,7 @@ def settings(args) -> dict:
     tune.validate()
     return {
         "problem": problem,
-        "opt": opt,
+        "opt": opt_config,
         "cma": cma,
         "per_degree": per_degree,
         "ga_settings": _ga_settings(args.ga_settings),
