@@ -22,7 +22,7 @@ import pytest
 from mjx_bird import cli
 from mjx_bird.cosine.generator import CosineParams, amplitudes
 from mjx_bird.ga import algorithm as A
-from mjx_bird.ga import checkpoint, search
+from mjx_bird.ga import checkpoint, optimizers, search
 from mjx_bird.ga import config as config_mod
 from mjx_bird.ga import evaluate as E
 from mjx_bird.ga import reference as R
@@ -363,13 +363,13 @@ def test_other_optimizers_by_name_stay_in_limits(name, bird, bounds):
 @partial(jax.jit, static_argnames=("config",))
 def _stand_in_generations(bird, params, key, *, config):
     # init + 3 x (ask, decode, tell) in one compilation per optimiser.
-    algo = search.make_optimizer(config)
+    algo = optimizers.make_optimizer(config)
     state = search.init_search(params, key, config=config)
     out = []
     for g in range(3):
         k_ask, k_tell = jax.random.split(jax.random.fold_in(key, g))
         sol, state = algo.ask(k_ask, state, params)
-        out.append(search.decode(config, bird, sol))
+        out.append(optimizers.decode(config, bird, sol))
         state, _ = algo.tell(k_tell, sol, jnp.sum(jnp.square(sol - 0.3), axis=1), state, params)
     return jnp.stack(out), state.best_fitness
 
@@ -633,7 +633,7 @@ def test_every_evosax_algorithm_is_selectable():
     for name in (*algorithms, "simple_ga", "cma_es", "de", "cma_es".upper()):
         config = search.SearchConfig(population_size=P, generations=G, optimizer=name)
         config.validate()
-        assert search.make_optimizer(config).population_size in (P, P // 2)
+        assert optimizers.make_optimizer(config).population_size in (P, P // 2)
     with pytest.raises(ValueError, match="evosax algorithm"):
         config_mod.canonical_optimizer("adam")
 

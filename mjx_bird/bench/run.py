@@ -141,24 +141,27 @@ def cosine_realtime(bird, seconds: float, reps: int) -> float:
 
 
 def ga_generation_compile_s(bird, population: int) -> float:
-    """Compile time (s) of one jitted generation of Algorithm 5.1 (lines 8-15, ``ga.search``;
+    """Compile time (s) of one jitted generation of Algorithm 5.1 (lines 8-15, ``ga.degree``;
     the literal one-degree fitness)."""
-    from mjx_bird.ga import search as S
+    from mjx_bird.ga import degree as D
+    from mjx_bird.ga.config import SearchConfig
+    from mjx_bird.ga.optimizers import optimizer_params
+    from mjx_bird.ga.search import horizon_window
 
-    config = S.SearchConfig.literal(population, 1, elitism=1)
-    params = S.optimizer_params(config, bird)
+    config = SearchConfig.literal(population, 1, elitism=1)
+    params = optimizer_params(config, bird)
     key = jax.random.PRNGKey(0)
-    opt_state = S.init_search(params, key, config=config)
+    opt_state = D.init_search(params, key, config=config)
     state = sim.init(bird, qvel=jnp.zeros(bird.mx.nv).at[0].set(7.0))
-    desired, weights = S.horizon_window(np.zeros((1, 3)), 0, config)
-    best = S.empty_best(config, state)
+    desired, weights = horizon_window(np.zeros((1, 3)), 0, config)
+    best = D.empty_best(config, state)
     t0 = time.perf_counter()
-    S.generation.lower(
+    D.generation.lower(
         bird,
         params,
         opt_state,
         best,
-        S.Counters.zero(),
+        D.Counters.zero(),
         state,
         desired,
         weights,

@@ -9,7 +9,9 @@
 - ``config``: the search's static settings (``SearchConfig``; ``literal`` is Algorithm 5.1) and
   the optimisers' names (``paper_ga`` and every evosax algorithm);
 - ``optimizers``: the optimisers by name, their parameters, the unit box -> genes mapping;
-- ``search``: the per-degree search with its counters and exact resume;
+- ``degree``: one degree, jitted: the initialisation, a generation, the degree's generations and
+  its committed rollout, the best so far and the counters;
+- ``search``: the per-degree search over the degrees, its checkpoints and exact resume;
 - ``result``: what a search produced (``SearchResult``) and the committed flight's records;
 - ``checkpoint``: the search's atomic checkpoints and their fingerprint.
 
@@ -39,6 +41,14 @@ from mjx_bird.ga.algorithm import (
 )
 from mjx_bird.ga.checkpoint import load_checkpoint, save_checkpoint
 from mjx_bird.ga.config import OPTIMIZERS, SearchConfig, canonical_optimizer
+from mjx_bird.ga.degree import (
+    Best,
+    Counters,
+    DegreeResult,
+    generation,
+    init_search,
+    search_degree,
+)
 from mjx_bird.ga.evaluate import (
     SCORES,
     Evaluation,
@@ -54,15 +64,7 @@ from mjx_bird.ga.evaluate import (
 from mjx_bird.ga.optimizers import decode, make_optimizer, optimizer_params
 from mjx_bird.ga.reference import RecordReference, from_record
 from mjx_bird.ga.result import RECORD_FIELDS, SearchResult
-from mjx_bird.ga.search import (
-    Best,
-    Counters,
-    DegreeResult,
-    generation,
-    init_search,
-    run_search,
-    search_degree,
-)
+from mjx_bird.ga.search import run_search
 
 __all__ = [
     "GENE_LAYOUTS",

@@ -8,7 +8,7 @@ degree is then flown for one degree by a single recorded rollout (``evaluate.com
 takes the state that rollout produced, and the next degree starts from it. The search sees only
 the start state and the desired positions.
 
-Structure (STYLE.md): a degree is one jitted call (``search_degree``), its G generations a
+Structure (STYLE.md): a degree is one jitted call (``degree.search_degree``), its G generations a
 ``lax.scan`` of ``generation`` (itself one jitted call when used alone), the population one vmap
 over MJX states. Fixed sizes sit in the static ``SearchConfig``; what the optimiser tunes (rates,
 bounds) in its traced ``Params``. ``SearchConfig()`` is the search that traces a flight;
@@ -46,237 +46,28 @@ flight's records and the counters, written to a temporary file and moved into pl
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Callable
-from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
 from mjx_bird.ga import checkpoint as ckpt
 from mjx_bird.ga.config import SearchConfig
-from mjx_bird.ga.evaluate import (
-    Evaluation,
-    commit,
-    cosine_reference,
-    evaluate_population,
-    horizon_weights,
+from mjx_bird.ga.degree import (
+    DegreeResult,
+    init_search,
+    program_config,
+    search_degree,
+    stop_rule,
 )
-from mjx_bird.ga.optimizers import (
-    initial_solutions,
-    decode,
-    make_optimizer,
-    optimizer_params,
-    population_based,
-)
+from mjx_bird.ga.evaluate import cosine_reference, horizon_weights
+from mjx_bird.ga.optimizers import optimizer_params, population_based
 from mjx_bird.ga.result import SearchResult, empty_result, resume_into
 from mjx_bird.physics import sim
 from mjx_bird.runtime import parallel
 from mjx_bird.runtime.executables import compiled
-
-# ---------------------------------------------------------------------------------------------
-# Jitted pieces: initialisation, one generation, one degree
-# ---------------------------------------------------------------------------------------------
-
-
-@struct.dataclass
-class Best:
-    """Best individual seen in the current degree: fitness (m^2) and genes (rad). Its mass
-    centre comes from the committed rollout, so the search carries no positions."""
-
-    fitness: jax.Array
-    genes: jax.Array
-
-
-def empty_best(config: SearchConfig, sim_state: sim.State) -> Best:
-    """No candidate yet (fitness +inf, in the state's float type: x64 or not)."""
-    return Best(
-        fitness=jnp.asarray(jnp.inf, sim_state.data.qpos.dtype),
-        genes=jnp.full((config.n_genes,), jnp.nan, jnp.result_type(float)),
-    )
-
-
-def _update_best(best: Best, ev: Evaluation, genes: jax.Array) -> Best:
-    i = jnp.argmin(ev.fitness)
-    cand = Best(ev.fitness[i], genes[i])
-    better = cand.fitness < best.fitness
-    return jax.tree.map(lambda a, b: jnp.where(better, a, b).astype(b.dtype), cand, best)
-
-
-@struct.dataclass
-class Counters:
-    """Counts kept in the jitted code where they happen (int32 per degree call).
-
-    generation: evaluations in generations (the paper's P x G per degree); population: of the
-    initial population (degree 0) or the re-evaluated carried one (``reevaluate``); failed:
-    evaluations that diverged (fitness +inf), of either kind; degrees: degrees simulated by all
-    of them (H each); generations: generations run (fewer than G after an early stop).
-    """
-
-    generation: jax.Array
-    population: jax.Array
-    failed: jax.Array
-    degrees: jax.Array
-    generations: jax.Array
-
-    @staticmethod
-    def zero() -> "Counters":
-        z = jnp.zeros((), jnp.int32)
-        return Counters(z, z, z, z, z)
-
-    def add(self, ev: Evaluation, of_population: jax.Array) -> "Counters":
-        n = jnp.sum(ev.count)
-        return Counters(
-            self.generation + jnp.where(of_population, 0, n),
-            self.population + jnp.where(of_population, n, 0),
-            self.failed + jnp.sum(jnp.where(jnp.isinf(ev.fitness), ev.count, 0)),
-            self.degrees + jnp.sum(ev.degrees),
-            self.generations + jnp.where(of_population, 0, 1),
-        )
-
-
-@partial(jax.jit, static_argnames=("config",))
-def init_search(params, key, *, config: SearchConfig):
-    """Algorithm 5.1 line 1: the optimiser state with a random population (uniform in the joint
-    limits; fitness +inf until the first degree evaluates it, lines 2-5). Distribution-based
-    optimisers: their mean at the centre of the limits."""
-    algo = make_optimizer(config)
-    if not population_based(config):
-        return algo.init(key, jnp.full((config.n_genes,), 0.5), params)
-    k_pop, k_init = jax.random.split(key)
-    solutions = initial_solutions(config, algo, k_pop, params)
-    return algo.init(k_init, solutions, jnp.full((config.population_size,), jnp.inf), params)
-
-
-def _evaluate(bird, config, solutions, sim_state, desired, weights):
-    genes = decode(config, bird, solutions)
-    if config.split():  # the population split across the CPU devices (parallel.py)
-        genes = parallel.constrain(genes)
-    return genes, evaluate_population(bird, sim_state, genes, desired, weights)
-
-
-def _step(bird, config, params, carry, sim_state, desired, weights, key, of_population):
-    """Ask a new population (or, if ``of_population``, take the carried one), evaluate it on the
-    degree, tell the optimiser (or store the carried population's fitness), update the best."""
-    opt_state, best, counts = carry
-    algo = make_optimizer(config)
-    k_ask, k_tell = jax.random.split(key)
-    asked, asked_state = algo.ask(k_ask, opt_state, params)
-    pop_based = population_based(config)
-    solutions = jnp.where(of_population, opt_state.population, asked) if pop_based else asked
-    genes, ev = _evaluate(bird, config, solutions, sim_state, desired, weights)
-    told, _ = algo.tell(k_tell, solutions, ev.fitness, asked_state, params)
-    if pop_based:
-        stored = opt_state.replace(fitness=jnp.where(jnp.isnan(ev.fitness), jnp.inf, ev.fitness))
-        opt_state = jax.tree.map(lambda a, b: jnp.where(of_population, a, b), stored, told)
-    else:
-        opt_state = told
-    return opt_state, _update_best(best, ev, genes), counts.add(ev, of_population)
-
-
-def _generation(bird, params, opt_state, best, counts, sim_state, desired, weights, key, *, config):
-    carry = (opt_state, best, counts)
-    return _step(bird, config, params, carry, sim_state, desired, weights, key, False)
-
-
-#: Algorithm 5.1 lines 8-15, one generation: ask (rank, crossover, mutation), evaluate, tell.
-#: ``generation(bird, params, opt_state, best, counters, sim_state, desired, weights, key,
-#: config=...)`` -> (opt_state, best, counters).
-generation = jax.jit(_generation, static_argnames=("config",))
-
-
-@struct.dataclass
-class DegreeResult:
-    """What one degree produced: best fitness (m^2) and genes (rad), the committed vehicle's mass
-    centre (m) after the degree, the degree's counters and the records of the committed degree
-    (``sim.rollout``'s, ``steps_per_degree`` steps)."""
-
-    fitness: jax.Array
-    genes: jax.Array
-    com: jax.Array
-    counts: Counters
-    records: dict
-
-
-@partial(jax.jit, static_argnames=("config",))
-def search_degree(
-    bird,
-    params,
-    opt_state,
-    sim_state,
-    desired,
-    weights,
-    key,
-    evaluate_first,
-    generations,
-    new_wingbeat,
-    good_enough=None,
-    min_generations=None,
-    *,
-    config,
-):
-    """One wingbeat degree (Algorithm 5.1 lines 7-16): up to ``generations`` generations.
-
-    ``desired`` (H, 3) m: the desired mass centre after each degree of the horizon, ``weights``
-    (H,) their weights in the fitness (``evaluate.horizon_weights``), ``key`` the degree's key.
-    ``evaluate_first`` (traced bool; population-based optimisers): first evaluate the carried
-    population on this degree (lines 2-5 on degree 0; every degree with ``reevaluate``).
-    ``generations`` (traced int): G, or ``config.wingbeat_generations`` at the first degree of
-    a wingbeat; ``new_wingbeat`` (traced bool): that degree, where the self-adaptive steps of
-    ``paper_ga`` are set back to ``mutation_scale`` so the population can move to the new
-    stroke. The generations run in a ``lax.while_loop`` (a ``lax.cond`` inside a ``lax.scan``
-    made XLA copy the carry every generation and halved the literal GA's rate) that also stops,
-    after ``min_generations``, once the best fitness is below ``good_enough`` (both traced;
-    by default ``stop_rule(config)``). The best individual is then
-    flown one degree by a recorded single-vehicle rollout, and that flight is committed.
-    Returns (opt_state, committed vehicle state, DegreeResult).
-    """
-    if config.algorithm == "paper_ga" and config.step == "self_adaptive":
-        step = jnp.where(new_wingbeat, params.mutation_scale, opt_state.step)
-        opt_state = opt_state.replace(step=step.astype(opt_state.step.dtype))
-    carry = (opt_state, empty_best(config, sim_state), Counters.zero())
-
-    rule = stop_rule(config)
-    good_enough = jnp.asarray(rule[0] if good_enough is None else good_enough, jnp.float32)
-    min_generations = jnp.asarray(rule[1] if min_generations is None else min_generations)
-    # Generation 0 evaluates the carried population (population-based optimisers, if asked
-    # for); it is the loop's first pass rather than a ``lax.cond`` of its own, so the degree
-    # holds one copy of the batched population step, not two (half its compile time).
-    first = jnp.int32(0) if population_based(config) else jnp.int32(1)
-    g0 = jnp.where(evaluate_first, first, jnp.int32(1))
-
-    def more(loop):
-        g, (_, best, _) = loop
-        return (g <= generations) & ((g <= min_generations) | ~(best.fitness < good_enough))
-
-    def body(loop):
-        g, c = loop
-        k = jax.random.fold_in(key, g)
-        c = _step(bird, config, params, c, sim_state, desired, weights, k, g == 0)
-        return g + 1, c
-
-    _, (opt_state, best, counts) = jax.lax.while_loop(more, body, (g0, carry))
-    state, records = commit(bird, sim_state, best.genes)
-    com = sim.mass_centre_of(bird, state.data)
-    return opt_state, state, DegreeResult(best.fitness, best.genes, com, counts, records)
-
-
-def stop_rule(config: SearchConfig) -> tuple[float, int]:
-    """(fitness below which a degree may stop, generations it runs first) of ``config``: the
-    fitness is the mean over x, y, z of the squared error, so RMS 3D error < tolerance <=>
-    fitness < tolerance^2 / 3; no tolerance: -1, never."""
-    tol = config.tolerance**2 / 3.0 if config.tolerance > 0 else -1.0
-    return tol, int(config.min_generations)
-
-
-def program_config(config: SearchConfig) -> SearchConfig:
-    """``config`` with the fields that ``search_degree`` takes at run time cleared: searches
-    that differ only in their tolerance share one compiled degree."""
-    return dataclasses.replace(config, tolerance=0.0, min_generations=0)
-
 
 #: The cosine reference flight (``evaluate.cosine_reference``), jitted once for ``compiled``.
 reference = jax.jit(cosine_reference, static_argnames=("n_degrees",))
@@ -360,14 +151,7 @@ def run_search(
     config.validate()
     if params is None:
         params = optimizer_params(config, bird)
-    desired = np.asarray(desired, np.float32)
-    if desired.ndim != 2 or desired.shape[1] != 3 or len(desired) < 1:
-        raise ValueError(f"desired positions must be an (n >= 1, 3) array, got {desired.shape}")
-    if not np.all(np.isfinite(desired)):
-        raise ValueError("desired positions must be finite")
-    n = len(desired) if n_degrees is None else int(n_degrees)
-    if not 1 <= n <= len(desired):
-        raise ValueError(f"n_degrees must be in [1, {len(desired)}] (rows of desired), got {n}")
+    desired, n = _checked_desired(desired, n_degrees)
     fp = ckpt.fingerprint(config, params, seed, start, desired)
     # Several CPU devices and a population that splits evenly: every input lives on all of them
     # and each generation's evaluation is split across them (``_evaluate``).
@@ -378,6 +162,57 @@ def run_search(
     spd = bird.physics.steps_per_degree
     phase = wingbeat_phase(start)
     res = empty_result(config, seed, desired, n, spd, start)
+    opt_state, sim_state, done = _start(
+        res, config, params, start, k_init, k_run, checkpoint, resume, fp
+    )
+
+    stop = n if max_degrees is None else min(n, done + int(max_degrees))
+    if done < stop:
+        opt_state, sim_state = put((opt_state, sim_state))
+        degree_c, tol, min_gen = _compile_degree(
+            res, config, put, bird, params, opt_state, sim_state, desired, done, phase, k_run
+        )
+
+    for d in range(done, stop):
+        t0 = time.perf_counter()
+        inputs = _degree_inputs(config, desired, d, phase, k_run)
+        opt_state, sim_state, out = degree_c(
+            bird, params, *put((opt_state, sim_state, *inputs)), tol, min_gen
+        )
+        out = jax.device_get(out)
+        dt_run = time.perf_counter() - t0
+        res.run_s += dt_run
+        _keep_degree(res, d, out, sim_state, opt_state, spd)
+        if checkpoint:
+            t0 = time.perf_counter()
+            ckpt.save_checkpoint(checkpoint, fp, d + 1, opt_state, sim_state, k_run, res)
+            res.checkpoint_s += time.perf_counter() - t0
+        if callback is not None:
+            evals = int(out.counts.generation + out.counts.population)
+            info = {"fitness": float(out.fitness), "evaluations": evals, "run_s": dt_run}
+            callback(d, {**info, "result": res})
+
+    res.final_state, res.opt_state = sim_state, opt_state
+    return res
+
+
+def _checked_desired(desired, n_degrees: int | None) -> tuple[np.ndarray, int]:
+    """``run_search``'s desired positions as float32 (n >= 1, 3), finite, and the degrees to
+    search (default: one per row); ValueError naming the problem."""
+    desired = np.asarray(desired, np.float32)
+    if desired.ndim != 2 or desired.shape[1] != 3 or len(desired) < 1:
+        raise ValueError(f"desired positions must be an (n >= 1, 3) array, got {desired.shape}")
+    if not np.all(np.isfinite(desired)):
+        raise ValueError("desired positions must be finite")
+    n = len(desired) if n_degrees is None else int(n_degrees)
+    if not 1 <= n <= len(desired):
+        raise ValueError(f"n_degrees must be in [1, {len(desired)}] (rows of desired), got {n}")
+    return desired, n
+
+
+def _start(res, config, params, start, k_init, k_run, checkpoint, resume, fp):
+    """(optimiser state, vehicle state, degrees done) a search starts from: the checkpoint's
+    with ``resume`` (into ``res``), else a fresh initialisation (checkpointed if asked)."""
     if resume:
         if checkpoint is None:
             raise ValueError("resume needs a checkpoint path")
@@ -385,88 +220,71 @@ def run_search(
         done = resume_into(res, data, checkpoint, fp)
         template = jax.eval_shape(lambda: (init_search(params, k_init, config=config), start))
         opt_state, sim_state = ckpt.restore(data, template)
-    else:
+        return opt_state, sim_state, done
+    t0 = time.perf_counter()
+    opt_state = jax.block_until_ready(init_search(params, k_init, config=config))
+    res.compile_s += time.perf_counter() - t0  # almost all of it compilation
+    if checkpoint:
         t0 = time.perf_counter()
-        opt_state = jax.block_until_ready(init_search(params, k_init, config=config))
-        res.compile_s += time.perf_counter() - t0  # almost all of it compilation
-        sim_state, done = start, 0
-        if checkpoint:
-            t0 = time.perf_counter()
-            ckpt.save_checkpoint(checkpoint, fp, 0, opt_state, sim_state, k_run, res)
-            res.checkpoint_s += time.perf_counter() - t0
+        ckpt.save_checkpoint(checkpoint, fp, 0, opt_state, start, k_run, res)
+        res.checkpoint_s += time.perf_counter() - t0
+    return opt_state, start, 0
 
-    stop = n if max_degrees is None else min(n, done + int(max_degrees))
-    if done < stop:
-        opt_state, sim_state = put((opt_state, sim_state))
-        tol, min_gen = stop_rule(config)
-        tol, min_gen = put((jnp.asarray(tol, jnp.float32), jnp.asarray(min_gen, jnp.int32)))
-        degree_c, dt = compiled(
-            search_degree,
-            {"config": program_config(config)},
-            bird,
-            params,
-            opt_state,
-            sim_state,
-            *put(horizon_window(desired, done, config, phase)),
-            put(k_run),
-            put(jnp.asarray(True)),
-            put(jnp.asarray(config.generations, jnp.int32)),
-            put(jnp.asarray(True)),
-            tol,
-            min_gen,
+
+def _compile_degree(res, config, put, bird, params, opt_state, sim_state, desired, done, phase, k):
+    """The compiled degree of ``config`` (its time added to ``res.compile_s``) and the stop
+    rule's traced tolerance and minimum generations, placed by ``put``."""
+    tol, min_gen = stop_rule(config)
+    tol, min_gen = put((jnp.asarray(tol, jnp.float32), jnp.asarray(min_gen, jnp.int32)))
+    degree_c, dt = compiled(
+        search_degree,
+        {"config": program_config(config)},
+        bird,
+        params,
+        opt_state,
+        sim_state,
+        *put(horizon_window(desired, done, config, phase)),
+        put(k),
+        put(jnp.asarray(True)),
+        put(jnp.asarray(config.generations, jnp.int32)),
+        put(jnp.asarray(True)),
+        tol,
+        min_gen,
+    )
+    res.compile_s += dt
+    return degree_c, tol, min_gen
+
+
+def _degree_inputs(config: SearchConfig, desired, d: int, phase: int, k_run) -> tuple:
+    """The traced inputs of degree ``d``'s call after the states: its horizon's desired
+    positions and weights, its key, whether it evaluates the carried population first, its
+    generations (the wingbeat's first degree may have its own) and whether it starts a
+    wingbeat."""
+    k_d = jax.random.fold_in(k_run, d)
+    first = jnp.asarray(population_based(config) and (d == 0 or config.reevaluate))
+    window = horizon_window(desired, d, config, phase)
+    new = bool(config.wingbeat_generations) and (d == 0 or (phase + d) % 360 == 0)
+    gens = jnp.asarray(config.wingbeat_generations if new else config.generations, jnp.int32)
+    return (*window, k_d, first, gens, jnp.asarray(new))
+
+
+def _keep_degree(res, d: int, out: DegreeResult, sim_state, opt_state, spd: int) -> None:
+    """Degree ``d``'s results, counters and records into ``res``; ``sim.SimulationDiverged`` if
+    every evaluation diverged or the committed flight did."""
+    c = out.counts
+    res.fitness[d], res.genes[d], res.com[d] = out.fitness, out.genes, out.com
+    res.times[d] = float(sim_state.data.time)
+    for k, v in res.records.items():
+        v[d * spd : (d + 1) * spd] = out.records[k]
+    res.evaluations[d] = int(c.generation)
+    res.population_evaluations[d] = int(c.population)
+    res.degrees[d] = int(c.degrees)
+    res.generations[d] = int(c.generations)
+    res.failed += int(c.failed)
+    res.degrees_done = d + 1
+    if not np.isfinite(out.fitness):
+        raise sim.SimulationDiverged(
+            f"GA degree {d}: all {int(c.generation + c.population)} evaluations diverged "
+            "(fitness +inf); nothing to commit. " + _why_all_diverged(opt_state)
         )
-        res.compile_s += dt
-
-    pop_based = population_based(config)
-    for d in range(done, stop):
-        t0 = time.perf_counter()
-        k_d = jax.random.fold_in(k_run, d)
-        first = jnp.asarray(pop_based and (d == 0 or config.reevaluate))
-        window = horizon_window(desired, d, config, phase)
-        new = bool(config.wingbeat_generations) and (d == 0 or (phase + d) % 360 == 0)
-        gens = jnp.asarray(config.wingbeat_generations if new else config.generations, jnp.int32)
-        opt_state, sim_state, out = degree_c(
-            bird,
-            params,
-            *put((opt_state, sim_state, *window, k_d, first, gens, jnp.asarray(new))),
-            tol,
-            min_gen,
-        )
-        out = jax.device_get(out)
-        c = out.counts
-        dt_run = time.perf_counter() - t0
-        res.run_s += dt_run
-        res.fitness[d], res.genes[d], res.com[d] = out.fitness, out.genes, out.com
-        res.times[d] = float(sim_state.data.time)
-        for k, v in res.records.items():
-            v[d * spd : (d + 1) * spd] = out.records[k]
-        res.evaluations[d] = int(c.generation)
-        res.population_evaluations[d] = int(c.population)
-        res.degrees[d] = int(c.degrees)
-        res.generations[d] = int(c.generations)
-        res.failed += int(c.failed)
-        res.degrees_done = d + 1
-        if not np.isfinite(out.fitness):
-            raise sim.SimulationDiverged(
-                f"GA degree {d}: all {int(c.generation + c.population)} evaluations diverged "
-                "(fitness +inf); nothing to commit. " + _why_all_diverged(opt_state)
-            )
-        sim.check(sim_state, f"the committed flight of GA degree {d}")
-        if checkpoint:
-            t0 = time.perf_counter()
-            ckpt.save_checkpoint(checkpoint, fp, d + 1, opt_state, sim_state, k_run, res)
-            res.checkpoint_s += time.perf_counter() - t0
-        if callback is not None:
-            evals = int(c.generation + c.population)
-            callback(
-                d,
-                {
-                    "fitness": float(out.fitness),
-                    "evaluations": evals,
-                    "run_s": dt_run,
-                    "result": res,
-                },
-            )
-
-    res.final_state, res.opt_state = sim_state, opt_state
-    return res
+    sim.check(sim_state, f"the committed flight of GA degree {d}")
