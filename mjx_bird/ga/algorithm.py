@@ -15,7 +15,8 @@ lives in its joint's limits [u_min, u_max] (Table 2), and no operator leaves the
 - generational replacement (line 11), keeping ``elitism`` best individuals unchanged (not in the
   paper; ``elitism=0`` is the paper's literal GA).
 
-evosax conventions: it minimises, ``State``/``Params`` are flax dataclasses, the operators are pure
+evosax conventions: it minimises, ``State``/``Params`` are flax dataclasses (they extend evosax's
+own; the package's other pytrees are ``physics.pytree`` dataclasses), the operators are pure
 module-level functions on one solution, vmapped over the population; the population size and the
 number of elites are static (on the instance), rates and bounds are traced (in ``Params``).
 """

@@ -12,7 +12,6 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
-from flax import struct
 
 from mjx_bird.ga.config import SearchConfig
 from mjx_bird.ga.evaluate import Evaluation, commit, evaluate_population
@@ -22,7 +21,7 @@ from mjx_bird.ga.optimizers import (
     make_optimizer,
     population_based,
 )
-from mjx_bird.physics import sim
+from mjx_bird.physics import pytree, sim
 from mjx_bird.runtime import parallel
 
 # ---------------------------------------------------------------------------------------------
@@ -30,7 +29,7 @@ from mjx_bird.runtime import parallel
 # ---------------------------------------------------------------------------------------------
 
 
-@struct.dataclass
+@pytree.dataclass
 class Best:
     """Best individual seen in the current degree: fitness (m^2) and genes (rad). Its mass
     centre comes from the committed rollout, so the search carries no positions."""
@@ -54,7 +53,7 @@ def _update_best(best: Best, ev: Evaluation, genes: jax.Array) -> Best:
     return jax.tree.map(lambda a, b: jnp.where(better, a, b).astype(b.dtype), cand, best)
 
 
-@struct.dataclass
+@pytree.dataclass
 class Counters:
     """Counts kept in the jitted code where they happen (int32 per degree call).
 
@@ -136,7 +135,7 @@ def _generation(bird, params, opt_state, best, counts, sim_state, desired, weigh
 generation = jax.jit(_generation, static_argnames=("config",))
 
 
-@struct.dataclass
+@pytree.dataclass
 class DegreeResult:
     """What one degree produced: best fitness (m^2) and genes (rad), the committed vehicle's mass
     centre (m) after the degree, the degree's counters and the records of the committed degree

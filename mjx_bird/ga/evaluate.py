@@ -26,11 +26,10 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from flax import struct
 
 from mjx_bird.cosine.generator import CosineParams, cosine_controller, joint_targets
 from mjx_bird.ga.algorithm import genes_to_amplitudes
-from mjx_bird.physics import sim
+from mjx_bird.physics import pytree, sim
 
 #: How a horizon is scored: the mean error over its degrees, or the error at its end.
 SCORES = ("sum", "end")
@@ -73,7 +72,7 @@ def horizon_weights(horizon_degrees: int, score: str, valid: int | jax.Array) ->
     return (i == jnp.minimum(valid, horizon_degrees) - 1).astype(jnp.float32)
 
 
-@struct.dataclass
+@pytree.dataclass
 class Evaluation:
     """Result of evaluating individuals (leading axis = population after ``evaluate_population``).
 
@@ -138,7 +137,7 @@ def commit(bird, state: sim.State, genes: jax.Array):
     return final, recs
 
 
-@struct.dataclass
+@pytree.dataclass
 class Reference:
     """The cosine generator's flight, degree by degree (the desired positions of Sec. 5.3.1).
 
