@@ -48,114 +48,22 @@ functions; the controller state is a pytree.
 
 from __future__ import annotations
 
-import dataclasses
-import math
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from mjx_bird.cosine import gaits
 from mjx_bird.cosine.frequency import constant_frequency, rate_scale, with_frequency
+from mjx_bird.cosine.gains import (  # noqa: F401  (the gains are read as ``guidance.*``)
+    DEG,
+    GUST_PITCH_MAX,
+    GuidanceGains,
+    batched_gains,
+)
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.physics import pytree
 from mjx_bird.physics.airfield import velocity as air_velocity
 from mjx_bird.physics.frames import euler_rpy, wrap_angle
-
-DEG = math.pi / 180.0
-#: rad: the largest pitch reference the sensed vertical air takes off (``GuidanceGains.k_wz``)
-GUST_PITCH_MAX = 0.3
-
-
-@pytree.dataclass
-class GuidanceGains:
-    """Gains of the guidance law (SI: rad, m, s). All traced, so they can be differentiated."""
-
-    delta_trim: float = 0.3894  # wingbeat amplitude scale at cruise
-    delta_min: float = 0.15
-    # The floor of Delta drops by k_dmin per m/s of commanded descent (a descent needs less
-    # power), never below delta_min_descent; level and climbing references keep delta_min.
-    k_dmin: float = 0.25
-    delta_min_descent: float = 0.10
-    delta_max: float = 0.8
-    delta_step: float = 0.1397  # largest change of Delta from one wingbeat to the next
-    k_v: float = 0.1426  # Delta per m/s of speed deficit
-    k_z: float = 0.02522  # Delta per m of altitude deficit
-    k_vz: float = 0.03769  # Delta per m/s of climb rate
-    v_ref: float = 5.915  # m/s, cruise speed
-    v_flap: float = 4.194  # m/s: below it the wings glide (take-off dive)
-    v_flap_width: float = 2.0  # m/s over which flapping fades in
-    theta_trim: float = -0.09238
-    theta_dive: float = -0.7161  # pitch held while gliding to flight speed after release
-    theta_max: float = 15.0 * DEG
-    tau_theta: float = 0.4024  # s, first-order filter on the pitch reference
-    k_zt: float = 0.04377  # rad of pitch reference per m of altitude error
-    k_vzt: float = 0.07997  # rad of pitch reference per m/s of climb-rate error
-    k_zi: float = 0.0  # rad of pitch reference per m s of integrated altitude error
-    zi_max: float = 20.0  # m s, clamp of the altitude integral (anti wind-up)
-    k_bank: float = 0.0  # pitch reference added per unit of (1/cos(phi) - 1): lift lost in a bank
-    k_ff: float = 0.0  # fraction of the path's coordinated-turn bank angle fed forward
-    k_tb: float = 2.683  # tail bend per rad of pitch error
-    k_q: float = 0.09812  # tail bend per rad/s of pitch rate
-    k_sw: float = 0.7461  # sweep offset per rad of pitch error
-    k_psi: float = 0.5164  # bank per rad of heading error
-    phi_max: float = 25.0 * DEG
-    k_phi: float = 0.2013  # differential twist per rad of roll error
-    k_p: float = 0.03032  # differential twist per rad/s of roll rate
-    k_beta: float = 0.1918  # Delta asymmetry per rad of sideslip (nose left of the velocity +)
-    k_yr: float = 0.09885  # Delta asymmetry per rad/s of yaw rate
-    # Yaw with the wings (nearly) gliding: 1 lifts both wings' Delta by what the asymmetry takes
-    # below 0, so the wing that must flap harder flaps and the other glides; 0 (the default)
-    # leaves Delta_r = -Delta_l at a symmetric Delta of 0: both wings flapping in antiphase,
-    # no differential thrust, no yaw.
-    yaw_one_wing: float = 0.0
-    twist_trim: float = 0.005895  # arm twist offset at cruise
-    k_tt: float = 0.0  # tail twist per unit roll command
-    k_r: float = 0.0  # tail twist per rad/s of yaw rate
-    spread_trim: float = 0.2698  # tail spread offset: fan 65 deg open (Eq. 12)
-    tau_wind: float = 0.5  # s, first-order filter on the sensed air velocity (moving air only)
-    # Gain on the extra bank a turn over ground needs in wind (1: the coordinated-turn
-    # difference itself; 2 measured best in a 3 m/s crosswind, docs/results/robustness)
-    k_wff: float = 2.0
-    # Gain on the change of a turn's coordinated bank with the airspeed (0: off): the bank loops
-    # were set at v_bank; at an airspeed V the same turn needs atan(V^2 kappa / g) instead of
-    # atan(v_bank^2 kappa / g), and k_vff times the difference is fed forward.
-    k_vff: float = 0.0
-    v_bank: float = 7.85  # m/s: the still-air cruise speed at 1.5 Hz, where the bank loops were set
-    # Climb feed-forward (0: none): the power and the pitch a reference climb rate vz_ref needs
-    k_ffz: float = 0.0  # Delta per m/s of vz_ref
-    k_ffg: float = 0.0  # rad of pitch reference per rad of the flight-path angle atan(vz_ref / V)
-    k_vt: float = 0.0  # rad of pitch reference per m/s of speed above v_ref (a glider's speed hold)
-    # Speed protection (0: off): the pitch reference goes down by k_vp per m/s of airspeed below
-    # v_protect, past the theta_max clip (a tailwind gust or a pull-up that bleeds the speed is
-    # met by trading height for it, before the wing stalls)
-    k_vp: float = 0.0
-    v_protect: float = 8.0  # m/s
-    # Updraft (0: off): Delta per m/s of sensed vertical air, taken off the energy demand and,
-    # for rising air, off Delta's floor too (rising air lifts the vehicle: the energy its wings
-    # would put in is given by the air; to hold its altitude it must sink through the air).
-    k_wd: float = 0.0
-    # rad of pitch reference per rad of the sensed vertical air's angle atan(w_z / V) (0: off;
-    # 1: the wings meet rising air at still air's incidence), at most GUST_PITCH_MAX
-    k_wz: float = 0.0
-    # Wingbeat frequency law (``frequency_command``), off at k_f = 0: f then stays the state's.
-    k_f: float = 0.0  # Hz per wingbeat per unit of Delta demand beyond [delta_min, delta_max]
-    f_min: float = 1.184  # Hz: model.frequency_range of the default vehicle, [0.7 f_P,
-    f_max: float = 2.0  # Hz   f_servo / 4]
-    f_step: float = 0.1  # Hz, largest change of f from one wingbeat to the next
-
-
-def batched_gains(cls, rows: list[dict]):
-    """``cls`` (``GuidanceGains`` or ``FollowerGains``) with every field a (B,) float32 array, B =
-    len(rows): row b's value where it sets the field, the default otherwise (keys of other
-    fields are left to the other class)."""
-    default = cls()
-    return cls(
-        **{
-            f.name: np.asarray([r.get(f.name, getattr(default, f.name)) for r in rows], np.float32)
-            for f in dataclasses.fields(cls)
-        }
-    )
 
 
 @pytree.dataclass
@@ -220,6 +128,34 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     com, vel, rpy, rates = body_state(bird, state)
     phi, theta, psi = rpy[0], rpy[1], rpy[2]
     p_rate, q_nose_up, r_rate = rates[0], -rates[1], rates[2]
+    wind, vel_air, moving = _sensed_air(bird, state, gstate, g, com, vel, air)
+    course = jnp.arctan2(vel_air[1], vel_air[0])  # air course (the ground course in still air)
+    # ground course - air course: the crab angle the heading loop must hold
+    crab = wrap_angle(jnp.arctan2(vel[1], vel[0]) - course) if moving else 0.0
+    speed = jnp.linalg.norm(vel_air[:2])
+    vz = vel[2]
+    dz = ref.z - com[2]
+    v_ref = g.v_ref if ref.v is None else ref.v
+    demand, fade, d_sym = _energy(g, ref, speed, vz, dz, v_ref, wind, moving)
+    u_roll = _roll(bird, g, ref, vel, speed, psi, crab, phi, p_rate, fade)
+    delta = _wing_deltas(g, gstate, state, d_sym, psi, course, r_rate, fade)
+    theta_ref, z_int = _pitch(bird, g, gstate, ref, dz, vz, speed, v_ref, phi, wind, moving, fade)
+    e_theta = theta_ref - theta
+    params = CosineParams(delta=delta, offset=_offsets(g, e_theta, q_nose_up, u_roll, r_rate))
+    return params, GuidanceState(
+        delta=delta,
+        theta_prev=state.theta,
+        theta_ref=theta_ref,
+        z_int=z_int,
+        params=params,
+        wind=wind,
+        demand=demand * fade,
+    )
+
+
+def _sensed_air(bird, state, gstate: GuidanceState, g: GuidanceGains, com, vel, air):
+    """(the air the probe senses, low-passed; the air-relative velocity; whether the air moves:
+    ``air`` given or a nonzero ``Physics.wind``, known at trace time)."""
     wind = gstate.wind
     vel_air = vel
     moving = air is not None or any(bird.physics.wind)
@@ -229,15 +165,12 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
             w_now = w_now + air_velocity(air, state.data.time, com).astype(vel.dtype)
         wind = wind + (w_now - wind) * (bird.dt / g.tau_wind)
         vel_air = vel - wind
-    course = jnp.arctan2(vel_air[1], vel_air[0])  # air course (the ground course in still air)
-    # ground course - air course: the crab angle the heading loop must hold
-    crab = wrap_angle(jnp.arctan2(vel[1], vel[0]) - course) if moving else 0.0
-    speed = jnp.linalg.norm(vel_air[:2])
-    vz = vel[2]
-    dz = ref.z - com[2]
-    v_ref = g.v_ref if ref.v is None else ref.v
+    return wind, vel_air, moving
 
-    # --- energy: Delta, latched per wingbeat ---
+
+def _energy(g: GuidanceGains, ref: Reference, speed, vz, dz, v_ref, wind, moving: bool):
+    """The energy loop: (Delta demand, the fade of the loops below flight speed, the symmetric
+    Delta clipped to its floor and ceiling and faded)."""
     demand = g.delta_trim + g.k_v * (v_ref - speed) + g.k_z * dz + g.k_vz * (ref.vz - vz)
     demand = demand + g.k_ffz * ref.vz
     fade = jax.nn.sigmoid((speed - g.v_flap) / (0.25 * g.v_flap_width))
@@ -246,8 +179,11 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
         demand = demand - g.k_wd * wind[2]
         floor = jnp.maximum(floor - g.k_wd * jnp.maximum(wind[2], 0.0), 0.0)
     d_sym = jnp.clip(demand, jnp.minimum(floor, g.delta_min), g.delta_max) * fade
+    return demand, fade, d_sym
 
-    # --- heading -> bank -> roll ---
+
+def _roll(bird, g: GuidanceGains, ref: Reference, vel, speed, psi, crab, phi, p_rate, fade):
+    """Heading -> bank -> roll: the roll command (the arm twists' differential)."""
     # Coordinated-turn bank of the path's curvature (right-down +): the ground track turns at
     # V_ground kappa, the body at g tan(phi) / V_air.
     speed_ground = jnp.linalg.norm(vel[:2])
@@ -262,7 +198,12 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     phi_ref = phi_ref + g.k_vff * (phi_still - phi_set)
     phi_ref = jnp.clip(phi_ref, -g.phi_max, g.phi_max)
     # Below flight speed the surfaces are stalled and roll control reverses: off until then.
-    u_roll = (g.k_phi * (phi_ref - phi) - g.k_p * p_rate) * fade
+    return (g.k_phi * (phi_ref - phi) - g.k_p * p_rate) * fade
+
+
+def _wing_deltas(g: GuidanceGains, gstate: GuidanceState, state, d_sym, psi, course, r_rate, fade):
+    """The (3,) Delta latched per wingbeat: the symmetric one rate-limited, the yaw loop's
+    differential (and with ``yaw_one_wing`` its lift) on top."""
     new_beat = state.theta < gstate.theta_prev
     d_prev = 0.5 * (gstate.delta[0] + gstate.delta[1])
     d_sym = jnp.clip(d_sym, d_prev - g.delta_step, d_prev + g.delta_step)
@@ -272,9 +213,11 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
     d_yaw = jnp.clip(g.k_beta * beta + g.k_yr * r_rate, -0.15, 0.15) * fade
     lift = g.yaw_one_wing * jnp.maximum(jnp.abs(d_yaw) - d_sym, 0.0)
     delta_new = jnp.stack([d_sym - d_yaw + lift, d_sym + d_yaw + lift, 0.0])
-    delta = jnp.where(new_beat, delta_new, gstate.delta)
+    return jnp.where(new_beat, delta_new, gstate.delta)
 
-    # --- pitch: tail bend and sweep offsets (continuous) ---
+
+def _pitch(bird, g, gstate: GuidanceState, ref, dz, vz, speed, v_ref, phi, wind, moving, fade):
+    """The pitch loop (continuous): (the filtered pitch reference, the altitude integral)."""
     z_int = jnp.clip(gstate.z_int + fade * dz * bird.dt, -g.zi_max, g.zi_max)
     theta_ref = g.theta_trim + g.k_zt * dz + g.k_vzt * (ref.vz - vz) + g.k_zi * z_int
     theta_ref = theta_ref + g.k_ffg * jnp.arctan(ref.vz / jnp.maximum(speed, 1.0))
@@ -287,24 +230,19 @@ def command(bird, state, gstate: GuidanceState, ref: Reference, g: GuidanceGains
         theta_ref = theta_ref - jnp.clip(gust, -GUST_PITCH_MAX, GUST_PITCH_MAX)
     theta_ref = fade * theta_ref + (1.0 - fade) * g.theta_dive
     theta_ref = gstate.theta_ref + (theta_ref - gstate.theta_ref) * (bird.dt / g.tau_theta)
-    e_theta = theta_ref - theta
+    return theta_ref, z_int
+
+
+def _offsets(g: GuidanceGains, e_theta, q_nose_up, u_roll, r_rate):
+    """The (15,) joint offsets: arm sweep and tail bend on the pitch error, arm twists and tail
+    twist on the roll command, the trims."""
     tail_bend = g.k_tb * e_theta - g.k_q * q_nose_up
     sweep = g.k_sw * e_theta
     tail_twist = g.k_tt * u_roll + g.k_r * r_rate
     offset = jnp.zeros(15)
     offset = offset.at[1].set(sweep).at[7].set(sweep)  # arm sweep, both wings
     offset = offset.at[2].set(g.twist_trim + u_roll).at[8].set(g.twist_trim - u_roll)
-    offset = offset.at[12].set(tail_bend).at[13].set(tail_twist).at[14].set(g.spread_trim)
-    params = CosineParams(delta=delta, offset=offset)
-    return params, GuidanceState(
-        delta=delta,
-        theta_prev=state.theta,
-        theta_ref=theta_ref,
-        z_int=z_int,
-        params=params,
-        wind=wind,
-        demand=demand * fade,
-    )
+    return offset.at[12].set(tail_bend).at[13].set(tail_twist).at[14].set(g.spread_trim)
 
 
 #: k_f of ``mjx-bird fly --vary-frequency`` (Hz per wingbeat per unit of unmet Delta demand).

@@ -177,6 +177,25 @@ def condition_on_probe(field: Turbulence, at: jax.Array) -> Turbulence:
     )
 
 
+def _sampled_fields(bird, state, key, cfg: PlannerConfig, turbulence, wind):
+    """(the ``cfg.air_samples`` turbulence fields the futures sample, or None; the key left):
+    drawn from the turbulence's statistics (sigma, scale), conditioned on the probe's reading
+    with ``cfg.condition_samples``."""
+    if turbulence is None or cfg.air_samples == 0:
+        return None, key
+    k_air, key = jax.random.split(key)
+    sigma, length = (jnp.asarray(x, jnp.float32) for x in turbulence)
+    fields = jax.vmap(lambda k: turbulence_modes(k, sigma, length, cfg.sample_shells))(
+        jax.random.split(k_air, cfg.air_samples)
+    )
+    if cfg.condition_samples:
+        # the futures' fields are carried by the sensed wind: now, the mass centre is at
+        # com - wind t in the air mass
+        at = sim.mass_centre(bird, state.data) - wind * state.data.time
+        fields = jax.vmap(lambda f: condition_on_probe(f, at))(fields)
+    return fields, key
+
+
 def plan(
     bird,
     state,
@@ -209,19 +228,7 @@ def plan(
     k0, key = jax.random.split(key)
     es = algo.init(k0, jnp.zeros(dim), params)
 
-    if turbulence is None or cfg.air_samples == 0:
-        fields = None
-    else:
-        k_air, key = jax.random.split(key)
-        sigma, length = (jnp.asarray(x, jnp.float32) for x in turbulence)
-        fields = jax.vmap(lambda k: turbulence_modes(k, sigma, length, cfg.sample_shells))(
-            jax.random.split(k_air, cfg.air_samples)
-        )
-        if cfg.condition_samples:
-            # the futures' fields are carried by the sensed wind: now, the mass centre is at
-            # com - wind t in the air mass
-            at = sim.mass_centre(bird, state.data) - wind * state.data.time
-            fields = jax.vmap(lambda f: condition_on_probe(f, at))(fields)
+    fields, key = _sampled_fields(bird, state, key, cfg, turbulence, wind)
 
     def cost(z):
         u = jnp.clip(z * scale, -bound, bound)
@@ -303,22 +310,55 @@ def track(
     pts = np.asarray(points, np.float32)
     ctrl = controller(path_follower(pts, fgains), gains)
     ctrl, frequency = G.frequency_controller(bird, ctrl, gains, frequency)
-    cost_path = extended(pts)
     n_beat = beat_steps(bird, frequency)
     true_air = None if air is None else air.air()
     if oracle and (true_air is None or cfg.air_samples):
         raise ValueError("the oracle planner needs an air and air_samples 0")
+    turb = None
+    if cfg.air_samples and air is not None and air.turbulence is not None:
+        turb = tuple(np.asarray(x, np.float32) for x in air.turbulence.parameters())
     key = ("planner", id(bird.mx), bird.physics, pts.tobytes(), gains, fgains, cfg, frequency)
+    fly, planner = _programs(key, ctrl, cfg, pts, n_beat, true_air is None, turb is None, oracle)
+    state, cstate = sim.init(bird, frequency=frequency), init_state()
+    n_beats = int(math.ceil(seconds / (n_beat * bird.dt)))
+    futures_air = true_air if oracle else None
+    t0 = time.perf_counter()
+    state, out, log = _fly_planned(
+        bird,
+        fly,
+        planner,
+        state,
+        cstate,
+        n_beats,
+        n_beat,
+        cfg,
+        turb,
+        true_air,
+        futures_air,
+        progress,
+        t0,
+    )
+    records = sim.concat_records(out)
+    log = {k: np.asarray(v) for k, v in log.items()}
+    log["wall_s"] = time.perf_counter() - t0
+    log["fail"] = int(state.fail)
+    log["fail_time"] = float(state.fail_time)
+    if check:
+        sim.check_flight(state, records, "planned flight")
+    return records, log
+
+
+def _programs(key, ctrl, cfg: PlannerConfig, pts, n_beat: int, still: bool, calm: bool, oracle):
+    """(fly, plan) of ``track``, jitted once per ``key``: a wingbeat of the flight
+    (``sim.rollout``, in still air or not) and the plan of the next one (``plan``, with
+    sampled turbulence or not, for the oracle or not)."""
+    cost_path = extended(pts)
 
     def make_fly():
         def fly(bird, state, cstate, air):
             return sim.rollout(bird, state, ctrl, cstate, n_beat, air=air)
 
         return fly
-
-    turb = None
-    if cfg.air_samples and air is not None and air.turbulence is not None:
-        turb = tuple(np.asarray(x, np.float32) for x in air.turbulence.parameters())
 
     def make_plan():
         def run(bird, state, cstate, k, turb, futures_air):
@@ -328,14 +368,31 @@ def track(
 
         return run
 
-    fly = cached_jit(key + ("fly", true_air is None), make_fly)
-    planner = cached_jit(key + ("plan", turb is None, oracle), make_plan)
-    futures_air = true_air if oracle else None
-    state, cstate = sim.init(bird, frequency=frequency), init_state()
-    n_beats = int(math.ceil(seconds / (n_beat * bird.dt)))
+    fly = cached_jit(key + ("fly", still), make_fly)
+    planner = cached_jit(key + ("plan", calm, oracle), make_plan)
+    return fly, planner
+
+
+def _fly_planned(
+    bird,
+    fly,
+    planner,
+    state,
+    cstate,
+    n_beats,
+    n_beat,
+    cfg,
+    turb,
+    true_air,
+    futures_air,
+    progress,
+    t0,
+):
+    """``track``'s wingbeats, each planned from ``cfg.after_s`` on: (final state, records per
+    wingbeat, plan log); stops at a failure. Ctrl-C raises ``sim.SimulationInterrupted`` with
+    the whole wingbeats flown."""
     rng = jax.random.PRNGKey(cfg.seed)
     out, log = [], {"time": [], "u": [], "cost": [], "cost_cascade": []}
-    t0 = time.perf_counter()
     try:
         for k in range(n_beats):
             t = float(state.data.time)
@@ -372,11 +429,4 @@ def track(
             state,
             cstate,
         ) from None
-    records = sim.concat_records(out)
-    log = {k: np.asarray(v) for k, v in log.items()}
-    log["wall_s"] = time.perf_counter() - t0
-    log["fail"] = int(state.fail)
-    log["fail_time"] = float(state.fail_time)
-    if check:
-        sim.check_flight(state, records, "planned flight")
-    return records, log
+    return state, out, log
