@@ -228,62 +228,22 @@ def tune_guidance(
     n_win = 1 if config.window_s is None else max(1, int(round(config.seconds / config.window_s)))
     n_steps -= n_steps % n_win
     pts = jnp.asarray(points, jnp.float32)
-
-    def loss_fn(w, bird, state, cstate, pts):
-        return guidance_loss(w, bird, state, cstate, pts, gains, fgains, names, n_steps, n_win)
-
-    def loss_full(w, bird, state, cstate, pts):
-        return guidance_loss(w, bird, state, cstate, pts, gains, fgains, names, n_steps, 1)[0]
-
-    opt = optax.apply_if_finite(
-        optax.chain(optax.clip_by_global_norm(config.clip_norm), optax.adam(config.learning_rate)),
-        5,
-    )
+    args = (bird, state, cstate, pts)
+    update, loss_full, opt = _tuning_programs(config, gains, fgains, names, n_steps, n_win)
     w0 = jnp.zeros(len(names))
     opt_state = opt.init(w0)
-
-    def update(w, opt_state, bird, state, cstate, pts):
-        (loss, fail), g = jax.value_and_grad(loss_fn, has_aux=True)(w, bird, state, cstate, pts)
-        upd, opt_state = opt.update(g, opt_state, w)
-        w_new = jnp.clip(optax.apply_updates(w, upd), -config.max_log_change, config.max_log_change)
-        return w_new, opt_state, loss, g
-
-    step, c_step = jit_compile(update, w0, opt_state, bird, state, cstate, pts)
-    fwd, c_fwd = jit_compile(loss_full, w0, bird, state, cstate, pts)
-    hist = {"loss_m2": [], "grad": [], "w": [], "wall_s": []}
-    w, best = w0, (math.inf, w0)
-    t_run = 0.0
-    for k in range(config.steps):
-        t1 = time.perf_counter()
-        w_new, opt_state, loss, g = step(w, opt_state, bird, state, cstate, pts)
-        loss = float(loss)
-        t_run += time.perf_counter() - t1
-        hist["loss_m2"].append(loss)
-        hist["grad"].append(np.asarray(g).tolist())
-        hist["w"].append(np.asarray(w).tolist())
-        hist["wall_s"].append(t_run)
-        if math.isfinite(loss) and loss < best[0]:
-            best = (loss, w)
-        if callback is not None:
-            callback(k, {"loss": loss, "grad": np.asarray(g), "w": np.asarray(w)})
-        w = w_new
-    final_loss = float(fwd(w, bird, state, cstate, pts))
+    step, c_step = jit_compile(update, w0, opt_state, *args)
+    fwd, c_fwd = jit_compile(loss_full, w0, *args)
+    w, best, hist, t_run = _descend(step, w0, opt_state, args, config.steps, callback)
+    final_loss = float(fwd(w, *args))
     if math.isfinite(final_loss) and final_loss < best[0]:
         best = (final_loss, w)
-    check = (
-        _gradient_check(
-            lambda w: fwd(w, bird, state, cstate, pts),
-            len(names),
-            n_win,
-            hist["grad"][0] if hist["grad"] else None,
-        )
-        if fd_check
-        else None
-    )
-    g_t, f_t = _apply_gains(best[1], names, gains, fgains)
+    check = None
+    if fd_check:
+        first = hist["grad"][0] if hist["grad"] else None
+        check = _gradient_check(lambda w: fwd(w, *args), len(names), n_win, first)
     # Python floats: the flight drivers key their compiled chunks on the (hashable) gains.
-    g_t = g_t.replace(**{k: float(v) for k, v in g_t.__dict__.items()})
-    f_t = f_t.replace(**{k: float(v) for k, v in f_t.__dict__.items()})
+    g_t, f_t = (_floats(x) for x in _apply_gains(best[1], names, gains, fgains))
     rpy = np.degrees(np.asarray(euler_rpy(state.data.qpos[3:7])))
     return {
         "gains": g_t,
@@ -310,3 +270,56 @@ def tune_guidance(
         "run_s": t_run,
         "settle_wall_s": settle_wall,
     }
+
+
+def _floats(gains):
+    """The gains with every field a Python float."""
+    return gains.replace(**{k: float(v) for k, v in gains.__dict__.items()})
+
+
+def _tuning_programs(config: TuneConfig, gains, fgains, names, n_steps: int, n_win: int):
+    """(update, full-flight loss, optimiser) of the tuning: ``update(w, opt_state, bird, state,
+    cstate, pts)`` one clipped Adam step on the truncated-BPTT loss (w clipped to
+    +-``max_log_change``), returning (w, opt_state, loss, gradient)."""
+
+    def loss_fn(w, bird, state, cstate, pts):
+        return guidance_loss(w, bird, state, cstate, pts, gains, fgains, names, n_steps, n_win)
+
+    def loss_full(w, bird, state, cstate, pts):
+        return guidance_loss(w, bird, state, cstate, pts, gains, fgains, names, n_steps, 1)[0]
+
+    opt = optax.apply_if_finite(
+        optax.chain(optax.clip_by_global_norm(config.clip_norm), optax.adam(config.learning_rate)),
+        5,
+    )
+
+    def update(w, opt_state, bird, state, cstate, pts):
+        (loss, fail), g = jax.value_and_grad(loss_fn, has_aux=True)(w, bird, state, cstate, pts)
+        upd, opt_state = opt.update(g, opt_state, w)
+        w_new = jnp.clip(optax.apply_updates(w, upd), -config.max_log_change, config.max_log_change)
+        return w_new, opt_state, loss, g
+
+    return update, loss_full, opt
+
+
+def _descend(step, w0, opt_state, args, steps: int, callback):
+    """``steps`` updates from w0: (last w, (best loss, its w), history, run time s); the
+    history holds per iteration the loss (m^2), the gradient, w and the wall time so far."""
+    hist = {"loss_m2": [], "grad": [], "w": [], "wall_s": []}
+    w, best = w0, (math.inf, w0)
+    t_run = 0.0
+    for k in range(steps):
+        t1 = time.perf_counter()
+        w_new, opt_state, loss, g = step(w, opt_state, *args)
+        loss = float(loss)
+        t_run += time.perf_counter() - t1
+        hist["loss_m2"].append(loss)
+        hist["grad"].append(np.asarray(g).tolist())
+        hist["w"].append(np.asarray(w).tolist())
+        hist["wall_s"].append(t_run)
+        if math.isfinite(loss) and loss < best[0]:
+            best = (loss, w)
+        if callback is not None:
+            callback(k, {"loss": loss, "grad": np.asarray(g), "w": np.asarray(w)})
+        w = w_new
+    return w, best, hist, t_run

@@ -181,19 +181,8 @@ def optimize(
     best = (l0, z0, aux0["com"])
     lbfgs = config.optimizer == "lbfgs"
     if lbfgs:
-        ck, seg = config.remat, config.segment_degrees
-
-        def lbfgs_update(z, opt_state, bird, state, desired):
-            def f(z):
-                return wingbeat_loss(z, bird, state, desired, ck, seg)[0] / scale
-
-            value, g = optax.value_and_grad_from_state(f)(z, state=opt_state)
-            upd, opt_state = opt.update(g, opt_state, z, value=value, grad=g, value_fn=f)
-            info = optax.tree.get(opt_state, "info")
-            return optax.apply_updates(z, upd), opt_state, info.num_linesearch_steps
-
         t1 = time.perf_counter()
-        lb_step = jax.jit(lbfgs_update).lower(z0, opt_state, bird, state, desired).compile()
+        lb_step = _lbfgs_step(config, opt, scale, z0, opt_state, bird, state, desired)
         compile_s += time.perf_counter() - t1
     z, g = z0, g0
     for k in range(config.steps):
@@ -226,6 +215,23 @@ def optimize(
         compile_s=compile_s,
         trace=trace,
     )
+
+
+def _lbfgs_step(config: OptimizeConfig, opt, scale: float, z0, opt_state, bird, state, desired):
+    """The compiled L-BFGS update of ``optimize`` (its zoom line search inside): (z, opt_state,
+    bird, state, desired) -> (z, opt_state, line-search steps), on the loss over ``scale``."""
+    ck, seg = config.remat, config.segment_degrees
+
+    def lbfgs_update(z, opt_state, bird, state, desired):
+        def f(z):
+            return wingbeat_loss(z, bird, state, desired, ck, seg)[0] / scale
+
+        value, g = optax.value_and_grad_from_state(f)(z, state=opt_state)
+        upd, opt_state = opt.update(g, opt_state, z, value=value, grad=g, value_fn=f)
+        info = optax.tree.get(opt_state, "info")
+        return optax.apply_updates(z, upd), opt_state, info.num_linesearch_steps
+
+    return jax.jit(lbfgs_update).lower(z0, opt_state, bird, state, desired).compile()
 
 
 def describe(r: Result) -> str:
