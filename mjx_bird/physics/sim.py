@@ -451,30 +451,8 @@ def simulate(
         raise ValueError(f"seconds = {seconds:g} is shorter than one physics step ({bird.dt:g} s)")
     n_chunk = max(1, min(n_total, int(round(chunk_seconds / bird.dt))))
 
-    programs = {}
-
-    def program(n):
-        # A controller named by its key is the same program in every process: its executable
-        # may be kept on disk (executables.compiled); an unnamed one is compiled by every process.
-        if n not in programs:
-            fn = _chunk_fn(bird, controller_key or id(controller), controller, n)
-            programs[n] = (
-                fn,
-                None if controller_key is None else repr(("sim.chunk", controller_key, n)),
-            )
-        return programs[n]
-
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(
-            total=round(n_total * bird.dt, 3),
-            unit="sim s",
-            desc=desc,
-            bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]",
-        )
-        bar.set_postfix_str("compiling (first chunk, ~10-20 s)")
+    program = _chunk_programs(bird, controller, controller_key)
+    bar = _progress_bar(n_total * bird.dt, desc) if progress else None
     out = []
     done = 0
     try:
@@ -513,6 +491,39 @@ def simulate(
     records = concat_records(out)
     check_flight(state, records, desc)
     return state, cstate, records
+
+
+def _chunk_programs(bird, controller, controller_key):
+    """``program(n)``: (the jitted chunk of ``n`` steps of ``controller``, its name for the disk
+    store or None), made once per length."""
+    programs = {}
+
+    def program(n):
+        # A controller named by its key is the same program in every process: its executable
+        # may be kept on disk (executables.compiled); an unnamed one is compiled by every process.
+        if n not in programs:
+            fn = _chunk_fn(bird, controller_key or id(controller), controller, n)
+            programs[n] = (
+                fn,
+                None if controller_key is None else repr(("sim.chunk", controller_key, n)),
+            )
+        return programs[n]
+
+    return program
+
+
+def _progress_bar(seconds: float, desc: str):
+    """A tqdm bar on stderr over ``seconds`` of simulated time, compiling until the first chunk."""
+    from tqdm.auto import tqdm
+
+    bar = tqdm(
+        total=round(seconds, 3),
+        unit="sim s",
+        desc=desc,
+        bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]",
+    )
+    bar.set_postfix_str("compiling (first chunk, ~10-20 s)")
+    return bar
 
 
 def population_chunks(run_chunk, state, cstate, n_steps: int, chunk_steps: int, keep=None):
