@@ -359,12 +359,7 @@ def run(
     finally:
         cr.close()
     if roofline:
-        from mjx_bird.bench import roofline as rl
-
-        big = str(max(int(b) for b in batches))
-        one_core = res.get("population_env_steps_per_s_one_core", res["population_env_steps_per_s"])
-        states, params = jax.device_put(make_population(bird, int(big)), jax.local_devices()[0])
-        res["roofline"] = {"batch": int(big), **rl.roofline(bird, states, params, one_core[big])}
+        res["roofline"] = _roofline(res, bird, batches)
     res["compile_s"]["ga_generation"] = ga_generation_compile_s(bird, int(batches[0]))
     res["cosine_sim_seconds_per_wall_second"] = cosine_realtime(bird, cosine_seconds, reps)
     pop = res["population_env_steps_per_s"]
@@ -372,37 +367,60 @@ def run(
     res["ga_paper_wingbeat_projected_s"] = PAPER_GA_EVALS / res["population_evaluations_per_s"][ref]
     res["ga_projection_batch"] = int(ref)
     if ga_degrees > 0:
-        # the GA as it runs (per generation: ask, a one-degree evaluation, tell), one device
-        ga = ga_rate(bird, int(ref), ga_generations, ga_degrees)
-        res["ga_evaluations_per_s"] = ga["evaluations_per_s"]
-        res["ga_paper_wingbeat_projected_from_ga_s"] = PAPER_GA_EVALS / ga["evaluations_per_s"]
-        res["compile_s"]["ga_degree"] = ga["compile_s"]
-        res["settings"]["ga_rate"] = {k: ga[k] for k in ("population", "generations", "degrees")}
-        # The default (receding-horizon) GA: each evaluation flies HORIZON degrees, so its
-        # simulated degrees/s compare with the population's env-steps/s at the same batch.
-        gh = ga_rate(bird, int(ref), 5, max(1, ga_degrees // 3), horizon=ga_horizon)
-        res["ga_horizon_simulated_degrees_per_s"] = gh["simulated_degrees_per_s"]
-        res["ga_horizon_evaluations_per_s"] = gh["evaluations_per_s"]
-        res["compile_s"]["ga_horizon_degree"] = gh["compile_s"]
-        one_core = res.get("population_env_steps_per_s_one_core", res["population_env_steps_per_s"])
-        res["ga_to_population_one_device"] = {
-            "population_env_steps_per_s": one_core[ref],
-            "literal_evaluations_per_s": ga["simulated_degrees_per_s"],
-            "horizon_simulated_degrees_per_s": gh["simulated_degrees_per_s"],
-            "literal_ratio": ga["simulated_degrees_per_s"] / one_core[ref],
-            "horizon_ratio": gh["simulated_degrees_per_s"] / one_core[ref],
-        }
+        _ga_rates(res, bird, ref, ga_generations, ga_degrees, ga_horizon)
     if gradient:
-        g = gradient_wingbeat(n_steps, checkpoint=False)
-        gc = gradient_wingbeat(n_steps, checkpoint=True)
-        res["gradient_wingbeat_s"] = g["s"]
-        res["gradient_peak_rss_mb"] = g["rss_mb"]
-        res["gradient_wingbeat_checkpointed_s"] = gc["s"]
-        res["gradient_peak_rss_checkpointed_mb"] = gc["rss_mb"]
+        res.update(_gradient(n_steps))
     res["machine"] = runinfo.machine()
     os.makedirs(out_dir, exist_ok=True)
     writers.write_json(os.path.join(out_dir, "bench.json"), res, default=None)
     return res
+
+
+def _gradient(n_steps: int) -> dict:
+    """The gradient of a wingbeat: its time and peak memory, plain and checkpointed."""
+    g = gradient_wingbeat(n_steps, checkpoint=False)
+    gc = gradient_wingbeat(n_steps, checkpoint=True)
+    return {
+        "gradient_wingbeat_s": g["s"],
+        "gradient_peak_rss_mb": g["rss_mb"],
+        "gradient_wingbeat_checkpointed_s": gc["s"],
+        "gradient_peak_rss_checkpointed_mb": gc["rss_mb"],
+    }
+
+
+def _roofline(res: dict, bird, batches) -> dict:
+    """``roofline.roofline`` of the largest batch at its one-core rate in ``res``."""
+    from mjx_bird.bench import roofline as rl
+
+    big = str(max(int(b) for b in batches))
+    one_core = res.get("population_env_steps_per_s_one_core", res["population_env_steps_per_s"])
+    states, params = jax.device_put(make_population(bird, int(big)), jax.local_devices()[0])
+    return {"batch": int(big), **rl.roofline(bird, states, params, one_core[big])}
+
+
+def _ga_rates(res: dict, bird, ref: str, ga_generations: int, ga_degrees: int, ga_horizon: int):
+    """The GA's own rates into ``res``: the literal GA as it runs (per generation: ask, a
+    one-degree evaluation, tell) and the default receding-horizon one, one device, beside the
+    population's one-core rate at batch ``ref``."""
+    ga = ga_rate(bird, int(ref), ga_generations, ga_degrees)
+    res["ga_evaluations_per_s"] = ga["evaluations_per_s"]
+    res["ga_paper_wingbeat_projected_from_ga_s"] = PAPER_GA_EVALS / ga["evaluations_per_s"]
+    res["compile_s"]["ga_degree"] = ga["compile_s"]
+    res["settings"]["ga_rate"] = {k: ga[k] for k in ("population", "generations", "degrees")}
+    # The default (receding-horizon) GA: each evaluation flies HORIZON degrees, so its
+    # simulated degrees/s compare with the population's env-steps/s at the same batch.
+    gh = ga_rate(bird, int(ref), 5, max(1, ga_degrees // 3), horizon=ga_horizon)
+    res["ga_horizon_simulated_degrees_per_s"] = gh["simulated_degrees_per_s"]
+    res["ga_horizon_evaluations_per_s"] = gh["evaluations_per_s"]
+    res["compile_s"]["ga_horizon_degree"] = gh["compile_s"]
+    one_core = res.get("population_env_steps_per_s_one_core", res["population_env_steps_per_s"])
+    res["ga_to_population_one_device"] = {
+        "population_env_steps_per_s": one_core[ref],
+        "literal_evaluations_per_s": ga["simulated_degrees_per_s"],
+        "horizon_simulated_degrees_per_s": gh["simulated_degrees_per_s"],
+        "literal_ratio": ga["simulated_degrees_per_s"] / one_core[ref],
+        "horizon_ratio": gh["simulated_degrees_per_s"] / one_core[ref],
+    }
 
 
 def table(res: dict) -> str:

@@ -474,8 +474,6 @@ def check_settings(settings: dict) -> None:
 def run(args) -> int:
     """Run the subcommand; bad settings raise ValueError (exit code 2), a diverged search
     ``sim.SimulationDiverged`` (3): ``mjx_bird.cli`` reports them."""
-    import numpy as np
-
     from mjx_bird.cosine.generator import CosineParams
     from mjx_bird.ga import checkpoint, search
     from mjx_bird.io import runfolder
@@ -513,26 +511,7 @@ def run(args) -> int:
     cosine = ga_runs.cosine_cost(bird, problem, cos_params)
     ckpt = os.path.join(out, "checkpoint.npz")
     done = int(checkpoint.load_checkpoint(ckpt)["degree"]) if resume else 0
-    bar = None
-    if not args.no_progress:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=problem.n_degrees,
-            initial=done,
-            unit="deg",
-            desc=f"ga {settings['optimizer']}",
-            dynamic_ncols=True,
-        )
-
-    def progress(d, info):
-        if bar is not None:
-            bar.update(1)
-            err = float(np.linalg.norm(info["result"].com[d] - problem.ref_pos[d]))
-            bar.set_postfix_str(
-                f"{info['evaluations'] / info['run_s']:,.0f} eval/s, error {err:.3g} m"
-            )
-
+    bar, progress = _progress_bar(args, settings, problem, done)
     try:
         res = search.run_search(
             bird,
@@ -566,3 +545,31 @@ def run(args) -> int:
         f"Wrote {out}/"
     )
     return 0
+
+
+def _progress_bar(args, settings: dict, problem, done: int):
+    """(the tqdm bar over the degrees, or None with --no-progress; the search's callback that
+    moves it and shows the rate and the error to the reference)."""
+    import numpy as np
+
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=problem.n_degrees,
+            initial=done,
+            unit="deg",
+            desc=f"ga {settings['optimizer']}",
+            dynamic_ncols=True,
+        )
+
+    def progress(d, info):
+        if bar is not None:
+            bar.update(1)
+            err = float(np.linalg.norm(info["result"].com[d] - problem.ref_pos[d]))
+            bar.set_postfix_str(
+                f"{info['evaluations'] / info['run_s']:,.0f} eval/s, error {err:.3g} m"
+            )
+
+    return bar, progress

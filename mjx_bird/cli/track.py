@@ -103,38 +103,8 @@ def run(args) -> int:
     air = air_spec(args, perch)
     seconds = args.seconds or tracking.planned_seconds(perch, pts, air=air)
     plan_flight("track", args, seconds)
-    frequency = wingbeat_frequency(args)
-    gains, fgains = preset_gains(args), None
-    rough = args.rough_air == "on" or (args.rough_air == "auto" and tracking.is_rough(air))
-    setting = presets.rough_air(args.morphology, gains) if rough else None
-    if args.rough_air == "on" and setting is None:
-        raise CliError(
-            f"--rough-air on: {args.morphology} has no rough-air setting (use --rough-air off)"
-        )
-    if setting is not None:
-        f_rough, gains, fgains = setting
-        frequency = f_rough if frequency is None else frequency
-    planner_config = None
-    guidance = args.guidance
-    if guidance == "auto":
-        # the planner flies the range-preserving Eq. 5 only
-        guidance = "predictive" if tracking.is_rough(air) and args.eq5 == "range" else "cascade"
-    # flag -> (PlannerConfig field, value given)
-    chosen = {
-        "--horizon": ("horizon_beats", args.horizon),
-        "--generations": ("generations", args.generations),
-    }
-    chosen = {flag: fv for flag, fv in chosen.items() if fv[1] is not None}
-    if chosen and guidance != "predictive":
-        raise CliError(f"{' and '.join(chosen)}: only with --guidance predictive")
-    if setting is not None and guidance == "predictive":
-        planner_config = presets.rough_planner(args.morphology)
-    if chosen:
-        from mjx_bird.cosine.planner import PlannerConfig
-
-        planner_config = dataclasses.replace(
-            planner_config or PlannerConfig(), **dict(chosen.values())
-        )
+    frequency, gains, fgains, setting = _air_setting(args, air)
+    guidance, planner_config = _guidance(args, air, setting)
     out = args.out or os.path.join("runs", f"track_{name}")
     folder = RunFolder(out, "track", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)
@@ -197,3 +167,53 @@ def run(args) -> int:
     print(json.dumps({k: summary[k] for k in keys}, indent=2, default=float))
     print(f"wrote {out}/")
     return 0
+
+
+def _air_setting(args, air):
+    """(wingbeat frequency, gains, follower gains, the rough-air setting or None) of
+    --rough-air: the setting of the preset in rough air (``presets.rough_air``), its frequency
+    unless --frequency is given."""
+    from mjx_bird.runs import tracking
+
+    frequency = wingbeat_frequency(args)
+    gains, fgains = preset_gains(args), None
+    rough = args.rough_air == "on" or (args.rough_air == "auto" and tracking.is_rough(air))
+    setting = presets.rough_air(args.morphology, gains) if rough else None
+    if args.rough_air == "on" and setting is None:
+        raise CliError(
+            f"--rough-air on: {args.morphology} has no rough-air setting (use --rough-air off)"
+        )
+    if setting is not None:
+        f_rough, gains, fgains = setting
+        frequency = f_rough if frequency is None else frequency
+    return frequency, gains, fgains, setting
+
+
+def _guidance(args, air, setting):
+    """(guidance, PlannerConfig or None) of --guidance, --horizon and --generations: auto is the
+    predictive guidance in rough air (with the range-preserving Eq. 5), the cascade otherwise;
+    the planner flies the rough-air setting's fields under the flags given."""
+    from mjx_bird.runs import tracking
+
+    planner_config = None
+    guidance = args.guidance
+    if guidance == "auto":
+        # the planner flies the range-preserving Eq. 5 only
+        guidance = "predictive" if tracking.is_rough(air) and args.eq5 == "range" else "cascade"
+    # flag -> (PlannerConfig field, value given)
+    chosen = {
+        "--horizon": ("horizon_beats", args.horizon),
+        "--generations": ("generations", args.generations),
+    }
+    chosen = {flag: fv for flag, fv in chosen.items() if fv[1] is not None}
+    if chosen and guidance != "predictive":
+        raise CliError(f"{' and '.join(chosen)}: only with --guidance predictive")
+    if setting is not None and guidance == "predictive":
+        planner_config = presets.rough_planner(args.morphology)
+    if chosen:
+        from mjx_bird.cosine.planner import PlannerConfig
+
+        planner_config = dataclasses.replace(
+            planner_config or PlannerConfig(), **dict(chosen.values())
+        )
+    return guidance, planner_config

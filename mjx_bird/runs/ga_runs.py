@@ -286,18 +286,6 @@ def write_tables(out: str, res, ref_pos, ref_times, theta0_deg: float) -> None:
 
 def make_summary(settings: dict, config, params, res, cosine: dict, problem: Problem, bird) -> dict:
     """summary.json of a run: settings, costs of both methods, ratios, errors, projection."""
-    cos_evals, cos_run_s, cos_compile_s = (
-        cosine["evaluations"],
-        cosine["run_s"],
-        cosine["compile_s"],
-    )
-    n = res.degrees_done
-    ref_pos = problem.ref_pos
-    err = np.linalg.norm(res.com[:n] - ref_pos[:n], axis=1)
-    track = np.linalg.norm(res.com[:n] - res.desired[:n], axis=1)
-    rate = res.ga_evaluations / max(res.run_s, 1e-12)
-    wingbeats = n / 360.0
-    cos_n = cos_evals * n / problem.n_degrees  # the cosine's cost over the degrees done
     return {
         "settings": settings,
         "reference": problem.source,
@@ -321,60 +309,85 @@ def make_summary(settings: dict, config, params, res, cosine: dict, problem: Pro
             "evaluation = 1 simulated degree per degree"
         ),
         "complete": res.complete,
-        "degrees": n,
+        "degrees": res.degrees_done,
         "sessions": res.sessions,
-        "measured": {
-            "ga": {
-                "evaluations": res.ga_evaluations,
-                "init_evaluations": res.init_evaluations,
-                "generation_evaluations": res.generation_evaluations,
-                "reevaluations": res.reevaluations,
-                "failed_evaluations": res.failed,
-                "simulated_degrees": res.simulated_degrees,
-                "generations_run": int(np.sum(res.generations[:n])),
-                "run_s": res.run_s,
-                "compile_s": res.compile_s,
-                "checkpoint_s": res.checkpoint_s,
-                "evaluations_per_s": rate,
-                "simulated_degrees_per_s": res.simulated_degrees / max(res.run_s, 1e-12),
-                "evaluations_per_wingbeat": res.ga_evaluations / wingbeats,
-                "simulated_degrees_per_wingbeat": res.simulated_degrees / wingbeats,
-            },
-            "cosine": {
-                "evaluations": cos_evals,
-                "simulated_degrees": cos_evals,
-                "run_s": cos_run_s,
-                "compile_s": cos_compile_s,
-                "evaluations_per_wingbeat": 360,
-            },
-            "ratio": {
-                "evaluations": res.ga_evaluations / max(cos_n, 1e-12),
-                "generation_evaluations": res.generation_evaluations / max(cos_n, 1e-12),
-                "simulated_degrees": res.simulated_degrees / max(cos_n, 1e-12),
-                "wall": res.run_s / max(cos_run_s * n / problem.n_degrees, 1e-12),
-                "paper": PAPER_RATIO,
-            },
-            "position_error_m": {
-                "mean": float(np.mean(err)) if n else None,
-                "rms": float(np.sqrt(np.mean(err**2))) if n else None,
-                "max": float(np.max(err)) if n else None,
-                "final": float(err[-1]) if n else None,
-            },
-            "tracking_error_m": {
-                # GA against its desired positions (the reference's unless --waypoints)
-                "max": float(np.max(track)) if n else None,
-                "final": float(track[-1]) if n else None,
-            },
-            "best_fitness_m2": {
-                "median": float(np.median(res.fitness[:n])) if n else None,
-                "max": float(np.max(res.fitness[:n])) if n else None,
-            },
-            "projection": {
-                "paper_ga_evaluations_per_wingbeat": PAPER_GA_EVALUATIONS,
-                "paper_scale_wingbeat_s": PAPER_GA_EVALUATIONS / rate,
-                "note": "P=100, G=1000, 360 degrees at this run's evaluations/s (valid near "
-                "P=100 and this run's horizon)",
-            },
+        "measured": _measured(res, cosine, problem),
+    }
+
+
+def _measured(res, cosine: dict, problem: Problem) -> dict:
+    """The ``measured`` part of ``make_summary``: the GA's and the cosine's costs, their ratios,
+    the errors and the paper-scale projection, over the degrees done."""
+    cos_evals, cos_run_s, cos_compile_s = (
+        cosine["evaluations"],
+        cosine["run_s"],
+        cosine["compile_s"],
+    )
+    n = res.degrees_done
+    rate = res.ga_evaluations / max(res.run_s, 1e-12)
+    wingbeats = n / 360.0
+    cos_n = cos_evals * n / problem.n_degrees  # the cosine's cost over the degrees done
+    return {
+        "ga": {
+            "evaluations": res.ga_evaluations,
+            "init_evaluations": res.init_evaluations,
+            "generation_evaluations": res.generation_evaluations,
+            "reevaluations": res.reevaluations,
+            "failed_evaluations": res.failed,
+            "simulated_degrees": res.simulated_degrees,
+            "generations_run": int(np.sum(res.generations[:n])),
+            "run_s": res.run_s,
+            "compile_s": res.compile_s,
+            "checkpoint_s": res.checkpoint_s,
+            "evaluations_per_s": rate,
+            "simulated_degrees_per_s": res.simulated_degrees / max(res.run_s, 1e-12),
+            "evaluations_per_wingbeat": res.ga_evaluations / wingbeats,
+            "simulated_degrees_per_wingbeat": res.simulated_degrees / wingbeats,
+        },
+        "cosine": {
+            "evaluations": cos_evals,
+            "simulated_degrees": cos_evals,
+            "run_s": cos_run_s,
+            "compile_s": cos_compile_s,
+            "evaluations_per_wingbeat": 360,
+        },
+        "ratio": {
+            "evaluations": res.ga_evaluations / max(cos_n, 1e-12),
+            "generation_evaluations": res.generation_evaluations / max(cos_n, 1e-12),
+            "simulated_degrees": res.simulated_degrees / max(cos_n, 1e-12),
+            "wall": res.run_s / max(cos_run_s * n / problem.n_degrees, 1e-12),
+            "paper": PAPER_RATIO,
+        },
+        **_errors(res, problem, n),
+        "projection": {
+            "paper_ga_evaluations_per_wingbeat": PAPER_GA_EVALUATIONS,
+            "paper_scale_wingbeat_s": PAPER_GA_EVALUATIONS / rate,
+            "note": "P=100, G=1000, 360 degrees at this run's evaluations/s (valid near "
+            "P=100 and this run's horizon)",
+        },
+    }
+
+
+def _errors(res, problem: Problem, n: int) -> dict:
+    """The committed flight's error to the reference and to its desired positions, and the best
+    fitness per degree, over the first ``n`` degrees (None if none)."""
+    err = np.linalg.norm(res.com[:n] - problem.ref_pos[:n], axis=1)
+    track = np.linalg.norm(res.com[:n] - res.desired[:n], axis=1)
+    return {
+        "position_error_m": {
+            "mean": float(np.mean(err)) if n else None,
+            "rms": float(np.sqrt(np.mean(err**2))) if n else None,
+            "max": float(np.max(err)) if n else None,
+            "final": float(err[-1]) if n else None,
+        },
+        "tracking_error_m": {
+            # GA against its desired positions (the reference's unless --waypoints)
+            "max": float(np.max(track)) if n else None,
+            "final": float(track[-1]) if n else None,
+        },
+        "best_fitness_m2": {
+            "median": float(np.median(res.fitness[:n])) if n else None,
+            "max": float(np.max(res.fitness[:n])) if n else None,
         },
     }
 
