@@ -1,15 +1,15 @@
 """mjx_bird: a 15-DOF flexible-wing seagull-like aerial vehicle in MuJoCo MJX.
 
-See README.md for the tour. Four floors, each importing only from the floors below:
+See README.md for the tour. The package's folders are its floors, each importing only from its
+own floor and the ones below (each ``__init__`` names its modules):
 
-1. physics core (pure JAX, no I/O): morphology, constants, model (MJCF from ``data/vehicle.xml``
-   and the morphology, BirdModel), aero (Eqs. 6-12), wind (the air: steady wind, 1 - cosine
-   gusts, Dryden turbulence), control (Eqs. 25-27), dynamics, sim (step, rollout), contact
-   (ground and perch, opt-in), frames, parallel, executables (compiled functions);
-2. controllers and optimisers: ``cosine`` (Eqs. 2-5, guidance, path follower, landing), paths, ``ga``
-   (Algorithm 5.1), ``grad`` (gradient optimisation); no printing, plotting or files;
-3. runs and reports: flight, tracking, landing, air_robustness, metrics, record, runinfo, writers, plots,
-   render, bench;
+0. ``runtime``: devices, compiled programs, start-up milestones;
+1. ``physics``: the core (morphology, MJCF and model, aerodynamics, the air, control, dynamics,
+   step and rollout, contact), pure JAX, no I/O;
+2. controllers and optimisers: ``cosine`` (Eqs. 2-5, guidance, path follower, landing, planner),
+   ``ga`` (Algorithm 5.1), ``grad`` (gradient optimisation); then ``presets`` (tuned settings);
+3. ``io`` (records, run folders, writers), ``viz`` (plots, renders), ``runs`` (a flight, a
+   tracked path, a landing, a GA run), ``studies`` (many runs, one question), ``bench``;
 4. ``cli``: the ``mjx-bird`` command.
 """
 
