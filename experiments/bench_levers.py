@@ -34,7 +34,7 @@ parallel.use_all_cores()  # before JAX starts
 import jax  # noqa: E402
 
 import mjx_bird  # noqa: E402
-from mjx_bird.bench.run import run as bench  # noqa: E402
+from mjx_bird.bench import run as bench  # noqa: E402
 from mjx_bird.io import runinfo, writers  # noqa: E402
 from mjx_bird.physics import mjcf, model  # noqa: E402
 

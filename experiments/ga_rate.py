@@ -21,7 +21,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjx_bird.bench.run import run as bench  # noqa: E402
+from mjx_bird.bench import run as bench  # noqa: E402
 from mjx_bird.cosine.generator import CosineParams  # noqa: E402
 from mjx_bird.ga import search  # noqa: E402
 from mjx_bird.physics import model, sim  # noqa: E402

@@ -22,7 +22,7 @@ import tempfile
 
 import jax
 
-from mjx_bird.bench.run import run as bench
+from mjx_bird.bench import run as bench
 from mjx_bird.cosine.generator import cosine_controller
 from mjx_bird.physics import model, sim
 

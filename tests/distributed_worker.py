@@ -36,7 +36,7 @@ def main() -> int:
     import jax
     import numpy as np
 
-    from mjx_bird.bench.run import run as bench
+    from mjx_bird.bench import run as bench
     from mjx_bird.ga import search as S
     from mjx_bird.physics import model, sim
 

@@ -90,7 +90,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from mjx_bird.bench.run import run as bench
+    from mjx_bird.bench import run as bench
 
     try:
         batches = tuple(
