@@ -67,7 +67,7 @@ def main() -> None:
     os.makedirs(a.out, exist_ok=True)
     writers.write_json(os.path.join(a.out, "validation.json"), rows)
     writers.write_text(os.path.join(a.out, "validation.md"), writers.markdown_table(rows) + "\n")
-    from mjx_bird.viz.plots import new_figure, save_figure
+    from mjx_bird.viz.figures import new_figure, save_figure
 
     show = [n for n in ("a5_f2.0_A30_U8", "a0_f1.5_A15_U10") if n in traces]
     fig = new_figure(6 * len(show), 4)
