@@ -1,6 +1,7 @@
 """``mjx-bird``: the command line. One module per subcommand (``info``, ``fly``, ``track``,
 ``ga``, ``optimize``, ``render``, ``bench``, ``sweep``, ``land``, ``tunnel``), each with ``add_arguments(parser)`` and
-``run(args) -> int``; ``common`` holds the shared options and the flag helpers.
+``run(args) -> int``; ``common`` holds the shared options and the flag helpers, ``ga_settings``
+the ga subcommand's settings (defaults, checks, the search they make).
 
 Floor 4: imports every floor below and is imported by nothing of the package. Each subcommand
 builds a config, runs and writes results; every failure is reported here, as one line and one
