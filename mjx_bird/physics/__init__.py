@@ -6,6 +6,7 @@
 models), ``airfield`` (the air as a JAX field: steady wind, 1 - cosine gusts, Dryden turbulence
 modes, ``velocity``), ``wind`` (its plain description, ``AirSpec``: validation, JSON), ``control``
 (PD joint control, Eqs. 25-27), ``dynamics`` (the tree dynamics), ``sim`` (state, step, rollout),
+``failures`` (the failure codes, the exceptions and the checks ``sim`` reads them with),
 ``contact`` (ground and perch), ``frames``, ``pytree``.
 Imports only ``mjx_bird.runtime``; every floor above may import it.
 """
