@@ -7,7 +7,7 @@ The reference is the paper's: the cosine + guidance flight of the combined path
 (``mjx-bird track --path combined``, flown first into OUT/reference unless --reference is given),
 from the first degree boundary at or after --start-time (20 s: cruise, before the turn). Every case is one
 ``mjx-bird ga`` run into OUT/<case> (a finished case is not run again; an interrupted one resumes),
-then OUT/comparison.{csv,md,json} and the figures are written (``mjx_bird.runs.ga_runs``,
+then OUT/comparison.{csv,md,json} and the figures are written (``mjx_bird.runs.ga_comparison``,
 ``mjx_bird.viz.ga_plots.ga_comparison``).
 """
 
@@ -18,7 +18,7 @@ import sys
 import numpy as np
 
 from mjx_bird import cli
-from mjx_bird.runs import ga_runs
+from mjx_bird.runs import ga_comparison
 from mjx_bird.viz import ga_plots
 
 #: The earlier default horizon (90 degrees), with which the variants below were measured.
@@ -91,9 +91,9 @@ def main() -> int:
                 print(f"case {case} failed; left out of the table", file=sys.stderr)
                 continue
         folders.append(folder)
-    rows = [ga_runs.load_run(f) for f in folders]
+    rows = [ga_comparison.load_run(f) for f in folders]
     rows += whole_wingbeat(ref, args, rows)
-    summary = ga_runs.write_comparison(args.out, rows)
+    summary = ga_comparison.write_comparison(args.out, rows)
     paths = ga_plots.ga_comparison(args.out, rows, highlight="default")
     print(open(os.path.join(args.out, "comparison.md")).read())
     print("wrote", ", ".join(paths), summary["equal_accuracy"])
@@ -119,10 +119,10 @@ def whole_wingbeat(ref: str, args, rows: list[dict]) -> list[dict]:
     out = []
     if args.cma_generations > 0:
         r = cma_es_wingbeat(bird, problem.start, desired, CMAConfig(16, args.cma_generations))
-        out.append(ga_runs.whole_wingbeat_row("wingbeat_cma_es", r, desired, times, cos_s))
+        out.append(ga_comparison.whole_wingbeat_row("wingbeat_cma_es", r, desired, times, cos_s))
     if args.gradient_steps > 0:
         r = optimize(bird, problem.start, desired, OptimizeConfig(steps=args.gradient_steps))
-        out.append(ga_runs.whole_wingbeat_row("wingbeat_gradient", r, desired, times, cos_s))
+        out.append(ga_comparison.whole_wingbeat_row("wingbeat_gradient", r, desired, times, cos_s))
     return out
 
 

@@ -500,13 +500,13 @@ def test_runner_end_to_end(tmp_path, reference, full_run):
     assert _ga(resume=str(out), seed=4) == 2  # conflicting option
     # The comparison reads the run folder: its costs against the cosine's, and the cheapest run
     # within a bound is the equal-accuracy ratio (an error bound below every run: none).
-    from mjx_bird.runs import ga_runs
+    from mjx_bird.runs import ga_comparison
     from mjx_bird.viz import ga_plots
 
-    row = ga_runs.load_run(str(out))
+    row = ga_comparison.load_run(str(out))
     assert row["evaluations"] == m["ga"]["evaluations"] and row["degrees"] == N_DEG
     assert row["evaluation_ratio"] == m["ratio"]["evaluations"]
-    cmp = ga_runs.write_comparison(str(tmp_path / "cmp"), [row], bounds=(1e3, 0.0))
+    cmp = ga_comparison.write_comparison(str(tmp_path / "cmp"), [row], bounds=(1e3, 0.0))
     assert cmp["equal_accuracy"]["1000"]["case"] == "run" and cmp["equal_accuracy"]["0"] is None
     for f in ("comparison.csv", "comparison.md", "comparison.json"):
         assert (tmp_path / "cmp" / f).exists(), f

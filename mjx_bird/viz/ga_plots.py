@@ -182,7 +182,7 @@ def ga_trajectory(out_dir: str, ga, ref, fitness, title: str = "") -> str:
 
 
 def ga_comparison(out_dir: str, rows: list[dict], highlight: str | None = None) -> list[str]:
-    """Figures of the GA-vs-cosine comparison (``ga_runs.load_run`` rows): the highlighted
+    """Figures of the GA-vs-cosine comparison (``ga_comparison.load_run`` rows): the highlighted
     (default: most accurate) run against the reference, side and top views; every run's error
     per degree; max error against cost in simulated degrees. Returns the paths."""
     best = next((r for r in rows if r["case"] == highlight), None) or min(
