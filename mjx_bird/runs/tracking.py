@@ -82,20 +82,8 @@ def track(
     if guidance not in GUIDANCE:
         raise ValueError(f"guidance must be one of {GUIDANCE}, got {guidance!r}")
     if guidance == "predictive":
-        return _track_predictive(
-            bird,
-            points,
-            seconds,
-            gains,
-            fgains,
-            eq5,
-            progress,
-            name,
-            state,
-            air,
-            frequency,
-            planner_config,
-        )
+        rest = (eq5, progress, name, state, air, frequency, planner_config)
+        return _track_predictive(bird, points, seconds, gains, fgains, *rest)
     ctrl = G.controller(path_follower(points, fgains), gains, eq5)
     ctrl, frequency = G.frequency_controller(bird, ctrl, gains, frequency)
     if state is None:
