@@ -307,6 +307,8 @@ def _start_batch_run(config) -> None:
 #: short ones fill the end, where otherwise one worker would finish minutes before the other.
 LONGEST_FIRST = (
     "test_ga.py",
+    "test_aero_vehicle.py",
+    "test_aero_unsteady_numpy.py",
     "test_ga_resume.py",
     "test_distributed.py",
     "test_grad.py",
@@ -350,6 +352,8 @@ SLOW_FILES = frozenset(
         "test_wind.py",
         "test_dynamics.py",
         "test_interrupts.py",
+        "test_aero_vehicle.py",
+        "test_aero_unsteady_numpy.py",
     }
 )
 
