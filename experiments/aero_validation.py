@@ -51,7 +51,10 @@ def main() -> None:
             key = (aero, f)
             if key not in birds:
                 birds[key] = model.build(physics=model.Physics(aero=aero, flap_frequency_hz=f)).bird
-            res = tunnel.run(birds[key], c["speed_m_s"], c["alpha_deg"], f, c["amplitude_deg"], a.cycles, inviscid=inviscid)
+            res = tunnel.run(
+                birds[key], c["speed_m_s"], c["alpha_deg"], f, c["amplitude_deg"], a.cycles,
+                inviscid=inviscid,
+            )
             m = res["summary"]["wing"]
             s = _score(m, u)
             row[f"{label}: lift"] = f"{m['mean_lift_N']:.2f} ({100 * s['mean_lift_err']:+.0f} %)"

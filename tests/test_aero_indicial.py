@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
 from aero_strips import C, H, U, harmonic, rollout, strip
+
 from mjx_bird.physics.aero import indicial, unsteady
 
 CFG = unsteady.Config(finite_span=False, added_mass=False, separation=False, profile_drag=False)
@@ -57,8 +57,9 @@ def test_kuessner_sharp_edged_gust():
 
 def test_exact_update_frozen_and_stable():
     X = np.array([[0.3, -0.2]], np.float32)
-    y, Xn = indicial.advance(indicial.WAGNER, X, np.float32([1.0]), np.float32([1.0]), np.float32([0.0]), np.float32([0.2]), 1e-3)
+    one, chord = np.float32([1.0]), np.float32([0.2])
+    y, Xn = indicial.advance(indicial.WAGNER, X, one, one, np.float32([0.0]), chord, 1e-3)
     np.testing.assert_allclose(np.asarray(Xn), X, atol=1e-7)  # U = 0: frozen (to rounding)
-    y, Xn = indicial.advance(indicial.WAGNER, X, np.float32([1.0]), np.float32([1.0]), np.float32([1e6]), np.float32([0.2]), 1.0)
+    y, Xn = indicial.advance(indicial.WAGNER, X, one, one, np.float32([1e6]), chord, 1.0)
     np.testing.assert_allclose(np.asarray(Xn), 1.0, atol=1e-6)  # huge U h: settles, no overshoot
     assert abs(float(indicial.indicial(indicial.WAGNER, 10.0)) - 0.879) < 0.005

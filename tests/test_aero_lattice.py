@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird.physics.aero import lattice, planform, stall, unsteady
+from mjx_bird.physics.aero import lattice, planform, unsteady
 
 
 def _vehicle_aic(n_sub=4, dihedral=0.3):

@@ -4,8 +4,8 @@ when pitching through stall."""
 import math
 
 import numpy as np
-
 from aero_strips import C, H, U, rollout, strip
+
 from mjx_bird.physics.aero import stall, unsteady
 
 CFG = unsteady.Config(finite_span=False, added_mass=False, profile_drag=False)

@@ -7,8 +7,8 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+from aero_strips import H, U, f32, rollout, strip
 
-from aero_strips import C, H, U, f32, rollout, strip
 from mjx_bird.physics.aero import planform, unsteady
 
 AM_ONLY = unsteady.Config(

@@ -235,7 +235,8 @@ def test_tunnel_cli_refuses_bad_values(tmp_path):
     import sys
 
     r = subprocess.run(
-        [sys.executable, "-m", "mjx_bird.cli", "tunnel", "--speed", "0", "--frequency", "1.5", "--out", str(tmp_path / "t")],
+        [sys.executable, "-m", "mjx_bird.cli", "tunnel", "--speed", "0", "--frequency", "1.5",
+         "--out", str(tmp_path / "t")],
         capture_output=True, text=True, timeout=120,
     )
     assert r.returncode == 2 and "--speed must be in (0, 30]" in r.stderr

@@ -42,7 +42,12 @@ def add_arguments(p) -> None:
         help="with --aero unsteady: attached, inviscid flow (no separation, no profile or body "
         "drag), what a vortex-lattice solver sees",
     )
-    p.add_argument("--steps-per-degree", type=positive(int, 64, "--steps-per-degree"), default=1, help="time steps per degree of wingbeat (default 1)")
+    p.add_argument(
+        "--steps-per-degree",
+        type=positive(int, 64, "--steps-per-degree"),
+        default=1,
+        help="time steps per degree of wingbeat (default 1)",
+    )
     add_out_args(p, "runs/tunnel")
 
 

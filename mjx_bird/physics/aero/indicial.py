@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 
 from mjx_bird.physics import pytree
+
 _EPS_C = 1e-6  # m: chord guard
 
 

@@ -39,6 +39,7 @@ import jax
 import jax.numpy as jnp
 
 from mjx_bird.physics import pytree
+
 DEG = math.pi / 180.0
 _EPS_C = 1e-6  # m: chord guard
 
