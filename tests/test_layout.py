@@ -108,13 +108,31 @@ def test_experiments_are_thin():
 
 
 def test_package_imports_no_private_name_across_modules():
+    """Neither ``from mjx_bird.x import _y`` nor ``x._y`` on a name imported from the package."""
     bad = []
     for name, path in _modules():
-        for node in ast.walk(ast.parse(path.read_text())):
+        tree = ast.parse(path.read_text())
+        imported = set()
+        for node in ast.walk(tree):
             if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("mjx_bird"):
                 bad += [
                     f"{name}: {node.module}.{a.name}"
                     for a in node.names
-                    if re.match(r"_[a-z]", a.name)
+                    if re.match(r"_[a-zA-Z]", a.name)
                 ]
+                imported |= {a.asname or a.name for a in node.names}
+            elif isinstance(node, ast.Import):
+                imported |= {
+                    a.asname or a.name.split(".")[0]
+                    for a in node.names
+                    if a.name.startswith("mjx_bird")
+                }
+        for node in ast.walk(tree):
+            if (
+                isinstance(node, ast.Attribute)
+                and re.match(r"_[a-zA-Z]", node.attr)
+                and isinstance(node.value, ast.Name)
+                and node.value.id in imported
+            ):
+                bad.append(f"{name}:{node.lineno} {node.value.id}.{node.attr}")
     assert not bad, bad

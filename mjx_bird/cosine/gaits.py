@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird.cosine.generator import _GROUP
+from mjx_bird.cosine.generator import JOINT_GROUP
 from mjx_bird.physics import pytree
 from mjx_bird.physics.constants import JOINT_NAMES, JOINT_SHAPE
 
@@ -121,7 +121,7 @@ def gait(bird, name: str) -> Gait:
 def wave(theta: jax.Array, g: Gait, delta: jax.Array, offset=None):
     """Eqs. (2)-(5) of gait ``g`` with Delta (3,) [right, left, tail]: unclamped q (15,) rad and
     dq/dTheta (15,) rad/rad (the guidance's offsets added)."""
-    group = jnp.asarray(_GROUP)
+    group = jnp.asarray(JOINT_GROUP)
     dj = delta[group]
     # A saturating joint takes the two wings' mean Delta: the yaw loop's Delta asymmetry then
     # changes the stroke only, not the fold (amplified by 1 / delta_sat, it upset the yaw loop).

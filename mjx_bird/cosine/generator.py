@@ -77,12 +77,13 @@ class CosineParams:
         return CosineParams(jnp.asarray([delta_right, dl, delta_tail], jnp.float32), off)
 
 
-_GROUP = np.array([0] * 6 + [1] * 6 + [2] * 3)
+#: Each joint's amplitude group: 0 the right wing's six joints, 1 the left wing's six, 2 the tail's three.
+JOINT_GROUP = np.array([0] * 6 + [1] * 6 + [2] * 3)
 
 
 def amplitudes(bird, delta: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Eqs. (2)-(3): u_up = u_max Delta, u_down = u_min Delta, Delta per group (right, left, tail)."""
-    dj = delta[jnp.asarray(_GROUP)]
+    dj = delta[jnp.asarray(JOINT_GROUP)]
     return bird.q_max * dj, bird.q_min * dj
 
 
