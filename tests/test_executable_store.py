@@ -54,7 +54,6 @@ def test_a_loaded_flight_is_the_compiled_flight_bit_for_bit(compiled, store_dir)
             ctrl,
             (G.init_guidance(), jnp.zeros(())),
             0.05,
-            controller_key=("test.store", gains),
             progress=False,
         )
         return rec
@@ -66,6 +65,37 @@ def test_a_loaded_flight_is_the_compiled_flight_bit_for_bit(compiled, store_dir)
     assert d["loaded"] == 1 and d["compiled"] == 1 and d["failed"] == 0
     for k in first:
         np.testing.assert_array_equal(first[k], second[k], err_msg=k)
+
+
+def test_a_controller_is_named_by_its_settings():
+    """``executables.identity``: two controllers of the same settings share one name, a changed
+    setting (gains, reference, frequency, path) changes it, and a closure has none."""
+    from mjx_bird.cosine.follower import FollowerGains, path_follower
+    from mjx_bird.cosine.frequency import constant_frequency, with_frequency
+
+    name = executables.identity
+
+    def hold(z=1.0, gains=None, eq5="range"):
+        return G.controller(G.hold_reference(z, 0.0), gains or G.GuidanceGains(), eq5)
+
+    assert name(hold()) == name(hold()) and hash(name(hold())) == hash(name(hold()))
+    assert name(hold()) != name(hold(z=1.5))
+    assert name(hold()) != name(hold(gains=G.GuidanceGains().replace(k_v=0.1)))
+    assert name(hold()) != name(hold(eq5="sin"))
+    at = {f: with_frequency(hold(), constant_frequency(f)) for f in (3.0, 3.5)}
+    assert None not in (name(at[3.0]), name(at[3.5])) and name(at[3.0]) != name(at[3.5])
+    path = np.array([[0.0, 0.0, 1.0], [10.0, 0.0, 1.0], [20.0, 5.0, 1.0]])
+    follow = [
+        G.controller(path_follower(p, FollowerGains()), G.GuidanceGains())
+        for p in (path, path.copy())
+    ]
+    assert name(follow[0]) == name(follow[1]) and follow[0] == follow[1]
+    path[2, 1] = 6.0
+    assert name(G.controller(path_follower(path), G.GuidanceGains())) != name(follow[0])
+    assert name(lambda bird, state, cstate: None) is None
+    assert name(G.controller(lambda bird, state, r: None, G.GuidanceGains())) is None
+    batched = G.GuidanceGains().replace(k_v=jnp.zeros(3))
+    assert name(hold(gains=batched)) is None
 
 
 def test_every_bad_entry_falls_back_to_compiling(store_dir):

@@ -13,11 +13,15 @@ metres further along the path:
 
 from __future__ import annotations
 
+import dataclasses
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from mjx_bird.cosine import guidance as G
 from mjx_bird.physics import pytree
+from mjx_bird.runtime.executables import identity
 
 
 @pytree.dataclass
@@ -26,21 +30,36 @@ class FollowerGains:
     z_lead: float = 3.0  # m of look-ahead for the altitude reference
 
 
-def path_follower(points: np.ndarray, fg: FollowerGains | None = None):
-    """A stateful reference for ``guidance.controller``; state = segment index (int32)."""
-    fg = fg or FollowerGains()
-    P = jnp.asarray(points, jnp.float32)
-    seg_len = jnp.linalg.norm(P[1:] - P[:-1], axis=1)
-    S = jnp.concatenate([jnp.zeros(1), jnp.cumsum(seg_len)])
-    nseg = len(points) - 1
+@dataclasses.dataclass(frozen=True, eq=False)
+class PathFollower:
+    """A stateful reference for ``guidance.controller`` along the path ``points`` ((n, 3) m);
+    state = segment index (int32). Named to the compile caches by its points and gains
+    (``executables.identity``); compared by that name."""
 
-    def point_at(s):
+    points: np.ndarray
+    fg: FollowerGains
+    # made from the points once, as constants of the program
+    P: jax.Array = dataclasses.field(init=False, repr=False)
+    seg_len: jax.Array = dataclasses.field(init=False, repr=False)
+    S: jax.Array = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self):
+        P = jnp.asarray(self.points, jnp.float32)
+        seg_len = jnp.linalg.norm(P[1:] - P[:-1], axis=1)
+        object.__setattr__(self, "P", P)
+        object.__setattr__(self, "seg_len", seg_len)
+        object.__setattr__(self, "S", jnp.concatenate([jnp.zeros(1), jnp.cumsum(seg_len)]))
+
+    def _point_at(self, s):
         # extrapolate beyond the ends along the first/last segment
+        P, S, seg_len, nseg = self.P, self.S, self.seg_len, len(self.points) - 1
         j = jnp.clip(jnp.searchsorted(S, s, side="right") - 1, 0, nseg - 1)
         u = (s - S[j]) / seg_len[j]
         return P[j] + u * (P[j + 1] - P[j]), (P[j + 1] - P[j]) / seg_len[j]
 
-    def ref_fn(bird, state, i):
+    def __call__(self, bird, state, i):
+        P, S, seg_len, fg, nseg = self.P, self.S, self.seg_len, self.fg, len(self.points) - 1
+        point_at = self._point_at
         com = state.data.subtree_com[bird.trunk_id]
         a, b = P[i], P[i + 1]
         t = jnp.dot(com - a, b - a) / seg_len[i] ** 2
@@ -67,4 +86,19 @@ def path_follower(points: np.ndarray, fg: FollowerGains | None = None):
         kappa = dpsi / (fg.lookahead - fg.z_lead)
         return G.Reference(z=zt[2], psi=psi, vz=vz, kappa=kappa), i
 
-    return ref_fn
+    def __eq__(self, other):
+        if self is other:
+            return True
+        mine = identity(self)
+        return mine is not None and isinstance(other, PathFollower) and mine == identity(other)
+
+    def __hash__(self):
+        mine = identity(self)
+        return id(self) if mine is None else hash(mine)
+
+
+def path_follower(points: np.ndarray, fg: FollowerGains | None = None) -> PathFollower:
+    """A stateful reference for ``guidance.controller``; state = segment index (int32)."""
+    if not isinstance(points, jax.Array):
+        points = np.asarray(points)
+    return PathFollower(points, fg or FollowerGains())

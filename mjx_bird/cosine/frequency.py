@@ -8,6 +8,8 @@ rates dq_d/dt = (dq_d/dTheta) 2 pi f0; at another f they are scaled by f / f0 (`
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 
 
@@ -18,24 +20,39 @@ def rate_scale(bird, state):
     return jnp.where(state.freq == f0, 1.0, state.freq * (1.0 / f0))
 
 
-def with_frequency(controller, frequency_fn):
+@dataclasses.dataclass(frozen=True)
+class WithFrequency:
     """A ``sim.rollout`` controller that flies ``controller`` and commands the wingbeat frequency
     ``frequency_fn(bird, state) -> f`` (Hz) for the next wingbeat. A controller that senses the
     air (``senses_air``) is still handed it."""
-    senses_air = getattr(controller, "senses_air", False)
 
-    def ctrl(bird, state, cstate, *air):
-        (q_d, qd_dot), cstate = controller(bird, state, cstate, *air)
-        return (q_d, qd_dot * rate_scale(bird, state), frequency_fn(bird, state)), cstate
+    controller: object
+    frequency_fn: object
 
-    ctrl.senses_air = senses_air
-    return ctrl
+    @property
+    def senses_air(self) -> bool:
+        return getattr(self.controller, "senses_air", False)
+
+    def __call__(self, bird, state, cstate, *air):
+        (q_d, qd_dot), cstate = self.controller(bird, state, cstate, *air)
+        return (q_d, qd_dot * rate_scale(bird, state), self.frequency_fn(bird, state)), cstate
 
 
-def constant_frequency(frequency_hz):
+def with_frequency(controller, frequency_fn) -> WithFrequency:
+    """``WithFrequency``: ``controller`` commanding the frequency ``frequency_fn`` gives."""
+    return WithFrequency(controller, frequency_fn)
+
+
+@dataclasses.dataclass(frozen=True)
+class ConstantFrequency:
     """``frequency_fn`` of a constant command f (Hz; a traced array for a batch)."""
 
-    def fn(bird, state):
-        return jnp.asarray(frequency_hz, state.freq.dtype)
+    frequency_hz: object
 
-    return fn
+    def __call__(self, bird, state):
+        return jnp.asarray(self.frequency_hz, state.freq.dtype)
+
+
+def constant_frequency(frequency_hz) -> ConstantFrequency:
+    """``ConstantFrequency`` of ``frequency_hz``."""
+    return ConstantFrequency(frequency_hz)

@@ -48,6 +48,8 @@ functions; the controller state is a pytree.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -287,6 +289,18 @@ class GaitSwitch:
     v_on: float = 5.5
     v_off: float = 5.8
     gains: dict = pytree.field(default_factory=dict)
+    #: The switch's name where its two gaits are the named ones of the vehicle (``vortex_ring``:
+    #: ``vortex_ring_switch``), which names it to the compile caches; None: unnamed.
+    name: str | None = pytree.field(pytree_node=False, default=None)
+
+    def cache_identity(self):
+        """``executables.identity``: the named gaits, the speeds and the slow gait's gains (the
+        gaits' arrays follow from the vehicle and the name)."""
+        if self.name is None:
+            return None
+        from mjx_bird.runtime.executables import identity
+
+        return identity(("GaitSwitch", self.name, self.v_on, self.v_off, self.gains))
 
 
 @pytree.dataclass
@@ -306,6 +320,7 @@ def vortex_ring_switch(bird) -> GaitSwitch:
         v_on=gaits.SWITCH_V_ON,
         v_off=gaits.SWITCH_V_OFF,
         gains=dict(gaits.VORTEX_RING_GAINS),
+        name="vortex_ring",
     )
 
 
@@ -331,13 +346,8 @@ def init_controller(switch: GaitSwitch | None = None, gait: float = 0.0, rstate=
     return (init_guidance(), r) if switch is None else (init_guidance(), r, init_gait(gait))
 
 
-def controller(
-    ref_fn,
-    gains: GuidanceGains,
-    eq5: str = "range",
-    switch: GaitSwitch | None = None,
-    vary_frequency=None,
-):
+@dataclasses.dataclass(frozen=True)
+class GuidanceController:
     """A ``sim.rollout`` controller over the state (guidance state, reference state).
 
     ``ref_fn(bird, state, rstate) -> (Reference, rstate)`` supplies the reference (a constant hold,
@@ -346,15 +356,27 @@ def controller(
     range-preserving Eq. 5). Gains that vary the frequency (``vary_frequency``; None:
     ``varies_frequency(gains)``) also command it (``frequency_command``) and scale the target
     rates by f / f0 (``cosine.frequency``).
-    """
-    law = varies_frequency(gains) if vary_frequency is None else bool(vary_frequency)
 
-    def ctrl(bird, state, cstate, air=None):
+    Frozen: with a named reference and concrete gains it is its own name to the compile caches
+    (``executables.identity``).
+    """
+
+    ref_fn: object
+    gains: GuidanceGains
+    eq5: str = "range"
+    switch: GaitSwitch | None = None
+    vary_frequency: bool | None = None
+
+    senses_air = True  # sim.rollout hands it the air (what its probe measures)
+
+    def __call__(self, bird, state, cstate, air=None):
+        gains, switch, eq5 = self.gains, self.switch, self.eq5
+        law = varies_frequency(gains) if self.vary_frequency is None else bool(self.vary_frequency)
         if switch is None:
             gstate, rstate = cstate
         else:
             gstate, rstate, gait = cstate
-        ref, rstate = ref_fn(bird, state, rstate)
+        ref, rstate = self.ref_fn(bird, state, rstate)
         if switch is None:
             g = gains
             params, gstate = command(bird, state, gstate, ref, g, air)
@@ -387,39 +409,65 @@ def controller(
             return (q_d, qd_dot * rate_scale(bird, state), f_cmd), new
         return (q_d, qd_dot), new
 
-    ctrl.senses_air = True  # sim.rollout hands it the air (what its probe measures)
-    return ctrl
+
+def controller(
+    ref_fn,
+    gains: GuidanceGains,
+    eq5: str = "range",
+    switch: GaitSwitch | None = None,
+    vary_frequency=None,
+) -> GuidanceController:
+    """The guidance's ``sim.rollout`` controller (``GuidanceController``) of these settings."""
+    return GuidanceController(ref_fn, gains, eq5, switch, vary_frequency)
 
 
-def slowdown_reference(z: float, t0: float, ramp_s: float, v0: float, v1: float, psi: float = 0.0):
+@dataclasses.dataclass(frozen=True)
+class SlowdownReference:
     """Reference of the slow-down: altitude z (m) and heading psi held; the speed reference v0
     (m/s) until t0 (s), then linear to v1 over ramp_s (s), then held."""
 
-    def ref_fn(bird, state, rstate):
-        a = jnp.clip((state.data.time - t0) / ramp_s, 0.0, 1.0)
+    z: float
+    t0: float
+    ramp_s: float
+    v0: float
+    v1: float
+    psi: float = 0.0
+
+    def __call__(self, bird, state, rstate):
+        a = jnp.clip((state.data.time - self.t0) / self.ramp_s, 0.0, 1.0)
         ref = Reference(
-            z=jnp.asarray(z, jnp.float32),
-            psi=jnp.asarray(psi, jnp.float32),
+            z=jnp.asarray(self.z, jnp.float32),
+            psi=jnp.asarray(self.psi, jnp.float32),
             vz=jnp.asarray(0.0, jnp.float32),
-            v=(v0 + a * (v1 - v0)).astype(jnp.float32),
+            v=(self.v0 + a * (self.v1 - self.v0)).astype(jnp.float32),
         )
         return ref, rstate
 
-    return ref_fn
+
+def slowdown_reference(z: float, t0: float, ramp_s: float, v0: float, v1: float, psi: float = 0.0):
+    """``SlowdownReference`` (a ``controller``'s ``ref_fn``)."""
+    return SlowdownReference(z, t0, ramp_s, v0, v1, psi)
+
+
+@dataclasses.dataclass(frozen=True)
+class HoldReference:
+    """Reference of the free flight: constant altitude z (m) and heading psi (rad)."""
+
+    z: float
+    psi: float = 0.0
+
+    def __call__(self, bird, state, rstate):
+        ref = Reference(
+            z=jnp.asarray(self.z, jnp.float32),
+            psi=jnp.asarray(self.psi, jnp.float32),
+            vz=jnp.asarray(0.0, jnp.float32),
+        )
+        return ref, rstate
 
 
 def hold_reference(z: float, psi: float = 0.0):
-    """Reference of the free flight: constant altitude z (m) and heading psi (rad)."""
-
-    def ref_fn(bird, state, rstate):
-        ref = Reference(
-            z=jnp.asarray(z, jnp.float32),
-            psi=jnp.asarray(psi, jnp.float32),
-            vz=jnp.asarray(0.0, jnp.float32),
-        )
-        return ref, rstate
-
-    return ref_fn
+    """``HoldReference`` (a ``controller``'s ``ref_fn``)."""
+    return HoldReference(z, psi)
 
 
 def frequency_controller(bird, ctrl, gains: GuidanceGains, frequency: float | None):

@@ -269,14 +269,8 @@ def orbit_done(plan: LandingPlan, lstate: LandingState, com, velocity, t) -> jax
     return (lstate.orbit > 0.0) & down & (cos >= math.cos(ORBIT_AIM))
 
 
-def controller(
-    gains: G.GuidanceGains,
-    eq5: str = "range",
-    cruise: G.GuidanceGains | None = None,
-    cruise_frequency: float | None = None,
-    orbit_in_cruise: bool = False,
-    in_cruise: bool = True,
-):
+@dataclasses.dataclass(frozen=True)
+class LandingController:
     """A ``sim.rollout`` controller over (guidance state, landing state, plan); in moving air
     it is handed the ``airfield.Air`` its probe reads (``guidance.command``).
 
@@ -284,9 +278,24 @@ def controller(
     the physics' own) its wingbeat frequency: a cruise at another setting (the rough-air one,
     ``presets.rough_air``) before an approach at the physics' frequency and ``gains``. With a
     cruise frequency the controller commands the frequency (``sim.step``'s ``freq_cmd``): that
-    one in the cruise, the physics' own from the approach on, each from the next wingbeat."""
+    one in the cruise, the physics' own from the approach on, each from the next wingbeat.
 
-    def ctrl(bird, state, cstate, air=None):
+    Frozen: with concrete gains it is its own name to the compile caches
+    (``executables.identity``)."""
+
+    gains: G.GuidanceGains
+    eq5: str = "range"
+    cruise: G.GuidanceGains | None = None
+    cruise_frequency: float | None = None
+    orbit_in_cruise: bool = False
+    in_cruise: bool = True
+
+    senses_air = True  # sim.rollout hands it the air (what its probe reads)
+
+    def __call__(self, bird, state, cstate, air=None):
+        gains, eq5, cruise = self.gains, self.eq5, self.cruise
+        cruise_frequency = self.cruise_frequency
+        orbit_in_cruise, in_cruise = self.orbit_in_cruise, self.in_cruise
         gstate, lstate, plan = cstate
         com = state.data.subtree_com[bird.trunk_id]
         h = com[2] - plan.target[2]
@@ -338,8 +347,17 @@ def controller(
         f_cmd = jnp.where(setting, cruise_frequency, f0).astype(state.freq.dtype)
         return (q_d, qd_dot * rate_scale(bird, state), f_cmd), new
 
-    ctrl.senses_air = True
-    return ctrl
+
+def controller(
+    gains: G.GuidanceGains,
+    eq5: str = "range",
+    cruise: G.GuidanceGains | None = None,
+    cruise_frequency: float | None = None,
+    orbit_in_cruise: bool = False,
+    in_cruise: bool = True,
+) -> LandingController:
+    """The landing's ``sim.rollout`` controller (``LandingController``) of these settings."""
+    return LandingController(gains, eq5, cruise, cruise_frequency, orbit_in_cruise, in_cruise)
 
 
 def init_state(plan: LandingPlan):

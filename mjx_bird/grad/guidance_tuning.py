@@ -168,7 +168,6 @@ def cruise_state(bird, settle_s: float = 20.0, gains=None, progress: bool = Fals
         ctrl,
         (G.init_guidance(), jnp.zeros(())),
         settle_s,
-        controller_key=("grad.cruise", gains),
         progress=progress,
         desc="cruise",
     )

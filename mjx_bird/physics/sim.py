@@ -39,7 +39,7 @@ from mjx_bird.physics.failures import (  # noqa: F401  (read as ``sim.*``)
     check_flight,
 )
 from mjx_bird.runtime import interrupts, timeline
-from mjx_bird.runtime.executables import cached_jit, compiled
+from mjx_bird.runtime.executables import cached_jit, compiled, identity
 
 
 @pytree.dataclass
@@ -357,6 +357,12 @@ def simulate(
     (one compile, an optional progress bar on stderr, no giant scan), in still air or in the
     ``airfield.Air`` ``air``; returns (state, cstate, records).
 
+    The chunk's program is cached under the controller's own name (``executables.identity``: a
+    frozen controller, such as ``guidance.controller``'s, is named by its settings, and its
+    executable may be kept on disk); ``controller_key`` (a hashable value that determines the
+    controller) names one that has none, such as a closure, which is otherwise compiled once
+    per controller object and process.
+
     Records are NumPy arrays concatenated over chunks (see ``sim.rollout``). Raises
     ``sim.SimulationCrashed`` (with the records up to the crash) if the vehicle hits the ground,
     ``sim.SimulationDiverged`` naming the time and reason if the state fails otherwise.
@@ -414,6 +420,8 @@ def _chunk_programs(bird, controller, controller_key):
     """``program(n)``: (the jitted chunk of ``n`` steps of ``controller``, its name for the disk
     store or None), made once per length."""
     programs = {}
+    if controller_key is None:
+        controller_key = identity(controller)
 
     def program(n):
         # A controller named by its key is the same program in every process: its executable

@@ -201,11 +201,9 @@ def fly(
     ctrl, frequency = G.frequency_controller(
         bird, G.controller(ref, gains, eq5, switch), gains, frequency
     )
-    key = ("fly", eq5, gains) if switch is None else ("fly", eq5, gains, gait)
-    key = key + (() if frequency is None else (frequency,))
     cstate = G.init_controller(switch, 1.0)
     return _run_flight(
-        bird, ctrl, cstate, seconds, key, "fly", out_dir, progress, air, eq5, gains, gait, frequency
+        bird, ctrl, cstate, seconds, "fly", out_dir, progress, air, eq5, gains, gait, frequency
     )
 
 
@@ -214,7 +212,6 @@ def _run_flight(
     ctrl,
     cstate,
     seconds,
-    key,
     cmd,
     out_dir,
     progress,
@@ -235,7 +232,6 @@ def _run_flight(
             ctrl,
             cstate,
             seconds,
-            controller_key=key,
             progress=progress,
             desc=cmd,
             air=None if air is None else air.air(),
@@ -286,7 +282,6 @@ def slowdown(
     switch = G.vortex_ring_switch(bird)
     ctrl = G.controller(ref, gains, "range", switch)
     seconds = cruise_s + ramp_s + hold_s
-    key = ("slowdown", gains, cruise_s, ramp_s, v1)
 
     def extra(records):
         return {"slowdown": slowdown_summary(bird, records, cruise_s, ramp_s, gains.v_ref, v1)}
@@ -296,7 +291,6 @@ def slowdown(
         ctrl,
         G.init_controller(switch),
         seconds,
-        key,
         "slowdown",
         out_dir,
         progress,

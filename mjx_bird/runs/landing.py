@@ -205,8 +205,6 @@ def fly_landing(
         _controller(gains, cruise, orbit_in_cruise, in_cruise),
         L.init_state(plan),
         seconds,
-        controller_key=("land", gains)
-        + (() if cruise is None else (cruise, orbit_in_cruise, in_cruise)),
         progress=progress,
         desc="land",
         air=None if air is None else air.air(),

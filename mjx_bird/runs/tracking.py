@@ -91,7 +91,6 @@ def track(
     elif frequency is not None:
         state = state.replace(freq=jnp.asarray(frequency, state.freq.dtype))
         state = state.replace(freq_cmd=state.freq)
-    key = ("track", name, points.tobytes(), gains, fgains, eq5)
     t0 = time.time()
     cstate = (G.init_guidance(), jnp.asarray(0, jnp.int32))
     try:
@@ -101,7 +100,6 @@ def track(
             ctrl,
             cstate,
             seconds,
-            controller_key=key + (() if frequency is None else (frequency,)),
             progress=progress,
             desc=f"track {name}",
             air=None if air is None else air.air(),

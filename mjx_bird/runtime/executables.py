@@ -11,6 +11,8 @@ second run in the same process share one compilation, and compile time is measur
 - ``jit_compile(fn, *args)``: the same for a closure (not cached: the closure is new each call);
 - ``cached_jit(key, make)``: a ``jax.jit`` function made by ``make()`` once per hashable ``key``
   (compiled on its first call, as a ``jax.jit`` function is);
+- ``identity(config)``: the value that names a frozen config (a controller, its gains, its
+  reference) to these caches, read off its fields, or None where something in it has no name;
 - ``use_persistent_cache(directory)``: JAX's persistent compilation cache in ``directory``, so
   that a later process compiling the same programs loads them from disk (the command line turns
   it on by default: ``default_cache_dir``).
@@ -20,6 +22,7 @@ Part of the physics core's floor: it imports only ``executable_store`` and ``int
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from collections.abc import Callable, Hashable
@@ -89,6 +92,43 @@ def clear() -> None:
     _EXECUTABLES.clear()
     _JITTED.clear()
     jax.clear_caches()
+
+
+def identity(config):
+    """A hashable value, the same in every process, that names ``config`` to the compile caches
+    (``cached_jit``'s key, ``compiled``'s ``name``), or None where part of it has no such name.
+
+    Read off the value, never assembled by its caller: a frozen dataclass is named by its type
+    and its fields (those made from the others, ``init=False``, left out), a tuple, list or dict
+    by its items, a NumPy array by its dtype, shape and bytes, a number, string or None by its
+    type and value; an object with a ``cache_identity()`` method by what that returns. Anything
+    else (a function, a closure, a JAX array) has none: two closures that capture different
+    values look alike.
+    """
+    if hasattr(config, "cache_identity"):
+        return config.cache_identity()
+    if config is None or isinstance(config, (bool, int, float, complex, str, bytes, np.generic)):
+        return (type(config).__name__, config)
+    if isinstance(config, np.ndarray):
+        return ("ndarray", config.dtype.str, config.shape, config.tobytes())
+    if isinstance(config, (tuple, list)):
+        items = tuple(identity(x) for x in config)
+        return None if any(x is None for x in items) else (type(config).__name__, items)
+    if isinstance(config, dict):
+        items = tuple((k, identity(v)) for k, v in sorted(config.items()))
+        return None if any(v is None for _, v in items) else ("dict", items)
+    if dataclasses.is_dataclass(config) and not isinstance(config, type):
+        if not config.__dataclass_params__.frozen:
+            return None
+        items = tuple(
+            (f.name, identity(getattr(config, f.name)))
+            for f in dataclasses.fields(config)
+            if f.init
+        )
+        if any(v is None for _, v in items):
+            return None
+        return (f"{type(config).__module__}.{type(config).__qualname__}", items)
+    return None
 
 
 def cached_jit(key: Hashable, make: Callable[[], Callable]) -> Callable:
