@@ -252,53 +252,12 @@ def horseshoes(p, a, b, trail, chord, c_hat=None):
 # ---------------------------------------------------------------------------------------------
 
 
-def aero(
-    mj, d, morph, state, dt, rho=1.225, wind=(0.0, 0.0, 0.0), n_sub=2, config=None, chord_legs=None
-):
-    """The unsteady model's forces on C MuJoCo data (after ``mj_forward``, or ``mj_kinematics``
-    + ``mj_comPos`` + ``mj_comVel``) and its state one step of ``dt`` s on, float64.
-
-    ``state``: (N, 9) in ``COLUMNS`` order (a record's ``aero_state``); ``wind``: the air's
-    velocity (3,) everywhere, or (N + 1, 3) per strip's quarter-chord point and, last, at the
-    trunk's mass centre (a record's ``air_velocity``). ``config``: an ``unsteady.Config`` whose
-    switches and constants are used (default: every term on); without profile drag the trunk's
-    parasite drag is off too (``vehicle.aero``'s inviscid model). ``chord_legs``: the horseshoes'
-    legs run along each strip's chord to its trailing edge before turning into the trailing
-    direction (``horseshoes``); off, straight along it; default ``CHORD_LEGS``.
-
-    Of ``config`` (default ``default_config()``, the vehicle's) this reads the switches, c_d0,
-    k, ``am_tau``, the stall and lag constants, ``wake`` (the lattice's trailing direction:
-    "flight_path", the air relative to the trunk's mass centre; "mean_stream", the strips'
-    area-weighted mean relative stream at their control points; either with a 1 cm/s weight of
-    the mean -c_hat) and ``lattice_damping`` (lambda, 1/m: the circulations solve
-    (A^T A + lambda^2 I) Gamma = A^T rhs; 0, A Gamma = rhs); the density is ``rho``.
-
-    Returns a dict: ``force`` (N, 3) N per strip at ``point`` (N, 3) (quarter-chord midpoints),
-    ``moment`` (N, 3) N m about it, the parts ``circulatory``, ``separated``, ``added_mass``,
-    ``profile`` (N, 3); ``gamma``, ``alpha_eff``, ``f`` (N,); ``trunk_drag`` (3,) N; ``state``
-    (N, 9) the new state; ``xfrc`` (nbody, 6) the wrenches about each body's ``xipos``.
-    """
-    cfg = default_config() if config is None else config
-    g = strips(mj, d, morph, n_sub)
-    N = len(g["chord"])
-    X = np.asarray(state, float).reshape(N, 9)
-    wind = np.asarray(wind, float)
-    if wind.ndim == 1:
-        w_strip = np.broadcast_to(wind, (N, 3))
-        w_trunk = wind
-    else:
-        w_strip, w_trunk = wind[:N], wind[N]
+def _circulation(cfg, g, v_cp, vm_cp, w_strip, w_trunk, cp, area, span, width, chord_legs):
+    """Step 1 of ``aero``: the quasi-steady circulations (N, 2) of the motion and of the air at
+    the 3/4-chord points, the lattice's (or none's) influence at the quarter-chord points
+    (N, N, 3) and u_c, the chordwise stream (N,)."""
     a, b, q, c_hat, n, chord = g["a"], g["b"], g["q"], g["c_hat"], g["n"], g["chord"]
-    span = b - a
-    width = np.linalg.norm(span, axis=-1)
-    area = chord * width
-    cp = q - 0.5 * chord[:, None] * c_hat
-    # Air relative to the strip: motion part (minus the point's velocity) and air part.
-    vm_cp = -g["u_cp"]
-    v_cp = vm_cp + w_strip
-    v_mid = -g["u_mid"] + w_strip
-    v_qc = -g["u_q"] + w_strip
-
+    N = len(chord)
     # 1. Quasi-steady circulation at the 3/4-chord points.
     u_c = -_dot(v_cp, c_hat)
     sigma = u_c / np.sqrt(u_c**2 + (SIGN_WIDTH * _snorm(v_cp)) ** 2)
@@ -330,11 +289,12 @@ def aero(
         handed = _dot(np.cross(c_hat, span / width[:, None]), n)
         gam = (math.pi * chord * handed)[:, None] * rhs
         w_q = np.zeros((N, N, 3))
-    gm, ga = gam[:, 0], gam[:, 1]
+    return gam, w_q, u_c
 
-    # 2. Wagner (motion) and Kuessner (air) lags, in reduced time at |u_c|.
-    speed = np.sqrt(u_c**2 + EPS_V**2)
-    ds = 2.0 * speed * dt / (chord + EPS_C)
+
+def _lags(cfg, X, gm, ga, ds):
+    """Step 2 of ``aero``: the circulation through the Wagner and Kuessner lags (reduced-time
+    step ``ds``), with their new states (N, 2) each."""
 
     def lag(L, Xs, x_prev, x):
         held = 0.5 * (x_prev + x)
@@ -349,7 +309,14 @@ def aero(
         gamma = y_m + y_a
     else:
         gamma, wag, kue = gm + ga, np.stack([gm, gm], 1), np.stack([ga, ga], 1)
+    return gamma, wag, kue
 
+
+def _loads(cfg, X, g, gamma, w_q, v_qc, v_cp, v_mid, ds, dt, rho, area, span, width):
+    """Steps 3-6 of ``aero``: the strips' circulatory, separated, profile and added-mass forces
+    (N, 3), the moment about the quarter-chord point, and the state they leave."""
+    c_hat, n, chord = g["c_hat"], g["n"], g["chord"]
+    N = len(chord)
     # 3-4. Kutta-Joukowski in the local stream; Oye's separation and the flat plate.
     v_ind = np.einsum("ijk,j->ik", w_q, gamma)
     v_loc = v_qc + v_ind
@@ -389,6 +356,80 @@ def aero(
     force = circ + sep + prof + am
     moment = np.cross(-0.25 * chord[:, None] * c_hat, sep + am)
 
+    return {
+        "circulatory": circ,
+        "separated": sep,
+        "profile": prof,
+        "added_mass": am,
+        "force": force,
+        "moment": moment,
+        "alpha_eff": alpha_eff,
+        "f": f,
+        "cl": cl,
+        "vn": vn,
+        "dvn": dvn,
+    }
+
+
+def aero(
+    mj, d, morph, state, dt, rho=1.225, wind=(0.0, 0.0, 0.0), n_sub=2, config=None, chord_legs=None
+):
+    """The unsteady model's forces on C MuJoCo data (after ``mj_forward``, or ``mj_kinematics``
+    + ``mj_comPos`` + ``mj_comVel``) and its state one step of ``dt`` s on, float64.
+
+    ``state``: (N, 9) in ``COLUMNS`` order (a record's ``aero_state``); ``wind``: the air's
+    velocity (3,) everywhere, or (N + 1, 3) per strip's quarter-chord point and, last, at the
+    trunk's mass centre (a record's ``air_velocity``). ``config``: an ``unsteady.Config`` whose
+    switches and constants are used (default: every term on); without profile drag the trunk's
+    parasite drag is off too (``vehicle.aero``'s inviscid model). ``chord_legs``: the horseshoes'
+    legs run along each strip's chord to its trailing edge before turning into the trailing
+    direction (``horseshoes``); off, straight along it; default ``CHORD_LEGS``.
+
+    Of ``config`` (default ``default_config()``, the vehicle's) this reads the switches, c_d0,
+    k, ``am_tau``, the stall and lag constants, ``wake`` (the lattice's trailing direction:
+    "flight_path", the air relative to the trunk's mass centre; "mean_stream", the strips'
+    area-weighted mean relative stream at their control points; either with a 1 cm/s weight of
+    the mean -c_hat) and ``lattice_damping`` (lambda, 1/m: the circulations solve
+    (A^T A + lambda^2 I) Gamma = A^T rhs; 0, A Gamma = rhs); the density is ``rho``.
+
+    Returns a dict: ``force`` (N, 3) N per strip at ``point`` (N, 3) (quarter-chord midpoints),
+    ``moment`` (N, 3) N m about it, the parts ``circulatory``, ``separated``, ``added_mass``,
+    ``profile`` (N, 3); ``gamma``, ``alpha_eff``, ``f`` (N,); ``trunk_drag`` (3,) N; ``state``
+    (N, 9) the new state; ``xfrc`` (nbody, 6) the wrenches about each body's ``xipos``.
+    """
+    cfg = default_config() if config is None else config
+    g = strips(mj, d, morph, n_sub)
+    N = len(g["chord"])
+    X = np.asarray(state, float).reshape(N, 9)
+    wind = np.asarray(wind, float)
+    if wind.ndim == 1:
+        w_strip = np.broadcast_to(wind, (N, 3))
+        w_trunk = wind
+    else:
+        w_strip, w_trunk = wind[:N], wind[N]
+    a, b, q, c_hat, chord = g["a"], g["b"], g["q"], g["c_hat"], g["chord"]
+    span = b - a
+    width = np.linalg.norm(span, axis=-1)
+    area = chord * width
+    cp = q - 0.5 * chord[:, None] * c_hat
+    # Air relative to the strip: motion part (minus the point's velocity) and air part.
+    vm_cp = -g["u_cp"]
+    v_cp = vm_cp + w_strip
+    v_mid = -g["u_mid"] + w_strip
+    v_qc = -g["u_q"] + w_strip
+
+    gam, w_q, u_c = _circulation(
+        cfg, g, v_cp, vm_cp, w_strip, w_trunk, cp, area, span, width, chord_legs
+    )
+    gm, ga = gam[:, 0], gam[:, 1]
+
+    # 2. Wagner (motion) and Kuessner (air) lags, in reduced time at |u_c|.
+    speed = np.sqrt(u_c**2 + EPS_V**2)
+    ds = 2.0 * speed * dt / (chord + EPS_C)
+    gamma, wag, kue = _lags(cfg, X, gm, ga, ds)
+    loads = _loads(cfg, X, g, gamma, w_q, v_qc, v_cp, v_mid, ds, dt, rho, area, span, width)
+    force, moment, f, vn, dvn = (loads[k] for k in ("force", "moment", "f", "vn", "dvn"))
+
     # Trunk parasite drag in the flight path's stream, at the trunk's mass centre.
     ax = morph.trunk_semi_axes
     stream = w_trunk - g["u_trunk"]
@@ -407,15 +448,15 @@ def aero(
         "force": force,
         "point": q,
         "moment": moment,
-        "circulatory": circ,
-        "separated": sep,
-        "added_mass": am,
-        "profile": prof,
+        "circulatory": loads["circulatory"],
+        "separated": loads["separated"],
+        "added_mass": loads["added_mass"],
+        "profile": loads["profile"],
         "gamma": gamma,
         "gamma_qs": gm + ga,
-        "alpha_eff": alpha_eff,
+        "alpha_eff": loads["alpha_eff"],
         "f": f,
-        "cl": cl,
+        "cl": loads["cl"],
         "trunk_drag": drag,
         "state": new,
         "xfrc": xfrc,
