@@ -371,6 +371,23 @@ def _loads(cfg, X, g, gamma, w_q, v_qc, v_cp, v_mid, ds, dt, rho, area, span, wi
     }
 
 
+def _wrenches(mj, d, morph, cfg, g, w_trunk, force, moment, rho):
+    """The trunk's parasite drag (3,) N in the flight path's stream, at its mass centre, and the
+    wrenches (nbody, 6) of the strips' forces and moments and of that drag about each body's
+    ``xipos``."""
+    ax = morph.trunk_semi_axes
+    stream = w_trunk - g["u_trunk"]
+    drag = 0.5 * rho * BODY_CD * math.pi * ax[1] * ax[2] * _snorm(stream) * stream
+    if not cfg.profile_drag:
+        drag = np.zeros(3)
+    q, body = g["q"], g["body"]
+    xfrc = np.zeros((mj.nbody, 6))
+    np.add.at(xfrc[:, :3], body, force)
+    np.add.at(xfrc[:, 3:], body, np.cross(q - d.xipos[body], force) + moment)
+    xfrc[g["trunk"], :3] += drag
+    return drag, xfrc
+
+
 def aero(
     mj, d, morph, state, dt, rho=1.225, wind=(0.0, 0.0, 0.0), n_sub=2, config=None, chord_legs=None
 ):
@@ -430,19 +447,8 @@ def aero(
     loads = _loads(cfg, X, g, gamma, w_q, v_qc, v_cp, v_mid, ds, dt, rho, area, span, width)
     force, moment, f, vn, dvn = (loads[k] for k in ("force", "moment", "f", "vn", "dvn"))
 
-    # Trunk parasite drag in the flight path's stream, at the trunk's mass centre.
-    ax = morph.trunk_semi_axes
-    stream = w_trunk - g["u_trunk"]
-    drag = 0.5 * rho * BODY_CD * math.pi * ax[1] * ax[2] * _snorm(stream) * stream
-    if not cfg.profile_drag:
-        drag = np.zeros(3)
-
-    trunk = g["trunk"]
-    xfrc = np.zeros((mj.nbody, 6))
+    drag, xfrc = _wrenches(mj, d, morph, cfg, g, w_trunk, force, moment, rho)
     body = g["body"]
-    np.add.at(xfrc[:, :3], body, force)
-    np.add.at(xfrc[:, 3:], body, np.cross(q - d.xipos[body], force) + moment)
-    xfrc[trunk, :3] += drag
     new = np.concatenate([wag, kue, np.stack([gm, ga, vn, dvn, f], axis=1)], axis=1)
     return {
         "force": force,
