@@ -100,5 +100,7 @@ class PathFollower:
 def path_follower(points: np.ndarray, fg: FollowerGains | None = None) -> PathFollower:
     """A stateful reference for ``guidance.controller``; state = segment index (int32)."""
     if not isinstance(points, jax.Array):
-        points = np.asarray(points)
+        # a copy the caller cannot change under the follower's name
+        points = np.array(points)
+        points.flags.writeable = False
     return PathFollower(points, fg or FollowerGains())
