@@ -4,6 +4,7 @@ seconds, not minutes."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
@@ -754,6 +755,40 @@ def test_later_signals_are_held_while_the_first_one_is_handled(monkeypatch):
     finally:
         interrupts.uninstall()
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_an_interrupt_swallowed_by_a_gc_callback_is_raised_again(monkeypatch, capsys):
+    """The signal's KeyboardInterrupt raised inside a garbage-collector callback (JAX has one)
+    is "ignored" by Python: it must still end the run, and print nothing."""
+    import gc
+    import signal
+    import time
+
+    from mjx_bird.runtime import interrupts
+
+    def callback(phase, info):
+        if phase == "start":
+            gc.callbacks.remove(callback)
+            os.kill(os.getpid(), signal.SIGINT)
+            sum(range(10))  # bytecode: the handler runs here, inside the callback
+
+    monkeypatch.setattr(interrupts, "GRACE_S", 60.0)
+    hook = sys.unraisablehook
+    assert interrupts.install()
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(KeyboardInterrupt):
+            gc.callbacks.append(callback)
+            gc.collect()
+            time.sleep(5)
+        assert time.monotonic() - t0 < 1.0
+        assert interrupts._STATE["signals"] == 1
+    finally:
+        with contextlib.suppress(ValueError):
+            gc.callbacks.remove(callback)
+        interrupts.uninstall()
+    assert "Exception ignored" not in capsys.readouterr().err
+    assert sys.unraisablehook is hook
 
 
 # ---------------------------------------------------------------------------------------------

@@ -15,7 +15,11 @@ Ctrl-C waits for it. So, once ``install``-ed (the command line does):
   thread, told of the signal at once through ``signal.set_wakeup_fd``, ends the process
   (exit 130, after the ``on_exit`` hooks: the output folders' cleanup) if it still runs
   ``GRACE_S`` after the first signal, or ``SAVE_LIMIT_S`` while it is ``saving`` (a C call that
-  lets other threads run but never returns cannot hold it).
+  lets other threads run but never returns cannot hold it);
+- a KeyboardInterrupt that Python cannot raise where the handler ran (inside a garbage
+  collector callback such as JAX's, or a finaliser: "Exception ignored in ...") is not lost and
+  not printed: ``_unraisable`` has the watchdog send the signal again, so that it is raised
+  in the main thread once that callback has returned.
 
 Not installed (a library caller, a test), ``call`` and ``wait`` are plain calls and signals keep
 Python's handlers. Part of the runtime floor: it imports nothing of the package.
@@ -26,6 +30,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import threading
 import time
 
@@ -40,6 +45,8 @@ _STATE = {
     "installed": False,
     "first": None,  # time.monotonic() of the first signal
     "raised": False,  # whether the KeyboardInterrupt of the first signal was raised
+    "resend": False,  # whether it was swallowed (``_unraisable``) and is to be sent again
+    "signum": None,
     "signals": 0,
     "saving": 0,
     "abandoned": 0,
@@ -72,12 +79,29 @@ def on_exit(fn) -> None:
 
 def _handler(signum, frame):
     _STATE["signals"] += 1
+    _STATE["signum"] = signum
     if _STATE["first"] is None:
         _STATE["first"] = time.monotonic()
     if _STATE["raised"]:
         return  # held: the first one is being handled
     _STATE["raised"] = True
     raise KeyboardInterrupt("terminated (SIGTERM)" if signum == signal.SIGTERM else "")
+
+
+def _unraisable(unraisable) -> None:
+    """``sys.unraisablehook`` while installed: the first signal's KeyboardInterrupt, swallowed
+    where it was raised, is raised again (the main thread signalled anew); anything else goes to
+    the previous hook."""
+    if (
+        _STATE["installed"]
+        and _STATE["raised"]
+        and isinstance(unraisable.exc_value, KeyboardInterrupt)
+    ):
+        _STATE["raised"] = False
+        _STATE["resend"] = True  # by the watchdog: a signal sent from here is swallowed too
+        return
+    previous = _PREVIOUS.get("unraisable") or sys.__unraisablehook__
+    previous(unraisable)
 
 
 def _watchdog(read_fd: int, generation: int) -> None:
@@ -102,6 +126,10 @@ def _watchdog(read_fd: int, generation: int) -> None:
                     if ours and not ended() and _STATE["first"] is None:
                         _STATE["first"] = time.monotonic()
                 continue
+            if _STATE["resend"]:
+                _STATE["resend"] = False
+                _STATE["signals"] -= 1  # the same signal, not a second one
+                os.kill(os.getpid(), _STATE["signum"] or signal.SIGINT)
             limit = SAVE_LIMIT_S if _STATE["saving"] else GRACE_S
             if time.monotonic() - _STATE["first"] > limit:
                 break
@@ -136,11 +164,15 @@ def install(name: str = "mjx-bird") -> bool:
         _PREVIOUS[sig] = signal.signal(sig, _handler)
     _PREVIOUS["wakeup"] = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
     _PREVIOUS["fds"] = (read_fd, write_fd)
+    _PREVIOUS["unraisable"] = sys.unraisablehook
+    sys.unraisablehook = _unraisable
     generation = _STATE["generation"] + 1
     _STATE.update(
         installed=True,
         first=None,
         raised=False,
+        resend=False,
+        signum=None,
         signals=0,
         saving=0,
         done=False,
@@ -162,6 +194,7 @@ def uninstall() -> None:
     _STATE.update(installed=False, done=True)
     wakeup = _PREVIOUS.pop("wakeup", -1)
     fds = _PREVIOUS.pop("fds", ())
+    sys.unraisablehook = _PREVIOUS.pop("unraisable", None) or sys.__unraisablehook__
     with contextlib.suppress(ValueError, OSError):
         signal.set_wakeup_fd(wakeup)
     for sig, previous in _PREVIOUS.items():
