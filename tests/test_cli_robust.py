@@ -155,7 +155,14 @@ def test_overwrite_keeps_the_files_a_foreign_manifest_lists(tmp_path, capsys, no
     (out / "summary.json").write_text(json.dumps({"command": "build", "files": ["notes.txt"]}))
     rc, err = run_cli(["fly", "--seconds", "2", "--out", str(out)], capsys)
     assert rc == 2 and "files of no mjx-bird run" in one_error_line(err)
-    folder = runfolder.RunFolder(str(out), "fly", overwrite=True)
+    before = snapshot(out)
+    for argv in (["fly", "--seconds", "2"], ["ga", "--wingbeats", "1"]):  # ga: its own check
+        rc, err = run_cli([*argv, "--out", str(out), "--overwrite"], capsys)
+        line = one_error_line(err)
+        assert rc == 2 and "would replace (summary.json)" in line, line
+        assert snapshot(out) == before  # the user's summary.json is not replaced either
+    (out / "summary.json").unlink()
+    folder = runfolder.RunFolder(str(out), "fly", overwrite=True)  # nothing of theirs replaced
     open(folder.file("trajectory.csv"), "w").write("t\n")
     folder.finish({})
     assert (out / "notes.txt").read_text() == "mine"

@@ -284,12 +284,15 @@ def _check_out(out: str, overwrite: bool, settings: dict | None = None) -> None:
     """Refuse a folder that holds another GA run (unless ``overwrite``) or that is not a
     folder; ``--resume`` is the way to continue one. A run of the same ``settings`` that failed
     before its first checkpoint (a settings.json alone) is this run's own leftover: not refused."""
+    from mjx_bird.io import runfolder
     from mjx_bird.io.runfolder import OutputError
     from mjx_bird.runs.ga_runs import OUTPUTS
 
     if os.path.lexists(out) and not os.path.isdir(out):
         raise OutputError(errno.ENOTDIR, f"--out {out} exists and is not a folder")
     found = [f for f in OUTPUTS if os.path.exists(os.path.join(out, f))]
+    if found and overwrite and runfolder.read_manifest(out)[0] is None:
+        runfolder.refuse_replacing_foreign(out, "ga", found)  # not an mjx-bird run's files
     if found == ["settings.json"] and settings is not None and not overwrite:
         from mjx_bird.io import readers
 
@@ -300,9 +303,14 @@ def _check_out(out: str, overwrite: bool, settings: dict | None = None) -> None:
         if same:
             return
     if found and not overwrite:
+        command = runfolder.read_manifest(out)[0]
+        what = {"ga": "another GA run", None: "files of no mjx-bird run"}.get(
+            command, f"a {command} run"
+        )
+        hint = "continue it with --resume, or " if command == "ga" else ""
         raise ValueError(
-            f"--out {out} holds another GA run ({', '.join(found[:3])}); continue it with "
-            "--resume, or pass --overwrite to replace it"
+            f"--out {out} holds {what} ({', '.join(found[:3])}); {hint}choose another folder "
+            "or pass --overwrite to replace it"
         )
 
 

@@ -25,7 +25,8 @@ run's complete files.
   (``abort`` removes the staging folder). The previous run's files (or, with ``overwrite``, the
   other run's) are removed at ``finish`` too, never before.
 - **Whose files**: only a manifest of this project (its ``command`` one of ``KNOWN_OUTPUTS``)
-  names files that may be removed, and of those only the command's known outputs; ``inputs``
+  names files that may be removed, and of those only the command's known outputs; files of no
+  mjx-bird run are never removed nor replaced, ``--overwrite`` or not; ``inputs``
   (the files a run reads, e.g. a render's record) are never removed: a folder whose removal
   would take one is refused.
 """
@@ -284,6 +285,19 @@ def read_manifest(folder: str) -> tuple[str | None, list[str] | None]:
     return None, None
 
 
+def refuse_replacing_foreign(out: str, command: str, names, also=()) -> None:
+    """Refuse (``FolderInUse``) to write into ``out``, a folder of files of no mjx-bird run, a
+    file of ``names`` that a ``command`` run would replace (one of its known outputs, or of
+    ``also``): ``--overwrite`` replaces only files an mjx-bird run wrote."""
+    clash = sorted(n for n in names if is_known_output(command, n) or n in also)
+    if clash:
+        raise FolderInUse(
+            f"--out {out} holds files of no mjx-bird run that this {command} would replace "
+            f"({', '.join(clash[:3])}{', ...' if len(clash) > 3 else ''}); --overwrite replaces "
+            "only files an mjx-bird run wrote: move them or choose another folder"
+        )
+
+
 def is_known_output(command: str, name: str) -> bool:
     """Whether ``name`` is a file a run of ``command`` may write (a sweep's chunk files too)."""
     import re
@@ -379,7 +393,8 @@ class RunFolder:
                 f"{', ...' if len(others) > 3 else ''}); choose another folder or pass --overwrite"
             )
         if command is None:
-            # Unknown files are the user's: keep them, and write beside them.
+            # Unknown files are the user's: kept, written beside, never replaced.
+            refuse_replacing_foreign(out, self.command, others, (self.manifest,))
             return
         read = [f for f in theirs if self._is_input(f)]
         if read:
