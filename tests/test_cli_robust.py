@@ -846,7 +846,7 @@ def test_a_small_sweep_is_estimated_silently(tmp_path):
     spec = sweep.parse_spec({"parameters": {"k_v": [0.1, 0.2]}, "seconds": 2.0}, "s")
     est = sweep.estimate(spec)
     assert est["cases"] == 2 and est["steps_per_case"] == 1080  # 2 s at dt = 1.85 ms
-    assert est["chunk_bytes"] == 64 * 1080 * sweep.CHUNK_BYTES_PER_STEP
+    assert est["chunk_bytes"] == 64 * (1080 * sweep.CHUNK_BYTES_PER_STEP + 32 * 2**10)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -987,3 +987,4 @@ def test_a_ga_search_past_a_day_needs_force(tmp_path, capsys, no_build):
     for argv in (["ga", "--out", out], ["ga", "--wingbeats", "1000", "--force", "--out", out]):
         with pytest.raises(Built):  # the default search, and a long one with --force
             cli.main(argv)
+

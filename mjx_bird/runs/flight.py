@@ -36,6 +36,10 @@ MAX_RECORD_BYTES = 4 * 2**30
 #: Rough speed of one flight on one CPU core (steps/s), for the wall-time estimate only: a
 #: tracked flight measured ~5,000 steps/s on a busy 2-core machine.
 STEPS_PER_WALL_SECOND = 4000.0
+#: Memory of one member of a batched population (its MJX state and the step's temporaries), for
+#: a sweep's estimate: a sweep chunk of 4,096 members took 116 MiB more than one of 64 (29 KiB a
+#: member; the 100,000 members a chunk or a GA population may have take about 3 GiB).
+MEMBER_BYTES = 32 * 2**10
 
 
 def plan(physics, seconds: float, force: bool = False) -> dict:

@@ -202,7 +202,7 @@ def load_spec(path: str) -> Spec:
 #: a longer one is asked for explicitly).
 MAX_WALL_S = 24 * 3600.0
 #: Bytes a chunk holds per member and step: the mass centre (3 float32) on the device and its
-#: copy on the host.
+#: copy on the host (and per member, its state: ``flight.MEMBER_BYTES``).
 CHUNK_BYTES_PER_STEP = 2 * 3 * 4
 
 
@@ -227,7 +227,7 @@ def estimate(spec: Spec, force: bool = False) -> dict:
     steps = max(1, int(round(spec.seconds / dt.timestep)))
     cases_n = n_cases(spec)
     members = parallel.padded_size(spec.chunk_size)  # a chunk is padded to chunk_size (run_chunk)
-    chunk_bytes = members * steps * CHUNK_BYTES_PER_STEP
+    chunk_bytes = members * (steps * CHUNK_BYTES_PER_STEP + flight.MEMBER_BYTES)
     wall = cases_n * steps / flight.STEPS_PER_WALL_SECOND
     est = {"cases": cases_n, "steps_per_case": steps, "chunk_bytes": chunk_bytes, "wall_s": wall}
     if force:
