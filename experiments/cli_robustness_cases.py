@@ -260,7 +260,7 @@ BAD = [
          prep=copy_base("F5"), check=unchanged("F5", 2, "record.npz")),
     Case("B6", "a rerun that fails writing (file size limit, as a full disk)",
          "(ulimit -f 12; mjx-bird fly --seconds 0.05 --quiet --out F6)", prep=copy_base("F6"),
-         check=unchanged("F6", 4)),
+         check=unchanged("F6", 4, "cannot write", "left as it was")),
     Case("B7", "fly --overwrite into a folder whose summary.json is not ours",
          "mjx-bird fly --seconds 0.05 --quiet --out D7 --overwrite", prep=d7,
          check=unchanged("D7", 2, "summary.json")),

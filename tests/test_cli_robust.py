@@ -182,6 +182,7 @@ def test_overwrite_keeps_the_files_a_foreign_manifest_lists(tmp_path, capsys, no
 
 
 def test_a_rerun_failing_while_writing_leaves_the_folder_as_it_was(tmp_path, capsys, monkeypatch):
+    from mjx_bird.io import writers
     from mjx_bird.runs import flight
 
     out = tmp_path / "o"
@@ -192,15 +193,22 @@ def test_a_rerun_failing_while_writing_leaves_the_folder_as_it_was(tmp_path, cap
     (out / "summary.json").write_text(json.dumps({"command": "fly", "files": files}))
     before = snapshot(out)
 
-    def fake_fly(bird, seconds=60.0, out_dir=None, **kw):
-        open(out_dir.file("trajectory.csv"), "w").write("new")
+    def full_disk(path, **arrays):
         raise OSError(28, "No space left on device")
+
+    def fake_fly(bird, seconds=60.0, out_dir=None, **kw):
+        writers.write_text(out_dir.file("trajectory.csv"), "new")
+        writers.write_npz(out_dir.file("record.npz"), {"time": np.zeros(3)})
 
     monkeypatch.setattr("mjx_bird.cli.fly.build_model", lambda args: SimpleNamespace(bird=BIRD))
     monkeypatch.setattr(flight, "fly", fake_fly)
+    monkeypatch.setattr(writers.np, "savez_compressed", full_disk)
     rc, err = run_cli(["fly", "--seconds", "2", "--out", str(out), "--quiet"], capsys)
-    assert rc == 4 and "No space left on device" in one_error_line(err), err
-    assert "Errno" not in err
+    line = one_error_line(err)
+    assert rc == 4 and "Errno" not in err, err
+    assert line.endswith(
+        f"cannot write {out}/record.npz (No space left on device); {out}/ is left as it was"
+    )
     assert snapshot(out) == before and sorted(os.listdir(out)) == sorted(before)
 
 

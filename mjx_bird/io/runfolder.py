@@ -111,6 +111,16 @@ LOCK_NAME = ".mjx-bird.lock"
 STAGING_PREFIX = ".mjx-bird-staging."
 
 
+def unstaged(path: str) -> tuple[str, str | None]:
+    """(the name ``path``, a file in a run's staging folder, has in its run folder, that
+    folder); (``path``, None) for a file in no staging folder."""
+    parts = os.fspath(path).split(os.sep)
+    for i, part in enumerate(parts):
+        if part.startswith(STAGING_PREFIX):
+            return os.sep.join(parts[:i] + parts[i + 1 :]), os.sep.join(parts[:i]) or "."
+    return os.fspath(path), None
+
+
 class OutputError(OSError):
     """``--out`` cannot hold a run (a file, a loop of symbolic links, not writable): an
     input/output error (exit code 4), never a missing input (a FileNotFoundError is exit 2)."""

@@ -31,7 +31,7 @@ FILE_MODE = 0o666 & ~_umask()
 def atomic_path(path: str):
     """A temporary name beside ``path`` (same extension, so writers that infer the format from it
     still do) for a writer that takes a file name; moved over ``path`` when the block succeeds,
-    removed when it fails."""
+    removed when it fails (an OSError then names ``path``)."""
     folder = os.path.dirname(os.path.abspath(path))
     base = os.path.basename(path)
     stem, ext = os.path.splitext(base)
@@ -41,6 +41,12 @@ def atomic_path(path: str):
         yield tmp
         os.chmod(tmp, FILE_MODE)
         os.replace(tmp, path)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if e.filename in (None, tmp) and e.strerror:  # a full disk: name the file, not its tmp
+            raise type(e)(e.errno, e.strerror, path) from None
+        raise
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
