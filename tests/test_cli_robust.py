@@ -4,6 +4,7 @@ seconds, not minutes."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
@@ -154,7 +155,14 @@ def test_overwrite_keeps_the_files_a_foreign_manifest_lists(tmp_path, capsys, no
     (out / "summary.json").write_text(json.dumps({"command": "build", "files": ["notes.txt"]}))
     rc, err = run_cli(["fly", "--seconds", "2", "--out", str(out)], capsys)
     assert rc == 2 and "files of no mjx-bird run" in one_error_line(err)
-    folder = runfolder.RunFolder(str(out), "fly", overwrite=True)
+    before = snapshot(out)
+    for argv in (["fly", "--seconds", "2"], ["ga", "--wingbeats", "1"]):  # ga: its own check
+        rc, err = run_cli([*argv, "--out", str(out), "--overwrite"], capsys)
+        line = one_error_line(err)
+        assert rc == 2 and "would replace (summary.json)" in line, line
+        assert snapshot(out) == before  # the user's summary.json is not replaced either
+    (out / "summary.json").unlink()
+    folder = runfolder.RunFolder(str(out), "fly", overwrite=True)  # nothing of theirs replaced
     open(folder.file("trajectory.csv"), "w").write("t\n")
     folder.finish({})
     assert (out / "notes.txt").read_text() == "mine"
@@ -174,6 +182,7 @@ def test_overwrite_keeps_the_files_a_foreign_manifest_lists(tmp_path, capsys, no
 
 
 def test_a_rerun_failing_while_writing_leaves_the_folder_as_it_was(tmp_path, capsys, monkeypatch):
+    from mjx_bird.io import writers
     from mjx_bird.runs import flight
 
     out = tmp_path / "o"
@@ -184,15 +193,22 @@ def test_a_rerun_failing_while_writing_leaves_the_folder_as_it_was(tmp_path, cap
     (out / "summary.json").write_text(json.dumps({"command": "fly", "files": files}))
     before = snapshot(out)
 
-    def fake_fly(bird, seconds=60.0, out_dir=None, **kw):
-        open(out_dir.file("trajectory.csv"), "w").write("new")
+    def full_disk(path, **arrays):
         raise OSError(28, "No space left on device")
+
+    def fake_fly(bird, seconds=60.0, out_dir=None, **kw):
+        writers.write_text(out_dir.file("trajectory.csv"), "new")
+        writers.write_npz(out_dir.file("record.npz"), {"time": np.zeros(3)})
 
     monkeypatch.setattr("mjx_bird.cli.fly.build_model", lambda args: SimpleNamespace(bird=BIRD))
     monkeypatch.setattr(flight, "fly", fake_fly)
+    monkeypatch.setattr(writers.np, "savez_compressed", full_disk)
     rc, err = run_cli(["fly", "--seconds", "2", "--out", str(out), "--quiet"], capsys)
-    assert rc == 4 and "No space left on device" in one_error_line(err), err
-    assert "Errno" not in err
+    line = one_error_line(err)
+    assert rc == 4 and "Errno" not in err, err
+    assert line.endswith(
+        f"cannot write {out}/record.npz (No space left on device); {out}/ is left as it was"
+    )
     assert snapshot(out) == before and sorted(os.listdir(out)) == sorted(before)
 
 
@@ -756,6 +772,40 @@ def test_later_signals_are_held_while_the_first_one_is_handled(monkeypatch):
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+def test_an_interrupt_swallowed_by_a_gc_callback_is_raised_again(monkeypatch, capsys):
+    """The signal's KeyboardInterrupt raised inside a garbage-collector callback (JAX has one)
+    is "ignored" by Python: it must still end the run, and print nothing."""
+    import gc
+    import signal
+    import time
+
+    from mjx_bird.runtime import interrupts
+
+    def callback(phase, info):
+        if phase == "start":
+            gc.callbacks.remove(callback)
+            os.kill(os.getpid(), signal.SIGINT)
+            sum(range(10))  # bytecode: the handler runs here, inside the callback
+
+    monkeypatch.setattr(interrupts, "GRACE_S", 60.0)
+    hook = sys.unraisablehook
+    assert interrupts.install()
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(KeyboardInterrupt):
+            gc.callbacks.append(callback)
+            gc.collect()
+            time.sleep(5)
+        assert time.monotonic() - t0 < 1.0
+        assert interrupts._STATE["signals"] == 1
+    finally:
+        with contextlib.suppress(ValueError):
+            gc.callbacks.remove(callback)
+        interrupts.uninstall()
+    assert "Exception ignored" not in capsys.readouterr().err
+    assert sys.unraisablehook is hook
+
+
 # ---------------------------------------------------------------------------------------------
 # 7. Bounded work: a sweep estimates its memory and time and needs --force past fly's bounds
 # ---------------------------------------------------------------------------------------------
@@ -804,7 +854,7 @@ def test_a_small_sweep_is_estimated_silently(tmp_path):
     spec = sweep.parse_spec({"parameters": {"k_v": [0.1, 0.2]}, "seconds": 2.0}, "s")
     est = sweep.estimate(spec)
     assert est["cases"] == 2 and est["steps_per_case"] == 1080  # 2 s at dt = 1.85 ms
-    assert est["chunk_bytes"] == 64 * 1080 * sweep.CHUNK_BYTES_PER_STEP
+    assert est["chunk_bytes"] == 64 * (1080 * sweep.CHUNK_BYTES_PER_STEP + 32 * 2**10)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -945,3 +995,4 @@ def test_a_ga_search_past_a_day_needs_force(tmp_path, capsys, no_build):
     for argv in (["ga", "--out", out], ["ga", "--wingbeats", "1000", "--force", "--out", out]):
         with pytest.raises(Built):  # the default search, and a long one with --force
             cli.main(argv)
+
