@@ -8,8 +8,10 @@ also holds ``air_velocity[k]`` (9 x 3, m/s), the air velocity at each surface ce
 aerodynamics met (a record without it was flown in still air); a flight whose wingbeat frequency was
 commanded (``cosine.frequency``) holds ``freq[k]`` (Hz), the frequency of step k's wingbeat (a record
 without it flapped at ``Physics.flap_frequency_hz``); a flight with contact (``Physics.contact``)
-holds ``contact_force[k]`` (N) and ``contact_dist[k]`` (m) of its state. ``model.xml`` is the
-exact MJCF used.
+holds ``contact_force[k]`` (N) and ``contact_dist[k]`` (m) of its state; a flight on the unsteady
+aerodynamic model holds ``aero_state[k]`` (strips x ``aero.vehicle.STATE_COLUMNS``), the model's
+state that step started from (``aero.unsteady_numpy.replay_forces`` recomputes the step's forces
+from it). ``model.xml`` is the exact MJCF used.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ RECORD_KEYS = (
     "freq",
     "contact_force",
     "contact_dist",
+    "aero_state",
 )
 
 

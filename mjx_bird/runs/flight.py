@@ -364,6 +364,7 @@ def _fly_summary(
             if frequency is None
             else float(frequency),
             "steps_per_degree": bird.physics.steps_per_degree,
+            "aero": bird.physics.aero,
             "air": air_summary(air),
         },
         "gains": {k: float(v) for k, v in gains.__dict__.items()},
