@@ -82,20 +82,8 @@ def track(
     if guidance not in GUIDANCE:
         raise ValueError(f"guidance must be one of {GUIDANCE}, got {guidance!r}")
     if guidance == "predictive":
-        return _track_predictive(
-            bird,
-            points,
-            seconds,
-            gains,
-            fgains,
-            eq5,
-            progress,
-            name,
-            state,
-            air,
-            frequency,
-            planner_config,
-        )
+        rest = (eq5, progress, name, state, air, frequency, planner_config)
+        return _track_predictive(bird, points, seconds, gains, fgains, *rest)
     ctrl = G.controller(path_follower(points, fgains), gains, eq5)
     ctrl, frequency = G.frequency_controller(bird, ctrl, gains, frequency)
     if state is None:
@@ -103,7 +91,6 @@ def track(
     elif frequency is not None:
         state = state.replace(freq=jnp.asarray(frequency, state.freq.dtype))
         state = state.replace(freq_cmd=state.freq)
-    key = ("track", name, points.tobytes(), gains, fgains, eq5)
     t0 = time.time()
     cstate = (G.init_guidance(), jnp.asarray(0, jnp.int32))
     try:
@@ -113,7 +100,6 @@ def track(
             ctrl,
             cstate,
             seconds,
-            controller_key=key + (() if frequency is None else (frequency,)),
             progress=progress,
             desc=f"track {name}",
             air=None if air is None else air.air(),
