@@ -116,19 +116,12 @@ def _velocity(mj, d, objtype, objid):
     return res[:3], res[3:]
 
 
-def strips(mj, d, morph, n_sub: int = 2):
-    """The strips of the current state (after kinematics and velocities), float64.
-
-    Returns a dict: ``a``, ``b`` (N, 3) m the quarter-chord segment's ends; ``q`` their midpoint;
-    ``c_hat``, ``n`` (N, 3) chord direction (forward) and dorsal normal; ``chord`` (N,) m;
-    ``u_q``, ``u_mid``, ``u_cp`` (N, 3) m/s the velocities of the quarter-chord, mid-chord and
-    3/4-chord points; ``body`` (N,) the body of each strip; ``u_trunk`` (3,) the velocity of the
-    trunk's mass centre.
-    """
+def _wing_strips(mj, d, morph, n_sub):
+    """The wing segments' strips: each site's box spans y in [-L/2, L/2], n_sub strips across it.
+    Rows of (a, b, c_hat, n, chord, body, frame); frame = (origin, angular, linear velocity,
+    hinge to remove or None)."""
     sids = site_ids(mj)
-    trunk, spread = _ids(mj)
-    a, b, c_hat, n, chord, body, frames = [], [], [], [], [], [], []
-    # Wing segments: the site's box spans y in [-L/2, L/2], n_sub strips across it.
+    rows = []
     for k in range(NSURFACE - 1):
         s = sids[k]
         R = d.site_xmat[s].reshape(3, 3)
@@ -138,28 +131,44 @@ def strips(mj, d, morph, n_sub: int = 2):
         for j in range(n_sub):
             y0 = -0.5 * L + L * j / n_sub
             y1 = -0.5 * L + L * (j + 1) / n_sub
-            a.append(o + y0 * R[:, 1])
-            b.append(o + y1 * R[:, 1])
-            c_hat.append(R[:, 0])
-            n.append(R[:, 2])
-            chord.append(c)
-            body.append(mj.site_bodyid[s])
-            frames.append((o, ang, lin, None))
-    # The carry-through strip: the trunk's frame turned nose-up by the wing incidence about its
-    # y axis, on the shoulder line (z = shoulder_z), from -shoulder_y to +shoulder_y.
+            rows.append(
+                (
+                    o + y0 * R[:, 1],
+                    o + y1 * R[:, 1],
+                    R[:, 0],
+                    R[:, 2],
+                    c,
+                    mj.site_bodyid[s],
+                    (o, ang, lin, None),
+                )
+            )
+    return rows
+
+
+def _trunk_strip(mj, d, morph):
+    """The carry-through strip: the trunk's frame turned nose-up by the wing incidence about its
+    y axis, on the shoulder line (z = shoulder_z), from -shoulder_y to +shoulder_y."""
+    trunk, _ = _ids(mj)
     Rt = d.xmat[trunk].reshape(3, 3)
     inc = morph.wing_incidence
     o = d.xpos[trunk] + morph.shoulder_z * Rt[:, 2]
-    a.append(o - morph.shoulder_y * Rt[:, 1])
-    b.append(o + morph.shoulder_y * Rt[:, 1])
-    c_hat.append(math.cos(inc) * Rt[:, 0] + math.sin(inc) * Rt[:, 2])
-    n.append(-math.sin(inc) * Rt[:, 0] + math.cos(inc) * Rt[:, 2])
-    chord.append(TRUNK_CHORD)
-    body.append(trunk)
     ang, lin = _velocity(mj, d, mujoco.mjtObj.mjOBJ_XBODY, trunk)
-    frames.append((d.xpos[trunk], ang, lin, None))
-    # The tail: the site's frame without the spread hinge's turn, width S_t / R, chord R.
-    s = sids[TAIL_SURFACE]
+    return (
+        o - morph.shoulder_y * Rt[:, 1],
+        o + morph.shoulder_y * Rt[:, 1],
+        math.cos(inc) * Rt[:, 0] + math.sin(inc) * Rt[:, 2],
+        -math.sin(inc) * Rt[:, 0] + math.cos(inc) * Rt[:, 2],
+        TRUNK_CHORD,
+        trunk,
+        (d.xpos[trunk], ang, lin, None),
+    )
+
+
+def _tail_strip(mj, d, morph):
+    """The tail: the site's frame without the spread hinge's turn, width S_t / R, chord R; the
+    hinge's own rate is removed from its velocity (not a motion through the air)."""
+    _, spread = _ids(mj)
+    s = site_ids(mj)[TAIL_SURFACE]
     q15 = d.qpos[mj.jnt_qposadr[spread]]
     w15 = d.qvel[mj.jnt_dofadr[spread]]
     axis = d.xaxis[spread]
@@ -167,14 +176,34 @@ def strips(mj, d, morph, n_sub: int = 2):
     o = d.site_xpos[s]
     R_t = morph.tail_length
     width = tail_area(q15, R_t, morph.tail_limits[1][1], morph.tail_phi_gain) / R_t
-    a.append(o - 0.5 * width * R[:, 1])
-    b.append(o + 0.5 * width * R[:, 1])
-    c_hat.append(R[:, 0])
-    n.append(R[:, 2])
-    chord.append(R_t)
-    body.append(mj.site_bodyid[s])
     ang, lin = _velocity(mj, d, mujoco.mjtObj.mjOBJ_SITE, s)
-    frames.append((o, ang, lin, (w15 * axis, d.xanchor[spread].copy())))
+    hinge = (w15 * axis, d.xanchor[spread].copy())
+    return (
+        o - 0.5 * width * R[:, 1],
+        o + 0.5 * width * R[:, 1],
+        R[:, 0],
+        R[:, 2],
+        R_t,
+        mj.site_bodyid[s],
+        (o, ang, lin, hinge),
+    )
+
+
+def strips(mj, d, morph, n_sub: int = 2):
+    """The strips of the current state (after kinematics and velocities), float64.
+
+    Returns a dict: ``a``, ``b`` (N, 3) m the quarter-chord segment's ends; ``q`` their midpoint;
+    ``c_hat``, ``n`` (N, 3) chord direction (forward) and dorsal normal; ``chord`` (N,) m;
+    ``u_q``, ``u_mid``, ``u_cp`` (N, 3) m/s the velocities of the quarter-chord, mid-chord and
+    3/4-chord points; ``body`` (N,) the body of each strip; ``u_trunk`` (3,) the velocity of the
+    trunk's mass centre.
+    """
+    trunk, _ = _ids(mj)
+    rows = _wing_strips(mj, d, morph, n_sub) + [
+        _trunk_strip(mj, d, morph),
+        _tail_strip(mj, d, morph),
+    ]
+    a, b, c_hat, n, chord, body, frames = (list(x) for x in zip(*rows))
 
     a, b, c_hat, n = (np.array(x, float) for x in (a, b, c_hat, n))
     chord = np.array(chord, float)
