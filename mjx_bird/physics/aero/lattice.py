@@ -98,6 +98,95 @@ def far_length(a: jax.Array, b: jax.Array) -> jax.Array:
     return FAR_SPANS * jnp.sum(jnp.sqrt(jnp.sum((b - a) ** 2, axis=-1)))
 
 
+def _xyz(x: jax.Array) -> tuple:
+    """The components of (..., 3) as a tuple of three (...,) arrays."""
+    return x[..., 0], x[..., 1], x[..., 2]
+
+
+def _dot3(x: tuple, y: tuple) -> jax.Array:
+    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+
+
+def _cross3(x: tuple, y: tuple) -> tuple:
+    return (x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0])
+
+
+def _relative(p: tuple, n: tuple) -> tuple:
+    """r = p - n (P, M) for points p (P,) and nodes n (M,) (components), and r / |r|."""
+    r = tuple(pk[:, None] - nk[None, :] for pk, nk in zip(p, n))
+    inv = 1.0 / jnp.sqrt(_dot3(r, r) + _EPS_LEN * _EPS_LEN)
+    return r, tuple(rk * inv for rk in r)
+
+
+def _segment(r1: tuple, e1: tuple, r2: tuple, e2: tuple, r0: tuple, core) -> tuple:
+    """``segment_velocity`` from the points' offsets r1, r2 (P, M) from the segments' ends and
+    their unit vectors e1, e2 (shared by the segments meeting at a node); r0 (M,) = b - a."""
+    c = _cross3(r1, r2)
+    den = _dot3(c, c) + (core * core * _dot3(r0, r0))[None, :]
+    k = _INV_4PI * _dot3(tuple(x[None, :] for x in r0), tuple(x - y for x, y in zip(e1, e2))) / den
+    return tuple(k * ck for ck in c)
+
+
+def _legs(p: tuple, n: tuple, rn: tuple, en: tuple, trail: tuple, far, core) -> tuple:
+    """Velocity (P, M) of the trailing legs n -> n + far trail out of the nodes n (M,)."""
+    fn = tuple(nk + far * tk for nk, tk in zip(n, trail))
+    rf, ef = _relative(p, fn)
+    return _segment(rn, en, rf, ef, tuple(f - m for f, m in zip(fn, n)), core)
+
+
+def _add(*vs: tuple) -> tuple:
+    out = vs[0]
+    for v in vs[1:]:
+        out = tuple(x + y for x, y in zip(out, v))
+    return out
+
+
+def _neg(v: tuple) -> tuple:
+    return tuple(-x for x in v)
+
+
+def influence_xyz(points, a, b, trail, core, far, te=None) -> tuple:
+    """``influence`` as its three components, each (P, N).
+
+    Each node's offsets from the points and their unit vectors are computed once and shared by
+    the segments meeting there (a horseshoe's bound vortex and legs), and a leg into a node is
+    the leg out of it reversed (the same numbers, negated): the same velocities as summing
+    ``segment_velocity`` over the horseshoes' segments, to rounding.
+    """
+    p, t = _xyz(points), _xyz(trail)
+    na, nb = _xyz(a), _xyz(b)
+    ra, ea = _relative(p, na)
+    rb, eb = _relative(p, nb)
+    bound = _segment(ra, ea, rb, eb, tuple(y - x for x, y in zip(na, nb)), core)
+    if te is None:
+        leg_a = _legs(p, na, ra, ea, t, far, core)
+        leg_b = _legs(p, nb, rb, eb, t, far, core)
+        return _add(_neg(leg_a), bound, leg_b)
+    d = _xyz(te)
+    nta = tuple(x + y for x, y in zip(na, d))
+    ntb = tuple(x + y for x, y in zip(nb, d))
+    rta, eta = _relative(p, nta)
+    rtb, etb = _relative(p, ntb)
+    chord_a = _segment(rta, eta, ra, ea, tuple(x - y for x, y in zip(na, nta)), core)
+    chord_b = _segment(rb, eb, rtb, etb, tuple(y - x for x, y in zip(nb, ntb)), core)
+    leg_a = _legs(p, nta, rta, eta, t, far, core)
+    leg_b = _legs(p, ntb, rtb, etb, t, far, core)
+    return _add(_neg(leg_a), chord_a, bound, chord_b, leg_b)
+
+
+def influence_sets(point_sets, a, b, trail, core, far, te=None) -> jax.Array:
+    """``influence_xyz`` at S sets of P points (S, P, 3), stacked: (S, 3, P, N).
+
+    One set at a time (``lax.map``): the loop's inputs are arrays of their own, so the gathers
+    and selects that build the strips (``vehicle.geometry``) are not fused into, and recomputed
+    unvectorised in, every (P, N) loop of the Biot-Savart law."""
+
+    def one(points):
+        return jnp.stack(influence_xyz(points, a, b, trail, core, far, te))
+
+    return jax.lax.map(one, point_sets)
+
+
 def influence(
     points: jax.Array,
     a: jax.Array,
@@ -122,26 +211,13 @@ def influence(
         against the stream; without, they leave the bound vortex along ``trail`` (the same
         horseshoe when the stream lies along the chord).
     """
-    p = points[:, None, :]
-    rc = core[None, :]
-    if te is None:
-        fa = a + far * trail
-        fb = b + far * trail
-        return (
-            segment_velocity(p, fa, a, rc)  # trailing leg in from the far wake
-            + segment_velocity(p, a, b, rc)  # bound vortex
-            + segment_velocity(p, b, fb, rc)  # trailing leg out to the far wake
-        )
-    ta, tb = a + te, b + te
-    fa = ta + far * trail
-    fb = tb + far * trail
-    return (
-        segment_velocity(p, fa, ta, rc)  # in from the far wake to the trailing edge
-        + segment_velocity(p, ta, a, rc)  # along the chord to the quarter chord
-        + segment_velocity(p, a, b, rc)  # bound vortex
-        + segment_velocity(p, b, tb, rc)  # along the chord to the trailing edge
-        + segment_velocity(p, tb, fb, rc)  # out to the far wake
-    )
+    return jnp.stack(influence_xyz(points, a, b, trail, core, far, te), axis=-1)
+
+
+def aic_xyz(w_cp: tuple, normal: jax.Array) -> jax.Array:
+    """``aic`` from the influence's components (``influence_xyz``) at the control points."""
+    n = _xyz(normal)
+    return _dot3(w_cp, tuple(x[:, None] for x in n))
 
 
 def aic(w_cp: jax.Array, normal: jax.Array) -> jax.Array:
@@ -180,6 +256,55 @@ def solve(A: jax.Array, B: jax.Array) -> jax.Array:
     return x[:, 0] if vec else x
 
 
+def _cholesky(M: jax.Array) -> tuple:
+    """Lower Cholesky factor of the symmetric positive definite M (n, n), unpivoted and unrolled
+    for the static n: rows of (...,) scalars ``L[i][j]`` (j <= i) and the inverse diagonal
+    ``inv[j]`` = 1 / L[j][j]. A pivot below ``_TINY_PIVOT``^2 is replaced by it."""
+    n = M.shape[0]
+    L = [[None] * (i + 1) for i in range(n)]
+    inv = [None] * n
+    for j in range(n):
+        d = M[j, j]
+        for k in range(j):
+            d = d - L[j][k] * L[j][k]
+        d = jnp.maximum(d, _TINY_PIVOT * _TINY_PIVOT)
+        inv[j] = jax.lax.rsqrt(d)
+        L[j][j] = d * inv[j]
+        for i in range(j + 1, n):
+            t = M[i, j]
+            for k in range(j):
+                t = t - L[i][k] * L[j][k]
+            L[i][j] = t * inv[j]
+    return L, inv
+
+
+def _cholesky_substitute(L: list, inv: list, b: jax.Array) -> jax.Array:
+    """x with L L^T x = b (n,), forward then back substitution on ``_cholesky``'s factor."""
+    n = len(inv)
+    y = [None] * n
+    for i in range(n):
+        t = b[i]
+        for k in range(i):
+            t = t - L[i][k] * y[k]
+        y[i] = t * inv[i]
+    x = [None] * n
+    for i in reversed(range(n)):
+        t = y[i]
+        for k in range(i + 1, n):
+            t = t - L[k][i] * x[k]
+        x[i] = t * inv[i]
+    return jnp.stack(x)
+
+
+def solve_spd(M: jax.Array, B: jax.Array) -> jax.Array:
+    """x with M x = B for a symmetric positive definite M (n, n): Cholesky, pure JAX, unrolled
+    (see ``solve_regularised``). B (n,) or (n, m). Cost n^3 / 6 + n^2 m multiply-adds."""
+    L, inv = _cholesky(M)
+    if B.ndim == 1:
+        return _cholesky_substitute(L, inv, B)
+    return jnp.stack([_cholesky_substitute(L, inv, B[:, c]) for c in range(B.shape[1])], axis=1)
+
+
 def solve_regularised(A: jax.Array, B: jax.Array, damping: float) -> jax.Array:
     """The damped least-squares solution of A x = B: (A^T A + damping^2 I) x = A^T B.
 
@@ -188,9 +313,15 @@ def solve_regularised(A: jax.Array, B: jax.Array, damping: float) -> jax.Array:
     its smallest singular values fall toward 0 and the exact solution grows an alternating
     strip-to-strip mode without bound. Damping by ``damping`` (1/m, against the 1-10 1/m of a
     strip's own influence) leaves a well-conditioned solve within (damping / s_min)^2 of the
-    exact one and caps the near-singular modes. 0: the exact solve."""
+    exact one and caps the near-singular modes. 0: the exact solve (``solve``, pivoted).
+
+    The damped matrix is symmetric positive definite (its eigenvalues are s_i^2 + damping^2 >=
+    damping^2), so it is solved by ``solve_spd`` without pivoting: Cholesky's elimination is
+    backward stable in any order (the Schur complements stay positive definite, no element
+    grows), so the strips' order, and with it mirror symmetry, costs only rounding, as with the
+    pivoted elimination of A itself."""
     if damping <= 0:
         return solve(A, B)
     n = A.shape[0]
     At = A.T
-    return solve(At @ A + (damping * damping) * jnp.eye(n, dtype=A.dtype), At @ B)
+    return solve_spd(At @ A + (damping * damping) * jnp.eye(n, dtype=A.dtype), At @ B)

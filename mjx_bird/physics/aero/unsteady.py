@@ -176,9 +176,9 @@ def _frame(geom: StripGeom):
 def quasi_steady_circulation(config: Config, geom: StripGeom):
     """Quasi-steady circulations of the motion and air parts, and what the rest of the step reuses.
 
-    Returns a dict: ``gamma_motion``, ``gamma_air`` (N,) m^2/s; ``w_q`` (N, N, 3) the lattice's
-    induced velocity at the quarter-chord points per unit circulation (zeros without
-    ``finite_span``); ``u_c`` (N,) chordwise airspeed at the control point, m/s.
+    Returns a dict: ``gamma_motion``, ``gamma_air`` (N,) m^2/s; ``w_q`` (3, N, N) the lattice's
+    induced velocity at the quarter-chord points per unit circulation, by component (zeros
+    without ``finite_span``; ``induced``); ``u_c`` (N,) chordwise airspeed at the control point, m/s.
     """
     p = config.stall
     span, width, q, cp, handed = _frame(geom)
@@ -195,14 +195,19 @@ def quasi_steady_circulation(config: Config, geom: StripGeom):
         trail = trail_direction(geom, config.wake)
         core = lattice.core_radius(geom.a, geom.b, geom.chord)
         far = lattice.far_length(geom.a, geom.b)
-        infl = lattice.influence(jnp.concatenate([cp, q]), geom.a, geom.b, trail, core, far)
-        A = lattice.aic(infl[:n], geom.normal)
+        w_cp, w_q = lattice.influence_sets(jnp.stack([cp, q]), geom.a, geom.b, trail, core, far)
+        A = lattice.aic_xyz(tuple(w_cp), geom.normal)
         gamma = lattice.solve_regularised(A, rhs, config.lattice_damping)
-        w_q = infl[n:]
     else:
         gamma = (math.pi * geom.chord * handed)[:, None] * rhs
-        w_q = jnp.zeros((n, n, 3), geom.chord.dtype)
+        w_q = jnp.zeros((3, n, n), geom.chord.dtype)
     return {"gamma_motion": gamma[:, 0], "gamma_air": gamma[:, 1], "w_q": w_q, "u_c": u_c}
+
+
+def induced(w_q: jax.Array, gamma: jax.Array) -> jax.Array:
+    """The lattice's induced velocity (N, 3) m/s at the quarter-chord points: sum_j w_q[:, i, j]
+    Gamma_j, from ``quasi_steady_circulation``'s ``w_q`` (3, N, N)."""
+    return jnp.sum(w_q * gamma, axis=-1).T
 
 
 def kutta_joukowski(rho: float, gamma, v_loc, span) -> jax.Array:
@@ -270,7 +275,7 @@ def initial(config: Config, geom: StripGeom) -> StripState:
     qs = quasi_steady_circulation(config, geom)
     gm, ga = qs["gamma_motion"], qs["gamma_air"]
     v_cp = geom.v_motion_cp + geom.v_air_cp
-    v_ind = jnp.einsum("ijk,j->ik", qs["w_q"], gm + ga)
+    v_ind = induced(qs["w_q"], gm + ga)
     alpha_eff = _effective_alpha(v_cp + v_ind, geom.normal)
     f = stall.separation_static(config.stall, alpha_eff) if config.separation else 1.0
     vn = _dot(geom.v_motion_mid + geom.v_air_mid, geom.normal)
@@ -312,7 +317,7 @@ def strip_forces(config: Config, geom: StripGeom, state: StripState, h: float):
     v_cp = geom.v_motion_cp + geom.v_air_cp
     v_mid = geom.v_motion_mid + geom.v_air_mid
     v_qc = 2.0 * v_mid - v_cp  # rigid motion: velocity linear along the chord
-    v_ind = jnp.einsum("ijk,j->ik", qs["w_q"], gamma)
+    v_ind = induced(qs["w_q"], gamma)
     v_loc = v_qc + v_ind
     alpha_eff = _effective_alpha(v_cp + v_ind, geom.normal)
     if config.separation:
