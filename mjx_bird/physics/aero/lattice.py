@@ -42,7 +42,12 @@ mode works). Pivoting, because the AIC is not always dominated by its diagonal: 
 sideslipping wing a neighbour's coincident trailing leg can outweigh a strip's own horseshoe,
 and elimination in the strips' order then amplified rounding into a left-right asymmetry (seen:
 a yaw rate of 0.07 rad/s after 0.1 s of symmetric flapping). A pivot smaller than
-``_TINY_PIVOT`` is replaced by it, so a degenerate strip (zero chord) gives zero, not NaN.
+``_TINY_PIVOT`` is replaced by it, so a degenerate strip (zero chord) gives zero, not NaN. The
+damped system the model solves (``solve_regularised``) is symmetric positive definite and needs
+no pivoting: an unpivoted Cholesky factorisation, unrolled for the static N (``solve_spd``).
+
+Cost: the Biot-Savart law is evaluated by component ((N, P) arrays, the batch of a vmap in the
+SIMD lanes), each node's offsets shared by the segments meeting there (``influence_xyz``).
 """
 
 from __future__ import annotations
@@ -112,23 +117,23 @@ def _cross3(x: tuple, y: tuple) -> tuple:
 
 
 def _relative(p: tuple, n: tuple) -> tuple:
-    """r = p - n (P, M) for points p (P,) and nodes n (M,) (components), and r / |r|."""
-    r = tuple(pk[:, None] - nk[None, :] for pk, nk in zip(p, n))
+    """r = p - n (M, P) for nodes n (M,) and points p (P,) (components), and r / |r|."""
+    r = tuple(pk[None, :] - nk[:, None] for pk, nk in zip(p, n))
     inv = 1.0 / jnp.sqrt(_dot3(r, r) + _EPS_LEN * _EPS_LEN)
     return r, tuple(rk * inv for rk in r)
 
 
 def _segment(r1: tuple, e1: tuple, r2: tuple, e2: tuple, r0: tuple, core) -> tuple:
     """``segment_velocity`` from the points' offsets r1, r2 (P, M) from the segments' ends and
-    their unit vectors e1, e2 (shared by the segments meeting at a node); r0 (M,) = b - a."""
+    their unit vectors e1, e2 (M, P), shared by the segments meeting at a node; r0 (M,) = b - a."""
     c = _cross3(r1, r2)
-    den = _dot3(c, c) + (core * core * _dot3(r0, r0))[None, :]
-    k = _INV_4PI * _dot3(tuple(x[None, :] for x in r0), tuple(x - y for x, y in zip(e1, e2))) / den
+    den = _dot3(c, c) + (core * core * _dot3(r0, r0))[:, None]
+    k = _INV_4PI * _dot3(tuple(x[:, None] for x in r0), tuple(x - y for x, y in zip(e1, e2))) / den
     return tuple(k * ck for ck in c)
 
 
 def _legs(p: tuple, n: tuple, rn: tuple, en: tuple, trail: tuple, far, core) -> tuple:
-    """Velocity (P, M) of the trailing legs n -> n + far trail out of the nodes n (M,)."""
+    """Velocity (M, P) of the trailing legs n -> n + far trail out of the nodes n (M,)."""
     fn = tuple(nk + far * tk for nk, tk in zip(n, trail))
     rf, ef = _relative(p, fn)
     return _segment(rn, en, rf, ef, tuple(f - m for f, m in zip(fn, n)), core)
@@ -146,7 +151,7 @@ def _neg(v: tuple) -> tuple:
 
 
 def influence_xyz(points, a, b, trail, core, far, te=None) -> tuple:
-    """``influence`` as its three components, each (P, N).
+    """``influence`` as its three components, each (N, P): by strip, then point.
 
     Each node's offsets from the points and their unit vectors are computed once and shared by
     the segments meeting there (a horseshoe's bound vortex and legs), and a leg into a node is
@@ -174,17 +179,24 @@ def influence_xyz(points, a, b, trail, core, far, te=None) -> tuple:
     return _add(_neg(leg_a), chord_a, bound, chord_b, leg_b)
 
 
-def influence_sets(point_sets, a, b, trail, core, far, te=None) -> jax.Array:
-    """``influence_xyz`` at S sets of P points (S, P, 3), stacked: (S, 3, P, N).
+def influence_chunked(points, a, b, trail, core, far, chunks: int = 1, te=None) -> tuple:
+    """``influence_xyz``, the strips taken ``chunks`` at a time (``lax.map``; chunks divides N).
 
-    One set at a time (``lax.map``): the loop's inputs are arrays of their own, so the gathers
-    and selects that build the strips (``vehicle.geometry``) are not fused into, and recomputed
-    unvectorised in, every (P, N) loop of the Biot-Savart law."""
+    The loop's inputs are arrays of their own, so the gathers and selects that build the strips
+    (``vehicle.geometry``) are not fused into, and recomputed unvectorised in, every (N, P)
+    loop of the Biot-Savart law; and a chunk's intermediates stay in cache."""
+    n = a.shape[0]
+    size = n // chunks
 
-    def one(points):
-        return jnp.stack(influence_xyz(points, a, b, trail, core, far, te))
+    def split(x):
+        return None if x is None else x.reshape((chunks, size) + x.shape[1:])
 
-    return jax.lax.map(one, point_sets)
+    def one(strips):
+        ca, cb, cc, ct = strips
+        return influence_xyz(points, ca, cb, trail, cc, far, ct)
+
+    w = jax.lax.map(one, (split(a), split(b), split(core), split(te)))
+    return tuple(x.reshape((n,) + x.shape[2:]) for x in w)
 
 
 def influence(
@@ -211,13 +223,13 @@ def influence(
         against the stream; without, they leave the bound vortex along ``trail`` (the same
         horseshoe when the stream lies along the chord).
     """
-    return jnp.stack(influence_xyz(points, a, b, trail, core, far, te), axis=-1)
+    return jnp.stack([w.T for w in influence_xyz(points, a, b, trail, core, far, te)], axis=-1)
 
 
 def aic_xyz(w_cp: tuple, normal: jax.Array) -> jax.Array:
-    """``aic`` from the influence's components (``influence_xyz``) at the control points."""
-    n = _xyz(normal)
-    return _dot3(w_cp, tuple(x[:, None] for x in n))
+    """``aic`` from the influence's components at the control points (``influence_xyz``, by
+    strip then point), transposed: (N, N), [j, i] = A_ij."""
+    return _dot3(w_cp, tuple(x[None, :] for x in _xyz(normal)))
 
 
 def aic(w_cp: jax.Array, normal: jax.Array) -> jax.Array:
@@ -323,5 +335,7 @@ def solve_regularised(A: jax.Array, B: jax.Array, damping: float) -> jax.Array:
     if damping <= 0:
         return solve(A, B)
     n = A.shape[0]
-    At = A.T
-    return solve_spd(At @ A + (damping * damping) * jnp.eye(n, dtype=A.dtype), At @ B)
+    AtB = jnp.sum(A[:, :, None] * (B[:, None, :] if B.ndim == 2 else B[:, None, None]), axis=0)
+    M = A.T @ A + (damping * damping) * jnp.eye(n, dtype=A.dtype)
+    x = solve_spd(M, AtB)
+    return x if B.ndim == 2 else x[:, 0]

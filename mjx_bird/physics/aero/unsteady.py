@@ -54,6 +54,7 @@ from mjx_bird.physics import pytree
 from mjx_bird.physics.aero import indicial, lattice, stall
 
 _EPS_V = 1e-3  # m/s: speed guard (the forces fade to zero below it)
+_LATTICE_CHUNKS = 3  # strips taken a third at a time by the lattice (``lattice.influence_chunked``)
 _SIGN_WIDTH = 0.05  # smooth sign(u_c): u_c / sqrt(u_c^2 + (0.05 |v|)^2), ~3 deg either side of 90
 _TRAIL_FALLBACK = 1e-2  # m/s: weight of the body's -x axis in the trailing direction
 
@@ -177,8 +178,8 @@ def quasi_steady_circulation(config: Config, geom: StripGeom):
     """Quasi-steady circulations of the motion and air parts, and what the rest of the step reuses.
 
     Returns a dict: ``gamma_motion``, ``gamma_air`` (N,) m^2/s; ``w_q`` (3, N, N) the lattice's
-    induced velocity at the quarter-chord points per unit circulation, by component (zeros
-    without ``finite_span``; ``induced``); ``u_c`` (N,) chordwise airspeed at the control point, m/s.
+    induced velocity at the quarter-chord points per unit circulation, [component, strip,
+    point] (zeros without ``finite_span``; ``induced``); ``u_c`` (N,) chordwise airspeed at the control point, m/s.
     """
     p = config.stall
     span, width, q, cp, handed = _frame(geom)
@@ -195,8 +196,11 @@ def quasi_steady_circulation(config: Config, geom: StripGeom):
         trail = trail_direction(geom, config.wake)
         core = lattice.core_radius(geom.a, geom.b, geom.chord)
         far = lattice.far_length(geom.a, geom.b)
-        w_cp, w_q = lattice.influence_sets(jnp.stack([cp, q]), geom.a, geom.b, trail, core, far)
-        A = lattice.aic_xyz(tuple(w_cp), geom.normal)
+        chunks = _LATTICE_CHUNKS if n % _LATTICE_CHUNKS == 0 else 1
+        points = jnp.concatenate([cp, q])
+        w = lattice.influence_chunked(points, geom.a, geom.b, trail, core, far, chunks)
+        A = lattice.aic_xyz(tuple(x[:, :n] for x in w), geom.normal).T
+        w_q = jnp.stack([x[:, n:] for x in w])
         gamma = lattice.solve_regularised(A, rhs, config.lattice_damping)
     else:
         gamma = (math.pi * geom.chord * handed)[:, None] * rhs
@@ -205,9 +209,9 @@ def quasi_steady_circulation(config: Config, geom: StripGeom):
 
 
 def induced(w_q: jax.Array, gamma: jax.Array) -> jax.Array:
-    """The lattice's induced velocity (N, 3) m/s at the quarter-chord points: sum_j w_q[:, i, j]
+    """The lattice's induced velocity (N, 3) m/s at the quarter-chord points: sum_j w_q[:, j, i]
     Gamma_j, from ``quasi_steady_circulation``'s ``w_q`` (3, N, N)."""
-    return jnp.sum(w_q * gamma, axis=-1).T
+    return jnp.sum(w_q * gamma[:, None], axis=1).T
 
 
 def kutta_joukowski(rho: float, gamma, v_loc, span) -> jax.Array:

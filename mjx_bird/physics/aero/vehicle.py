@@ -227,7 +227,10 @@ def aero(bird, d, state: unsteady.StripState, wind=None, air=None, config=None):
     bodies = np.concatenate([body, [bird.trunk_id]])
     torque = jnp.cross(point - (d.xipos[jnp.asarray(bodies)] - o), force) + moment
     wrench = jnp.concatenate([force, torque], axis=-1)
-    xfrc = jax.ops.segment_sum(wrench, jnp.asarray(bodies), num_segments=bird.nbody)
+    # Summed per body by a constant 0/1 matrix (the bodies are static): a scatter-add is a
+    # serial loop on CPU.
+    per_body = np.arange(bird.nbody)[:, None] == bodies[None, :]
+    xfrc = jnp.matmul(jnp.asarray(per_body, wrench.dtype), wrench, precision="highest")
     res = {
         "xfrc": xfrc,
         "lift": out["lift"],
