@@ -312,9 +312,16 @@ def solve_spd(M: jax.Array, B: jax.Array) -> jax.Array:
     """x with M x = B for a symmetric positive definite M (n, n): Cholesky, pure JAX, unrolled
     (see ``solve_regularised``). B (n,) or (n, m). Cost n^3 / 6 + n^2 m multiply-adds."""
     L, inv = _cholesky(M)
-    if B.ndim == 1:
-        return _cholesky_substitute(L, inv, B)
-    return jnp.stack([_cholesky_substitute(L, inv, B[:, c]) for c in range(B.shape[1])], axis=1)
+
+    def substitute(_, b):
+        if b.ndim == 1:
+            return _cholesky_substitute(L, inv, b)
+        return jnp.stack([_cholesky_substitute(L, inv, b[:, c]) for c in range(b.shape[1])], axis=1)
+
+    # Derivatives by the implicit function theorem (dx = M^-1 (dB - dM x)), the factor reused:
+    # the unrolled factorisation itself is never differentiated, which kept its reverse mode's
+    # program (and compile time) an order of magnitude larger.
+    return jax.lax.custom_linear_solve(lambda x: M @ x, B, substitute, symmetric=True)
 
 
 def solve_regularised(A: jax.Array, B: jax.Array, damping: float) -> jax.Array:
