@@ -1,0 +1,79 @@
+"""Cost of one flight's derivative on the unsteady aerodynamic model: the forward-mode derivative
+of the climb rate after ``--steps`` cosine-generator steps with respect to the wingbeat amplitude,
+against the flight alone, compiled once each, timed in repetitions interleaved in one run.
+
+    python experiments/aero_gradient_cost.py --steps 200 --reps 5 --out docs/results/aero/gradient_cost.json
+"""
+
+import argparse
+import json
+import os
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_bird.cosine.generator import CosineParams, cosine_controller
+from mjx_bird.physics import model, sim
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--aero", choices=list(model.AERO_MODELS), default="unsteady")
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args()
+    bird = model.build(physics=model.Physics(aero=a.aero)).bird
+    qvel = np.zeros(bird.mx.nv, np.float32)
+    qvel[0] = 7.0
+    s0 = sim.init(bird, qvel=qvel)
+
+    def vz(delta):
+        params = CosineParams.make(delta)
+
+        def ctrl(bird, s, cs):
+            out, _ = cosine_controller(bird, s, params)
+            return out, cs
+
+        s1, _, _ = sim.rollout(bird, s0, ctrl, jnp.zeros(()), a.steps, record=False)
+        return s1.data.qvel[2]
+
+    fns = {
+        "flight": jax.jit(vz),
+        "derivative": jax.jit(lambda d: jax.jvp(vz, (d,), (jnp.ones(()),))),
+    }
+    x = jnp.asarray(0.4)
+    compile_s = {}
+    for k, f in fns.items():
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(x))
+        compile_s[k] = time.perf_counter() - t0
+    times = {k: [] for k in fns}
+    for _ in range(a.reps):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(x))
+            times[k].append(time.perf_counter() - t0)
+    ratio = [d / f for d, f in zip(times["derivative"], times["flight"])]
+    res = {
+        "aero": a.aero,
+        "steps": a.steps,
+        "reps": a.reps,
+        "seconds": {k: statistics.median(v) for k, v in times.items()},
+        "first_call_s": compile_s,
+        "derivative_over_flight": {"median": statistics.median(ratio), "min": min(ratio), "max": max(ratio)},
+        "derivative": [float(v) for v in fns["derivative"](x)],
+    }
+    print(json.dumps(res, indent=1))
+    if a.out:
+        os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
+        with open(a.out + ".tmp", "w") as fh:
+            json.dump(res, fh, indent=1)
+        os.replace(a.out + ".tmp", a.out)
+
+
+if __name__ == "__main__":
+    main()
