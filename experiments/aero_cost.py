@@ -6,6 +6,7 @@ repetitions interleaved in one run (this machine's speed drifts), and the ratio 
 """
 
 import argparse
+import functools
 import json
 import os
 import statistics
@@ -13,8 +14,8 @@ import time
 
 import jax
 
-from mjx_bird.bench.run import make_population, population_rollout
-from mjx_bird.io import runinfo
+from mjx_bird.bench.run import interleaved_times, make_population, population_rollout
+from mjx_bird.io import runinfo, writers
 from mjx_bird.physics import model
 
 
@@ -34,12 +35,7 @@ def main() -> None:
         t0 = time.perf_counter()
         jax.block_until_ready(fn(states, params))
         runs[aero] = {"fn": fn, "args": (states, params), "compile_s": time.perf_counter() - t0}
-    times = {k: [] for k in runs}
-    for _ in range(a.reps):
-        for k, r in runs.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(r["fn"](*r["args"]))
-            times[k].append(time.perf_counter() - t0)
+    times = interleaved_times({k: functools.partial(r["fn"], *r["args"]) for k, r in runs.items()}, a.reps)
     ratio = [p / u for p, u in zip(times["paper"], times["unsteady"])]
     res = {
         "batch": a.batch,
@@ -60,10 +56,7 @@ def main() -> None:
     print(json.dumps(res, indent=1))
     if a.out:
         os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-        tmp = a.out + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(res, f, indent=1)
-        os.replace(tmp, a.out)
+        writers.write_json(a.out, res, indent=1)
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ against the flight alone, compiled once each, timed in repetitions interleaved i
 """
 
 import argparse
+import functools
 import json
 import os
 import statistics
@@ -15,7 +16,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjx_bird.bench.run import interleaved_times
 from mjx_bird.cosine.generator import CosineParams, cosine_controller
+from mjx_bird.io import writers
 from mjx_bird.physics import model, sim
 
 
@@ -51,12 +54,7 @@ def main() -> None:
         t0 = time.perf_counter()
         jax.block_until_ready(f(x))
         compile_s[k] = time.perf_counter() - t0
-    times = {k: [] for k in fns}
-    for _ in range(a.reps):
-        for k, f in fns.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(f(x))
-            times[k].append(time.perf_counter() - t0)
+    times = interleaved_times({k: functools.partial(f, x) for k, f in fns.items()}, a.reps)
     ratio = [d / f for d, f in zip(times["derivative"], times["flight"])]
     res = {
         "aero": a.aero,
@@ -70,9 +68,7 @@ def main() -> None:
     print(json.dumps(res, indent=1))
     if a.out:
         os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-        with open(a.out + ".tmp", "w") as fh:
-            json.dump(res, fh, indent=1)
-        os.replace(a.out + ".tmp", a.out)
+        writers.write_json(a.out, res, indent=1)
 
 
 if __name__ == "__main__":

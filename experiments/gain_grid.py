@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_bird import presets
+from mjx_bird.io import writers
 from mjx_bird.physics import model
 from mjx_bird.physics.morphology import preset
 from mjx_bird.studies import envelope
@@ -65,9 +66,7 @@ def main() -> None:
     out = {"command": "python experiments/gain_grid.py " + " ".join(f"--{k} '{v}'" for k, v in vars(a).items()),
            "rows": rows, "wall_s": time.time() - t0}
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-    with open(a.out + ".tmp", "w") as fh:
-        json.dump(out, fh, indent=1)
-    os.replace(a.out + ".tmp", a.out)
+    writers.write_json(a.out, out, indent=1)
 
 
 if __name__ == "__main__":

@@ -40,6 +40,19 @@ def _median_time(fn, reps, between=None):
     return statistics.median(times)
 
 
+def interleaved_times(fns: dict, reps: int) -> dict:
+    """Wall times (s) of each zero-argument ``fns[k]()``, blocked until its result is ready, the
+    functions taking turns in every one of ``reps`` repetitions: this machine's speed drifts, so
+    only times taken side by side compare. Returns {k: [seconds per repetition]}."""
+    times = {k: [] for k in fns}
+    for _ in range(reps):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn())
+            times[k].append(time.perf_counter() - t0)
+    return times
+
+
 class CBaseline:
     """C MuJoCo ``mj_step`` in a loop, aero off, ctrl 0, on one core, timed in repetitions
     interleaved with the MJX timings (``rep`` is passed as their ``between``): this machine's

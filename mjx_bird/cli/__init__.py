@@ -119,9 +119,10 @@ def report(cmd: str, e: BaseException) -> int:
     if isinstance(e, OSError) and e.strerror:
         # no raw "[Errno N]": the reason, and the file it is about
         text = e.strerror + (f": {e.filename}" if e.filename else "")
-        rf = sys.modules.get("mjx_bird.io.runfolder")
-        if rf is not None and isinstance(e.filename, str):
-            name, folder = rf.unstaged(e.filename)
+        if isinstance(e.filename, str):
+            from mjx_bird.io.runfolder import unstaged
+
+            name, folder = unstaged(e.filename)
             if folder is not None:  # a staged run: its folder is left as it was (close_all)
                 text = f"cannot write {name} ({e.strerror}); {folder}/ is left as it was"
     what = " ".join(text.split()) or type(e).__name__

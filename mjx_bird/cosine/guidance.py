@@ -66,6 +66,7 @@ from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.physics import pytree
 from mjx_bird.physics.airfield import velocity as air_velocity
 from mjx_bird.physics.frames import euler_rpy, wrap_angle
+from mjx_bird.runtime.executables import identity
 
 
 @pytree.dataclass
@@ -298,8 +299,6 @@ class GaitSwitch:
         gaits' arrays follow from the vehicle and the name)."""
         if self.name is None:
             return None
-        from mjx_bird.runtime.executables import identity
-
         return identity(("GaitSwitch", self.name, self.v_on, self.v_off, self.gains))
 
 

@@ -228,8 +228,8 @@ def influence(
 
 def aic_xyz(w_cp: tuple, normal: jax.Array) -> jax.Array:
     """``aic`` from the influence's components at the control points (``influence_xyz``, by
-    strip then point), transposed: (N, N), [j, i] = A_ij."""
-    return _dot3(w_cp, tuple(x[None, :] for x in _xyz(normal)))
+    strip then point): (N, N), A_ij the normal wash at point i of strip j's unit circulation."""
+    return _dot3(w_cp, tuple(x[None, :] for x in _xyz(normal))).T
 
 
 def aic(w_cp: jax.Array, normal: jax.Array) -> jax.Array:

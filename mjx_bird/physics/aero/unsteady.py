@@ -199,7 +199,7 @@ def quasi_steady_circulation(config: Config, geom: StripGeom):
         chunks = _LATTICE_CHUNKS if n % _LATTICE_CHUNKS == 0 else 1
         points = jnp.concatenate([cp, q])
         w = lattice.influence_chunked(points, geom.a, geom.b, trail, core, far, chunks)
-        A = lattice.aic_xyz(tuple(x[:, :n] for x in w), geom.normal).T
+        A = lattice.aic_xyz(tuple(x[:, :n] for x in w), geom.normal)
         w_q = jnp.stack([x[:, n:] for x in w])
         gamma = lattice.solve_regularised(A, rhs, config.lattice_damping)
     else:

@@ -35,7 +35,7 @@ import math
 import mujoco
 import numpy as np
 
-from mjx_bird.physics.aero import lattice, planform, unsteady, vehicle
+from mjx_bird.physics.aero import lattice, unsteady, vehicle
 from mjx_bird.physics.aero.strips_numpy import strips
 
 # Constants of the JAX model (plain Python floats of its modules; the rest comes with the
@@ -53,7 +53,6 @@ BODY_CD = unsteady.BODY_DRAG_COEFFICIENT
 #: bound vortex along the trailing direction (False), or first along the strip's chord to its
 #: trailing edge (True, ``lattice.influence``'s ``te``). Follow the JAX model if it changes.
 CHORD_LEGS = False
-TRUNK_CHORD = planform.TRUNK_CHORD
 
 #: The record's state columns (``vehicle.STATE_COLUMNS``), written out.
 COLUMNS = (
