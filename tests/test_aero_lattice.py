@@ -87,3 +87,34 @@ def test_prandtl_elliptic_wing():
     assert abs(fig["e"] - 1.0) < 0.03
     ar_strips = fig["AR"]
     assert abs(fig["lift_slope"] / (2 * math.pi * ar_strips / (ar_strips + 2)) - 1) < 0.05
+
+
+def test_wake_cone_leaves_the_stream_of_flight_and_bounds_a_sideslip(monkeypatch):
+    back = jnp.asarray([-1.0, 0.0, 0.0])
+    # Inside the cone (5 deg of incidence, 20 deg of sideslip): unchanged.
+    for t in ([-math.cos(0.087), 0.0, math.sin(0.087)], [-math.cos(0.35), math.sin(0.35), 0.0]):
+        t = jnp.asarray(t)
+        assert float(jnp.max(jnp.abs(unsteady.wake_cone(t, back) - t))) < 1e-5
+    # Along the span: leaned back to the cone's 45 deg edge.
+    side = np.asarray(unsteady.wake_cone(jnp.asarray([0.0, 1.0, 0.0]), back))
+    np.testing.assert_allclose(side, [-math.sqrt(0.5), math.sqrt(0.5), 0.0], atol=1e-3)
+    # A flat wing meeting its own stream ahead whose flight path (the lattice's wake) turns
+    # from ahead to along the span, as a spinning vehicle's does: the induced velocity at its
+    # quarter-chord points stays of the order of the straight flight's; without the cone the
+    # legs run along the bound vortices and it grows without bound (82 m/s at 89 deg).
+    a, b, c = planform.vehicle_strips(2)
+    cfg = unsteady.Config(circulation_lag=False, added_mass=False, separation=False, profile_drag=False)
+
+    def induced_max(beta, tan_max=None):
+        g = planform.flat_geom(a, b, c, math.radians(8.0), speed=6.0)
+        g = g.replace(stream=jnp.asarray([-6.0 * math.cos(beta), 6.0 * math.sin(beta), 0.0]))
+        if tan_max is not None:
+            monkeypatch.setattr(unsteady, "WAKE_CONE_TAN", tan_max)
+        qs = unsteady.quasi_steady_circulation(cfg, g)
+        gamma = qs["gamma_motion"] + qs["gamma_air"]
+        return float(jnp.max(jnp.linalg.norm(unsteady.induced(qs["w_q"], gamma), axis=-1)))
+
+    ahead = induced_max(0.0)
+    for deg in (60.0, 80.0, 89.0, 90.0):
+        assert induced_max(math.radians(deg)) < 5.0 * ahead, deg
+    assert induced_max(math.radians(89.0), tan_max=1e6) > 30.0 * ahead

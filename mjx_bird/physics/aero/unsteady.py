@@ -57,6 +57,10 @@ _EPS_V = 1e-3  # m/s: speed guard (the forces fade to zero below it)
 _LATTICE_CHUNKS = 3  # strips taken a third at a time by the lattice (``lattice.influence_chunked``)
 _SIGN_WIDTH = 0.05  # smooth sign(u_c): u_c / sqrt(u_c^2 + (0.05 |v|)^2), ~3 deg either side of 90
 _TRAIL_FALLBACK = 1e-2  # m/s: weight of the body's -x axis in the trailing direction
+# The wake's cone: the trailing direction leans at most 45 deg (tan 1) from the body's -x axis,
+# the edge reached smoothly over ~1e-3 of a unit vector (``wake_cone``).
+WAKE_CONE_TAN = 1.0
+_CONE_SMOOTH = 1e-3
 
 
 @pytree.dataclass
@@ -161,7 +165,31 @@ def trail_direction(geom: StripGeom, wake: str = "flight_path") -> jax.Array:
         wgt = area / (jnp.sum(area) + 1e-12)
         v = jnp.sum(wgt[:, None] * (geom.v_motion_cp + geom.v_air_cp), axis=0)
         back = -jnp.sum(wgt[:, None] * geom.chord_dir, axis=0)
-    t = v + _TRAIL_FALLBACK * back / _safe_norm(back, 1e-6)
+    back = back / _safe_norm(back, 1e-6)
+    t = v + _TRAIL_FALLBACK * back
+    return wake_cone(t / _safe_norm(t, 1e-9), back)
+
+
+def wake_cone(t: jax.Array, back: jax.Array, tan_max: float | None = None) -> jax.Array:
+    """The unit direction t (3,) leaned into the cone of half-angle atan(``tan_max``) about the
+    unit vector ``back``: t = a back + p (p normal to back) becomes max(a, |p| / tan_max) back
+    + p, normalised, with a smooth max; unchanged well inside the cone (the stream of flight
+    within 45 deg of the body's axis, below 1e-6 at 5 deg of sideslip or incidence).
+
+    Why: a horseshoe's legs run along t from its bound vortex's ends; in a sideslip or a spin
+    the stream can lie along the span, the legs then run along the neighbouring strips' bound
+    vortices and their induced velocity there grows without bound (measured: 37 m/s at an
+    inner-wing strip's quarter chord, from the carry-through strip's leg, as a spinning
+    vehicle's stream turned along +y). The real wake leaves the trailing edge, behind the
+    wing, whatever the stream; a lattice with one straight wake cannot follow it there, and
+    the cone keeps it behind the wing (reversed flow, a <= 0: along ``back``).
+    """
+    tan_max = WAKE_CONE_TAN if tan_max is None else tan_max
+    a = _dot(t, back)
+    p = t - a * back
+    c = _safe_norm(p, 1e-9) / tan_max
+    a_max = 0.5 * (a + c + jnp.sqrt((a - c) ** 2 + _CONE_SMOOTH**2))
+    t = a_max * back + p
     return t / _safe_norm(t, 1e-9)
 
 

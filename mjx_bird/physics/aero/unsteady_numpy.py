@@ -43,6 +43,7 @@ from mjx_bird.physics.aero.strips_numpy import strips
 EPS_V = 1e-3  # m/s: unsteady._EPS_V
 SIGN_WIDTH = 0.05  # unsteady._SIGN_WIDTH
 TRAIL_FALLBACK = 1e-2  # m/s: unsteady._TRAIL_FALLBACK
+CONE_SMOOTH = 1e-3  # unsteady._CONE_SMOOTH
 EPS_C = 1e-6  # m: indicial/stall chord guard
 CORE_FRACTION = lattice.CORE_FRACTION
 CORE_FLOOR = 1e-6  # m: lattice._CORE_FLOOR
@@ -134,6 +135,17 @@ def horseshoes(p, a, b, trail, chord, c_hat=None):
 # ---------------------------------------------------------------------------------------------
 
 
+def _cone(t, back, tan_max=unsteady.WAKE_CONE_TAN):
+    """The wake within atan(tan_max) of the body's -x axis ``back``: the along-axis part raised
+    to |normal part| / tan_max where it is smaller (a smooth max), then normalised."""
+    a = float(np.dot(t, back))
+    p = t - a * back
+    c = math.sqrt(float(np.dot(p, p)) + 1e-18) / tan_max
+    a_max = 0.5 * (a + c + math.sqrt((a - c) ** 2 + CONE_SMOOTH**2))
+    t = a_max * back + p
+    return t / _snorm(t, 1e-9)
+
+
 def _circulation(cfg, g, v_cp, vm_cp, w_strip, w_trunk, cp, area, span, width, chord_legs):
     """Step 1 of ``aero``: the quasi-steady circulations (N, 2) of the motion and of the air at
     the 3/4-chord points, the lattice's (or none's) influence at the quarter-chord points
@@ -156,8 +168,9 @@ def _circulation(cfg, g, v_cp, vm_cp, w_strip, w_trunk, cp, area, span, width, c
             wgt = area / (np.sum(area) + 1e-12)
             stream = wgt @ v_cp
             back = -(wgt @ c_hat)
-        t = stream + TRAIL_FALLBACK * back / _snorm(back, 1e-6)
-        t = t / _snorm(t, 1e-9)
+        back = back / _snorm(back, 1e-6)
+        t = stream + TRAIL_FALLBACK * back
+        t = _cone(t / _snorm(t, 1e-9), back)
         legs = CHORD_LEGS if chord_legs is None else chord_legs
         infl = horseshoes(np.concatenate([cp, q]), a, b, t, chord, c_hat if legs else None)
         A = np.einsum("ijk,ik->ij", infl[:N], n)
