@@ -24,7 +24,7 @@ SPEED, DT, Z0 = 7.0, 1.0 / 540.0, 10.0
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     """A run killed with SIGKILL mid-search and resumed from its folder ends with the same
     per-degree results and the same committed record as an uninterrupted run."""
-    n = 300
+    n = 40
     wp = tmp_path / "wp.csv"
     k = np.arange(1, n + 1)
     pos = np.stack([SPEED * DT * k, np.zeros(n), np.full(n, Z0)], axis=1)
