@@ -12,6 +12,7 @@ import os
 import time
 
 from mjx_bird import presets
+from mjx_bird.io import writers
 from mjx_bird.physics import model
 from mjx_bird.physics.morphology import preset
 from mjx_bird.studies import gain_search
@@ -20,6 +21,7 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--aero", choices=list(model.AERO_MODELS), default="unsteady")
     ap.add_argument("--morphology", default="seagull_vehicle")
+    ap.add_argument("--frequency", type=float, default=None, help="wingbeat frequency, Hz (default: the preset's)")
     ap.add_argument("--population", type=int, default=16)
     ap.add_argument("--generations", type=int, default=12)
     ap.add_argument("--seconds", type=float, default=24.0)
@@ -31,7 +33,7 @@ if __name__ == "__main__":
     a = ap.parse_args()
     f = presets.flight(a.morphology, a.aero)
     bird = model.build(
-        preset(a.morphology), model.Physics(flap_frequency_hz=f.flap_frequency_hz, aero=a.aero)
+        preset(a.morphology), model.Physics(flap_frequency_hz=a.frequency or f.flap_frequency_hz, aero=a.aero)
     ).bird
     base = f.gains
     if a.base:
@@ -57,7 +59,5 @@ if __name__ == "__main__":
         "wall_s": time.time() - t0,
     }
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-    with open(a.out + ".tmp", "w") as fh:
-        json.dump(out, fh, indent=1)
-    os.replace(a.out + ".tmp", a.out)
+    writers.write_json(a.out, out, indent=1)
     print(json.dumps(out["changed"]))
