@@ -337,3 +337,214 @@ def test_track_horizon_reaches_the_planner(tmp_path, track_calls):
     assert seen[0] == ("predictive", planner.PlannerConfig(horizon_beats=3))
     assert seen[1] == ("predictive", planner.PlannerConfig(horizon_beats=3, generations=4))
     assert seen[2] == ("predictive", None)
+
+
+# ----------------------------------------------------------------------------------------------
+# --aero on the commands that fly besides fly, track and info: land, ga, optimize, sweep
+# ----------------------------------------------------------------------------------------------
+
+
+class _Stop(ValueError):
+    """Raised by a stand-in once it has seen the built model: the command exits 2, unflown."""
+
+
+def _sweep_spec(tmp_path) -> str:
+    p = tmp_path / "spec.json"
+    p.write_text(json.dumps({"seconds": 0.05, "parameters": {"k_v": [0.1]}}))
+    return str(p)
+
+
+def _land_stops(monkeypatch, seen):
+    from mjx_bird.runs import landing
+
+    def stop(bird, plan, *a, **kw):
+        seen.update(bird=bird, plan=plan)
+        raise _Stop("stopped before flying")
+
+    monkeypatch.setattr(landing, "fly_landing", stop)
+    return ["land", "--target", "300", "0", "0", "--quiet"]
+
+
+def _ga_stops(monkeypatch, seen):
+    from mjx_bird.runs import ga_runs
+
+    def stop(bird, *a, **kw):
+        seen.update(bird=bird)
+        raise _Stop("stopped before flying")
+
+    monkeypatch.setattr(ga_runs, "cosine_cost", stop)  # after settings.json is written
+    return ["ga", "--no-progress"]
+
+
+def _optimize_stops(monkeypatch, seen):
+    from mjx_bird.cli import optimize
+
+    def stop(self):
+        seen.update(bird=self.bird)
+        self.save()  # summary.json, as after a stage
+        raise _Stop("stopped before flying")
+
+    monkeypatch.setattr(optimize._Run, "wingbeat", stop)
+    return ["optimize"]
+
+
+def _sweep_stops(monkeypatch, seen):
+    from mjx_bird.studies import sweep
+
+    def stop(bird, *a, **kw):
+        seen.update(bird=bird)
+        raise _Stop("stopped before flying")
+
+    monkeypatch.setattr(sweep, "run_chunk", stop)  # after sweep.json is written
+    return ["sweep", "--quiet"]
+
+
+def _recorded_aero(cmd, out, seen) -> str:
+    """The model the command's record of its run names: land's summary settings (as
+    ``landing.land`` writes them), ga's settings.json, optimize's summary.json, sweep's
+    manifest sweep.json."""
+    if cmd == "land":
+        from mjx_bird.runs import landing
+
+        bird = seen["bird"]
+        args = (bird, (300.0, 0.0, 0.0), False, 10.0, seen["plan"], None, None, False, True)
+        return landing._settings(*args)["aero"]
+    name = {"ga": "settings.json", "optimize": "summary.json", "sweep": "sweep.json"}[cmd]
+    d = json.loads((out / name).read_text())
+    return {"ga": d, "optimize": d.get("settings"), "sweep": d.get("spec")}[cmd]["aero"]
+
+
+@pytest.mark.parametrize("aero", [None, "paper", "unsteady"])
+@pytest.mark.parametrize("cmd", ["land", "ga", "optimize", "sweep"])
+def test_aero_reaches_the_model_each_command_builds_and_its_record(
+    cmd, aero, tmp_path, monkeypatch, capsys
+):
+    """The command's own run builds its model on --aero (default paper) and records it."""
+    seen = {}
+    argv = globals()[f"_{cmd}_stops"](monkeypatch, seen)
+    out = tmp_path / "out"
+    argv += ["--out", str(out)] + (["--spec", _sweep_spec(tmp_path)] if cmd == "sweep" else [])
+    argv += [] if aero is None else ["--aero", aero]
+    assert cli.main(argv) == 2
+    assert "stopped before flying" in capsys.readouterr().err
+    want = aero or "paper"
+    assert seen["bird"].physics.aero == want
+    assert _recorded_aero(cmd, out, seen) == want
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["land", "--target", "300", "0", "0"],
+        ["ga"],
+        ["optimize"],
+        ["sweep", "--spec", "spec.json", "--out", "x"],
+    ],
+)
+def test_a_bad_aero_is_argparse_s_one_line_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main([*argv, "--aero", "bogus"])
+    assert e.value.code == 2
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if "error" in line]
+    assert len(err) == 1 and "argument --aero: invalid choice: 'bogus'" in err[0], err
+
+
+def _record(tmp_path, compiled, name, **arrays) -> str:
+    from records import fake_record
+
+    return fake_record(tmp_path / name, compiled.mj, compiled.bird.xml, **arrays) + "/record.npz"
+
+
+def _ga_settings(argv):
+    from mjx_bird.cli import ga
+
+    return ga.resolve_settings(cli.build_parser().parse_args(["ga", *argv]))[0]
+
+
+def test_ga_traces_a_reference_on_the_model_that_flew_it(tmp_path, compiled, capsys):
+    """--reference without --aero takes the record's own model (a record of the unsteady model
+    holds its aero_state); an --aero naming another is refused in one line naming both."""
+    import numpy as np
+
+    unsteady = _record(tmp_path, compiled, "u", aero_state=np.zeros((5, 4, 3)))
+    paper = _record(tmp_path, compiled, "p")
+    out = ["--out", str(tmp_path / "run")]
+    assert _ga_settings(["--reference", unsteady, *out])["aero"] == "unsteady"
+    assert _ga_settings(["--reference", unsteady, "--aero", "unsteady", *out])["aero"] == "unsteady"
+    assert _ga_settings(["--reference", paper, *out])["aero"] == "paper"
+    for rec, given, flown in ((unsteady, "paper", "unsteady"), (paper, "unsteady", "paper")):
+        rc = cli.main(["ga", "--no-progress", "--reference", rec, "--aero", given, *out])
+        assert rc == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("mjx-bird ga: error: --aero " + given), err
+        assert f"was flown on the {flown} model" in err[0]
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_reference_starts_from_its_recorded_unsteady_state(tmp_path, compiled):
+    """``ga.reference.from_record``: a record of the unsteady model starts the search from the
+    model's recorded state; a record of the other model is refused."""
+    import numpy as np
+
+    from mjx_bird.ga import reference
+    from mjx_bird.io import record
+    from mjx_bird.physics import mjcf, model, sim
+    from mjx_bird.physics.aero import vehicle
+
+    ubird = model.build(physics=mjcf.Physics(aero="unsteady")).bird
+    packed = np.asarray(vehicle.pack(sim.init(ubird).aero))
+    states = packed[None] + 0.01 * np.arange(5.0)[:, None, None]
+    rec, mj = record.load_record(_record(tmp_path, compiled, "u", aero_state=states))
+    ref = reference.from_record(ubird, rec, mj, 0.02, 1)
+    assert ref.start_step == 2
+    np.testing.assert_allclose(np.asarray(vehicle.pack(ref.start.aero)), states[2], rtol=1e-6)
+    with pytest.raises(ValueError, match="flown on the unsteady aerodynamic model"):
+        reference.from_record(compiled.bird, rec, mj, 0.0, 1)
+    plain, mj = record.load_record(_record(tmp_path, compiled, "p"))
+    with pytest.raises(ValueError, match="flown on the paper aerodynamic model"):
+        reference.from_record(ubird, plain, mj, 0.0, 1)
+
+
+def test_ga_resume_keeps_the_run_s_model(tmp_path, capsys):
+    """A resumed run keeps its settings' model: another --aero is refused in one line; a run
+    whose settings predate the setting resumes on the paper's model."""
+    from mjx_bird.io import writers
+
+    run = tmp_path / "run"
+    settings = _ga_settings(["--out", str(run), "--aero", "unsteady"])
+    run.mkdir()
+    writers.write_json(str(run / "settings.json"), settings)
+    assert _ga_settings(["--resume", str(run)])["aero"] == "unsteady"
+    assert cli.main(["ga", "--no-progress", "--resume", str(run), "--aero", "paper"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--aero paper differs from the resumed run's unsteady" in err[0]
+    old = {k: v for k, v in settings.items() if k != "aero"}
+    writers.write_json(str(run / "settings.json"), old)
+    assert _ga_settings(["--resume", str(run)])["aero"] == "paper"
+
+
+def test_a_sweep_spec_names_its_model_and_keeps_its_fingerprint(tmp_path, capsys):
+    """The spec's "aero" (default paper) or --aero sets the cases' model; the two disagreeing
+    are refused; a paper sweep's fingerprint is the one it had before the model was a key."""
+    import hashlib
+
+    from mjx_bird import __version__
+    from mjx_bird.studies import sweep
+
+    path = _sweep_spec(tmp_path)
+    paper, unsteady = sweep.load_spec(path), sweep.load_spec(path, "unsteady")
+    assert (paper.aero, unsteady.aero) == ("paper", "unsteady")
+    table = sweep.cases(paper)
+    assert sweep.fingerprint(paper, table) != sweep.fingerprint(unsteady, table)
+    old = {k: v for k, v in paper.as_json().items() if k != "aero"}
+    h = hashlib.sha256(json.dumps([old, table, __version__], sort_keys=True).encode())
+    h.update(sweep.load_path(paper, "straight_climb")[1].astype("float64").tobytes())
+    assert sweep.fingerprint(paper, table) == h.hexdigest()
+    named = tmp_path / "named.json"
+    named.write_text(json.dumps({**json.loads(open(path).read()), "aero": "unsteady"}))
+    assert sweep.load_spec(str(named)).aero == "unsteady"
+    argv = ["sweep", "--spec", str(named), "--out", str(tmp_path / "o"), "--aero", "paper"]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the spec's aero is 'unsteady', --aero paper" in err[0], err
+    assert not (tmp_path / "o").exists()

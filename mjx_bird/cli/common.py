@@ -257,16 +257,17 @@ def plan_flight(cmd: str, args, seconds: float) -> dict:
     return est
 
 
-def add_aero_arg(p) -> None:
-    """--aero: the aerodynamic model (``mjcf.AERO_MODELS``)."""
+def add_aero_arg(p, default: str | None = "paper", note: str = "default") -> None:
+    """--aero: the aerodynamic model (``mjcf.AERO_MODELS``); ``default`` None: the command picks
+    it when not given (``note`` says how)."""
     from mjx_bird.physics.mjcf import AERO_MODELS
 
     p.add_argument(
         "--aero",
         choices=list(AERO_MODELS),
-        default="paper",
-        help="aerodynamic model: 'paper' (the paper's quasi-steady flat plates, Eqs. 6-12; "
-        "default) or 'unsteady' (finite-span strips with circulation lag, added mass, dynamic "
+        default=default,
+        help=f"aerodynamic model: 'paper' (the paper's quasi-steady flat plates, Eqs. 6-12; {note}) "
+        "or 'unsteady' (finite-span strips with circulation lag, added mass, dynamic "
         "stall, profile and body drag; docs/results/aero)",
     )
 

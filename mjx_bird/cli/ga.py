@@ -26,6 +26,8 @@ from mjx_bird.cli.ga_settings import (  # noqa: F401  (the settings are read as 
     check_types,
     estimate,
     param_overrides,
+    physics,
+    reference_aero,
     search_config,
 )
 from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS
@@ -33,6 +35,7 @@ from mjx_bird.ga.config import ALIASES, SearchConfig
 from mjx_bird.ga.evaluate import SCORES
 from mjx_bird.ga.reference import ALIGNMENTS
 from mjx_bird.io import writers
+from mjx_bird.physics.mjcf import AERO_MODELS
 
 #: The options of ``mjx-bird ga``, in --help order (``common.add_options``); a setting left out is
 #: None, so --resume can tell it from one given (``DEFAULTS``: what it then is).
@@ -165,6 +168,14 @@ OPTIONS = (
         "wingbeat start at or after --start-time",
     ),
     opt(
+        "--aero",
+        choices=AERO_MODELS,
+        help="aerodynamic model of every flight of the search: paper (the paper's quasi-steady "
+        "flat plates, default) or unsteady (mjx-bird fly --help); with --reference the record's "
+        "own model by default, and another is refused (the record is traced on the model that "
+        "flew it)",
+    ),
+    opt(
         "--start-speed",
         type=number(float, "--start-speed"),
         help="start state forward speed, m/s (default 7)",
@@ -264,6 +275,7 @@ def resolve_settings(args) -> tuple[dict, str, str | None]:
             raise ValueError(
                 f"{path}: the GA settings must be a JSON object, got {type(settings).__name__}"
             )
+        settings.setdefault("aero", "paper")  # a run begun before the setting flew the paper's
         missing = sorted(set(DEFAULTS) - set(settings))
         if missing:
             raise ValueError(
@@ -286,7 +298,7 @@ def resolve_settings(args) -> tuple[dict, str, str | None]:
             if clash:
                 raise ValueError(f"--literal sets --{clash[0]} {LITERAL[clash[0]]}; leave it out")
             given = {**LITERAL, **given}
-        settings = {**DEFAULTS, **given}
+        settings = reference_aero({**DEFAULTS, **given}, given)
         out = getattr(args, "out", None) or os.path.join("runs", "ga")
         _check_out(out, bool(getattr(args, "overwrite", False)), settings)
     check_settings(settings)
@@ -313,7 +325,7 @@ def run(args) -> int:
         checkpoint.load_checkpoint(os.path.join(out, "checkpoint.npz"))  # before any compile
     if settings["waypoints"]:
         ga_runs.load_waypoints(settings["waypoints"])  # a bad file fails before the model is built
-    bird = model.build().bird
+    bird = model.build(physics=physics(settings)).bird
     config = search_config(settings)
     params = search.optimizer_params(config, bird, **param_overrides(settings))
     problem = ga_runs.build_problem(

@@ -13,6 +13,7 @@ from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS
 from mjx_bird.ga.config import SearchConfig, canonical_optimizer
 from mjx_bird.ga.evaluate import SCORES
 from mjx_bird.ga.reference import ALIGNMENTS
+from mjx_bird.physics.mjcf import AERO_MODELS
 
 _TRACE = SearchConfig()
 #: Defaults of the settings (None on the command line = not given, so --resume can tell).
@@ -45,6 +46,7 @@ DEFAULTS = {
     "reference": None,  # record.npz of a cosine flight: start state and desired positions
     "start_time": None,  # s, where the GA starts in --reference (default: its first step)
     "align": "degree",  # --reference: start at a degree boundary or at a wingbeat's start
+    "aero": "paper",  # aerodynamic model (mjcf.AERO_MODELS); --reference: the record's own
 }
 _OPT_PARAMS = ("crossover_rate", "mutation_rate", "mutation_scale", "selection_pressure")
 #: What --literal sets (Algorithm 5.1 as printed), from ``SearchConfig.literal``.
@@ -102,10 +104,16 @@ _TYPES = {
     **{k: float for k in ("tolerance", "start_speed", "delta", "delta_tail", "start_time")},
     **{k: float for k in _OPT_PARAMS},
     **{k: bool for k in ("reevaluate", "wingbeat_horizon", "literal")},
-    **{k: str for k in ("optimizer", "score", "step", "genes", "align")},
+    **{k: str for k in ("optimizer", "score", "step", "genes", "align", "aero")},
     **{k: "path" for k in ("start", "waypoints", "reference")},
 }
-_CHOICES = {"score": SCORES, "step": STEP_ADAPTATIONS, "genes": GENE_LAYOUTS, "align": ALIGNMENTS}
+_CHOICES = {
+    "score": SCORES,
+    "step": STEP_ADAPTATIONS,
+    "genes": GENE_LAYOUTS,
+    "align": ALIGNMENTS,
+    "aero": AERO_MODELS,
+}
 
 
 def check_types(settings: dict, source: str) -> None:
@@ -131,6 +139,31 @@ def check_types(settings: dict, source: str) -> None:
             ok, want = False, "one of " + ", ".join(_CHOICES[k])
         if not ok:
             raise ValueError(f"{source}: {k} must be {want}, got {json.dumps(v)}")
+
+
+def physics(settings: dict):
+    """The ``mjcf.Physics`` the search flies: the default one on the settings' aerodynamic
+    model."""
+    from mjx_bird.physics.mjcf import Physics
+
+    return Physics(aero=settings["aero"])
+
+
+def reference_aero(settings: dict, given: dict) -> dict:
+    """``settings`` with --reference's record on the model that flew it: ``aero`` the record's
+    own (``record.aero_model``) where --aero is left out; ValueError (one line naming both) where
+    --aero names another."""
+    if not settings.get("reference"):
+        return settings
+    from mjx_bird.io.record import aero_model
+
+    flown = aero_model(settings["reference"])
+    if given.get("aero", flown) != flown:
+        raise ValueError(
+            f"--aero {given['aero']}: {settings['reference']} was flown on the {flown} model; "
+            f"the GA traces a record on its own model: leave --aero out or give --aero {flown}"
+        )
+    return {**settings, "aero": flown}
 
 
 def search_config(settings: dict) -> SearchConfig:

@@ -6,7 +6,15 @@ from __future__ import annotations
 import json
 import sys
 
-from mjx_bird.cli.common import CliError, add_air_args, add_out_args, air_spec, finite, read_json
+from mjx_bird.cli.common import (
+    CliError,
+    add_aero_arg,
+    add_air_args,
+    add_out_args,
+    air_spec,
+    finite,
+    read_json,
+)
 
 
 def add_arguments(p) -> None:
@@ -43,6 +51,7 @@ def add_arguments(p) -> None:
         "target, cruise_z, release_z); a plan that names every field flies as it is, e.g. "
         "docs/results/landing/plan_straight.json (the straight approach)",
     )
+    add_aero_arg(p)
     add_air_args(p)
     add_out_args(p, "runs/land")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -50,7 +59,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from mjx_bird.io.runfolder import RunFolder
-    from mjx_bird.physics import mjcf, model
+    from mjx_bird.physics import model
     from mjx_bird.physics.morphology import seagull_vehicle
     from mjx_bird.runs import landing
 
@@ -61,7 +70,7 @@ def run(args) -> int:
     air = air_spec(args, cruise_z)
     folder = RunFolder(args.out, "land", overwrite=args.overwrite)
     perch = landing.perch_geometry(args.target) if args.perch else None
-    c = model.build(morph, mjcf.Physics(contact=True, dynamics="mjx", perch=perch))
+    c = model.build(morph, physics(args, perch))
     print(
         f"mjx-bird land: target {tuple(args.target)} m{' on a perch bar' if perch else ''}; "
         "compiling the MJX step with contact first (~1-2 min)...",
@@ -81,6 +90,14 @@ def run(args) -> int:
     print(json.dumps(summary["landing"], indent=2))
     print(f"wall {summary['wall_time_s']:.1f} s; wrote {args.out}/")
     return 0
+
+
+def physics(args, perch=None):
+    """The ``mjcf.Physics`` of a landing: contact (MJX's own pipeline), the perch bar ``perch``
+    (None: the ground alone) and the --aero model."""
+    from mjx_bird.physics import mjcf
+
+    return mjcf.Physics(contact=True, dynamics="mjx", perch=perch, aero=args.aero)
 
 
 def _plan(path: str) -> dict:

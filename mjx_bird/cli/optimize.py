@@ -16,6 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mjx_bird.cli.common import (
+    add_aero_arg,
     add_options,
     add_out_args,
     default_of,
@@ -109,6 +110,7 @@ OPTIONS = (
         default=default_of(Problem, "delta"),
         help="cosine reference Delta (default %(default)s)",
     ),
+    add_aero_arg,
     opt(
         "--compare",
         action="store_true",
@@ -186,6 +188,13 @@ def add_arguments(parser):
     """Options of ``mjx-bird optimize`` (``OPTIONS``)."""
     add_options(parser, OPTIONS)
     return parser
+
+
+def physics(args):
+    """The ``mjcf.Physics`` every flight of the run flies: the default one on the --aero model."""
+    from mjx_bird.physics import mjcf
+
+    return mjcf.Physics(aero=args.aero)
 
 
 def _ga_settings(text: str) -> list[tuple[int, int]]:
@@ -391,7 +400,12 @@ class _Run:
         from mjx_bird.grad.memory import memory_report
 
         _log("memory: value-and-gradient per horizon and rematerialisation mode (subprocesses)")
-        mem = memory_report(self.cfg["memory_wingbeats"], REMAT_MODES, self.args.segment_degrees)
+        mem = memory_report(
+            self.cfg["memory_wingbeats"],
+            REMAT_MODES,
+            self.args.segment_degrees,
+            aero=self.bird.physics.aero,
+        )
         self.summary["memory"] = mem
         writers.write_table(self.out, mem, "memory")
         self.save()
@@ -452,7 +466,7 @@ def run(args) -> int:
 
     cfg = settings(args)
     folder = RunFolder(args.out, "optimize", overwrite=args.overwrite)
-    r = _Run(args, model.build().bird, cfg, folder)
+    r = _Run(args, model.build(physics=physics(args)).bird, cfg, folder)
     if not args.skip_optimize:
         r.wingbeat()
     if args.memory:

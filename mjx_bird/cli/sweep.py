@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import sys
 
-from mjx_bird.cli.common import add_out_args, positive
+from mjx_bird.cli.common import add_aero_arg, add_out_args, positive
 
 SPEC_HELP = """spec (JSON object): "parameters" (required) maps a parameter to a list of values or
 {"low": a, "high": b} (random) / {"low": a, "high": b, "num": n} (grid); "sample": grid or random;
 "samples" (random: how many cases); "seed" (default 0); "seconds" (per case, default 1.0);
-"chunk_size" (cases per batch, default 64); "morphology", "steps_per_degree", "eq5".
+"chunk_size" (cases per batch, default 64); "morphology", "steps_per_degree", "eq5", "aero"
+(paper or unsteady, default paper; --aero fills it in).
 Parameters: start_speed (m/s), path (built-in or CSV, relative to the spec), frequency_hz, every
 guidance gain (GuidanceGains) and follower gain (lookahead, z_lead)."""
 
@@ -18,6 +19,7 @@ guidance gain (GuidanceGains) and follower gain (lookahead, z_lead)."""
 def add_arguments(p) -> None:
     p.description = SPEC_HELP
     p.add_argument("--spec", required=True, help="the sweep's JSON spec (see above)")
+    add_aero_arg(p, None, 'default, or the spec\'s "aero"; a spec naming another is refused')
     add_out_args(p, None, "output folder (required); a sweep of the same spec there is resumed")
     p.add_argument(
         "--max-chunks",
@@ -42,7 +44,8 @@ def run(args) -> int:
 
     if not args.out:
         raise CliError("--out is required")
-    spec = sweep.load_spec(args.spec)  # a bad spec fails here, before any folder is touched
+    # a bad spec (or one naming another --aero) fails here, before any folder is touched
+    spec = sweep.load_spec(args.spec, args.aero)
     est = sweep.estimate(spec, force=args.force)  # memory and time: before anything is built
     if est["wall_s"] > 120 or est["chunk_bytes"] > 2**28:
         print(

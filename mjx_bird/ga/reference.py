@@ -90,7 +90,8 @@ def from_record(
     wingbeat's start, Theta = 0) at or after ``start_time`` (s).
 
     ``rec``/``mj``: a loaded record and its model (``record.load_record``). Raises ValueError if
-    the record is of another model or was flown at another wingbeat frequency (``freq``), if
+    the record is of another model, was flown on another aerodynamic model (the unsteady one's
+    start holds the recorded ``aero_state``) or at another wingbeat frequency (``freq``), if
     ``start_time`` is outside it, or if it ends before ``n_degrees`` degrees after the start.
     """
     if align not in ALIGNMENTS:
@@ -124,8 +125,19 @@ def from_record(
     idx = k + spd * np.arange(1, available + 1)
     if not np.all(np.isfinite(rec["com"][k : idx[-1] + 1])):
         raise ValueError(f"{source} holds non-finite positions after t = {t[k]:.3f} s")
+    flown = "unsteady" if "aero_state" in rec else "paper"
+    if flown != bird.physics.aero:
+        raise ValueError(
+            f"{source} was flown on the {flown} aerodynamic model, this vehicle flies the "
+            f"{bird.physics.aero} one; trace a record on the model that flew it"
+        )
     start = sim.init(
-        bird, qpos=rec["qpos"][k], qvel=rec["qvel"][k], theta=float(rec["theta"][k]), time=t[k]
+        bird,
+        qpos=rec["qpos"][k],
+        qvel=rec["qvel"][k],
+        theta=float(rec["theta"][k]),
+        time=t[k],
+        aero_state=rec["aero_state"][k] if flown == "unsteady" else None,
     )
     return RecordReference(
         start=start,

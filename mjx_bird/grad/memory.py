@@ -62,13 +62,16 @@ def _reset_peak_rss() -> bool:
         return False
 
 
-def measure_memory(wingbeats: int, remat: str, segment_degrees: int = 30) -> dict:
-    """In this process: compile value-and-gradient of the loss over ``wingbeats`` wingbeats,
-    then measure the peak RSS of one evaluation (VmHWM reset after compilation) and XLA's
-    compiled memory analysis. Meant to run in a fresh subprocess (``memory_report``)."""
+def measure_memory(
+    wingbeats: int, remat: str, segment_degrees: int = 30, aero: str = "paper"
+) -> dict:
+    """In this process: compile value-and-gradient of the loss over ``wingbeats`` wingbeats
+    (on the aerodynamic model ``aero``), then measure the peak RSS of one evaluation (VmHWM reset
+    after compilation) and XLA's compiled memory analysis. Meant to run in a fresh subprocess
+    (``memory_report``)."""
     from mjx_bird.physics import model
 
-    bird = model.build().bird
+    bird = model.build(physics=model.Physics(aero=aero)).bird
     problem = Problem(wingbeats=wingbeats)
     state = start_state(bird, problem)
     desired, _, _ = reference(bird, state, problem)
@@ -110,16 +113,17 @@ def memory_report(
     modes: Sequence[str] = REMAT_MODES,
     segment_degrees: int = 30,
     timeout_s: float = 1800.0,
+    aero: str = "paper",
 ) -> list[dict]:
-    """``measure_memory`` for every (wingbeats, mode), each in its own Python subprocess so that
-    the peak RSS of one does not hide another's."""
+    """``measure_memory`` for every (wingbeats, mode) on the aerodynamic model ``aero``, each in
+    its own Python subprocess so that the peak RSS of one does not hide another's."""
     rows = []
     for w in wingbeats:
         for m in modes:
             code = (
                 "import json; from mjx_bird.grad import memory; "
                 f"print('RESULT' + json.dumps(memory.measure_memory({w}, {m!r}, "
-                f"{segment_degrees})))"
+                f"{segment_degrees}, {aero!r})))"
             )
             p = subprocess.run(
                 [sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout_s

@@ -104,6 +104,20 @@ def load_record(path: str) -> tuple[dict, mujoco.MjModel]:
     return rec, mj
 
 
+def aero_model(path: str) -> str:
+    """The aerodynamic model (``mjcf.AERO_MODELS``) the record at ``path`` (a file or its folder)
+    was flown on: "unsteady" where it holds ``aero_state``, else "paper" (read off the archive's
+    names; a missing or unreadable record raises ``read_record``'s one-line error)."""
+    p = os.fspath(path)
+    p = os.path.join(p, "record.npz") if os.path.isdir(p) else p
+    if os.path.isfile(p) and zipfile.is_zipfile(p):
+        with zipfile.ZipFile(p) as z:
+            names = [os.path.splitext(n)[0] for n in z.namelist()]
+    else:
+        names = list(read_record(path)[0])
+    return "unsteady" if "aero_state" in names else "paper"
+
+
 def check_record(rec: dict, mj: mujoco.MjModel, source: str = "record") -> None:
     """Raise ValueError unless ``rec`` is a flight of model ``mj``: numeric arrays, one row per
     step (at least 2), the model's qpos/qvel sizes, increasing time, finite states."""

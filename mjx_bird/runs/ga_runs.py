@@ -298,6 +298,7 @@ def make_summary(settings: dict, config, params, res, cosine: dict, problem: Pro
             "steps_per_degree": bird.physics.steps_per_degree,
             "timestep_s": bird.dt,
             "flap_frequency_hz": bird.physics.flap_frequency_hz,
+            "aero": bird.physics.aero,
         },
         "evaluation": (
             "one evaluation = one individual flown from the current state for horizon_degrees "

@@ -402,6 +402,7 @@ def _settings(bird, target, perch, cruise_z, plan, air, cruise, orbit_in_cruise,
         },
         "contact_iterations": bird.physics.contact_iterations,
         "dynamics": bird.physics.dynamics,
+        "aero": bird.physics.aero,
         "air": None if air is None else air.to_dict(),
         "cruise_setting": None
         if cruise is None

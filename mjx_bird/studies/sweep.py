@@ -106,7 +106,16 @@ def _batch_fn(bird, points: np.ndarray, n_steps: int, eq5: str) -> Callable:
 
 
 def _start_states(bird, speeds: np.ndarray):
-    """The perch state (at rest, ``sim.init``) of every member, with forward speed ``speeds``."""
+    """The perch state (at rest, ``sim.init``) of every member, with forward speed ``speeds``
+    (on the unsteady model, its state made about that motion: ``sim.init``)."""
+    if bird.physics.aero != "paper":
+        qvel = np.zeros(bird.mx.nv)
+        one = {}
+        for v in map(float, speeds):
+            if v not in one:
+                qvel[0] = v
+                one[v] = jax.tree.map(np.asarray, sim.init(bird, qvel=qvel))
+        return jax.tree.map(lambda *x: np.stack(x), *(one[float(v)] for v in speeds))
     base = jax.tree.map(np.asarray, sim.init(bird))
     states = jax.tree.map(lambda x: np.repeat(x[None], len(speeds), 0), base)
     qvel = np.array(states.data.qvel)
@@ -328,6 +337,8 @@ def _model(spec: Spec, frequency_hz: float):
     from mjx_bird.physics.morphology import preset
 
     physics = mjcf.Physics(
-        flap_frequency_hz=float(frequency_hz), steps_per_degree=int(spec.steps_per_degree)
+        flap_frequency_hz=float(frequency_hz),
+        steps_per_degree=int(spec.steps_per_degree),
+        aero=spec.aero,
     )
     return model.build(preset(spec.morphology), physics).bird

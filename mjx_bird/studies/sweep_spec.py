@@ -46,6 +46,7 @@ SPEC_DEFAULTS = {
     "morphology": "seagull_vehicle",
     "steps_per_degree": 1,
     "eq5": "range",
+    "aero": "paper",
     "parameters": None,
 }
 SAMPLINGS = ("grid", "random")
@@ -84,6 +85,7 @@ class Spec:
     morphology: str = "seagull_vehicle"
     steps_per_degree: int = 1
     eq5: str = "range"
+    aero: str = "paper"  # aerodynamic model of every case (mjcf.AERO_MODELS)
     folder: str = "."  # where relative path files are looked up
 
     def as_json(self) -> dict:
@@ -166,6 +168,8 @@ def parse_spec(obj, source: str = "spec", folder: str = ".") -> Spec:
             raise _bad(source, f"the grid has {n:,} cases, more than {MAX_CASES:,}")
     if s["eq5"] not in ("range", "printed"):
         raise _bad(source, f"eq5 must be range or printed, got {s['eq5']!r}")
+    if s["aero"] not in mjcf.AERO_MODELS:
+        raise _bad(source, f"aero must be one of {', '.join(mjcf.AERO_MODELS)}, got {s['aero']!r}")
     from mjx_bird.presets import FLYING_PRESETS
 
     if s["morphology"] not in FLYING_PRESETS:
@@ -183,6 +187,7 @@ def parse_spec(obj, source: str = "spec", folder: str = ".") -> Spec:
         morphology=s["morphology"],
         steps_per_degree=_number(source, "steps_per_degree", s["steps_per_degree"], 1, 64, True),
         eq5=s["eq5"],
+        aero=s["aero"],
         folder=folder,
     )
     for p in spec.parameters.get("path", ["straight_climb"]):
@@ -190,11 +195,17 @@ def parse_spec(obj, source: str = "spec", folder: str = ".") -> Spec:
     return spec
 
 
-def load_spec(path: str) -> Spec:
-    """The spec in the JSON file ``path``; ValueError (FileNotFoundError) naming the problem."""
+def load_spec(path: str, aero: str | None = None) -> Spec:
+    """The spec in the JSON file ``path``, on the aerodynamic model ``aero`` where given (None:
+    the spec's ``aero``; a spec naming another is refused); ValueError (FileNotFoundError)
+    naming the problem."""
     # a regular file of at most 4 MiB (a spec names ranges, not cases), strict JSON: no NaN or
     # Infinity, nesting bounded, numbers within float32's range, each refusal naming the key
     obj = readers.read_json(path, "spec", limit=4 * 2**20)
+    if aero is not None and isinstance(obj, dict):
+        if obj.get("aero", aero) != aero:
+            raise _bad(path, f"the spec's aero is {obj['aero']!r}, --aero {aero}: give one")
+        obj = {**obj, "aero": aero}
     return parse_spec(obj, path, os.path.dirname(os.path.abspath(path)))
 
 
@@ -324,8 +335,11 @@ def fingerprint(spec: Spec, table: list[dict]) -> str:
     """SHA-256 of the spec, its cases, the way-points of its paths and the package version."""
     from mjx_bird import __version__
 
+    d = spec.as_json()
+    if d["aero"] == "paper":  # a sweep begun before the model was a spec key resumes
+        d.pop("aero")
     h = hashlib.sha256()
-    h.update(json.dumps([spec.as_json(), table, __version__], sort_keys=True).encode())
+    h.update(json.dumps([d, table, __version__], sort_keys=True).encode())
     for p in sorted({c.get("path", "straight_climb") for c in table}):
         h.update(np.ascontiguousarray(load_path(spec, p)[1], np.float64).tobytes())
     return h.hexdigest()
