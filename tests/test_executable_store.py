@@ -154,6 +154,21 @@ def test_the_key_follows_everything_that_changes_the_program(compiled):
     assert store.key("f", (), (jnp.zeros(3),)) != k  # a placed array, not a host one
 
 
+def test_the_aerodynamic_model_names_its_own_programs(compiled):
+    """``Physics.aero`` is part of what names a program: ``executables.identity`` of the physics
+    (a field of the in-process keys, ``sim._chunk_fn``'s) and the store's key of a model of the
+    same MJCF on the other model differ."""
+    paper, unsteady = mjcf.Physics(), mjcf.Physics(aero="unsteady")
+    name = executables.identity
+    assert name(paper) == name(mjcf.Physics(aero="paper")) and name(paper) is not None
+    assert name(unsteady) is not None and name(paper) != name(unsteady)
+    assert dict(name(unsteady)[1])["aero"] == ("str", "unsteady")
+    bird, other = compiled.bird, model.build(physics=unsteady).bird
+    assert other.xml == bird.xml  # only the physics tells the two models apart
+    assert store.key("sim.chunk", (), (other,)) != store.key("sim.chunk", (), (bird,))
+    assert store.key("sim.chunk", (), (bird,)) == store.key("sim.chunk", (), (model.build().bird,))
+
+
 def test_the_key_is_the_same_in_a_fresh_process(compiled):
     """MJX keeps NumPy arrays in its model's static fields, wrapped in objects whose repr shows
     their address: the key reads their contents instead."""

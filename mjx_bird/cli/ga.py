@@ -173,7 +173,7 @@ OPTIONS = (
         help="aerodynamic model of every flight of the search: paper (the paper's quasi-steady "
         "flat plates, default) or unsteady (mjx-bird fly --help); with --reference the record's "
         "own model by default, and another is refused (the record is traced on the model that "
-        "flew it)",
+        "flew it); --resume keeps the run's",
     ),
     opt(
         "--start-speed",
