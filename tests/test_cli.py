@@ -478,6 +478,10 @@ def test_ga_traces_a_reference_on_the_model_that_flew_it(tmp_path, compiled, cap
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("mjx-bird ga: error: --aero " + given), err
         assert f"was flown on the {flown} model" in err[0]
+    (tmp_path / "p" / "summary.json").write_text(json.dumps({"settings": {"aero": "unsteady"}}))
+    assert cli.main(["ga", "--no-progress", "--reference", paper, *out]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "flown on the unsteady model but holds no aero_state" in err[0]
     assert not (tmp_path / "run").exists()
 
 

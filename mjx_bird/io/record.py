@@ -22,7 +22,7 @@ import zipfile
 import mujoco
 import numpy as np
 
-from mjx_bird.io.readers import MAX_RECORD_BYTES, InputError, check_file
+from mjx_bird.io.readers import MAX_RECORD_BYTES, InputError, check_file, read_json
 from mjx_bird.io.writers import write_npz, write_text
 from mjx_bird.physics.constants import NJOINT, NSURFACE
 
@@ -107,7 +107,9 @@ def load_record(path: str) -> tuple[dict, mujoco.MjModel]:
 def aero_model(path: str) -> str:
     """The aerodynamic model (``mjcf.AERO_MODELS``) the record at ``path`` (a file or its folder)
     was flown on: "unsteady" where it holds ``aero_state``, else "paper" (read off the archive's
-    names; a missing or unreadable record raises ``read_record``'s one-line error)."""
+    names; a missing or unreadable record raises ``read_record``'s one-line error). ValueError
+    where the run's ``summary.json`` beside it names the unsteady model but the record holds
+    no ``aero_state`` (a GA's record: its committed degrees, not the model's state)."""
     p = os.fspath(path)
     p = os.path.join(p, "record.npz") if os.path.isdir(p) else p
     if os.path.isfile(p) and zipfile.is_zipfile(p):
@@ -115,7 +117,24 @@ def aero_model(path: str) -> str:
             names = [os.path.splitext(n)[0] for n in z.namelist()]
     else:
         names = list(read_record(path)[0])
-    return "unsteady" if "aero_state" in names else "paper"
+    if "aero_state" in names:
+        return "unsteady"
+    if _summary_aero(os.path.join(os.path.dirname(p), "summary.json")) == "unsteady":
+        raise ValueError(
+            f"{path} was flown on the unsteady model but holds no aero_state (the model's "
+            "state); give a record of mjx-bird fly or track"
+        )
+    return "paper"
+
+
+def _summary_aero(path: str):
+    """The ``settings`` ``aero`` of the summary.json at ``path`` (None: none readable)."""
+    try:
+        d = read_json(path, "summary")
+    except (OSError, ValueError):
+        return None
+    settings = d.get("settings") if isinstance(d, dict) else None
+    return settings.get("aero") if isinstance(settings, dict) else None
 
 
 def check_record(rec: dict, mj: mujoco.MjModel, source: str = "record") -> None:
