@@ -111,7 +111,22 @@ FLYING_PRESETS = tuple(name for name, f in FLIGHT.items() if f.flies)
 
 #: The flight settings per aerodynamic model (``model.AERO_MODELS``): the paper's model flies
 #: ``FLIGHT``; a preset the unsteady model has no entry for flies its paper settings.
-UNSTEADY_FLIGHT: dict[str, PresetFlight] = {}
+UNSTEADY_FLIGHT: dict[str, PresetFlight] = {
+    # 2 Hz, a steeper glide from the perch (theta_dive -0.95 rad) with the wings flapping from
+    # 6 m/s: on this air the paper's -0.72 rad dive meets the wing at ~20 deg and stalls it,
+    # and a stalled wing drives a roll instead of damping it; a stiffer speed loop and a higher
+    # floor of Delta. Found by batched grids of flights from the perch
+    # (docs/results/aero/gain_grids); it flies 60 s, sinking, and does not hold the perch band.
+    "seagull_vehicle": PresetFlight(
+        flap_frequency_hz=2.0,
+        gains=_SEAGULL_GAINS.replace(theta_dive=-0.95, v_flap=6.0, k_v=0.3, delta_min=0.35),
+        flies=False,
+        note=(
+            "60 s from the perch at 2 Hz, cruising at 6.5 m/s and sinking from 6 m to the "
+            "ground's neighbourhood; it does not hold the perch band (docs/results/aero)"
+        ),
+    ),
+}
 BY_AERO = {"paper": FLIGHT, "unsteady": UNSTEADY_FLIGHT}
 
 
