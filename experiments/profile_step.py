@@ -1,7 +1,7 @@
 """Per-thunk profile of one batched step of the population evaluation (aero on, one device).
 
 python experiments/profile_step.py [--batch 1000] [--calls 5] [--top 40] [--hlo step_hlo.txt]
-                                  [--scan N]
+                                  [--scan N] [--aero paper|unsteady]
 
 Compiles ``sim.step`` under the cosine generator, vmapped over ``bench.make_population``, calls
 it ``calls`` times under ``jax.profiler`` and prints the time of each XLA thunk (fusion, dot,
@@ -33,13 +33,14 @@ def main(argv=None) -> int:
     ap.add_argument("--calls", type=int, default=5)
     ap.add_argument("--top", type=int, default=40)
     ap.add_argument("--hlo", default=None)
+    ap.add_argument("--aero", choices=list(model.AERO_MODELS), default="paper")
     ap.add_argument(
         "--scan", type=int, default=0, help="profile a rollout of N steps (0: one step)"
     )
     a = ap.parse_args(argv)
     if a.scan < 0 or a.batch < 1 or a.calls < 1:
         raise SystemExit("--scan must be >= 0, --batch and --calls >= 1")
-    bird = model.build().bird
+    bird = model.build(physics=model.Physics(aero=a.aero)).bird
     states, params = bench.make_population(bird, a.batch)
 
     def one(state, p):
