@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import math
 import os
 
@@ -251,3 +253,41 @@ def test_mjcf_matches_the_frozen_builds(case):
     for name in old:
         np.testing.assert_array_equal(new[name], old[name], err_msg=name)
     assert xml == frozen
+
+
+@pytest.mark.parametrize(
+    "morph",
+    [
+        seagull_vehicle(),
+        herring_gull(),
+        dataclasses.replace(
+            seagull_vehicle(), seg_length=(0.2, 0.3, 0.1, 0.5), seg_chord=(0.3, 0.2, 0.25, 0.15),
+            shoulder_y=0.08, tail_mass=0.07,
+        ),
+    ],
+    ids=["seagull_vehicle", "herring_gull", "reshaped"],
+)  # fmt: skip
+def test_planform_of_the_morphology_is_the_compiled_model_s(morph):
+    """Span, area and mass from the Morphology alone are the compiled model's (at its reference
+    pose), and so is the wingbeat frequency range a --frequency is checked against."""
+    mj = model.compile_mj(morph, mjcf.Physics())[0]
+    geo, own = model.wing_geometry(mj), model.planform_of(morph)
+    for k in geo:
+        assert own[k] == pytest.approx(geo[k], rel=GEOM_RTOL), k
+    assert model.frequency_range(None, morph) == pytest.approx(
+        model.frequency_range(mj, morph), rel=GEOM_RTOL
+    )
+
+
+def test_checking_a_frequency_compiles_nothing(monkeypatch):
+    from mjx_bird.cli import common
+
+    def refuse(*a, **k):
+        raise AssertionError("compiled a model to check a flag")
+
+    monkeypatch.setattr(model, "compile_mj", refuse)
+    monkeypatch.setattr(model, "build", refuse)
+    args = argparse.Namespace(morphology="seagull_vehicle", frequency=1.7, aero="paper")
+    assert common.wingbeat_frequency(args) == 1.7
+    with pytest.raises(common.CliError, match=r"--frequency must be in \[1\.18, 2\.00\] Hz"):
+        common.wingbeat_frequency(argparse.Namespace(morphology="seagull_vehicle", frequency=3.0))

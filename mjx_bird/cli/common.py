@@ -186,13 +186,12 @@ def physics(args):
 
 
 def frequency_range(args) -> tuple[float, float]:
-    """``model.frequency_range`` (Hz) of the --morphology preset: compiles the C MuJoCo model
-    only (milliseconds)."""
+    """``model.frequency_range`` (Hz) of the --morphology preset, from its planform: nothing
+    is compiled."""
     from mjx_bird.physics import model
     from mjx_bird.physics.morphology import preset
 
-    morph = preset(args.morphology)
-    return model.frequency_range(model.compile_mj(morph, physics(args))[0], morph)
+    return model.frequency_range(None, preset(args.morphology))
 
 
 def wingbeat_frequency(args) -> float | None:

@@ -160,6 +160,17 @@ def wing_geometry(mj: mujoco.MjModel) -> dict:
     return {"mass_kg": mass, "span_m": span, "wing_area_m2": float(area)}
 
 
+def planform_of(morph: Morphology) -> dict:
+    """``wing_geometry``'s span, wing area and mass from the ``Morphology`` alone, without
+    compiling the model: the flat wing's tip-to-tip extent 2 (shoulder_y + sum of the segment
+    lengths), the segments' planforms 2 sum(length chord), the bodies' masses (trunk, 2 x 4
+    segments, tail). Equal to the compiled model's at its reference pose (tests/test_model.py)."""
+    span = 2.0 * (morph.shoulder_y + sum(morph.seg_length))
+    area = 2.0 * sum(length * chord for length, chord in zip(morph.seg_length, morph.seg_chord))
+    mass = morph.trunk_mass + 2.0 * sum(morph.seg_mass) + morph.tail_mass
+    return {"mass_kg": float(mass), "span_m": float(span), "wing_area_m2": float(area)}
+
+
 def pennycuick_frequency(mass: float, span: float, area: float, rho=1.225, g=9.81) -> float:
     """Eq. (1): f = 1.08 (1/b) (m/rho)^(1/3) (g^2/S)^(1/4), Hz."""
     return 1.08 / span * (mass / rho) ** (1.0 / 3.0) * (g * g / area) ** 0.25
@@ -174,11 +185,12 @@ SERVO_PERIODS = 4.0
 
 
 def frequency_range(
-    mj: mujoco.MjModel, morph: Morphology, rho=1.225, g=9.81
+    mj: mujoco.MjModel | None, morph: Morphology, rho=1.225, g=9.81
 ) -> tuple[float, float]:
     """The wingbeat frequencies (Hz) the vehicle may be commanded: [0.7 f_P, f_servo / 4].
 
-    f_P is Eq. (1) on the compiled model: the paper takes it as the most a bird flaps, and it
+    f_P is Eq. (1) on the compiled model ``mj`` (None: on the ``Morphology``'s own planform,
+    ``planform_of``, the same figures with nothing compiled): the paper takes it as the most a bird flaps, and it
     scales the lower end with the vehicle's size (mass, span, area), where the fraction 0.7 is
     measured (``FREQUENCY_LOW``): slower, the largest Delta no longer makes up the power a slower
     stroke loses. The upper end is the servo's: each joint's PD loop of Eq. (26), with its rate
@@ -186,7 +198,7 @@ def frequency_range(
     r = f / f_servo, 6 % of the stroke at r = 1/4 (zeta = 0.7) and 14 % at r = 3/8, and the
     inertial torques grow as f^2.
     """
-    geo = wing_geometry(mj)
+    geo = planform_of(morph) if mj is None else wing_geometry(mj)
     f_p = pennycuick_frequency(geo["mass_kg"], geo["span_m"], geo["wing_area_m2"], rho, g)
     return FREQUENCY_LOW * f_p, morph.servo_frequency_hz / SERVO_PERIODS
 
