@@ -414,8 +414,16 @@ def _recorded_aero(cmd, out, seen) -> str:
     return {"ga": d, "optimize": d.get("settings"), "sweep": d.get("spec")}[cmd]["aero"]
 
 
-@pytest.mark.parametrize("aero", [None, "paper", "unsteady"])
-@pytest.mark.parametrize("cmd", ["land", "ga", "optimize", "sweep"])
+# ga on the unsteady model flies its start (the cosine flight to the start time) before it
+# stops: a compile of 30-40 s, left to the full suite.
+_AERO_CASES = [
+    pytest.param(cmd, aero, marks=pytest.mark.slow) if (cmd, aero) == ("ga", "unsteady") else (cmd, aero)
+    for cmd in ("land", "ga", "optimize", "sweep")
+    for aero in (None, "paper", "unsteady")
+]
+
+
+@pytest.mark.parametrize("cmd, aero", _AERO_CASES)
 def test_aero_reaches_the_model_each_command_builds_and_its_record(
     cmd, aero, tmp_path, monkeypatch, capsys
 ):
