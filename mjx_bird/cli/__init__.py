@@ -1,7 +1,8 @@
 """``mjx-bird``: the command line. One module per subcommand (``info``, ``fly``, ``track``,
-``ga``, ``optimize``, ``render``, ``bench``, ``sweep``, ``land``, ``tunnel``), each with ``add_arguments(parser)`` and
-``run(args) -> int``; ``common`` holds the shared options and the flag helpers, ``ga_settings``
-the ga subcommand's settings (defaults, checks, the search they make).
+``ga``, ``optimize``, ``render``, ``bench``, ``sweep``, ``land``, ``tunnel``, ``learn``), each
+with ``add_arguments(parser)`` and ``run(args) -> int``; ``common`` holds the shared options and
+the flag helpers, ``ga_settings`` the ga subcommand's settings (defaults, checks, the search they
+make).
 
 Floor 4: imports every floor below and is imported by nothing of the package. Each subcommand
 builds a config, runs and writes results; every failure is reported here, as one line and one
@@ -28,6 +29,7 @@ SUBCOMMANDS = {
     "sweep": "a grid or random sample of guidance, gait and path parameters, resumable",
     "land": "approach, flare and touch down on a target on the ground or a perch (contact)",
     "tunnel": "wind tunnel: the trunk held in a stream, the wings moved, the forces measured",
+    "learn": "train the evolved guidance (a residual policy on the cascade) with evosax",
 }
 #: Subcommands that split their work across the processes of a multi-process job
 #: (``parallel.initialize_distributed``: only where the environment names one).

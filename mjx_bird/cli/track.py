@@ -53,9 +53,11 @@ def add_arguments(p) -> None:
     add_out_args(p, None, "output folder (default runs/track_<path>)")
     p.add_argument(
         "--guidance",
-        choices=("auto", "cascade", "predictive"),
+        choices=("auto", "cascade", "predictive", "policy"),
         default="auto",
-        help="cascade: the guidance law alone; predictive: the cascade adjusted every "
+        help="cascade: the guidance law alone; policy: the cascade with the evolved residual "
+        "policy of --policy (mjx-bird learn; docs/results/evolved_guidance); predictive: the "
+        "cascade adjusted every "
         "wingbeat by a CMA-ES search over simulated futures (mjx_bird.cosine.planner; 1.2-3.2 s of "
         "wall time per simulated second on 2 cores: docs/results/planner); auto (default): "
         "predictive in turbulence, where it flew every light-turbulence case of the paper's "
@@ -87,6 +89,12 @@ def add_arguments(p) -> None:
         "presets.RoughAir): auto (default) flies it in turbulence only, on always, off "
         "never; --frequency still sets the frequency",
     )
+    p.add_argument(
+        "--policy",
+        metavar="FILE",
+        default=None,
+        help="the policy.npz (with its policy.json beside it) of --guidance policy",
+    )
     p.add_argument("--no-plot", action="store_true", help="skip the 3D plot")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_air_args(p)
@@ -105,6 +113,7 @@ def run(args) -> int:
     plan_flight("track", args, seconds)
     frequency, gains, fgains, setting = _air_setting(args, air)
     guidance, planner_config = _guidance(args, air, setting)
+    policy = _policy(args, guidance)
     out = args.out or os.path.join("runs", f"track_{name}")
     folder = RunFolder(out, "track", overwrite=args.overwrite)  # before anything is simulated
     c = build_model(args)
@@ -127,6 +136,7 @@ def run(args) -> int:
             air=air,
             guidance=guidance,
             planner_config=planner_config,
+            policy=policy,
         )
     except sim.SimulationInterrupted as e:
         if e.records is not None:
@@ -169,6 +179,37 @@ def run(args) -> int:
     return 0
 
 
+def _policy(args, guidance):
+    """(PolicySpec, weights) of --policy for --guidance policy (None otherwise); a bad file is
+    refused with one line."""
+    if guidance != "policy":
+        if args.policy is not None:
+            raise CliError("--policy: only with --guidance policy")
+        return None
+    if args.policy is None:
+        raise CliError("--guidance policy needs --policy FILE (a policy.npz of mjx-bird learn)")
+    from mjx_bird.cosine.policy import PolicySpec
+    from mjx_bird.io.policy_file import read_policy
+
+    try:
+        weights, meta = read_policy(args.policy)
+        spec = PolicySpec.from_dict(meta.get("architecture") or {})
+    except ValueError as e:
+        raise CliError(f"--policy {args.policy}: {e}") from None
+    if weights.size != spec.n_params:
+        raise CliError(
+            f"--policy {args.policy}: {weights.size} weights, its architecture needs "
+            f"{spec.n_params}"
+        )
+    if meta.get("aero") != args.aero:
+        print(
+            f"mjx-bird track: note: the policy was trained with --aero {meta.get('aero')}, "
+            f"flown here with --aero {args.aero}",
+            file=sys.stderr,
+        )
+    return spec, weights
+
+
 def _air_setting(args, air):
     """(wingbeat frequency, gains, follower gains, the rough-air setting or None) of
     --rough-air: the setting of the preset in rough air (``presets.rough_air``), its frequency
@@ -197,6 +238,8 @@ def _guidance(args, air, setting):
 
     planner_config = None
     guidance = args.guidance
+    if guidance == "policy" and args.eq5 != "range":
+        raise CliError("--guidance policy flies the range-preserving Eq. (5) only (--eq5 range)")
     if guidance == "auto":
         # the planner flies the range-preserving Eq. 5 only
         guidance = "predictive" if tracking.is_rough(air) and args.eq5 == "range" else "cascade"

@@ -93,6 +93,15 @@ KNOWN_OUTPUTS = {
     "sweep": ("sweep.json", "results.csv", "results.json", "summary.json"),
     "land": ("trajectory.csv", "record.npz", "model.xml", "summary.json"),
     "tunnel": ("forces.csv", "summary.json"),
+    "learn": (
+        "settings.json",
+        "checkpoint.npz",
+        "curve.csv",
+        "curve.png",
+        "policy.npz",
+        "policy.json",
+        "summary.json",
+    ),
 }
 #: A sweep's ``sweep.json`` lists the files it plans from its start: the manifest of a sweep
 #: that has not finished (``summary.json`` replaces it as the manifest once it has).

@@ -24,7 +24,7 @@ from mjx_bird.runs.metrics import path_metrics, stabilisation_time
 from mjx_bird.runtime import interrupts
 
 #: The guidance a path can be tracked with (``track``).
-GUIDANCE = ("cascade", "predictive")
+GUIDANCE = ("cascade", "predictive", "policy")
 
 
 def is_rough(air) -> bool:
@@ -62,6 +62,7 @@ def track(
     frequency: float | None = None,
     guidance: str = "cascade",
     planner_config=None,
+    policy=None,
 ):
     """Fly the path from rest at the perch (or from ``state``), in still air or in the
     ``wind.AirSpec`` ``air``, from the wingbeat frequency ``frequency`` (Hz; None: the physics'
@@ -69,7 +70,8 @@ def track(
 
     ``guidance``: ``cascade`` (the guidance law alone) or ``predictive`` (``planner``: the
     cascade adjusted every wingbeat by a search over simulated futures, with
-    ``planner_config``; from the perch).
+    ``planner_config``; from the perch) or ``policy`` (``cosine.policy``: the cascade with the
+    residual policy ``policy``, a (PolicySpec, weights) pair).
 
     On Ctrl-C raises ``sim.SimulationInterrupted`` whose ``summary`` and ``metrics`` describe the
     flight simulated so far (``partial: true``); on a crash ``sim.SimulationCrashed``, the same
@@ -86,13 +88,15 @@ def track(
         return _track_predictive(bird, points, seconds, gains, fgains, *rest)
     ctrl = G.controller(path_follower(points, fgains), gains, eq5)
     ctrl, frequency = G.frequency_controller(bird, ctrl, gains, frequency)
+    cstate = (G.init_guidance(), jnp.asarray(0, jnp.int32))
+    if guidance == "policy":
+        ctrl, cstate = _policy_controller(bird, points, gains, fgains, eq5, frequency, policy)
     if state is None:
         state = sim.init(bird, frequency=frequency)
     elif frequency is not None:
         state = state.replace(freq=jnp.asarray(frequency, state.freq.dtype))
         state = state.replace(freq_cmd=state.freq)
     t0 = time.time()
-    cstate = (G.init_guidance(), jnp.asarray(0, jnp.int32))
     try:
         _, _, records = sim.simulate(
             bird,
@@ -118,7 +122,27 @@ def track(
             e.summary = flight.crashed_summary(e, s)
         raise
     m, summary = _summary(bird, points, records, seconds, gains, fgains, name, t0, air)
+    if guidance == "policy":
+        summary["guidance"] = "policy"
+        summary["policy"] = {"n_params": int(np.size(policy[1])), **policy[0].to_dict()}
+        summary["policy"]["wall_s_per_simulated_s"] = summary["wall_time_s"] / seconds
     return records, m, summary
+
+
+def _policy_controller(bird, points, gains, fgains, eq5, frequency, policy):
+    """The ``cosine.policy`` controller over the cascade of these settings, and its state."""
+    from mjx_bird.cosine import policy as PL
+
+    if policy is None:
+        raise ValueError("guidance 'policy' needs a policy (PolicySpec, weights)")
+    if G.varies_frequency(gains):
+        raise ValueError("the policy flies a held wingbeat frequency (gains with k_f = 0)")
+    spec, weights = policy
+    weights = PL.concrete_weights(weights)
+    if weights.size != spec.n_params:
+        raise ValueError(f"the policy has {weights.size} weights, its spec {spec.n_params}")
+    ctrl = PL.PolicyController(path_follower(points, fgains), gains, spec, weights, eq5, frequency)
+    return ctrl, PL.init_controller()
 
 
 def _track_predictive(
