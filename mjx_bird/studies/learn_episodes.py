@@ -76,9 +76,20 @@ def _cascade_chunk(bird, points: np.ndarray, n_steps: int):
     return cached_jit(("learn.start", id(bird.mx), bird.physics, points.tobytes(), n_steps), make)
 
 
+_STARTS: dict = {}
+
+
 def start_states(bird, morphology: str = "seagull_vehicle"):
-    """The start states: (state, controller state, setting index 0 calm / 1 rough), each with a
-    leading axis of 2 x START_PHASES (calm first), flown by the zero policy (the cascade)."""
+    """The start states: (state, controller state), each with a leading axis of
+    2 x START_PHASES (the calm-air setting's first), flown by the zero policy (the cascade);
+    made once per model and preset in a process."""
+    key = (id(bird.mx), bird.physics, morphology, START_S, START_PHASES, PHASE_STEPS)
+    if key not in _STARTS:
+        _STARTS[key] = _start_states(bird, morphology)
+    return _STARTS[key]
+
+
+def _start_states(bird, morphology: str):
     calm, rough = settings(morphology)
     pts = paths.builtin_path("straight_climb", bird.morph.perch_height).astype(np.float32)
     gains = G.batched_gains(G.GuidanceGains, [_changed(calm[1]), _changed(rough[1])])
