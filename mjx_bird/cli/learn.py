@@ -19,7 +19,7 @@ from mjx_bird.cli.common import (
 )
 from mjx_bird.studies.learn import LIMITS, LearnConfig
 
-#: The settings a run stores (settings.json) and --resume reads back: flag -> config field.
+#: The settings a run stores (learn.json) and --resume reads back: flag -> config field.
 FIELDS = {
     "strategy": "strategy",
     "population": "population",
@@ -97,15 +97,17 @@ def _settings(args) -> dict:
     """The run's settings: the stored ones with --resume (a flag given must agree, except
     --generations, which may extend the run), else the flags over the defaults."""
     given = {f: getattr(args, a) for a, f in FIELDS.items() if getattr(args, a) is not None}
-    path = os.path.join(args.out, "settings.json")
+    path = os.path.join(args.out, "learn.json")
     if not args.resume:
         return given
     if not os.path.isfile(path):
-        raise CliError(f"--resume: {args.out} holds no learn run (no settings.json)")
+        raise CliError(f"--resume: {args.out} holds no learn run (no learn.json)")
     try:
         with open(path) as f:
-            stored = json.load(f)
-    except (OSError, ValueError) as e:
+            stored = json.load(f)["settings"]
+        if not isinstance(stored, dict):
+            raise ValueError("its settings are not an object")
+    except (OSError, ValueError, KeyError, TypeError) as e:
         raise CliError(f"--resume: {path} unreadable ({' '.join(str(e).split())})") from None
     for k, v in given.items():
         if k != "generations" and stored.get(k) != v:
@@ -157,7 +159,10 @@ def run(args) -> int:
         )
     folder = RunFolder(args.out, "learn", overwrite=args.overwrite)
     stored = {k: getattr(config, k) for k in FIELDS.values()}
-    writers.write_json(folder.file("settings.json"), stored)
+    planned = ["learn.json", *learn.OUTPUTS]
+    writers.write_json(
+        folder.file("learn.json"), {"command": "learn", "settings": stored, "files": planned}
+    )
     phys = dataclasses.replace(Physics(), aero=config.aero)
     bird = model.build(preset(config.morphology), phys).bird
     print(

@@ -94,7 +94,7 @@ KNOWN_OUTPUTS = {
     "land": ("trajectory.csv", "record.npz", "model.xml", "summary.json"),
     "tunnel": ("forces.csv", "summary.json"),
     "learn": (
-        "settings.json",
+        "learn.json",
         "checkpoint.npz",
         "curve.csv",
         "curve.png",
@@ -103,9 +103,10 @@ KNOWN_OUTPUTS = {
         "summary.json",
     ),
 }
-#: A sweep's ``sweep.json`` lists the files it plans from its start: the manifest of a sweep
-#: that has not finished (``summary.json`` replaces it as the manifest once it has).
-MANIFESTS = ("summary.json", "render.json", "sweep.json")
+#: A sweep's ``sweep.json`` (a training's ``learn.json``) lists the files it plans from its
+#: start: the manifest of a run that has not finished (``summary.json`` replaces it as the
+#: manifest once it has).
+MANIFESTS = ("summary.json", "render.json", "sweep.json", "learn.json")
 #: A folder a run may hold beside its files: renders of a flight go to ``<flight>/render``.
 SUBFOLDERS = ("render",)
 

@@ -43,6 +43,8 @@ CURVE = (
     "wall_s",
 )
 CHECKPOINT_VERSION = 1
+#: The files a training writes into its folder.
+OUTPUTS = ("checkpoint.npz", "curve.csv", "curve.png", "policy.npz", "policy.json")
 LIMITS = {
     "population": (4, 512),
     "generations": (1, 10_000),
@@ -56,13 +58,13 @@ class LearnConfig:
     """A training run's settings (all but ``generations`` must match to resume)."""
 
     strategy: str = "Open_ES"
-    population: int = 16
-    generations: int = 40
-    episodes: int = 8
-    episode_s: float = 6.0
+    population: int = 32
+    generations: int = 60
+    episodes: int = 4
+    episode_s: float = 5.0
     seed: int = 0
-    sigma: float = 0.05  # the strategy's first search step, in weight units
-    learning_rate: float = 0.03  # of the gradient-based strategies' optimiser (Adam)
+    sigma: float = 0.03  # the strategy's first search step, in weight units
+    learning_rate: float = 0.01  # of the gradient-based strategies' optimiser (Adam)
     hidden: tuple = (32, 32)
     shells: int = 32  # turbulence wavenumber shells of the training air
     checkpoint_every: int = 2
@@ -259,7 +261,7 @@ def write_results(out: str, tr: Trainer, config: LearnConfig, wall: float, meta:
         "wall_time_s": wall,
         "last": last,
         "n_params": config.spec.n_params,
-        "files": ["checkpoint.npz", "curve.csv", "curve.png", "policy.npz", "policy.json"],
+        "files": list(OUTPUTS),
     }
 
 
