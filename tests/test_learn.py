@@ -60,6 +60,7 @@ def test_observation_at_t_ignores_the_air_after_t(bird):
     assert np.abs(a - c).max() > 0.05
 
 
+@pytest.mark.slow
 def test_zero_policy_flies_the_cascade_exactly(bird):
     pts = paths.builtin_path("straight_climb", bird.morph.perch_height)
     kw = dict(seconds=2.0, progress=False, name="straight_climb")

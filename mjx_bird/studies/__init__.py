@@ -5,8 +5,10 @@ envelope and power curve, climb, Pennycuick's theory beside it) and the searches
 ``sweep_spec`` (its spec, cases and chunks), ``envelope`` (level flight against speed),
 ``power`` (where a wingbeat's work goes), ``pennycuick`` (the theory's power curve), ``climb``
 (climb and glide), ``slow_flight`` (the slowest level flight of a gait family),
-``landing_search`` (the landing plan over the start cases) and ``flare_search`` (the flare from
-branch states).
+``landing_search`` (the landing plan over the start cases), ``flare_search`` (the flare from
+branch states), ``learn`` (the evolved guidance's training by evosax), ``learn_episodes`` (its
+episodes and their batched, scored flights) and ``learn_compare`` (the policy against the
+cascade on the paper's paths).
 
 May import everything below it (``runs``, ``io``, ``viz``, ``presets``, the controllers, the core);
 imported only by ``bench`` and ``cli``.

@@ -239,14 +239,18 @@ def train(bird, config: LearnConfig, out: str, resume: bool = False, progress=Tr
             bar.update(1)
         if (g + 1) % config.checkpoint_every == 0 or g + 1 == config.generations:
             tr.save(ckpt, g + 1)
+            write_results(out, tr, config, time.time() - t_start, meta or {}, plot=False)
     if bar is not None:
         bar.close()
     return write_results(out, tr, config, time.time() - t_start, meta or {})
 
 
-def write_results(out: str, tr: Trainer, config: LearnConfig, wall: float, meta: dict) -> dict:
+def write_results(out, tr: Trainer, config: LearnConfig, wall: float, meta: dict, plot=True):
+    """curve.csv (and with ``plot`` curve.png), policy.npz + policy.json of the strategy's mean
+    now; returns the summary."""
     writers.write_dicts(os.path.join(out, "curve.csv"), tr.curve, "%.6g")
-    _plot_curve(os.path.join(out, "curve.png"), tr.curve)
+    if plot:
+        _plot_curve(os.path.join(out, "curve.png"), tr.curve)
     policy_meta = {
         "architecture": config.spec.to_dict(),
         "aero": config.aero,
@@ -259,6 +263,7 @@ def write_results(out: str, tr: Trainer, config: LearnConfig, wall: float, meta:
     return {
         "generations": len(tr.curve),
         "wall_time_s": wall,
+        "generations_wall_s": float(sum(r["wall_s"] for r in tr.curve)),
         "last": last,
         "n_params": config.spec.n_params,
         "files": list(OUTPUTS),
