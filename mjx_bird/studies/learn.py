@@ -117,6 +117,18 @@ def make_strategy(config: LearnConfig):
     return algo, params
 
 
+def _init(algo, key, config: LearnConfig, params):
+    """The strategy's first state: a distribution at zero (the cascade), or for a
+    population-based one a population drawn about zero with spread ``sigma``, unevaluated."""
+    from evosax.algorithms.population_based.base import PopulationBasedAlgorithm
+
+    n = config.spec.n_params
+    if isinstance(algo, PopulationBasedAlgorithm):
+        pop = config.sigma * jax.random.normal(key, (config.population, n))
+        return algo.init(key, pop, jnp.full((config.population,), jnp.inf), params)
+    return algo.init(key, jnp.zeros(n), params)
+
+
 def _mean(state):
     if hasattr(state, "mean"):
         return state.mean
@@ -131,7 +143,7 @@ class Trainer:
         self.algo, self.params = make_strategy(config)
         self.key = jax.random.key(config.seed)
         k_init = jax.random.fold_in(self.key, 2**20)
-        self.state = self.algo.init(k_init, jnp.zeros(config.spec.n_params), self.params)
+        self.state = _init(self.algo, k_init, config, self.params)
         self.starts = E.start_states(bird, config.morphology)
         n = int(round(config.episode_s / bird.dt))
         self.program = E.batch_program(bird, config.spec, n)
