@@ -19,9 +19,16 @@ from mjx_bird.physics.wind import AirSpec, GustSpec, TurbulenceSpec
 from mjx_bird.runs import tracking
 from mjx_bird.studies import learn
 
-#: The tiny training of the tests: 4 members x 2 episodes of 0.3 s.
+#: The tiny training of the tests: 4 members x 2 episodes of 0.5 s, the same episodes in every
+#: generation (a fixed objective, so that generations compare).
 TINY = learn.LearnConfig(
-    population=4, generations=3, episodes=2, episode_s=0.3, seed=7, checkpoint_every=1
+    population=4,
+    generations=3,
+    episodes=2,
+    episode_s=0.5,
+    seed=7,
+    checkpoint_every=1,
+    fixed_episodes=True,
 )
 
 
@@ -93,9 +100,11 @@ def test_training_improves_on_the_cascade(trained):
     assert len(curve) == TINY.generations
     # generation 0: the strategy's mean is the zero policy, the cascade exactly
     assert curve[0]["mean_policy"] == curve[0]["cascade"]
-    # after training, the mean flies the generation's episodes better than the cascade
+    # the episodes are the same every generation: the cascade's score with them
+    assert all(r["cascade"] == curve[0]["cascade"] for r in curve)
+    # after training, the strategy's mean flies them better than the cascade
     last = curve[-1]
-    assert last["mean_policy"] < last["cascade"], last
+    assert last["mean_policy"] < last["cascade"], curve
     w, meta = policy_file.read_policy(str(out / "policy.npz"))
     assert w.size == PL.PolicySpec().n_params and np.abs(w).max() > 0
     assert meta["aero"] == "paper" and meta["training"]["seed"] == TINY.seed

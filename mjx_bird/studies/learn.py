@@ -68,6 +68,7 @@ class LearnConfig:
     hidden: tuple = (32, 32)
     shells: int = 32  # turbulence wavenumber shells of the training air
     checkpoint_every: int = 2
+    fixed_episodes: bool = False  # every generation flies generation 0's episodes
     aero: str = "paper"
     morphology: str = "seagull_vehicle"
 
@@ -150,7 +151,7 @@ class Trainer:
         self.curve: list[dict] = []
 
     def episodes(self, g: int):
-        rng = np.random.default_rng([self.config.seed, g])
+        rng = np.random.default_rng([self.config.seed, 0 if self.config.fixed_episodes else g])
         c = self.config
         return E.sample_episodes(
             self.bird, rng, self.starts, c.episodes, c.episode_s, c.morphology, c.shells
