@@ -57,7 +57,8 @@ def _chunk(bird, spec, points: np.ndarray, n_steps: int):
 
 def fly_path(bird, spec, weights, name: str, conditions=CONDITIONS, morphology="seagull_vehicle"):
     """Fly path ``name`` with the cascade and the policy ``weights`` in every condition as one
-    batch. Returns (one row per flight, the batch's wall time s, simulated s)."""
+    batch (one program, compiled first). Returns (one row per flight, the batch's wall time s
+    after its compile, simulated s, the compile's s)."""
     _, pts = paths.get_path(name, bird.morph.perch_height)
     specs_all = robustness.conditions(pts, bird.morph.perch_height)
     specs = [specs_all[c] for c in conditions]
@@ -78,13 +79,15 @@ def fly_path(bird, spec, weights, name: str, conditions=CONDITIONS, morphology="
     p32 = np.asarray(pts, np.float32)
     wj = jnp.asarray(w, jnp.float32)
 
-    def run(take, state, cstate):
-        return _chunk(bird, spec, p32, take)(bird, state, cstate, air, gains, fgains, freq, wj)
-
-    t0 = time.time()
     n_total = int(round(seconds / bird.dt))
-    rec, state, _ = sim.population_chunks(run, state, cstate, n_total, int(4.0 / bird.dt), KEEP)
-    wall = time.time() - t0
+    args = (bird, state, cstate, air, gains, fgains, freq, wj)
+    t0 = time.time()
+    program = _chunk(bird, spec, p32, n_total).lower(*args).compile()
+    t1 = time.time()
+    state, _, rec = program(*args)
+    rec = {k: np.asarray(v) for k, v in rec.items() if k in KEEP}
+    wall = time.time() - t1
+    compile_s = t1 - t0
     fail, ft = np.asarray(state.fail), np.asarray(state.fail_time)
     rows = []
     for i, (g, c, s, _) in enumerate(members):
@@ -107,7 +110,7 @@ def fly_path(bird, spec, weights, name: str, conditions=CONDITIONS, morphology="
                 "flown_s": float(keep.sum() * bird.dt),
             }
         )
-    return rows, wall, seconds
+    return rows, wall, seconds, compile_s
 
 
 def _tabled_max(tab: list[dict]):
@@ -124,7 +127,8 @@ def compare(bird, spec, weights, names=PATHS, conditions=CONDITIONS, progress=pr
     """``fly_path`` over ``names``: the rows, and per path the batch's timing."""
     rows, timing = [], []
     for name in names:
-        r, wall, seconds = fly_path(bird, spec, np.asarray(weights, np.float32), name, conditions)
+        w = np.asarray(weights, np.float32)
+        r, wall, seconds, compile_s = fly_path(bird, spec, w, name, conditions)
         rows += r
         n = 2 * len(conditions)
         timing.append(
@@ -132,12 +136,13 @@ def compare(bird, spec, weights, names=PATHS, conditions=CONDITIONS, progress=pr
                 "path": name,
                 "flights": n,
                 "simulated_s": seconds,
+                "compile_s": compile_s,
                 "wall_s": wall,
                 "wall_s_per_simulated_s_per_flight": wall / (n * seconds),
             }
         )
         if progress:
-            progress(f"{name}: {n} flights of {seconds:.0f} s in {wall:.0f} s")
+            progress(f"{name}: {n} flights of {seconds:.0f} s in {wall:.0f} s (+{compile_s:.0f} s)")
     return {"rows": rows, "timing": timing}
 
 

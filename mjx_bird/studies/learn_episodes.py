@@ -257,7 +257,7 @@ def _episode(bird, spec: PL.PolicySpec, weights, ep: Episodes, n_steps: int):
     follower = PathFollower(ep.points, ep.fgains)
     ctrl = PL.PolicyController(follower, ep.gains, spec, weights, "range", ep.freq)
     q_lo, q_hi = bird.q_min, bird.q_max
-    qpos_adr, dof_adr = list(bird.qpos_adr), list(bird.dof_adr)
+    qpos_adr, dof_adr = np.asarray(bird.qpos_adr), np.asarray(bird.dof_adr)
 
     def body(carry, _):
         s, cs, acc = carry
