@@ -68,8 +68,8 @@ def fly_path(bird, spec, weights, name: str, conditions=CONDITIONS, morphology="
         (g, c, s, st) for g in ("cascade", "policy") for c, s, st in zip(conditions, specs, sets)
     ]
     n = len(members)
-    gains = G.batched_gains(G.GuidanceGains, [E._changed(m[3][1]) for m in members])
-    fgains = G.batched_gains(FollowerGains, [E._changed(m[3][2]) for m in members])
+    gains = G.batched_gains(G.GuidanceGains, [E.fields_of(m[3][1]) for m in members])
+    fgains = G.batched_gains(FollowerGains, [E.fields_of(m[3][2]) for m in members])
     freq = jnp.asarray([m[3][0] for m in members], jnp.float32)
     w = np.stack([np.zeros_like(weights) if m[0] == "cascade" else weights for m in members])
     air = population([m[2] for m in members])

@@ -92,8 +92,8 @@ def start_states(bird, morphology: str = "seagull_vehicle"):
 def _start_states(bird, morphology: str):
     calm, rough = settings(morphology)
     pts = paths.builtin_path("straight_climb", bird.morph.perch_height).astype(np.float32)
-    gains = G.batched_gains(G.GuidanceGains, [_changed(calm[1]), _changed(rough[1])])
-    fgains = G.batched_gains(FollowerGains, [_changed(calm[2]), _changed(rough[2])])
+    gains = G.batched_gains(G.GuidanceGains, [fields_of(calm[1]), fields_of(rough[1])])
+    fgains = G.batched_gains(FollowerGains, [fields_of(calm[2]), fields_of(rough[2])])
     freq = jnp.asarray([calm[0], rough[0]], jnp.float32)
     state = pytree.broadcast(sim.init(bird), 2)
     state = state.replace(freq=freq, freq_cmd=freq)
@@ -113,7 +113,8 @@ def _start_states(bird, morphology: str):
     return jax.tree.map(stack, *states), jax.tree.map(stack, *cstates)
 
 
-def _changed(obj) -> dict:
+def fields_of(obj) -> dict:
+    """A dataclass's fields as a dict (a row of ``guidance.batched_gains``)."""
     return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
 
 
@@ -203,8 +204,8 @@ def sample_episodes(bird, rng, starts, k: int, seconds: float, morphology: str, 
         pts.append(random_path(rng, coms[j], heading, length))
         specs.append(spec)
         picks.append(j)
-        gains.append(_changed(setting[1]))
-        fgains.append(_changed(setting[2]))
+        gains.append(fields_of(setting[1]))
+        fgains.append(fields_of(setting[2]))
         freq.append(setting[0])
         rows.append({"start": j, "air": _air_kind(spec), "rough_air": rough_air})
     air = _stacked_air(specs, shells)
