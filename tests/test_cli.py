@@ -8,7 +8,7 @@ import pytest
 
 from mjx_bird import cli
 
-SUBCOMMANDS = ("info", "fly", "track", "ga", "render", "bench", "optimize", "sweep")
+SUBCOMMANDS = ("info", "fly", "track", "ga", "render", "bench", "optimize", "sweep", "learn")
 
 
 @pytest.mark.parametrize("cmd", SUBCOMMANDS)
