@@ -3,6 +3,9 @@ improves on the cascade and resumes exactly, a bad policy file is refused with o
 
 import dataclasses
 import json
+import os
+import subprocess
+import sys
 
 import jax.numpy as jnp
 import numpy as np
@@ -86,11 +89,34 @@ def test_zero_policy_flies_the_cascade_exactly(bird):
     assert np.abs(rec_w["q_d"] - rec_c["q_d"]).max() > 1e-3
 
 
+#: A training in a process of its own, without a compilation cache: the run starts from nothing
+#: that earlier test modules left in this process or the session's cache.
+_TRAIN = """
+import sys
+from mjx_bird.physics import model
+from mjx_bird.studies import learn
+from mjx_bird.studies.learn import LearnConfig
+learn.train(model.build().bird, eval(sys.argv[1]), sys.argv[2], resume=sys.argv[3] == "1",
+            progress=False)
+"""
+
+
+def _train(config, out, resume=False):
+    run = subprocess.run(
+        [sys.executable, "-c", _TRAIN, repr(config), str(out), "1" if resume else "0"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        env={**os.environ, "MJX_BIRD_CACHE": "off"},
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+
+
 @pytest.fixture(scope="module")
-def trained(bird, tmp_path_factory):
+def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("learn_full")
-    summary = learn.train(bird, TINY, str(out), progress=False)
-    return out, summary
+    _train(TINY, out)
+    return out, None
 
 
 @pytest.mark.slow
@@ -114,8 +140,8 @@ def test_training_improves_on_the_cascade(trained):
 def test_resume_equals_the_uninterrupted_run(bird, trained, tmp_path):
     out_full, _ = trained
     short = dataclasses.replace(TINY, generations=2)
-    learn.train(bird, short, str(tmp_path), progress=False)
-    learn.train(bird, TINY, str(tmp_path), resume=True, progress=False)
+    _train(short, tmp_path)
+    _train(TINY, tmp_path, resume=True)
     w_full, _ = policy_file.read_policy(str(out_full / "policy.npz"))
     w_res, _ = policy_file.read_policy(str(tmp_path / "policy.npz"))
     np.testing.assert_array_equal(w_full, w_res)
