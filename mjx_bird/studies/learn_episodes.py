@@ -63,17 +63,39 @@ def settings(morphology: str = "seagull_vehicle"):
     return calm, rough
 
 
-def _cascade_chunk(bird, points: np.ndarray, n_steps: int):
+def _start_program(bird, points: np.ndarray, n0: int):
+    """One program for the start flight: ``n0`` steps of the cascade, then ``START_PHASES - 1``
+    times ``PHASE_STEPS`` more, returning the states (and guidance states) after each, stacked
+    on a leading axis of ``START_PHASES`` (then the settings' axis)."""
+
     def make():
         def run(bird, state, cstate, gains, fgains, freq):
             w = PL.zero_weights(PL.PolicySpec())
             follower = PathFollower(jnp.asarray(points, jnp.float32), fgains)
             ctrl = PL.PolicyController(follower, gains, PL.PolicySpec(), w, "range", freq)
-            return sim.rollout(bird, state, ctrl, cstate, n_steps, record=False)
+            state, cstate = sim.rollout(bird, state, ctrl, cstate, n0, record=False)[:2]
 
-        return jax.vmap(run, in_axes=(None, 0, 0, 0, 0, 0))
+            def phase(carry, _):
+                s, c = carry
+                s, c = sim.rollout(bird, s, ctrl, c, PHASE_STEPS, record=False)[:2]
+                return (s, c), (s, c)
 
-    return cached_jit(("learn.start", id(bird.mx), bird.physics, points.tobytes(), n_steps), make)
+            _, (later, clater) = jax.lax.scan(phase, (state, cstate), None, length=START_PHASES - 1)
+            first = jax.tree.map(lambda a: a[None], (state, cstate))
+            return jax.tree.map(lambda a, b: jnp.concatenate([a, b]), first, (later, clater))
+
+        return jax.vmap(run, in_axes=(None, 0, 0, 0, 0, 0), out_axes=1)
+
+    key = (
+        "learn.start",
+        id(bird.mx),
+        bird.physics,
+        points.tobytes(),
+        n0,
+        START_PHASES,
+        PHASE_STEPS,
+    )
+    return cached_jit(key, make)
 
 
 _STARTS: dict = {}
@@ -99,18 +121,12 @@ def _start_states(bird, morphology: str):
     state = state.replace(freq=freq, freq_cmd=freq)
     cstate = pytree.broadcast(PL.init_controller(), 2)
     n0 = int(round(START_S / bird.dt))
-    state, cstate = _cascade_chunk(bird, pts, n0)(bird, state, cstate, gains, fgains, freq)[:2]
-    states, cstates = [state], [cstate]
-    for _ in range(START_PHASES - 1):
-        run = _cascade_chunk(bird, pts, PHASE_STEPS)
-        state, cstate = run(bird, state, cstate, gains, fgains, freq)[:2]
-        states.append(state)
-        cstates.append(cstate)
-    if np.any(np.asarray(state.fail) != sim.OK):
-        raise sim.SimulationDiverged("the cascade's start flight failed")
-    # order: setting-major (calm phases, then rough phases)
-    stack = lambda *x: jnp.concatenate([jnp.stack([a[i] for a in x]) for i in range(2)])  # noqa: E731
-    return jax.tree.map(stack, *states), jax.tree.map(stack, *cstates)
+    states, cstates = _start_program(bird, pts, n0)(bird, state, cstate, gains, fgains, freq)
+    # (phase, setting) -> setting-major (the calm phases, then the rough ones)
+    flat = lambda a: jnp.swapaxes(a, 0, 1).reshape((a.shape[0] * a.shape[1],) + a.shape[2:])  # noqa: E731
+    states, cstates = jax.tree.map(flat, states), jax.tree.map(flat, cstates)
+    sim.check(states, "the cascade's start flight (calm-air setting first, then rough)")
+    return states, cstates
 
 
 def fields_of(obj) -> dict:
