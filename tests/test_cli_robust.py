@@ -757,6 +757,8 @@ def test_later_signals_are_held_while_the_first_one_is_handled(monkeypatch):
     from mjx_bird.runtime import interrupts
 
     monkeypatch.setattr(interrupts, "GRACE_S", 60.0)  # the watchdog must not end pytest
+    # whatever the process had before (Python's default, or SIG_IGN in a pytest-xdist worker)
+    before = signal.getsignal(signal.SIGINT)
     assert interrupts.install()
     try:
         with pytest.raises(KeyboardInterrupt):
@@ -769,7 +771,7 @@ def test_later_signals_are_held_while_the_first_one_is_handled(monkeypatch):
         assert interrupts.requested()
     finally:
         interrupts.uninstall()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 def test_an_interrupt_swallowed_by_a_gc_callback_is_raised_again(monkeypatch, capsys):

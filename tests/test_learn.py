@@ -89,11 +89,14 @@ def test_zero_policy_flies_the_cascade_exactly(bird):
     assert np.abs(rec_w["q_d"] - rec_c["q_d"]).max() > 1e-3
 
 
-#: A training in a process of its own, without a compilation cache: the run starts from nothing
-#: that earlier test modules left in this process or the session's cache.
+#: A training in a process of its own (nothing earlier test modules left in this process), with
+#: the session's compilation cache (``MJX_BIRD_CACHE``, set by tests/conftest.py): the later
+#: trainings load the programs the first compiled.
 _TRAIN = """
 import sys
 from mjx_bird.physics import model
+from mjx_bird.runtime import executables
+executables.use_persistent_cache(executables.default_cache_dir())
 from mjx_bird.studies import learn
 from mjx_bird.studies.learn import LearnConfig
 learn.train(model.build().bird, eval(sys.argv[1]), sys.argv[2], resume=sys.argv[3] == "1",
@@ -107,7 +110,7 @@ def _train(config, out, resume=False):
         capture_output=True,
         text=True,
         timeout=900,
-        env={**os.environ, "MJX_BIRD_CACHE": "off"},
+        env=dict(os.environ),
     )
     assert run.returncode == 0, run.stderr[-3000:]
 

@@ -67,7 +67,7 @@ from mjx_bird.ga.optimizers import optimizer_params, population_based
 from mjx_bird.ga.result import SearchResult, empty_result, resume_into
 from mjx_bird.physics import sim
 from mjx_bird.runtime import parallel
-from mjx_bird.runtime.executables import compiled
+from mjx_bird.runtime.executables import compiled, strong
 
 #: The cosine reference flight (``evaluate.cosine_reference``), jitted once for ``compiled``.
 reference = jax.jit(cosine_reference, static_argnames=("n_degrees",))
@@ -222,7 +222,8 @@ def _start(res, config, params, start, k_init, k_run, checkpoint, resume, fp):
         opt_state, sim_state = ckpt.restore(data, template)
         return opt_state, sim_state, done
     t0 = time.perf_counter()
-    opt_state = jax.block_until_ready(init_search(params, k_init, config=config))
+    # strong types, as a checkpoint's: a resumed search runs the same compiled degree
+    opt_state = strong(jax.block_until_ready(init_search(params, k_init, config=config)))
     res.compile_s += time.perf_counter() - t0  # almost all of it compilation
     if checkpoint:
         t0 = time.perf_counter()

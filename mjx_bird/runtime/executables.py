@@ -70,6 +70,17 @@ def _weak(x) -> bool:
     return bool(getattr(x, "weak_type", False))
 
 
+def strong(tree):
+    """``tree`` with every weakly typed array leaf made strongly typed (same dtype and values).
+    A state made fresh (Python scalars give weak types) and the same state read back from a
+    checkpoint (strong types) then key one program, not two (``compiled``)."""
+
+    def leaf(x):
+        return jnp.asarray(x, dtype=x.dtype) if isinstance(x, jax.Array) and x.weak_type else x
+
+    return jax.tree.map(leaf, tree)
+
+
 def _name_of(fn) -> str | None:
     f = getattr(fn, "__wrapped__", fn)
     module, qualname = getattr(f, "__module__", None), getattr(f, "__qualname__", None)

@@ -202,16 +202,11 @@ class Trainer:
         arrays["curve"] = arrays["curve"].reshape(len(self.curve), len(CURVE))
         writers.write_npz(path, arrays)
 
-    def load(self, path: str) -> int:
-        """Restore the checkpoint at ``path``; returns the generations it has done."""
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-            fp = json.loads(str(data["fingerprint"]))
-        except (OSError, ValueError, KeyError, EOFError) as e:
-            raise ValueError(f"{path} is not a readable learn checkpoint ({e})") from None
-        if fp != self.config.fingerprint():
-            raise ValueError(f"{path} is a checkpoint of other settings: {fp.get('config')}")
+    def load(self, path: str, data: dict | None = None) -> int:
+        """Restore the checkpoint at ``path`` (``data``: its arrays, already read by
+        ``read_checkpoint``); returns the generations it has done."""
+        if data is None:
+            data = read_checkpoint(path, self.config)
         leaves_t, treedef = jax.tree.flatten(self.state)
         leaves = []
         for i, t in enumerate(leaves_t):
@@ -227,6 +222,20 @@ class Trainer:
         return int(data["done"])
 
 
+def read_checkpoint(path: str, config: LearnConfig) -> dict:
+    """The arrays of the learn checkpoint at ``path``, refused (ValueError, one line) if it is
+    not one or holds a run of other settings than ``config``: checked before anything flies."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+        fp = json.loads(str(data["fingerprint"]))
+    except (OSError, ValueError, KeyError, EOFError) as e:
+        raise ValueError(f"{path} is not a readable learn checkpoint ({e})") from None
+    if fp != config.fingerprint():
+        raise ValueError(f"{path} is a checkpoint of other settings: {fp.get('config')}")
+    return data
+
+
 _INT_COLUMNS = ("generation", "mean_policy_crashes", "cascade_crashes")
 
 
@@ -237,8 +246,9 @@ def train(bird, config: LearnConfig, out: str, resume: bool = False, progress=Tr
     os.makedirs(out, exist_ok=True)
     ckpt = os.path.join(out, "checkpoint.npz")
     t_start = time.time()
+    data = read_checkpoint(ckpt, config) if resume else None
     tr = Trainer(bird, config)
-    done = tr.load(ckpt) if resume else 0
+    done = tr.load(ckpt, data) if resume else 0
     bar = None
     if progress:
         from tqdm.auto import tqdm
