@@ -8,6 +8,7 @@ arguments.
 from __future__ import annotations
 
 import atexit
+import json
 import math
 import os
 import shutil
@@ -57,6 +58,29 @@ def _log_saved_compile_time(event: str, seconds: float, **_) -> None:
 
 
 jax.monitoring.register_event_duration_secs_listener(_log_saved_compile_time)
+
+#: Set ``MJX_BIRD_TEST_COMPILE_LOG`` to a folder to log every XLA compilation the test processes
+#: make, one JSON line each (the test, the jitted function, seconds), in a file per process:
+#: where the suite's time goes (``python experiments/suite_compiles.py FOLDER`` sums it).
+_COMPILE_LOG = os.environ.get("MJX_BIRD_TEST_COMPILE_LOG")
+_CURRENT_TEST = ["collection"]
+
+
+def _log_compile(event: str, seconds: float, fun_name: str | None = None, **_) -> None:
+    if event == "/jax/core/compile/backend_compile_duration":
+        row = {"test": _CURRENT_TEST[0], "function": fun_name, "seconds": round(seconds, 3)}
+        with open(os.path.join(_COMPILE_LOG, f"compiles-{os.getpid()}.jsonl"), "a") as f:
+            f.write(json.dumps(row) + "\n")
+
+
+if _COMPILE_LOG:
+    os.makedirs(_COMPILE_LOG, exist_ok=True)
+    jax.monitoring.register_event_duration_secs_listener(_log_compile)
+
+
+def pytest_runtest_setup(item):
+    _CURRENT_TEST[0] = item.nodeid
+
 
 #: Steps of the aero-off PD rollout (tests 1, 5, 12): 300 steps = 0.56 s at dt = 1/540 s.
 N_HOLD = 300
