@@ -29,12 +29,10 @@ HANDS, INNER = [6, 7, 14, 15], [0, 1, 8, 9]
 def _fly_to_the_end(bird, seconds, gains):
     """The records of the flight, also where it crashed or diverged (simulated chunk by chunk
     until the failure; the step that failed is the record's last)."""
-    check = sim.check_flight
-    sim.check_flight = lambda *a, **k: None  # keep the records of a failed flight
     try:
         rec, _ = flight.fly(bird, seconds=seconds, gains=gains, progress=False)
-    finally:
-        sim.check_flight = check
+    except sim.SimulationDiverged as e:  # a crash too: the records up to the failure
+        rec = e.records
     rec = {k: np.asarray(v) for k, v in rec.items()}
     ok = np.all(np.isfinite(rec["qvel"]), axis=1) & (rec["com"][:, 2] > 0)
     ok &= np.max(np.abs(rec["qvel"]), axis=1) <= bird.physics.qvel_limit

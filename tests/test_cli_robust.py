@@ -573,6 +573,24 @@ def test_a_numerical_fault_keeps_the_diverged_advice():
     assert "diverged at t = 0.3000 s" in str(e.value) and "timestep" in str(e.value)
 
 
+def test_a_diverged_flight_keeps_its_steps_up_to_the_failure():
+    """A numerical fault of a single flight carries its records as a crash does (up to the
+    first step at or after the failure's time), with its time and reason."""
+    from mjx_bird.physics import sim
+
+    n = 10
+    records = {"time": np.arange(n, dtype=np.float32) * 0.1, "com": np.ones((n, 3)) * [4, 5, 6]}
+    state = SimpleNamespace(fail=np.int32(sim.FAIL_NAN), fail_time=np.float32(0.6))
+    with pytest.raises(sim.SimulationDiverged) as e:
+        sim.check_flight(state, records, "fly")
+    d = e.value
+    assert not isinstance(d, sim.SimulationCrashed)
+    assert len(d.records["time"]) == 7 and d.records["time"][-1] == np.float32(0.6)
+    assert d.time == pytest.approx(0.6) and d.place == (4.0, 5.0, 6.0)
+    assert d.reason == sim.FAIL_REASON[sim.FAIL_NAN]
+    assert "diverged at t = 0.6000 s" in str(d)
+
+
 def test_a_batch_that_crashed_says_crashed_without_numerical_advice():
     from mjx_bird.physics import sim
 

@@ -26,7 +26,14 @@ CRASHES = (FAIL_GROUND,)
 
 class SimulationDiverged(RuntimeError):
     """Raised by ``check`` when a rollout diverged (NaN or inf, runaway velocities) or, as
-    ``SimulationCrashed``, crashed."""
+    ``SimulationCrashed``, crashed. From a single flight (``check_flight``), ``records`` hold
+    every step up to and including the first one at or after the failure's ``time`` (s),
+    ``place`` (x, y, z m) is the mass centre of the last of them and ``reason`` says why; all
+    None from a batch."""
+
+    def __init__(self, message: str, records=None, time=None, place=None, reason=None):
+        super().__init__(message)
+        self.records, self.time, self.place, self.reason = records, time, place, reason
 
 
 class SimulationCrashed(SimulationDiverged):
@@ -35,10 +42,6 @@ class SimulationCrashed(SimulationDiverged):
     at the first step found below the ground) say when and where, ``reason`` why; from a single
     flight (``check_flight``), ``records`` hold every step up to and including that one (None
     from a batch)."""
-
-    def __init__(self, message: str, records=None, time=None, place=None, reason=None):
-        super().__init__(message)
-        self.records, self.time, self.place, self.reason = records, time, place, reason
 
 
 class SimulationInterrupted(KeyboardInterrupt):
@@ -86,9 +89,9 @@ def check_flight(state, records: dict, what: str = "flight") -> None:
     """``check`` of a single flight with its records: a crash raises ``SimulationCrashed``
     carrying the records up to it (every step up to the first one whose state is below the
     ground, that one included), its time, place and reason; a numerical fault
-    ``SimulationDiverged``."""
+    ``SimulationDiverged``, carrying the records up to it in the same way."""
     code = int(np.asarray(state.fail))
-    if code not in CRASHES:
+    if code == OK:
         check(state, what)
         return
     t = float(state.fail_time)
@@ -97,6 +100,13 @@ def check_flight(state, records: dict, what: str = "flight") -> None:
     kept = {k: v[:n] for k, v in records.items()}
     com = kept.get("com")
     place = (math.nan,) * 3 if com is None or not len(com) else tuple(float(x) for x in com[-1])
+    if code not in CRASHES:
+        try:
+            check(state, what)
+        except SimulationDiverged as e:
+            raise SimulationDiverged(
+                str(e), records=kept, time=t, place=place, reason=FAIL_REASON.get(code)
+            ) from None
     raise SimulationCrashed(
         f"{what} crashed at t = {t:.2f} s at x = {place[0]:.1f} m, y = {place[1]:.1f} m: "
         f"{FAIL_REASON[code]}",
