@@ -33,6 +33,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--grid", required=True, help='JSON {gain: [values]}: every combination is a member')
     ap.add_argument("--base", default="{}", help="JSON of gains over the preset's paper-model gains")
+    ap.add_argument("--settle", type=float, default=15.0, help="s after which the height band is measured")
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
     grid, extra = json.loads(a.grid), json.loads(a.base)
@@ -53,6 +54,8 @@ def main() -> None:
         t_end = float(t[-1]) if ok else float(fl["fail_time"][i])
         m = (t > max(t_end - 3 * beat, 0.0)) & (t < t_end)
         v = float(np.diff(com[i, :, 0])[m[1:]].mean() / (t[1] - t[0])) if m.sum() > 2 else float("nan")
+        after = (t >= a.settle) & (t < t_end)
+        band = (float(com[i, after, 2].min()), float(com[i, after, 2].max())) if after.any() else (None, None)
         rows.append(
             {
                 **dict(zip(names, c)),
@@ -60,6 +63,8 @@ def main() -> None:
                 "flew_s": t_end,
                 "z_last_m": float(com[i, m, 2].mean()),
                 "v_last_m_s": v,
+                "z_min_after_settle_m": band[0],
+                "z_max_after_settle_m": band[1],
             }
         )
         print(json.dumps(rows[-1]), flush=True)

@@ -114,16 +114,27 @@ FLYING_PRESETS = tuple(name for name, f in FLIGHT.items() if f.flies)
 UNSTEADY_FLIGHT: dict[str, PresetFlight] = {
     # 2 Hz, a steeper glide from the perch (theta_dive -0.95 rad) with the wings flapping from
     # 6 m/s: on this air the paper's -0.72 rad dive meets the wing at ~20 deg and stalls it,
-    # and a stalled wing drives a roll instead of damping it; a stiffer speed loop and a higher
-    # floor of Delta. Found by batched grids of flights from the perch
-    # (docs/results/aero/gain_grids); it flies 60 s, sinking, and does not hold the perch band.
+    # and a stalled wing drives a roll instead of damping it. In cruise the wing flies feathered
+    # less than the paper's generator (the twists' stroke 0.75 of Eqs. (2)-(3)'s) and supinated
+    # 3.4 deg (twist trim -0.06 rad), which gives it the lift to climb back to the perch; a
+    # stiffer speed loop, v_ref 7 m/s, a floor of Delta at 0.25, and twice the paper's roll-rate
+    # damping (k_p; with the paper's a spiral divergence takes it down at 82 s). Found by
+    # batched grids of flights from the perch (docs/results/aero/gain_grids).
     "seagull_vehicle": PresetFlight(
         flap_frequency_hz=2.0,
-        gains=_SEAGULL_GAINS.replace(theta_dive=-0.95, v_flap=6.0, k_v=0.3, delta_min=0.35),
-        flies=False,
+        gains=_SEAGULL_GAINS.replace(
+            theta_dive=-0.95,
+            v_flap=6.0,
+            k_v=0.3,
+            v_ref=7.0,
+            delta_min=0.25,
+            twist_gain=0.75,
+            twist_trim=-0.06,
+            k_p=0.06,
+        ),
         note=(
-            "60 s from the perch at 2 Hz, cruising at 6.5 m/s and sinking from 6 m to the "
-            "ground's neighbourhood; it does not hold the perch band (docs/results/aero)"
+            "60 s from the perch at 2 Hz, in the perch band after the take-off dive, cruising "
+            "at 7.4 m/s (docs/results/aero)"
         ),
     ),
 }

@@ -14,10 +14,11 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
+from mjx_bird import presets
 from mjx_bird.cosine.generator import CosineParams, cosine_controller
 from mjx_bird.physics import model, sim
 from mjx_bird.physics.aero import vehicle
-from mjx_bird.runs import tunnel
+from mjx_bird.runs import flight, tunnel
 
 
 @pytest.fixture(scope="module")
@@ -169,6 +170,24 @@ def test_tunnel_held_wing_lift_slope_matches_the_lattice(ubird):
     assert abs(slope / ref - 1) < 0.10, (slope, ref)
     # held: the lift does not change over the cycle once the start-up has passed
     assert r5["summary"]["wing"]["lift_amplitude_N"] < 0.01 * r5["summary"]["wing"]["mean_lift_N"]
+
+
+@pytest.mark.slow
+def test_the_unsteady_preset_flies_60_s_in_the_perch_band():
+    """``mjx-bird fly --aero unsteady --seconds 60``'s flight: every step flown, back in the perch
+    band (-1 to +2 m) after 15 s, level, every joint inside its stops; its wings feathered less
+    than the paper's generator (the preset's twist gain), which the paper's preset keeps at 1."""
+    s = presets.flight("seagull_vehicle", "unsteady")
+    assert s.gains.twist_gain != 1.0 and presets.gains("seagull_vehicle").twist_gain == 1.0
+    phys = model.Physics(aero="unsteady", flap_frequency_hz=s.flap_frequency_hz)
+    bird = model.build(physics=phys).bird
+    rec, summary = flight.fly(bird, 60.0, gains=s.gains, progress=False)
+    f, z0 = summary["flight"], bird.morph.perch_height
+    assert len(rec["time"]) == round(60.0 / bird.dt)
+    assert f["min_z_m"] > 0.0
+    assert z0 - 1.0 < f["min_z_after_m"] and f["max_z_after_m"] < z0 + 2.0
+    assert f["max_abs_roll_after_deg"] < 10.0 and f["max_abs_pitch_after_deg"] < 25.0
+    assert f["joint_limits"]["inside_mechanical_stops"]
 
 
 @pytest.mark.slow

@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 from mjx_bird.cosine.generator import (
+    TWIST_JOINTS,
     CosineParams,
     amplitudes,
     cosine_targets,
+    feathered,
     joint_targets,
     wave,
 )
@@ -148,3 +150,55 @@ def test_offsets_add_before_the_clamp(bird):
     q0, _ = cosine_targets(bird, jnp.float32(0.3), CosineParams.make(0.3))
     q1, _ = cosine_targets(bird, jnp.float32(0.3), CosineParams.make(0.3, offset=off))
     np.testing.assert_allclose(np.asarray(q1) - np.asarray(q0), off, atol=ATOL)
+
+
+def test_twist_gain_scales_the_twists_stroke_about_its_middle_by_hand():
+    up, down = jnp.asarray(U_UP, jnp.float32), jnp.asarray(U_DOWN, jnp.float32)
+    fu, fd = (np.asarray(x, float) for x in feathered(up, down, jnp.float32(2.5)))
+    tw = list(TWIST_JOINTS)
+    other = [j for j in range(15) if j not in tw]
+    np.testing.assert_allclose(fu[tw] - fd[tw], 2.5 * AMP[tw], rtol=1e-6)
+    np.testing.assert_allclose((fu[tw] + fd[tw]) / 2, MID[tw], atol=ATOL)
+    np.testing.assert_array_equal(fu[other], np.asarray(up)[other])
+    np.testing.assert_array_equal(fd[other], np.asarray(down)[other])
+    # 1 is the paper's generator, bit for bit, given as a Python number or traced
+    for one in (1.0, jnp.float32(1.0)):
+        a, b = feathered(up, down, one)
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(up))
+        np.testing.assert_array_equal(np.asarray(b), np.asarray(down))
+
+
+def test_twist_gain_targets_stay_within_the_joint_limits_and_the_rate_is_the_slope(bird):
+    lo, hi = np.asarray(bird.q_min), np.asarray(bird.q_max)
+    p = CosineParams.make(0.4)
+    omega = 2 * math.pi * bird.physics.flap_frequency_hz
+    for theta in np.linspace(0, 2 * math.pi, 13):
+        q1, r1 = (np.asarray(x) for x in cosine_targets(bird, jnp.float32(theta), p))
+        q2, r2 = (np.asarray(x) for x in cosine_targets(bird, jnp.float32(theta), p, "range", 1.5))
+        assert np.all(q2 >= lo - 1e-7) and np.all(q2 <= hi + 1e-7)
+        tw = list(TWIST_JOINTS)
+        free = [j for j in tw if lo[j] < q2[j] < hi[j]]
+        # where the clamp is not active, the twist swings 1.5 times as far from its middle at
+        # 1.5 times the rate; the other joints are untouched
+        u_up, u_down = (np.asarray(x) for x in amplitudes(bird, p.delta))
+        mid = (u_up + u_down) / 2
+        np.testing.assert_allclose(q2[free] - mid[free], 1.5 * (q1[free] - mid[free]), atol=ATOL)
+        np.testing.assert_allclose(r2[free], 1.5 * r1[free], rtol=1e-5, atol=ATOL * omega)
+        others = [j for j in range(15) if j not in tw]
+        np.testing.assert_array_equal(q2[others], q1[others])
+
+
+def test_a_batch_of_gains_holds_one_twist_gain():
+    """``twist_gain`` is a setting of the program: a batch takes its one value, not a member axis,
+    and a batch whose rows differ in it is refused in one line."""
+    from mjx_bird.cosine.gains import GuidanceGains, batched_gains, traced_fields
+
+    assert "twist_gain" not in traced_fields(GuidanceGains) and "k_p" in traced_fields(
+        GuidanceGains
+    )
+    g = batched_gains(GuidanceGains, [{"k_p": 0.1, "twist_gain": 0.75}, {"twist_gain": 0.75}])
+    assert g.twist_gain == 0.75 and isinstance(g.twist_gain, float)
+    np.testing.assert_array_equal(g.k_p, np.asarray([0.1, GuidanceGains().k_p], np.float32))
+    assert batched_gains(GuidanceGains, [{}, {}]).twist_gain == 1.0
+    with pytest.raises(ValueError, match="twist_gain must be the same for every member"):
+        batched_gains(GuidanceGains, [{"twist_gain": 0.75}, {}])

@@ -60,6 +60,10 @@ class GuidanceGains:
     # no differential thrust, no yaw.
     yaw_one_wing: float = 0.0
     twist_trim: float = 0.005895  # arm twist offset at cruise
+    # The arm and forearm twists' stroke per unit of Eqs. (2)-(3)'s (1: the paper's): more
+    # feathers the wing against its own flapping (``generator.feathered``). A setting of the
+    # program, not traced (the paper's 1 leaves every program as it was): one value per batch.
+    twist_gain: float = pytree.field(pytree_node=False, default=1.0)
     k_tt: float = 0.0  # tail twist per unit roll command
     k_r: float = 0.0  # tail twist per rad/s of yaw rate
     spread_trim: float = 0.2698  # tail spread offset: fan 65 deg open (Eq. 12)
@@ -95,14 +99,28 @@ class GuidanceGains:
     f_step: float = 0.1  # Hz, largest change of f from one wingbeat to the next
 
 
+def traced_fields(cls) -> tuple[str, ...]:
+    """The fields of ``cls`` that are traced (each member of a batch its own value, differentiable);
+    the others (``GuidanceGains.twist_gain``) are settings of the program."""
+    return tuple(f.name for f in dataclasses.fields(cls) if f.metadata.get("pytree_node", True))
+
+
 def batched_gains(cls, rows: list[dict]):
-    """``cls`` (``GuidanceGains`` or ``FollowerGains``) with every field a (B,) float32 array, B =
-    len(rows): row b's value where it sets the field, the default otherwise (keys of other
-    fields are left to the other class)."""
+    """``cls`` (``GuidanceGains`` or ``FollowerGains``) with every traced field a (B,) float32
+    array, B = len(rows): row b's value where it sets the field, the default otherwise (keys of
+    other fields are left to the other class). A static field takes the rows' one value; rows
+    that differ in it are refused (ValueError: one program flies one value)."""
     default = cls()
-    return cls(
-        **{
-            f.name: np.asarray([r.get(f.name, getattr(default, f.name)) for r in rows], np.float32)
-            for f in dataclasses.fields(cls)
-        }
-    )
+    traced = traced_fields(cls)
+    out = {}
+    for f in dataclasses.fields(cls):
+        vals = [r.get(f.name, getattr(default, f.name)) for r in rows]
+        if f.name in traced:
+            out[f.name] = np.asarray(vals, np.float32)
+        elif len({float(v) for v in vals}) > 1:
+            raise ValueError(
+                f"{f.name} must be the same for every member of a batch, got {sorted(set(vals))}"
+            )
+        else:
+            out[f.name] = float(vals[0]) if vals else getattr(default, f.name)
+    return cls(**out)

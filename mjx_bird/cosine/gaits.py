@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird.cosine.generator import JOINT_GROUP
+from mjx_bird.cosine.generator import JOINT_GROUP, feathered
 from mjx_bird.physics import pytree
 from mjx_bird.physics.constants import JOINT_NAMES, JOINT_SHAPE
 
@@ -118,16 +118,17 @@ def gait(bird, name: str) -> Gait:
     return continuous(bird) if name == "continuous" else vortex_ring(bird)
 
 
-def wave(theta: jax.Array, g: Gait, delta: jax.Array, offset=None):
+def wave(theta: jax.Array, g: Gait, delta: jax.Array, offset=None, twist_gain=1.0):
     """Eqs. (2)-(5) of gait ``g`` with Delta (3,) [right, left, tail]: unclamped q (15,) rad and
-    dq/dTheta (15,) rad/rad (the guidance's offsets added)."""
+    dq/dTheta (15,) rad/rad (the guidance's offsets added; the twists' stroke scaled by
+    ``twist_gain``, ``generator.feathered``)."""
     group = jnp.asarray(JOINT_GROUP)
     dj = delta[group]
     # A saturating joint takes the two wings' mean Delta: the yaw loop's Delta asymmetry then
     # changes the stroke only, not the fold (amplified by 1 / delta_sat, it upset the yaw loop).
     d_sym = jnp.where(group == 2, delta[2], 0.5 * (delta[0] + delta[1]))
     dj = jnp.where(g.delta_sat < 1.0, jnp.minimum(d_sym / g.delta_sat, 1.0), dj)
-    u_up, u_down = g.u_max * dj, g.u_min * dj
+    u_up, u_down = feathered(g.u_max * dj, g.u_min * dj, twist_gain)
     amp = u_up - u_down
     s, c = jnp.sin(theta), jnp.cos(theta)
     q4, dq4 = amp * (1.0 - s) / 2.0 + u_down, -amp * c / 2.0
@@ -139,10 +140,10 @@ def wave(theta: jax.Array, g: Gait, delta: jax.Array, offset=None):
     return q, dq
 
 
-def gait_targets(bird, theta, g: Gait, delta, offset=None):
+def gait_targets(bird, theta, g: Gait, delta, offset=None, twist_gain=1.0):
     """q_d (15,) rad and its rate (rad/s) of one gait, clamped to the joint limits (zero rate
     where the clamp acts), as ``generator.cosine_targets`` (with ``eq5="range"``)."""
-    q, dq = wave(theta, g, delta, offset)
+    q, dq = wave(theta, g, delta, offset, twist_gain)
     qc = jnp.clip(q, bird.q_min, bird.q_max)
     omega = 2.0 * math.pi * bird.physics.flap_frequency_hz
     return qc, jnp.where(qc == q, dq * omega, 0.0)
@@ -155,11 +156,11 @@ def blend_weight(theta: jax.Array, w0: jax.Array, w1: jax.Array):
     return w, (w1 - w0) * jnp.sin(0.5 * theta) / 4.0
 
 
-def blended_targets(bird, theta, ga: Gait, gb: Gait, w0, w1, delta, offset=None):
+def blended_targets(bird, theta, ga: Gait, gb: Gait, w0, w1, delta, offset=None, twist_gain=1.0):
     """q_d and its rate blended from gait ``ga`` to ``gb``: (1 - w) q_a + w q_b with w of
     ``blend_weight``; the rate includes dw/dt (q_b - q_a). At w0 = w1 = 0 it is ``ga``'s exactly."""
-    qa, ra = gait_targets(bird, theta, ga, delta, offset)
-    qb, rb = gait_targets(bird, theta, gb, delta, offset)
+    qa, ra = gait_targets(bird, theta, ga, delta, offset, twist_gain)
+    qb, rb = gait_targets(bird, theta, gb, delta, offset, twist_gain)
     w, dw = blend_weight(theta, w0, w1)
     omega = 2.0 * math.pi * bird.physics.flap_frequency_hz
     q = jnp.where(w == 0.0, qa, jnp.where(w == 1.0, qb, (1.0 - w) * qa + w * qb))

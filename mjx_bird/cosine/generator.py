@@ -87,9 +87,27 @@ def amplitudes(bird, delta: jax.Array) -> tuple[jax.Array, jax.Array]:
     return bird.q_max * dj, bird.q_min * dj
 
 
-def cosine_targets(bird, theta, params: CosineParams, eq5: str = "range"):
-    """q_d and its rate from Eqs. (2)-(5) with the params' Delta and offsets."""
-    u_up, u_down = amplitudes(bird, params.delta)
+#: The arm and forearm twists of both wings (0-based): the joints ``twist_gain`` scales.
+TWIST_JOINTS = (2, 4, 8, 10)
+
+
+def feathered(u_up: jax.Array, u_down: jax.Array, twist_gain=1.0) -> tuple[jax.Array, jax.Array]:
+    """Eqs. (2)-(3)'s bounds with the arm and forearm twists' stroke (``TWIST_JOINTS``) scaled
+    by ``twist_gain`` about its middle, the other joints' kept: the wing's feathering split from
+    its flapping amplitude. 1 (the paper's generator) returns the bounds unchanged, exactly (a
+    Python 1.0 adds nothing to the program; a traced 1.0 adds exact zeros)."""
+    if isinstance(twist_gain, (int, float)) and float(twist_gain) == 1.0:
+        return u_up, u_down
+    mask = np.zeros(NJOINT, np.float32)
+    mask[list(TWIST_JOINTS)] = 1.0
+    half = 0.5 * (jnp.asarray(mask) * (twist_gain - 1.0)) * (u_up - u_down)
+    return u_up + half, u_down - half
+
+
+def cosine_targets(bird, theta, params: CosineParams, eq5: str = "range", twist_gain=1.0):
+    """q_d and its rate from Eqs. (2)-(5) with the params' Delta and offsets, the twists'
+    stroke scaled by ``twist_gain`` (``feathered``; 1: the paper's)."""
+    u_up, u_down = feathered(*amplitudes(bird, params.delta), twist_gain)
     return joint_targets(bird, theta, u_up, u_down, params.offset, eq5)
 
 

@@ -61,6 +61,7 @@ from mjx_bird.cosine.gains import (  # noqa: F401  (the gains are read as ``guid
     GUST_PITCH_MAX,
     GuidanceGains,
     batched_gains,
+    traced_fields,
 )
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
 from mjx_bird.physics import pytree
@@ -379,7 +380,7 @@ class GuidanceController:
         if switch is None:
             g = gains
             params, gstate = command(bird, state, gstate, ref, g, air)
-            q_d, qd_dot = cosine_targets(bird, state.theta, params, eq5)
+            q_d, qd_dot = cosine_targets(bird, state.theta, params, eq5, g.twist_gain)
             new = (gstate, rstate)
         else:
             v_ref = gains.v_ref if ref.v is None else ref.v
@@ -401,6 +402,7 @@ class GuidanceController:
                 gait.w1,
                 params.delta,
                 params.offset,
+                gains.twist_gain,
             )
             new = (gstate, rstate, gait)
         if law:

@@ -339,7 +339,7 @@ class LandingController:
         params = params.replace(offset=params.offset.at[0].add(raise_).at[6].add(raise_))
         gstate = gstate.replace(delta=params.delta, params=params)
         lstate = lstate.replace(phase=phase.astype(jnp.int32), psi_ref=psi)
-        q_d, qd_dot = cosine_targets(bird, state.theta, params, eq5)
+        q_d, qd_dot = cosine_targets(bird, state.theta, params, eq5, g.twist_gain)
         new = (gstate, lstate, plan)
         if cruise_frequency is None:
             return (q_d, qd_dot), new

@@ -105,7 +105,9 @@ def controller(ref_fn, gains: G.GuidanceGains, eq5: str = "range"):
         u_now = jnp.where(state.theta < gstate.theta_prev, u_next, u_now)
         ref, rstate = ref_fn(bird, state, rstate)
         params, gstate = G.command(bird, state, gstate, ref, gains, air)
-        q_d, qd_dot = cosine_targets(bird, state.theta, adjust(params, u_now), eq5)
+        q_d, qd_dot = cosine_targets(
+            bird, state.theta, adjust(params, u_now), eq5, gains.twist_gain
+        )
         return (q_d, qd_dot), (gstate, rstate, u_now, u_next)
 
     ctrl.senses_air = True

@@ -263,7 +263,7 @@ class PolicyController:
         fade = jax.nn.sigmoid((speed - g.v_flap) / (0.25 * g.v_flap_width))
         params = residual(params, pstate.filt, fade)
         gstate = gstate.replace(params=params)
-        q_d, qd_dot = cosine_targets(bird, state.theta, params, self.eq5)
+        q_d, qd_dot = cosine_targets(bird, state.theta, params, self.eq5, g.twist_gain)
         new = (gstate, seg, pstate)
         if self.frequency is None:
             return (q_d, qd_dot), new

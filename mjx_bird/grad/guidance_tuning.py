@@ -56,9 +56,9 @@ class TuneConfig:
     climb_m: float = 1.0
 
     def validate(self) -> None:
-        from mjx_bird.cosine.guidance import GuidanceGains
+        from mjx_bird.cosine.guidance import GuidanceGains, traced_fields
 
-        names = {f.name for f in dataclasses.fields(GuidanceGains)} | set(_FOLLOWER_FIELDS)
+        names = set(traced_fields(GuidanceGains)) | set(_FOLLOWER_FIELDS)
         bad = [g for g in self.gains if g not in names]
         if bad or not self.gains:
             raise ValueError(f"unknown gain(s) {bad}; choose from {sorted(names)}")

@@ -64,7 +64,7 @@ class SearchConfig:
     seed: int = 0
 
     def validate(self) -> "SearchConfig":
-        unknown = [n for n in self.names if n not in {f.name for f in dataclasses.fields(G.GuidanceGains)}]
+        unknown = [n for n in self.names if n not in G.traced_fields(G.GuidanceGains)]
         if unknown:
             raise ValueError(f"unknown guidance gains: {', '.join(unknown)}")
         if self.population < 4 or self.generations < 1:

@@ -56,7 +56,7 @@ MAX_SECONDS = 600.0
 MAX_CHUNK = 100_000
 #: start_speed bounds, m/s (cruise is about 6-8 m/s).
 MAX_START_SPEED = 30.0
-_GUIDANCE = tuple(f.name for f in dataclasses.fields(G.GuidanceGains))
+_GUIDANCE = G.traced_fields(G.GuidanceGains)
 _FOLLOWER = tuple(f.name for f in dataclasses.fields(FollowerGains))
 _MODEL = ("frequency_hz",)
 _OTHER = ("start_speed", "path")
