@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_bird import presets
+from mjx_bird.cosine import guidance as G
 from mjx_bird.io import writers
 from mjx_bird.physics import model
 from mjx_bird.physics.morphology import preset
@@ -37,6 +38,9 @@ def main() -> None:
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
     grid, extra = json.loads(a.grid), json.loads(a.base)
+    fixed = [k for k in grid if k not in G.traced_fields(G.GuidanceGains)]
+    if fixed:
+        ap.error(f"{', '.join(fixed)}: not a traced gain; set it in --base (one run per value)")
     bird = model.build(preset(a.morphology), model.Physics(flap_frequency_hz=a.frequency, aero=a.aero)).bird
     base = presets.flight(a.morphology, "paper").gains.replace(**extra)
     names, combos = list(grid), list(itertools.product(*grid.values()))

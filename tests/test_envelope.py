@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mjx_bird.cosine.generator import CosineParams, cosine_targets
-from mjx_bird.cosine.guidance import GuidanceGains
+from mjx_bird.cosine.guidance import GuidanceGains, traced_fields
 from mjx_bird.studies import envelope as E
 
 
@@ -26,10 +26,12 @@ def test_population_gains_vary_only_the_speed_reference():
     g = E.population_gains(cfg)
     np.testing.assert_array_equal(g.v_ref, [5.0, 8.0, 11.0])
     base = GuidanceGains()
-    for k, v in g.__dict__.items():
+    for k in traced_fields(GuidanceGains):
+        v = getattr(g, k)
         assert v.shape == (3,), k
         if k != "v_ref":
             np.testing.assert_allclose(v, getattr(base, k), rtol=1e-6, err_msg=k)
+    assert g.twist_gain == base.twist_gain  # a setting of the program: no member axis
     t = E.population_gains(E.EnvelopeConfig(speeds=(5.0, 8.0), theta_trims=(0.0, -0.2)))
     np.testing.assert_allclose(t.theta_trim, [0.0, -0.2])
 
