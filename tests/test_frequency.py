@@ -10,7 +10,6 @@ import pytest
 
 from mjx_bird.cosine.frequency import constant_frequency, with_frequency
 from mjx_bird.physics import sim
-from tests.conftest import hold_controller
 
 N = 700
 
@@ -26,9 +25,10 @@ def hold(bird):
     return lambda state, controller: jax.tree.map(np.asarray, fn(state, controller))
 
 
-def test_default_frequency_is_the_base_frequency_bit_for_bit(bird, hold):
+def test_default_frequency_is_the_base_frequency_bit_for_bit(bird, hold, helpers):
     """A state carries f = Physics.flap_frequency_hz, and Theta advances exactly as a state
     without a frequency (the constant increment 2 pi f0 h): the same bits."""
+    hold_controller = helpers.hold_controller
     s = sim.init(bird)
     assert float(s.freq) == float(s.freq_cmd) == bird.physics.flap_frequency_hz
     a = hold(s, hold_controller)
@@ -40,7 +40,7 @@ def test_default_frequency_is_the_base_frequency_bit_for_bit(bird, hold):
     assert np.flatnonzero(np.diff(a["theta"]) < 0)[0] + 1 in (360, 361)
 
 
-def test_theta_follows_a_frequency_command_from_the_next_wingbeat(bird, hold):
+def test_theta_follows_a_frequency_command_from_the_next_wingbeat(bird, hold, helpers):
     """1.5 Hz, then 2.0 Hz commanded from step 10 on (t = 10 h, Theta = 10 deg).
 
     By hand, h = 1 / (360 x 1.5) s: the first wingbeat is still flown at 1.5 Hz, 1 deg per step,
@@ -49,6 +49,7 @@ def test_theta_follows_a_frequency_command_from_the_next_wingbeat(bird, hold):
     so the second wingbeat takes 360 / (4/3) = 270 steps = 0.5 s = 1 / 2.0 Hz (state 630,
     t = 1.1667 s). The recorded f is 1.5 Hz before state b and 2.0 Hz from b on.
     """
+    hold_controller = helpers.hold_controller
     h = bird.dt
     assert h == pytest.approx(1.0 / 540.0)
 
@@ -122,11 +123,10 @@ def _float32(gains):
 
 
 @pytest.fixture(scope="module")
-def guided(bird):
+def guided(bird, helpers):
     """A flapping flight from 6 m/s under the guidance with traced gains and its frequency law
     on, 800 steps."""
     from mjx_bird.cosine import guidance as G
-    from tests.conftest import forward_velocity_state
 
     ref = G.hold_reference(bird.morph.perch_height)
 
@@ -135,7 +135,7 @@ def guided(bird):
         return sim.rollout(bird, state, ctrl, (G.init_guidance(0.4), jnp.zeros(())), 800)[2]
 
     fn = jax.jit(run)
-    s0 = forward_velocity_state(bird)
+    s0 = helpers.forward_velocity_state(bird)
     return lambda gains: jax.tree.map(np.asarray, fn(s0, gains)), s0
 
 
