@@ -3,7 +3,6 @@ improves on the cascade and resumes exactly, a bad policy file is refused with o
 
 import dataclasses
 import json
-import os
 import subprocess
 import sys
 
@@ -110,7 +109,6 @@ def _train(config, out, resume=False):
         capture_output=True,
         text=True,
         timeout=900,
-        env=dict(os.environ),
     )
     assert run.returncode == 0, run.stderr[-3000:]
 

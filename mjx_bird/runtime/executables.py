@@ -76,7 +76,7 @@ def strong(tree):
     checkpoint (strong types) then key one program, not two (``compiled``)."""
 
     def leaf(x):
-        return jnp.asarray(x, dtype=x.dtype) if isinstance(x, jax.Array) and x.weak_type else x
+        return jnp.asarray(x, dtype=x.dtype) if isinstance(x, jax.Array) and _weak(x) else x
 
     return jax.tree.map(leaf, tree)
 
