@@ -25,6 +25,7 @@ import functools
 import json
 import os
 
+from mjx_bird import presets
 from mjx_bird.io import writers
 from mjx_bird.physics import model
 from mjx_bird.studies import envelope
@@ -47,9 +48,20 @@ def main(argv=None) -> dict:
     p.add_argument("--trim-max", type=float, default=10.0, help="largest pitch trim, deg")
     p.add_argument("--verify", type=int, default=0, help="best members flown again, alone")
     p.add_argument("--verify-seconds", type=float, default=120.0)
+    p.add_argument("--aero", choices=list(model.AERO_MODELS), default="paper")
+    p.add_argument(
+        "--v-ref-max",
+        type=float,
+        default=None,
+        help=f"largest speed reference searched, m/s (default {slow.GAINS['v_ref'][1]})",
+    )
     a = p.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
-    bird = model.build().bird
+    flight = presets.flight("seagull_vehicle", a.aero)
+    physics = model.Physics(flap_frequency_hz=flight.flap_frequency_hz, aero=a.aero)
+    bird = model.build(physics=physics).bird
+    # the preset's gains on the model, under the searched ones (none on the paper model)
+    base = presets.changed_fields(flight.gains, presets.FLIGHT["seagull_vehicle"].gains)
     cfg = envelope.EnvelopeConfig(
         speeds=(0.0,) * a.members, seconds=a.seconds, measure_wingbeats=a.window
     )
@@ -69,10 +81,14 @@ def main(argv=None) -> dict:
         trim_max=a.trim_max,
         on_round=save,
         log=log,
+        base=base,
+        v_ref_max=a.v_ref_max,
     )
     verified = []
     if a.verify:
-        verified = slow.verify(bird, a.family, history, a.verify, a.verify_seconds, a.window, log)
+        verified = slow.verify(
+            bird, a.family, history, a.verify, a.verify_seconds, a.window, log, base
+        )
         save(history, best, verified=verified)
     return {"best": best, "verified": verified}
 

@@ -2,6 +2,7 @@
 tuned on; write one report (report.md, report.csv, report.json) and a folder per path.
 
     python experiments/tracking.py --out runs/tracking
+    python experiments/tracking.py --aero unsteady --no-generalisation --out runs/tracking_unsteady
 """
 
 import argparse
@@ -13,8 +14,11 @@ if __name__ == "__main__":
     ap.add_argument("--out", default="runs/tracking")
     ap.add_argument("--paths", nargs="*", default=None, help="subset of built-in paths")
     ap.add_argument("--no-generalisation", action="store_true")
+    ap.add_argument("--aero", choices=("paper", "unsteady"), default="paper")
     a = ap.parse_args()
-    res = tracking.tracking_report(a.out, a.paths, generalisation=not a.no_generalisation)
+    res = tracking.tracking_report(
+        a.out, a.paths, generalisation=not a.no_generalisation, aero=a.aero
+    )
     for name, r in res.items():
         print(
             f"{name:16s} mean {r['mean_error_3d_m']:.3f} m  max {r['max_error_3d_m']:.3f} m  "

@@ -118,8 +118,10 @@ UNSTEADY_FLIGHT: dict[str, PresetFlight] = {
     # less than the paper's generator (the twists' stroke 0.75 of Eqs. (2)-(3)'s) and supinated
     # 3.4 deg (twist trim -0.06 rad), which gives it the lift to climb back to the perch; a
     # stiffer speed loop, v_ref 7 m/s, a floor of Delta at 0.25, and twice the paper's roll-rate
-    # damping (k_p; with the paper's a spiral divergence takes it down at 82 s). Found by
-    # batched grids of flights from the perch (docs/results/aero/gain_grids).
+    # damping (k_p; with the paper's a spiral divergence takes it down at 82 s), and a pitch
+    # trim 3 deg further nose down (theta_trim -0.145 rad): with the paper's it cruises 1.2 m
+    # above the height it is asked. Found by batched grids of flights from the perch
+    # (docs/results/aero/gain_grids).
     "seagull_vehicle": PresetFlight(
         flap_frequency_hz=2.0,
         gains=_SEAGULL_GAINS.replace(
@@ -131,6 +133,7 @@ UNSTEADY_FLIGHT: dict[str, PresetFlight] = {
             twist_gain=0.75,
             twist_trim=-0.06,
             k_p=0.06,
+            theta_trim=-0.145,
         ),
         note=(
             "60 s from the perch at 2 Hz, in the perch band after the take-off dive, cruising "

@@ -517,6 +517,22 @@ def test_a_reference_starts_from_its_recorded_unsteady_state(tmp_path, compiled)
         reference.from_record(ubird, plain, mj, 0.0, 1)
 
 
+@pytest.mark.parametrize("aero", ["paper", "unsteady"])
+def test_ga_flies_the_physics_fly_and_track_fly_on_each_model(aero):
+    """The GA's vehicle on each model has the step (the preset's wingbeat frequency on that
+    model) that ``fly`` and ``track`` record with, so either's record is traced on its own step
+    (on the unsteady model 2 Hz, not the paper's 1.5 Hz)."""
+    from mjx_bird import presets
+    from mjx_bird.cli import common, ga_settings
+
+    args = cli.build_parser().parse_args(["fly", "--aero", aero])
+    flown = common.physics(args)
+    traced = ga_settings.physics({"aero": aero})
+    assert traced == flown and traced.aero == aero
+    assert traced.flap_frequency_hz == presets.flight("seagull_vehicle", aero).flap_frequency_hz
+    assert traced.timestep == flown.timestep
+
+
 def test_ga_resume_keeps_the_run_s_model(tmp_path, capsys):
     """A resumed run keeps its settings' model: another --aero is refused in one line; a run
     whose settings predate the setting resumes on the paper's model."""

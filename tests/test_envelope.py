@@ -39,3 +39,34 @@ def test_population_gains_vary_only_the_speed_reference():
 def test_rows_for_table_fill_absent_measurements():
     rows = E.rows_for_table([{"a": 1.0, "b": 2.0}, {"a": 3.0}])
     assert rows == [{"a": 1.0, "b": 2.0}, {"a": 3.0, "b": ""}]
+
+
+def test_a_cruise_start_flies_the_base_gains_alike_then_each_member_s_own(bird, monkeypatch):
+    """With ``switch_s`` every chunk that starts before it flies the base gains in every member
+    (one flight, alike), every later chunk each member's own; a stand-in for the flight records
+    the gains each chunk was given. Without the base gains a switch is refused."""
+    seen = []
+
+    def chunk_fn(bird, n_steps, switched=False, ref=None):
+        def run(state, cstate, gains, switch):
+            seen.append(np.asarray(gains.v_ref))
+            n = len(seen[-1])
+            rec = {"com": np.zeros((n, n_steps, 3)), "time": np.zeros((n, n_steps))}
+            return state, cstate, rec
+
+        return run
+
+    monkeypatch.setattr(E, "_chunk_fn", chunk_fn)
+    wingbeat_s = 1.0 / bird.physics.flap_frequency_hz
+    cfg = E.EnvelopeConfig(
+        speeds=(5.0, 8.0), seconds=9 * wingbeat_s, measure_wingbeats=3, switch_s=4 * wingbeat_s
+    )
+    base = GuidanceGains(v_ref=6.5)
+    E.fly_population(bird, cfg, E.population_gains(cfg, base), base=base)
+    # chunks of 3 wingbeats start at 0, 3 (before 4: base), 6 (the members' own)
+    assert len(seen) == 3
+    for g in seen[:2]:
+        np.testing.assert_array_equal(g, [6.5, 6.5])
+    np.testing.assert_array_equal(seen[2], [5.0, 8.0])
+    with pytest.raises(ValueError, match="switch_s > 0 needs the base gains"):
+        E.fly_population(bird, cfg, E.population_gains(cfg, base))

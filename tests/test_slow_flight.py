@@ -43,6 +43,28 @@ def test_the_unit_box_maps_onto_the_family_bounds():
     assert p["theta_trim"] == pytest.approx(6.0 * slow.DEG) and p["v_ref"] == 5.0
 
 
+def test_a_wider_speed_box_and_a_model_s_base_gains(bird):
+    """``v_ref_max`` widens the speed reference's box only; ``base`` (a preset's gains on
+    another model) sets every member's unsearched gains and its static twist gain, the searched
+    ones each member's own."""
+    from mjx_bird import presets
+
+    p = slow.decode("continuous", np.ones(4), trim_max_deg=6.0, v_ref_max=9.0)
+    assert p["v_ref"] == 9.0 and p["delta_min"] == slow.GAINS["delta_min"][1]
+    assert slow.decode("continuous", np.zeros(4), v_ref_max=9.0)["v_ref"] == slow.GAINS["v_ref"][0]
+    base = presets.changed_fields(
+        presets.gains("seagull_vehicle", "unsteady"), presets.gains("seagull_vehicle")
+    )
+    assert {"twist_gain", "k_p", "v_ref", "delta_min"} <= set(base)
+    params = [slow.decode("continuous", np.full(4, x)) for x in (0.2, 0.8)]
+    gains, _ = slow.population(bird, "continuous", params, base)
+    assert gains.twist_gain == base["twist_gain"]
+    np.testing.assert_allclose(np.asarray(gains.k_p), [base["k_p"]] * 2, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(gains.v_ref), [q["v_ref"] for q in params], rtol=1e-6)
+    plain, _ = slow.population(bird, "continuous", params)
+    assert plain.twist_gain == 1.0 and float(np.asarray(plain.k_p)[0]) != base["k_p"]
+
+
 def test_a_level_steady_member_holds_and_scores_its_speed():
     rows = slow.score(
         BIRD, _flown(_flight(3.0), _flight(3.0, climb=0.2), _flight(3.0, fail=2)), CFG
@@ -71,7 +93,7 @@ def test_the_families_gaits(bird):
 
 def test_the_rounds_fly_the_elite_again_and_keep_the_best(monkeypatch):
     """A stand-in for the flights: a member flies level at the speed 1 + |u - 0.3|."""
-    monkeypatch.setattr(slow, "population", lambda bird, family, params: (params, None))
+    monkeypatch.setattr(slow, "population", lambda bird, family, params, base=None: (params, None))
 
     def fly(bird, cfg, params, sw, gait, per_member):
         speeds = [1.0 + abs(p["v_ref"] - 3.0) for p in params]

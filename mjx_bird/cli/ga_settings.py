@@ -142,11 +142,14 @@ def check_types(settings: dict, source: str) -> None:
 
 
 def physics(settings: dict):
-    """The ``mjcf.Physics`` the search flies: the default one on the settings' aerodynamic
-    model."""
+    """The ``mjcf.Physics`` the search flies: the vehicle's on the settings' aerodynamic model,
+    at that model's preset wingbeat frequency (which sets the physics step, as ``fly`` and
+    ``track`` have it: a record of either is traced on its own step)."""
+    from mjx_bird import presets
     from mjx_bird.physics.mjcf import Physics
 
-    return Physics(aero=settings["aero"])
+    f = presets.flight("seagull_vehicle", settings["aero"]).flap_frequency_hz
+    return Physics(flap_frequency_hz=f, aero=settings["aero"])
 
 
 def reference_aero(settings: dict, given: dict) -> dict:

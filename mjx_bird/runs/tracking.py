@@ -351,17 +351,26 @@ def compare_with_paper(name: str, metrics: dict) -> list[dict]:
 
 
 def tracking_report(
-    out_dir: str, names=None, generalisation: bool = True, progress=True, plot: bool = True
+    out_dir: str,
+    names=None,
+    generalisation: bool = True,
+    progress=True,
+    plot: bool = True,
+    aero: str = "paper",
 ) -> dict:
-    """Fly each path, write its folder, and one report (report.md + report.csv) in out_dir."""
+    """Fly each path, write its folder, and one report (report.md + report.csv) in out_dir, on
+    the aerodynamic model ``aero`` with the vehicle's settings for it (``presets.flight``: its
+    wingbeat frequency and guidance gains; ``mjx-bird track --aero``'s)."""
+    from mjx_bird import presets
     from mjx_bird.physics import model
 
-    c = model.build()
-    bird = c.bird
+    setting = presets.flight("seagull_vehicle", aero)
+    physics = model.Physics(flap_frequency_hz=setting.flap_frequency_hz, aero=aero)
+    bird = model.build(physics=physics).bird
     jobs = paths.report_paths(bird.morph.perch_height, names, generalisation)
     results, table_rows = {}, []
     for name, pts in jobs:
-        rec, m, summary = track(bird, pts, progress=progress, name=name)
+        rec, m, summary = track(bird, pts, gains=setting.gains, progress=progress, name=name)
         sub = os.path.join(out_dir, name)
         write_track_outputs(sub, bird, pts, rec, m, summary)
         if plot:
@@ -394,7 +403,7 @@ def tracking_report(
     os.makedirs(out_dir, exist_ok=True)
     if table_rows:
         writers.write_dicts(os.path.join(out_dir, "report.csv"), table_rows, "%.5g")
-    _write_markdown(os.path.join(out_dir, "report.md"), results, table_rows)
+    _write_markdown(os.path.join(out_dir, "report.md"), results, table_rows, aero)
     writers.write_json(os.path.join(out_dir, "report.json"), results)
     return results
 
@@ -406,11 +415,14 @@ PAPER_MAXIMA = {
 }
 
 
-def _write_markdown(path, results, rows):
+def _write_markdown(path, results, rows, aero: str = "paper"):
+    cmd = "python experiments/tracking.py" + (
+        "`" if aero == "paper" else f" --aero {aero}` (the {aero} aerodynamic model)"
+    )
     lines = [
         "# Path tracking with the cosine generator (Sec. 5.2, Tables 4-6)",
         "",
-        "Produced by `python experiments/tracking.py`. Errors are mass-centre position at "
+        f"Produced by `{cmd}. Errors are mass-centre position at "
         "closest approach minus the path point (m); TOF from release (s).",
         "",
         "| path | points | mean 3D err (m) | max 3D err (m) | all reached in order | "

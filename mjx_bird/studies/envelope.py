@@ -39,6 +39,10 @@ class EnvelopeConfig:
     band_m: tuple[float, float] = (-1.0, 2.0)  # m about the perch: holding altitude
     gait: str = "continuous"  # or "vortex_ring": every member flies it from the release on
     gains: tuple[tuple[str, float], ...] = ()  # (name, value) of other gains, every member
+    # s every member flies the base gains alike (one flight, the same to the bit in each member)
+    # before its own take over, at the start of the chunk that begins at or after it: a speed
+    # asked of a vehicle already cruising, not of its take-off (0: its own from the release)
+    switch_s: float = 0.0
 
 
 def population_gains(cfg: EnvelopeConfig, base: G.GuidanceGains | None = None):
@@ -78,6 +82,7 @@ def fly_population(
     per_member: bool = False,
     ref=None,
     rstate=None,
+    base: G.GuidanceGains | None = None,
 ) -> dict:
     """Fly the population; returns ``com`` (N, T, 3), ``time`` (T,), ``fail``, ``fail_time`` (N,)
     (a failed member's later states mean nothing) and the last
@@ -87,7 +92,8 @@ def fly_population(
     with ``rstate``, its state with a leading member axis (default: a zero per member). With a
     ``GaitSwitch`` (shared, or ``per_member``: its leaves with a leading member axis, a search
     over gaits) every member flies it from gait weight ``gait`` (1: the slow gait from the
-    release on).
+    release on). With ``cfg.switch_s`` every member flies ``base`` (unbatched ``GuidanceGains``)
+    up to then, its own ``gains`` after.
     """
     gains = population_gains(cfg) if gains is None else gains
     n = len(cfg.speeds)
@@ -100,8 +106,13 @@ def fly_population(
     if rstate is not None:
         cstate = (cstate[0], rstate, *cstate[2:])
     com, time = [], []
-    for _ in range(chunks):
-        state, cstate, rec = fn(state, cstate, gains, sw)
+    n_before = int(np.ceil(cfg.switch_s / (n_chunk * bird.dt))) if cfg.switch_s > 0.0 else 0
+    alike = None if base is None else pytree.broadcast(jax.tree.map(jnp.float32, base), n)
+    if n_before and alike is None:
+        raise ValueError("EnvelopeConfig.switch_s > 0 needs the base gains (fly_population's base)")
+    for k in range(chunks):
+        g = alike if k < n_before else gains
+        state, cstate, rec = fn(state, cstate, g, sw)
         rec = jax.tree.map(np.asarray, rec)
         com.append(rec["com"])
         time.append(rec["time"][0])
@@ -223,20 +234,33 @@ def power_plot(rows: list[dict], th: dict, out: str) -> str:
     return figures.save_figure(fig, out)
 
 
-def run(compiled, cfg: EnvelopeConfig, out: str, name: str = "envelope") -> dict:
+def run(
+    compiled,
+    cfg: EnvelopeConfig,
+    out: str,
+    name: str = "envelope",
+    base: G.GuidanceGains | None = None,
+) -> dict:
     """Fly, measure and write ``name``.csv, .md, .png (the power curve) and .json (theory,
-    slowest and fastest level speeds, minimum-power speed) to ``out``."""
+    slowest and fastest level speeds, minimum-power speed) to ``out``. ``base``: the gains every
+    member starts from before ``cfg`` sets its own (default ``GuidanceGains()``, the paper
+    model's; a preset's on another aerodynamic model, ``presets.gains``)."""
     from mjx_bird.io import writers
 
     mj, bird = compiled.mj, compiled.bird
     switch = G.vortex_ring_switch(bird) if cfg.gait == "vortex_ring" else None
-    rows = measure(mj, bird, fly_population(bird, cfg, switch=switch, gait=1.0), cfg)
+    gains = population_gains(cfg, base)
+    start = (base or G.GuidanceGains()).replace(**dict(cfg.gains))
+    flown = fly_population(bird, cfg, gains, switch=switch, gait=1.0, base=start)
+    rows = measure(mj, bird, flown, cfg)
     th = theory(mj)
     writers.write_table(out, rows_for_table(rows), name)
     power_plot(rows, th, f"{out}/{name}.png")
     level = [r for r in rows if r.get("holds_altitude")]
     summary = {
         "config": dataclasses.asdict(cfg),
+        "aero": bird.physics.aero,
+        "flap_frequency_hz": bird.physics.flap_frequency_hz,
         "pennycuick": {k: v for k, v in th.items() if k != "curve"},
         "slowest_level_m_s": min((r["speed_m_s"] for r in level), default=None),
         "fastest_level_m_s": max((r["speed_m_s"] for r in level), default=None),

@@ -58,9 +58,14 @@ FAMILIES = {
 }
 
 
-def decode(family: str, u: np.ndarray, trim_max_deg: float = 10.0) -> dict:
-    """Parameters of a point u of the unit box (the pitch trim up to ``trim_max_deg``)."""
+def decode(
+    family: str, u: np.ndarray, trim_max_deg: float = 10.0, v_ref_max: float | None = None
+) -> dict:
+    """Parameters of a point u of the unit box (the pitch trim up to ``trim_max_deg``, the speed
+    reference up to ``v_ref_max`` m/s, default ``GAINS``')."""
     box = {**FAMILIES[family], "theta_trim": (GAINS["theta_trim"][0], trim_max_deg * DEG)}
+    if v_ref_max is not None:
+        box["v_ref"] = (GAINS["v_ref"][0], float(v_ref_max))
     return {k: float(lo + ui * (hi - lo)) for (k, (lo, hi)), ui in zip(box.items(), u)}
 
 
@@ -85,9 +90,12 @@ def gait_of(bird, family: str, p: dict) -> gaits.Gait:
     return gaits.Gait(*(np.asarray(a, np.float32) for a in (hi, lo, sin, sat)))
 
 
-def population(bird, family: str, params: list[dict]):
-    """Per-member gains and gait switch (the member's gait from the release on)."""
-    gains = G.batched_gains(G.GuidanceGains, [{k: p[k] for k in GAINS} for p in params])
+def population(bird, family: str, params: list[dict], base: dict | None = None):
+    """Per-member gains and gait switch (the member's gait from the release on). ``base``: the
+    gains (name -> value) every member flies under its searched ones (default none: the paper
+    model's defaults; a preset's on another model, ``presets.changed_fields``)."""
+    rows = [{**(base or {}), **{k: p[k] for k in GAINS}} for p in params]
+    gains = G.batched_gains(G.GuidanceGains, rows)
     cruise = gaits.continuous(bird)
     sws = [G.GaitSwitch(cruise, gait_of(bird, family, p), 5.5, 5.8, {}) for p in params]
     sw = jax.tree.map(lambda *x: np.stack([np.asarray(a, np.float32) for a in x]), *sws)
@@ -168,10 +176,13 @@ def search(
     trim_max: float,
     on_round: Callable[[list, dict], None] | None = None,
     log: Callable[[str], None] | None = None,
+    base: dict | None = None,
+    v_ref_max: float | None = None,
 ) -> tuple[list, dict]:
     """The rounds of the search, ``len(cfg.speeds)`` members each: returns (history, best), every
     member's row (round, unit-box point, parameters, ``score``'s figures, ``cost``) and the best;
-    after each round tells ``log`` and calls ``on_round(history, best)``."""
+    after each round tells ``log`` and calls ``on_round(history, best)``. ``base`` and
+    ``v_ref_max``: ``population``'s and ``decode``'s."""
     members = len(cfg.speeds)
     rng = np.random.default_rng(seed)
     d = len(FAMILIES[family])
@@ -181,8 +192,8 @@ def search(
         u = _round_members(rng, history, members, d, elite, spread, r == 0)
         if r > 0:
             spread *= 0.6
-        params = [decode(family, ui, trim_max) for ui in u]
-        gains, sw = population(bird, family, params)
+        params = [decode(family, ui, trim_max, v_ref_max) for ui in u]
+        gains, sw = population(bird, family, params, base)
         flown = envelope.fly_population(bird, cfg, gains, sw, gait=1.0, per_member=True)
         rows = score(bird, flown, cfg)
         for ui, pp, row in zip(u, params, rows):
@@ -199,7 +210,9 @@ def search(
     return history, best
 
 
-def verify(bird, family: str, history: list, n: int, seconds: float, window: int, log=None):
+def verify(
+    bird, family: str, history: list, n: int, seconds: float, window: int, log=None, base=None
+):
     """The ``n`` best distinct members that held, each flown alone (a population of one: another
     program, which rounds differently) for ``seconds``: a member that holds here holds its speed.
     Returns per member its parameters, its search row and its ``score`` alone."""
@@ -214,7 +227,7 @@ def verify(bird, family: str, history: list, n: int, seconds: float, window: int
             break
     verified = []
     for h in top:
-        gains, sw = population(bird, family, [h["params"]])
+        gains, sw = population(bird, family, [h["params"]], base)
         flown = envelope.fly_population(bird, one, gains, sw, gait=1.0, per_member=True)
         row = score(bird, flown, one)[0]
         verified.append({"params": h["params"], "search": h, "alone": row})
