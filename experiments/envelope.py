@@ -89,7 +89,7 @@ if __name__ == "__main__":
     a = p.parse_args()
     out = a.out or ("docs/results/envelope" + ("" if a.aero == "paper" else f"/{a.aero}"))
     flight = presets.flight("seagull_vehicle", a.aero)
-    c = model.build(physics=model.Physics(flap_frequency_hz=flight.flap_frequency_hz, aero=a.aero))
+    c = model.build(physics=presets.physics("seagull_vehicle", a.aero))
     v0 = GuidanceGains().v_ref
     seconds = a.seconds or envelope.EnvelopeConfig.seconds
     paper_populations = (

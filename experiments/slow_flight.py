@@ -58,8 +58,7 @@ def main(argv=None) -> dict:
     a = p.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     flight = presets.flight("seagull_vehicle", a.aero)
-    physics = model.Physics(flap_frequency_hz=flight.flap_frequency_hz, aero=a.aero)
-    bird = model.build(physics=physics).bird
+    bird = model.build(physics=presets.physics("seagull_vehicle", a.aero)).bird
     # the preset's gains on the model, under the searched ones (none on the paper model)
     base = presets.changed_fields(flight.gains, presets.FLIGHT["seagull_vehicle"].gains)
     cfg = envelope.EnvelopeConfig(

@@ -7,6 +7,7 @@ tuned on; write one report (report.md, report.csv, report.json) and a folder per
 
 import argparse
 
+from mjx_bird.physics.mjcf import AERO_MODELS
 from mjx_bird.runs import tracking
 
 if __name__ == "__main__":
@@ -14,7 +15,7 @@ if __name__ == "__main__":
     ap.add_argument("--out", default="runs/tracking")
     ap.add_argument("--paths", nargs="*", default=None, help="subset of built-in paths")
     ap.add_argument("--no-generalisation", action="store_true")
-    ap.add_argument("--aero", choices=("paper", "unsteady"), default="paper")
+    ap.add_argument("--aero", choices=list(AERO_MODELS), default="paper")
     a = ap.parse_args()
     res = tracking.tracking_report(
         a.out, a.paths, generalisation=not a.no_generalisation, aero=a.aero

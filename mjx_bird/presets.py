@@ -152,6 +152,15 @@ def flight(name: str, aero: str = "paper") -> PresetFlight:
     return BY_AERO[aero].get(name, FLIGHT[name])
 
 
+def physics(name: str, aero: str = "paper", **fields):
+    """The ``mjcf.Physics`` preset ``name`` flies on aerodynamic model ``aero``: its wingbeat
+    frequency there (which sets the physics step), other ``fields`` as given (nothing compiled).
+    ``fly``, ``track``, ``ga`` and the studies on either model build their vehicle from it."""
+    from mjx_bird.physics.mjcf import Physics
+
+    return Physics(flap_frequency_hz=flight(name, aero).flap_frequency_hz, aero=aero, **fields)
+
+
 def gains(name: str, aero: str = "paper") -> GuidanceGains:
     """The guidance gains of morphology preset ``name`` with aerodynamic model ``aero``."""
     return flight(name, aero).gains

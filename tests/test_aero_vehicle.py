@@ -179,8 +179,7 @@ def test_the_unsteady_preset_flies_60_s_in_the_perch_band():
     than the paper's generator (the preset's twist gain), which the paper's preset keeps at 1."""
     s = presets.flight("seagull_vehicle", "unsteady")
     assert s.gains.twist_gain != 1.0 and presets.gains("seagull_vehicle").twist_gain == 1.0
-    phys = model.Physics(aero="unsteady", flap_frequency_hz=s.flap_frequency_hz)
-    bird = model.build(physics=phys).bird
+    bird = model.build(physics=presets.physics("seagull_vehicle", "unsteady")).bird
     rec, summary = flight.fly(bird, 60.0, gains=s.gains, progress=False)
     f, z0 = summary["flight"], bird.morph.perch_height
     assert len(rec["time"]) == round(60.0 / bird.dt)

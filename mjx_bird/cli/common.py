@@ -178,11 +178,9 @@ def physics(args):
     --frequency commands the wingbeat, ``wingbeat_frequency``) and --steps-per-degree (nothing
     compiled)."""
     from mjx_bird import presets
-    from mjx_bird.physics import mjcf
 
     aero = getattr(args, "aero", "paper")
-    f = presets.flight(args.morphology, aero).flap_frequency_hz
-    return mjcf.Physics(flap_frequency_hz=f, steps_per_degree=int(args.steps_per_degree), aero=aero)
+    return presets.physics(args.morphology, aero, steps_per_degree=int(args.steps_per_degree))
 
 
 def frequency_range(args) -> tuple[float, float]:

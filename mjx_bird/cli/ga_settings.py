@@ -146,10 +146,8 @@ def physics(settings: dict):
     at that model's preset wingbeat frequency (which sets the physics step, as ``fly`` and
     ``track`` have it: a record of either is traced on its own step)."""
     from mjx_bird import presets
-    from mjx_bird.physics.mjcf import Physics
 
-    f = presets.flight("seagull_vehicle", settings["aero"]).flap_frequency_hz
-    return Physics(flap_frequency_hz=f, aero=settings["aero"])
+    return presets.physics("seagull_vehicle", settings["aero"])
 
 
 def reference_aero(settings: dict, given: dict) -> dict:

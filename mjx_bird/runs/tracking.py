@@ -365,8 +365,7 @@ def tracking_report(
     from mjx_bird.physics import model
 
     setting = presets.flight("seagull_vehicle", aero)
-    physics = model.Physics(flap_frequency_hz=setting.flap_frequency_hz, aero=aero)
-    bird = model.build(physics=physics).bird
+    bird = model.build(physics=presets.physics("seagull_vehicle", aero)).bird
     jobs = paths.report_paths(bird.morph.perch_height, names, generalisation)
     results, table_rows = {}, []
     for name, pts in jobs:
@@ -416,13 +415,12 @@ PAPER_MAXIMA = {
 
 
 def _write_markdown(path, results, rows, aero: str = "paper"):
-    cmd = "python experiments/tracking.py" + (
-        "`" if aero == "paper" else f" --aero {aero}` (the {aero} aerodynamic model)"
-    )
+    cmd = "python experiments/tracking.py" + ("" if aero == "paper" else f" --aero {aero}")
+    which = "" if aero == "paper" else f" (the {aero} aerodynamic model)"
     lines = [
         "# Path tracking with the cosine generator (Sec. 5.2, Tables 4-6)",
         "",
-        f"Produced by `{cmd}. Errors are mass-centre position at "
+        f"Produced by `{cmd}`{which}. Errors are mass-centre position at "
         "closest approach minus the path point (m); TOF from release (s).",
         "",
         "| path | points | mean 3D err (m) | max 3D err (m) | all reached in order | "

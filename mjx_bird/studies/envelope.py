@@ -45,9 +45,14 @@ class EnvelopeConfig:
     switch_s: float = 0.0
 
 
+def common_gains(cfg: EnvelopeConfig, base: G.GuidanceGains | None = None) -> G.GuidanceGains:
+    """The gains every member shares: ``base`` (default ``GuidanceGains()``) with ``cfg.gains``."""
+    return (base or G.GuidanceGains()).replace(**dict(cfg.gains))
+
+
 def population_gains(cfg: EnvelopeConfig, base: G.GuidanceGains | None = None):
     """GuidanceGains with a leading member axis: v_ref (and theta_trim) per member."""
-    base = (base or G.GuidanceGains()).replace(**dict(cfg.gains))
+    base = common_gains(cfg, base)
     if cfg.delta_min is not None:
         base = base.replace(delta_min=cfg.delta_min)
     n = len(cfg.speeds)
@@ -106,10 +111,14 @@ def fly_population(
     if rstate is not None:
         cstate = (cstate[0], rstate, *cstate[2:])
     com, time = [], []
-    n_before = int(np.ceil(cfg.switch_s / (n_chunk * bird.dt))) if cfg.switch_s > 0.0 else 0
-    alike = None if base is None else pytree.broadcast(jax.tree.map(jnp.float32, base), n)
-    if n_before and alike is None:
-        raise ValueError("EnvelopeConfig.switch_s > 0 needs the base gains (fly_population's base)")
+    n_before, alike = 0, None
+    if cfg.switch_s > 0.0:
+        if base is None:
+            raise ValueError(
+                "EnvelopeConfig.switch_s > 0 needs the base gains (fly_population's base)"
+            )
+        n_before = int(np.ceil(cfg.switch_s / (n_chunk * bird.dt)))
+        alike = pytree.broadcast(jax.tree.map(jnp.float32, base), n)
     for k in range(chunks):
         g = alike if k < n_before else gains
         state, cstate, rec = fn(state, cstate, g, sw)
@@ -250,7 +259,7 @@ def run(
     mj, bird = compiled.mj, compiled.bird
     switch = G.vortex_ring_switch(bird) if cfg.gait == "vortex_ring" else None
     gains = population_gains(cfg, base)
-    start = (base or G.GuidanceGains()).replace(**dict(cfg.gains))
+    start = common_gains(cfg, base)
     flown = fly_population(bird, cfg, gains, switch=switch, gait=1.0, base=start)
     rows = measure(mj, bird, flown, cfg)
     th = theory(mj)
