@@ -2,6 +2,7 @@
 from start offsets (20 m lateral, 5 m higher, 2 m lower); writes docs/results/landing.
 
 python experiments/landing.py --out docs/results/landing --runs runs/landing
+python experiments/landing.py --aero unsteady --out docs/results/landing/unsteady --runs runs/landing_u
 
 Each case is one ``mjx-bird land`` run (``landing.land``) into ``--runs``/<case>: the record
 (``record.npz`` + ``model.xml``, replayable in C MuJoCo), ``trajectory.csv`` and
@@ -16,8 +17,9 @@ import os
 
 import numpy as np
 
+from mjx_bird import presets
 from mjx_bird.io import writers
-from mjx_bird.physics import airfield, mjcf, model, sim
+from mjx_bird.physics import airfield, model, sim
 from mjx_bird.physics.morphology import seagull_vehicle
 from mjx_bird.runs import landing, touchdown
 from mjx_bird.studies.landing_search import SETTING_OPTIONS, cruise_setting
@@ -51,6 +53,12 @@ if __name__ == "__main__":
         "in over 4 s, as the robustness report's (default: still air)",
     )
     ap.add_argument("--wind-seed", type=int, default=0, help="seed of the turbulence")
+    ap.add_argument(
+        "--aero",
+        choices=list(model.AERO_MODELS),
+        default="paper",
+        help="aerodynamic model; the preset's frequency and gains on it, the landing plan as given",
+    )
     for flag, kw in SETTING_OPTIONS:
         ap.add_argument(flag, **kw)
     args = ap.parse_args()
@@ -65,9 +73,7 @@ if __name__ == "__main__":
         target, perch, cruise_z = CASES[name]
         bar = landing.perch_geometry(target) if perch else None
         if bar not in built:
-            built[bar] = model.build(
-                seagull_vehicle(), mjcf.Physics(contact=True, dynamics="mjx", perch=bar)
-            )
+            built[bar] = model.build(seagull_vehicle(), landing.landing_physics(args.aero, bar))
         c = built[bar]
         air = None
         if args.turbulence:
@@ -82,6 +88,7 @@ if __name__ == "__main__":
                 target,
                 perch=perch,
                 cruise_z=cruise_z,
+                gains=presets.gains("seagull_vehicle", args.aero),
                 plan_overrides=overrides or None,
                 out_dir=os.path.join(args.runs, name),
                 progress=False,

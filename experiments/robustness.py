@@ -4,7 +4,8 @@ light and moderate Dryden turbulence at three seeds), every condition of a path 
 one batched flight; write table.md / table.csv / table.json, one figure per path and the air of
 every case (airs/PATH__CONDITION.json, for ``mjx-bird track --path PATH --air FILE``). In
 turbulence the vehicle flies its rough-air setting (``presets.rough_air``), as ``mjx-bird track``
-does there; ``--calm`` flies the calm-air setting everywhere.
+does there; ``--calm`` flies the calm-air setting everywhere. ``--aero unsteady``: the same on
+the unsteady aerodynamic model, with its own settings (it has no rough-air setting).
 
     python experiments/robustness.py --out runs/robustness
     python experiments/robustness.py --out runs/calm --calm --only light_turbulence_s0 ...
@@ -22,9 +23,18 @@ if __name__ == "__main__":
     ap.add_argument("--seeds", type=int, nargs="*", default=list(robustness.SEEDS))
     ap.add_argument("--calm", action="store_true", help="the calm-air setting in turbulence too")
     ap.add_argument("--only", nargs="*", default=None, help="fly only these conditions")
+    ap.add_argument(
+        "--aero", choices=("paper", "unsteady"), default="paper", help="aerodynamic model"
+    )
     a = ap.parse_args()
     rows = robustness.report(
-        a.out, a.paths, not a.no_generalisation, tuple(a.seeds), rough=not a.calm, only=a.only
+        a.out,
+        a.paths,
+        not a.no_generalisation,
+        tuple(a.seeds),
+        rough=not a.calm,
+        only=a.only,
+        aero=a.aero,
     )
     for k, s in robustness.summarise(rows).items():
         print(

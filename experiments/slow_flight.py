@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 import os
 
 from mjx_bird import presets
@@ -46,6 +47,18 @@ def main(argv=None) -> dict:
     p.add_argument("--elite", type=int, default=8)
     p.add_argument("--spread", type=float, default=0.25)
     p.add_argument("--trim-max", type=float, default=10.0, help="largest pitch trim, deg")
+    p.add_argument(
+        "--trim-min",
+        type=float,
+        default=None,
+        help=f"smallest pitch trim, deg (default {math.degrees(slow.GAINS['theta_trim'][0]):g})",
+    )
+    p.add_argument(
+        "--v-ref-min",
+        type=float,
+        default=None,
+        help=f"smallest speed reference searched, m/s (default {slow.GAINS['v_ref'][0]})",
+    )
     p.add_argument("--verify", type=int, default=0, help="best members flown again, alone")
     p.add_argument("--verify-seconds", type=float, default=120.0)
     p.add_argument("--aero", choices=list(model.AERO_MODELS), default="paper")
@@ -56,6 +69,21 @@ def main(argv=None) -> dict:
         help=f"largest speed reference searched, m/s (default {slow.GAINS['v_ref'][1]})",
     )
     a = p.parse_args(argv)
+    if a.trim_min is not None and not a.trim_min < a.trim_max:
+        p.error(f"--trim-min {a.trim_min:g} must be below --trim-max {a.trim_max:g} (deg)")
+    if not (a.v_ref_min or slow.GAINS["v_ref"][0]) < (a.v_ref_max or slow.GAINS["v_ref"][1]):
+        p.error("--v-ref-min must be below --v-ref-max (m/s; defaults 2 and 5)")
+    try:  # the rest of the box, before anything is built
+        slow.decode(
+            a.family,
+            [0.0] * len(slow.FAMILIES[a.family]),
+            a.trim_max,
+            a.v_ref_max,
+            a.trim_min,
+            a.v_ref_min,
+        )
+    except ValueError as e:
+        p.error(str(e))
     os.makedirs(a.out, exist_ok=True)
     flight = presets.flight("seagull_vehicle", a.aero)
     bird = model.build(physics=presets.physics("seagull_vehicle", a.aero)).bird
@@ -82,6 +110,8 @@ def main(argv=None) -> dict:
         log=log,
         base=base,
         v_ref_max=a.v_ref_max,
+        trim_min=a.trim_min,
+        v_ref_min=a.v_ref_min,
     )
     verified = []
     if a.verify:

@@ -176,12 +176,18 @@ def changed_fields(new, base) -> dict:
     return out
 
 
-def rough_air(name: str, gains: GuidanceGains | None = None, fgains: FollowerGains | None = None):
-    """The rough-air setting of morphology preset ``name`` applied over ``gains`` (default the
-    preset's) and ``fgains`` (default ``FollowerGains()``): what the setting changes from the
-    preset's calm-air gains is changed in them. Returns (frequency Hz, GuidanceGains,
-    FollowerGains), or None where the preset has none."""
-    f = flight(name)
+def rough_air(
+    name: str,
+    gains: GuidanceGains | None = None,
+    fgains: FollowerGains | None = None,
+    aero: str = "paper",
+):
+    """The rough-air setting of morphology preset ``name`` on aerodynamic model ``aero`` applied
+    over ``gains`` (default the preset's) and ``fgains`` (default ``FollowerGains()``): what the
+    setting changes from the preset's calm-air gains is changed in them. Returns (frequency Hz,
+    GuidanceGains, FollowerGains), or None where the preset has none on that model (the
+    unsteady model's presets have none yet: they fly their calm-air settings in rough air)."""
+    f = flight(name, aero)
     rough = f.rough_air
     if rough is None:
         return None
@@ -190,17 +196,18 @@ def rough_air(name: str, gains: GuidanceGains | None = None, fgains: FollowerGai
     return rough.frequency_hz, gains, fgains
 
 
-def rough_planner(name: str) -> PlannerConfig:
-    """The predictive guidance's settings at the rough-air setting of preset ``name`` (the
-    planner's defaults where it has none)."""
-    rough = flight(name).rough_air
+def rough_planner(name: str, aero: str = "paper") -> PlannerConfig:
+    """The predictive guidance's settings at the rough-air setting of preset ``name`` on model
+    ``aero`` (the planner's defaults where it has none)."""
+    rough = flight(name, aero).rough_air
     return rough.planner if rough is not None else PlannerConfig()
 
 
-def rough_variant(name: str) -> dict:
-    """The rough-air setting as a gain variant of ``robustness.fly_airs`` (the fields that differ
-    from the calm-air gains and the follower's defaults, and ``frequency``); {} where none."""
-    f = flight(name)
+def rough_variant(name: str, aero: str = "paper") -> dict:
+    """The rough-air setting on model ``aero`` as a gain variant of ``robustness.fly_airs`` (the
+    fields that differ from the calm-air gains and the follower's defaults, and ``frequency``);
+    {} where none."""
+    f = flight(name, aero)
     rough = f.rough_air
     if rough is None:
         return {}

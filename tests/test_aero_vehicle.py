@@ -58,17 +58,18 @@ def test_symmetric_flapping_gives_no_side_force_roll_or_yaw(ubird):
     about the mass centre (the lattice is solved with pivoting, the tail strip keeps the
     symmetry plane while its fan opens)."""
     rng = np.random.default_rng(3)
-    fn = jax.jit(lambda qp, qv: vehicle.aero(ubird, _kin(ubird, qp, qv), None)[0])
-    init = jax.jit(lambda qp, qv: vehicle.initial_state(ubird, _kin(ubird, qp, qv)))
+
+    @jax.jit
+    def forces(qp, qv):  # the developed flow's forces, their points, the mass centre
+        d = _kin(ubird, qp, qv)
+        out, _ = vehicle.aero(ubird, d, vehicle.initial_state(ubird, d))
+        return out["force"], out["pos"], d.subtree_com[ubird.trunk_id]
+
     for _ in range(3):
-        qpos, qvel = _symmetric_state(ubird, rng)
-        d = _kin(ubird, qpos, qvel)
-        out, _ = vehicle.aero(ubird, d, init(qpos, qvel))
-        f = np.asarray(out["force"])
+        f, pos, com = map(np.asarray, forces(*_symmetric_state(ubird, rng)))
         total = f.sum(0)
         assert abs(total[1]) < 1e-4 * np.abs(total).max() + 1e-6
-        com = np.asarray(d.subtree_com[ubird.trunk_id])
-        torque = np.cross(np.asarray(out["pos"]) - com, f).sum(0)
+        torque = np.cross(pos - com, f).sum(0)
         assert abs(torque[0]) < 1e-4 * np.abs(torque).max() + 1e-6
         assert abs(torque[2]) < 1e-4 * np.abs(torque).max() + 1e-6
         # strip by strip: the left wing's strips are the right wing's mirrored (strips 0-7, 8-15,
@@ -77,7 +78,6 @@ def test_symmetric_flapping_gives_no_side_force_roll_or_yaw(ubird):
         left = f[8:16]
         np.testing.assert_allclose(left[:, [0, 2]], right[:, [0, 2]], atol=1e-4 * np.abs(f).max())
         np.testing.assert_allclose(left[:, 1], -right[:, 1], atol=1e-4 * np.abs(f).max())
-    del fn
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +109,9 @@ def test_state_is_carried_and_recorded(ubird, short_flight):
     # the lags move: the state is not frozen at its start
     assert np.abs(rec["aero_state"][-1] - rec["aero_state"][0]).max() > 1e-3
     # a record's state restarts the simulation where it was (init takes the packed array)
-    s_again = sim.init(ubird, qpos=rec["qpos"][5], qvel=rec["qvel"][5], aero_state=rec["aero_state"][5])
+    s_again = sim.init(
+        ubird, qpos=rec["qpos"][5], qvel=rec["qvel"][5], aero_state=rec["aero_state"][5]
+    )
     np.testing.assert_array_equal(np.asarray(vehicle.pack(s_again.aero)), rec["aero_state"][5])
 
 
@@ -151,7 +153,9 @@ def test_tunnel_flap_kinematics_by_hand():
     q, qd = tunnel.flap_kinematics(30.0, 1.5, t)
     j = tunnel.JOINT_NAMES.index("r_arm_dihedral")
     np.testing.assert_allclose(q[:, j], np.radians(30) * np.sin(2 * np.pi * 1.5 * t))
-    np.testing.assert_allclose(qd[2, j], np.radians(30) * 2 * np.pi * 1.5 * np.cos(2 * np.pi * 1.5 * 0.25), atol=1e-12)
+    np.testing.assert_allclose(
+        qd[2, j], np.radians(30) * 2 * np.pi * 1.5 * np.cos(2 * np.pi * 1.5 * 0.25), atol=1e-12
+    )
     assert np.count_nonzero(q.any(axis=0)) == 2  # both arms' dihedral only
 
 
@@ -165,7 +169,12 @@ def test_tunnel_held_wing_lift_slope_matches_the_lattice(ubird):
     q = 0.5 * 1.225 * 100.0
     a, b, c = planform.vehicle_strips(2)
     area = float(np.sum(np.linalg.norm(b - a, axis=1) * c))
-    slope = (r5["summary"]["wing"]["mean_lift_N"] - r0["summary"]["wing"]["mean_lift_N"]) / q / area / math.radians(5)
+    slope = (
+        (r5["summary"]["wing"]["mean_lift_N"] - r0["summary"]["wing"]["mean_lift_N"])
+        / q
+        / area
+        / math.radians(5)
+    )
     ref = planform.planform_figures(a, b, c)["lift_slope"]
     assert abs(slope / ref - 1) < 0.10, (slope, ref)
     # held: the lift does not change over the cycle once the start-up has passed
@@ -195,13 +204,15 @@ def test_tunnel_against_pterasoftware_every_case(ubird):
     without separation or profile drag): cycle-mean lift within 15 %, lift amplitude within 20 %,
     phase of peak lift within 20 deg; cycle-mean thrust of the right sign and within 30 % where
     it is more than 0.5 N (smaller means are within 0.3 N)."""
-    bad = []
+    bad, birds = [], {ubird.physics.flap_frequency_hz: ubird}
     for name, c in _uvlm_cases().items():
         f = c["frequency_hz"]
-        bird = ubird if f == ubird.physics.flap_frequency_hz else model.build(
-            physics=model.Physics(aero="unsteady", flap_frequency_hz=f)
-        ).bird
-        s = tunnel.run(bird, c["speed_m_s"], c["alpha_deg"], f, c["amplitude_deg"], 3, inviscid=True)
+        if f not in birds:  # one vehicle per frequency: its tunnel program compiles once
+            birds[f] = model.build(physics=model.Physics(aero="unsteady", flap_frequency_hz=f)).bird
+        bird = birds[f]
+        s = tunnel.run(
+            bird, c["speed_m_s"], c["alpha_deg"], f, c["amplitude_deg"], 3, inviscid=True
+        )
         m, u = s["summary"]["wing"], c["summary_last_cycle"]
         dphase = (m["peak_lift_phase_deg"] - u["peak_lift_phase_deg"] + 180) % 360 - 180
         t_m, t_u = m["mean_thrust_N"], u["mean_thrust_N"]
@@ -253,9 +264,21 @@ def test_tunnel_cli_refuses_bad_values(tmp_path):
     import sys
 
     r = subprocess.run(
-        [sys.executable, "-m", "mjx_bird.cli", "tunnel", "--speed", "0", "--frequency", "1.5",
-         "--out", str(tmp_path / "t")],
-        capture_output=True, text=True, timeout=120,
+        [
+            sys.executable,
+            "-m",
+            "mjx_bird.cli",
+            "tunnel",
+            "--speed",
+            "0",
+            "--frequency",
+            "1.5",
+            "--out",
+            str(tmp_path / "t"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert r.returncode == 2 and "--speed must be in (0, 30]" in r.stderr
     assert "Traceback" not in r.stderr

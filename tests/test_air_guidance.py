@@ -126,6 +126,21 @@ def test_conditions_crosswind_across_the_first_leg_gust_peaking_mid_turn():
     assert specs["moderate_turbulence_s0"].onset == presets.AIR_ONSET_S
 
 
+def test_the_rough_air_setting_is_the_model_s_own():
+    """The paper's model has a rough-air setting (2 Hz and its gains); the unsteady model none:
+    in turbulence its preset flies its calm-air settings (``robustness.report(aero=...)`` and
+    ``mjx-bird track --aero unsteady --air ...``), never the paper model's over them."""
+    name = "seagull_vehicle"
+    f, g, _ = presets.rough_air(name)
+    assert f == 2.0 and g != presets.gains(name)
+    assert presets.rough_variant(name)["frequency"] == 2.0
+    assert presets.rough_air(name, presets.gains(name, "unsteady"), aero="unsteady") is None
+    assert presets.rough_variant(name, "unsteady") == {}
+    from mjx_bird.cosine.planner import PlannerConfig
+
+    assert presets.rough_planner(name, "unsteady") == PlannerConfig() != presets.rough_planner(name)
+
+
 def test_case_metrics_on_a_hand_made_flight(bird):
     """A straight path flown exactly at 2.5 m/s until a crash at 11 s, then wild: the points
     before the crash are reached with zero error, the last is judged on the flight before it;

@@ -554,3 +554,18 @@ def test_a_cruise_setting_flies_the_cruise_and_the_orbit_only(bird):
         assert float(f) == f0
         assert np.array_equal(np.asarray(q), np.asarray(q_p))
         assert np.array_equal(np.asarray(qd), np.asarray(qd_p))
+
+
+def test_a_landing_flies_the_preset_of_its_aerodynamic_model():
+    """``mjx-bird land --aero M`` builds the preset's vehicle on M: on the paper's model the
+    physics the landing has always flown (contact, MJX's pipeline, 1.5 Hz), on the unsteady
+    model the frequency of its own preset; the perch bar passes through."""
+    from mjx_bird import presets
+
+    assert landing.landing_physics() == mjcf.Physics(contact=True, dynamics="mjx", perch=None)
+    u = landing.landing_physics("unsteady", perch=None)
+    assert u.aero == "unsteady" and u.contact and u.dynamics == "mjx"
+    assert u.flap_frequency_hz == presets.flight("seagull_vehicle", "unsteady").flap_frequency_hz
+    assert u.flap_frequency_hz != landing.landing_physics().flap_frequency_hz
+    bar = landing.perch_geometry((200.0, 0.0, 1.0))
+    assert landing.landing_physics("paper", bar).perch == bar

@@ -43,6 +43,20 @@ def test_the_unit_box_maps_onto_the_family_bounds():
     assert p["theta_trim"] == pytest.approx(6.0 * slow.DEG) and p["v_ref"] == 5.0
 
 
+def test_the_box_s_lower_bounds_move_on_request_and_an_empty_box_is_refused():
+    """``trim_min_deg`` and ``v_ref_min`` move the pitch trim's and the speed's lower bounds (the
+    unsteady model trims nose down, outside the paper's box); the rest stay ``GAINS``'."""
+    lo = slow.decode("continuous", np.zeros(4), 6.0, 8.0, trim_min_deg=-12.0, v_ref_min=4.0)
+    hi = slow.decode("continuous", np.ones(4), 6.0, 8.0, trim_min_deg=-12.0, v_ref_min=4.0)
+    assert lo["theta_trim"] == pytest.approx(-12.0 * slow.DEG) and lo["v_ref"] == 4.0
+    assert hi["theta_trim"] == pytest.approx(6.0 * slow.DEG) and hi["v_ref"] == 8.0
+    assert (lo["delta_min"], hi["k_psi"]) == (slow.GAINS["delta_min"][0], slow.GAINS["k_psi"][1])
+    with pytest.raises(ValueError, match="theta_trim"):
+        slow.decode("continuous", np.zeros(4), 6.0, trim_min_deg=7.0)
+    with pytest.raises(ValueError, match="v_ref"):
+        slow.decode("continuous", np.zeros(4), 6.0, v_ref_max=1.0)
+
+
 def test_a_wider_speed_box_and_a_model_s_base_gains(bird):
     """``v_ref_max`` widens the speed reference's box only; ``base`` (a preset's gains on
     another model) sets every member's unsearched gains and its static twist gain, the searched

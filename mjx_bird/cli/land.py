@@ -58,6 +58,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
+    from mjx_bird import presets
     from mjx_bird.io.runfolder import RunFolder
     from mjx_bird.physics import model
     from mjx_bird.physics.morphology import seagull_vehicle
@@ -82,6 +83,7 @@ def run(args) -> int:
         args.target,
         perch=bool(perch),
         cruise_z=cruise_z,
+        gains=presets.gains("seagull_vehicle", args.aero),
         plan_overrides=overrides,
         out_dir=folder,
         progress=not args.quiet,
@@ -94,10 +96,11 @@ def run(args) -> int:
 
 def physics(args, perch=None):
     """The ``mjcf.Physics`` of a landing: contact (MJX's own pipeline), the perch bar ``perch``
-    (None: the ground alone) and the --aero model."""
-    from mjx_bird.physics import mjcf
+    (None: the ground alone) and the --aero model at its preset's frequency
+    (``landing.landing_physics``)."""
+    from mjx_bird.runs import landing
 
-    return mjcf.Physics(contact=True, dynamics="mjx", perch=perch, aero=args.aero)
+    return landing.landing_physics(args.aero, perch)
 
 
 def _plan(path: str) -> dict:

@@ -219,7 +219,7 @@ def _air_setting(args, air):
     frequency = wingbeat_frequency(args)
     gains, fgains = preset_gains(args), None
     rough = args.rough_air == "on" or (args.rough_air == "auto" and tracking.is_rough(air))
-    setting = presets.rough_air(args.morphology, gains) if rough else None
+    setting = presets.rough_air(args.morphology, gains, aero=args.aero) if rough else None
     if args.rough_air == "on" and setting is None:
         raise CliError(
             f"--rough-air on: {args.morphology} has no rough-air setting (use --rough-air off)"
@@ -252,7 +252,7 @@ def _guidance(args, air, setting):
     if chosen and guidance != "predictive":
         raise CliError(f"{' and '.join(chosen)}: only with --guidance predictive")
     if setting is not None and guidance == "predictive":
-        planner_config = presets.rough_planner(args.morphology)
+        planner_config = presets.rough_planner(args.morphology, args.aero)
     if chosen:
         from mjx_bird.cosine.planner import PlannerConfig
 

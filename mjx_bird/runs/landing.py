@@ -126,6 +126,15 @@ def flight_seconds(target, speed: float = 7.0, plan: L.LandingPlan | None = None
     return t
 
 
+def landing_physics(aero: str = "paper", perch=None, preset: str = "seagull_vehicle"):
+    """The ``mjcf.Physics`` of a landing on aerodynamic model ``aero``: the preset's wingbeat
+    frequency on that model (``presets.physics``), contact (MJX's own pipeline) and the perch bar
+    ``perch`` (None: the ground alone). ``mjx-bird land`` and ``experiments/landing.py`` build
+    their vehicle from it, and fly the preset's guidance gains on that model (``presets.gains``)
+    under the landing plan (``PLAN``, found on the paper's model)."""
+    return presets.physics(preset, aero, contact=True, dynamics="mjx", perch=perch)
+
+
 def rough_cruise(preset: str = "seagull_vehicle", gains: G.GuidanceGains | None = None):
     """``fly_landing``'s ``cruise`` at the preset's rough-air setting (``presets.rough_air``):
     (frequency Hz, GuidanceGains over ``gains``, default the landing's own)."""

@@ -203,19 +203,24 @@ def report(
     plot=True,
     rough: bool = True,
     only=None,
+    aero: str = "paper",
 ) -> list:
     """Fly every path under every condition (or the conditions named in ``only``); write
     table.csv / table.md / table.json, one JSON air spec per case (airs/), the paths that are
     not built in (paths/NAME.csv), and per path the error vs time and flown vs desired figures.
 
-    In turbulence the vehicle flies its preset's rough-air setting (``presets.rough_air``: what
-    ``mjx-bird track --air case.json`` flies there too); ``rough=False``: the calm-air setting
-    everywhere."""
+    The vehicle flies the aerodynamic model ``aero`` with its settings for it (``presets.flight``:
+    the wingbeat frequency and the calm-air gains). In turbulence it flies its preset's rough-air
+    setting on that model (``presets.rough_air``: what ``mjx-bird track --air case.json`` flies
+    there too; none on the unsteady model, which flies its calm-air setting everywhere);
+    ``rough=False``: the calm-air setting everywhere."""
     from mjx_bird.physics import model
     from mjx_bird.runs.tracking import is_rough
 
-    bird = model.build().bird
-    setting = presets.rough_variant(bird.morph.name) if rough else {}
+    name = "seagull_vehicle"
+    bird = model.build(physics=presets.physics(name, aero)).bird
+    calm = presets.changed_fields(presets.gains(name, aero), G.GuidanceGains())
+    setting = {**calm, **presets.rough_variant(name, aero)} if rough else calm
     z0 = bird.morph.perch_height
     jobs = paths.report_paths(z0, names, generalisation)
     rows = []
@@ -227,7 +232,7 @@ def report(
         specs = conditions(pts, z0, seeds)
         if only is not None:
             specs = {k: v for k, v in specs.items() if k in only}
-        variants = [setting if is_rough(s) else {} for s in specs.values()]
+        variants = [setting if is_rough(s) else calm for s in specs.values()]
         seconds = paths_seconds(z0, pts, specs.values())
         t0 = time.time()
         rec, fail, fail_t = fly_airs(bird, pts, list(specs.values()), seconds, variants)
@@ -244,7 +249,7 @@ def report(
                 {
                     "path": name,
                     "condition": cond,
-                    "setting": "rough air" if variants[i] else "calm air",
+                    "setting": "rough air" if variants[i] != calm else "calm air",
                     **{k: v for k, v in c.items() if k[0] != "_"},
                 }
             )

@@ -59,13 +59,26 @@ FAMILIES = {
 
 
 def decode(
-    family: str, u: np.ndarray, trim_max_deg: float = 10.0, v_ref_max: float | None = None
+    family: str,
+    u: np.ndarray,
+    trim_max_deg: float = 10.0,
+    v_ref_max: float | None = None,
+    trim_min_deg: float | None = None,
+    v_ref_min: float | None = None,
 ) -> dict:
-    """Parameters of a point u of the unit box (the pitch trim up to ``trim_max_deg``, the speed
-    reference up to ``v_ref_max`` m/s, default ``GAINS``')."""
-    box = {**FAMILIES[family], "theta_trim": (GAINS["theta_trim"][0], trim_max_deg * DEG)}
-    if v_ref_max is not None:
-        box["v_ref"] = (GAINS["v_ref"][0], float(v_ref_max))
+    """Parameters of a point u of the unit box (the pitch trim from ``trim_min_deg`` to
+    ``trim_max_deg``, the speed reference from ``v_ref_min`` to ``v_ref_max`` m/s; a bound not
+    given is ``GAINS``')."""
+    trim_lo = GAINS["theta_trim"][0] if trim_min_deg is None else trim_min_deg * DEG
+    v_lo, v_hi = GAINS["v_ref"]
+    box = {**FAMILIES[family], "theta_trim": (trim_lo, trim_max_deg * DEG)}
+    box["v_ref"] = (
+        v_lo if v_ref_min is None else v_ref_min,
+        v_hi if v_ref_max is None else v_ref_max,
+    )
+    for k, (lo, hi) in box.items():
+        if not lo < hi:
+            raise ValueError(f"{k}: the lower bound {lo:g} must be below the upper {hi:g}")
     return {k: float(lo + ui * (hi - lo)) for (k, (lo, hi)), ui in zip(box.items(), u)}
 
 
@@ -178,11 +191,14 @@ def search(
     log: Callable[[str], None] | None = None,
     base: dict | None = None,
     v_ref_max: float | None = None,
+    trim_min: float | None = None,
+    v_ref_min: float | None = None,
 ) -> tuple[list, dict]:
     """The rounds of the search, ``len(cfg.speeds)`` members each: returns (history, best), every
     member's row (round, unit-box point, parameters, ``score``'s figures, ``cost``) and the best;
-    after each round tells ``log`` and calls ``on_round(history, best)``. ``base`` and
-    ``v_ref_max``: ``population``'s and ``decode``'s."""
+    after each round tells ``log`` and calls ``on_round(history, best)``. ``base``: the gains
+    under the searched ones (``population``); ``trim_max``, ``trim_min`` (deg), ``v_ref_min``
+    and ``v_ref_max``: the box (``decode``)."""
     members = len(cfg.speeds)
     rng = np.random.default_rng(seed)
     d = len(FAMILIES[family])
@@ -192,7 +208,7 @@ def search(
         u = _round_members(rng, history, members, d, elite, spread, r == 0)
         if r > 0:
             spread *= 0.6
-        params = [decode(family, ui, trim_max, v_ref_max) for ui in u]
+        params = [decode(family, ui, trim_max, v_ref_max, trim_min, v_ref_min) for ui in u]
         gains, sw = population(bird, family, params, base)
         flown = envelope.fly_population(bird, cfg, gains, sw, gait=1.0, per_member=True)
         rows = score(bird, flown, cfg)
