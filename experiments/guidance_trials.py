@@ -10,11 +10,16 @@ optionally ``frequency`` (the wingbeat frequency, Hz, from the release).
         --paths descending_turn s_curve helix turn_left turn_right straight_climb combined
     python experiments/guidance_trials.py --variants FILE.json --paths combined \
         --condition still light_turbulence_s3 light_turbulence_s4 --seeds 3 4
+
+``--aero unsteady``: the unsteady model at its preset's frequency, each variant over the
+preset's gains on that model (``presets.flight``) instead of the defaults.
 """
 
 import argparse
 import json
 
+from mjx_bird import presets
+from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine import paths
 from mjx_bird.physics import model
 from mjx_bird.studies import robustness
@@ -30,9 +35,13 @@ if __name__ == "__main__":
         "--seeds", type=int, nargs="*", default=list(robustness.SEEDS), help="turbulence seeds"
     )
     ap.add_argument("--json", default=None, help="also write every case's metrics here")
+    ap.add_argument("--aero", choices=list(model.AERO_MODELS), default="paper")
     a = ap.parse_args()
     variants = json.load(open(a.variants))
-    bird = model.build().bird
+    bird = model.build(physics=presets.physics("seagull_vehicle", a.aero)).bird
+    # the preset's gains on the model under each variant (none on the paper model)
+    base = presets.changed_fields(presets.gains("seagull_vehicle", a.aero), G.GuidanceGains())
+    flown = [{**base, **v} for v in variants]
     z0 = bird.morph.perch_height
     known = dict(paths.report_paths(z0))
     rows = {i: [] for i in range(len(variants))}
@@ -42,7 +51,7 @@ if __name__ == "__main__":
         conds = robustness.conditions(pts, z0, tuple(a.seeds))
         members = [(i, c) for i in range(len(variants)) for c in a.condition]
         specs = [conds[c] for _, c in members]
-        trials = robustness.gain_trials(bird, pts, [variants[i] for i, _ in members], specs)
+        trials = robustness.gain_trials(bird, pts, [flown[i] for i, _ in members], specs)
         for (i, cond), m in zip(members, trials):
             m.pop("_metrics")
             tag = name if cond == "still" else f"{name}/{cond}"

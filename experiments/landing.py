@@ -111,7 +111,12 @@ if __name__ == "__main__":
         with open(path) as f:
             rows = {**json.load(f), **rows}
     rows = {k: rows[k] for k in CASES if k in rows}
-    touchdown.write_results_table(os.path.join(args.out, "README.md"), rows)
+    command = touchdown.LANDING_COMMAND
+    title = "Landings"
+    if args.aero != "paper":
+        command = f"python experiments/landing.py --aero {args.aero} --out {args.out} --runs RUNS"
+        title = f"Landings on the {args.aero} aerodynamic model"
+    touchdown.write_results_table(os.path.join(args.out, "README.md"), rows, command, title)
     writers.write_json(path, rows)
     # the flare to touchdown of the ground case, side and following views
     ground = rows.get("ground", {}).get("landing", {})

@@ -118,10 +118,13 @@ UNSTEADY_FLIGHT: dict[str, PresetFlight] = {
     # less than the paper's generator (the twists' stroke 0.75 of Eqs. (2)-(3)'s) and supinated
     # 3.4 deg (twist trim -0.06 rad), which gives it the lift to climb back to the perch; a
     # stiffer speed loop, v_ref 7 m/s, a floor of Delta at 0.25, and twice the paper's roll-rate
-    # damping (k_p; with the paper's a spiral divergence takes it down at 82 s), and a pitch
-    # trim 3 deg further nose down (theta_trim -0.145 rad): with the paper's it cruises 1.2 m
-    # above the height it is asked. Found by batched grids of flights from the perch
-    # (docs/results/aero/gain_grids).
+    # damping (k_p; with the paper's a spiral divergence takes it down at 82 s), a pitch trim
+    # 3 deg further nose down (theta_trim -0.145 rad: with the paper's it cruises 1.2 m above
+    # the height it is asked), and a sideslip gain 17 % below the paper's (k_beta 0.16: with
+    # the paper's a lateral oscillation grows from about 75 s and takes it down at 128-132 s;
+    # 0.12-0.16 fly 180 s and reach every point of the paper's paths, 0.1 misses one in the
+    # left turn).
+    # Found by batched grids of flights from the perch (docs/results/aero/gain_grids).
     "seagull_vehicle": PresetFlight(
         flap_frequency_hz=2.0,
         gains=_SEAGULL_GAINS.replace(
@@ -134,10 +137,11 @@ UNSTEADY_FLIGHT: dict[str, PresetFlight] = {
             twist_trim=-0.06,
             k_p=0.06,
             theta_trim=-0.145,
+            k_beta=0.16,
         ),
         note=(
-            "60 s from the perch at 2 Hz, in the perch band after the take-off dive, cruising "
-            "at 7.4 m/s (docs/results/aero)"
+            "60 s (and 180 s) from the perch at 2 Hz, in the perch band after the take-off "
+            "dive, cruising at 7.4 m/s (docs/results/aero)"
         ),
     ),
 }

@@ -7,6 +7,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from aero_strips import H, U, f32, rollout, strip
 
 from mjx_bird.physics.aero import planform, unsteady
@@ -109,6 +110,7 @@ def test_galilean_motion_or_wind():
     np.testing.assert_allclose(np.asarray(windy), np.asarray(moving), rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.slow  # a reverse-mode compile of the strip model (~27 s): full suite only
 def test_gradients_finite_at_rest_edge_on_and_normal():
     g, _ = _vehicle()
     st = _initial(_FULL, g)

@@ -87,6 +87,7 @@ def test_good_path_file_roundtrip(tmp_path):
     np.testing.assert_allclose(paths.load_csv(f), p, atol=1e-6)
 
 
+@pytest.mark.slow  # a compile of the tracking flight (~45 s): full suite only
 def test_short_tracking_run_moves_toward_next_point(compiled):
     bird = compiled.bird
     z0 = bird.morph.perch_height

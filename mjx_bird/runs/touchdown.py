@@ -187,9 +187,15 @@ def results_table(summaries: dict) -> str:
     return head + "\n".join(lines) + "\n"
 
 
-def write_results_table(path: str, summaries: dict) -> None:
-    """``results_table`` under a heading, written atomically to ``path``; of a file already
-    there, what follows its first table (the notes written about it) is kept."""
+LANDING_COMMAND = "python experiments/landing.py --out docs/results/landing --runs runs/landing"
+
+
+def write_results_table(
+    path: str, summaries: dict, command: str = LANDING_COMMAND, title: str = "Landings"
+) -> None:
+    """``results_table`` under the heading ``title`` and the ``command`` that wrote it, written
+    atomically to ``path``; of a file already there, what follows its first table (the notes
+    written about it) is kept."""
     rest = ""
     if os.path.exists(path):
         with open(path) as f:
@@ -199,8 +205,8 @@ def write_results_table(path: str, summaries: dict) -> None:
             end = next((i for i in range(first, len(lines)) if not lines[i].startswith("|")), None)
             rest = "\n".join(lines[end:]) if end is not None else ""
     text = (
-        "# Landings\n\nWritten by `python experiments/landing.py --out docs/results/landing "
-        "--runs runs/landing`; each case's run folder holds its record (replayable in C MuJoCo), "
+        f"# {title}\n\nWritten by `{command}`; each case's run folder holds its record "
+        "(replayable in C MuJoCo), "
         "`summaries.json` here every summary. "
         f"Goal: {GOAL}; resolve: {RESOLVE}. Speeds are the mass centre's at the first contact "
         "(vertical: + up).\n\n" + results_table(summaries)
