@@ -122,7 +122,7 @@ UNSTEADY_FLIGHT: dict[str, PresetFlight] = {
     # 3 deg further nose down (theta_trim -0.145 rad: with the paper's it cruises 1.2 m above
     # the height it is asked), and a sideslip gain 17 % below the paper's (k_beta 0.16: with
     # the paper's a lateral oscillation grows from about 75 s and takes it down at 128-132 s;
-    # 0.12-0.16 fly 180 s and reach every point of the paper's paths, 0.1 misses one in the
+    # 0.12-0.16 fly 180 s and reach every point of the paper's paths, 0.1 misses four in the
     # left turn).
     # Found by batched grids of flights from the perch (docs/results/aero/gain_grids).
     "seagull_vehicle": PresetFlight(
