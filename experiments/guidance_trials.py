@@ -19,7 +19,6 @@ import argparse
 import json
 
 from mjx_bird import presets
-from mjx_bird.cosine import guidance as G
 from mjx_bird.cosine import paths
 from mjx_bird.physics import model
 from mjx_bird.studies import robustness
@@ -40,7 +39,7 @@ if __name__ == "__main__":
     variants = json.load(open(a.variants))
     bird = model.build(physics=presets.physics("seagull_vehicle", a.aero)).bird
     # the preset's gains on the model under each variant (none on the paper model)
-    base = presets.changed_fields(presets.gains("seagull_vehicle", a.aero), G.GuidanceGains())
+    base = presets.gain_fields("seagull_vehicle", a.aero)
     flown = [{**base, **v} for v in variants]
     z0 = bird.morph.perch_height
     known = dict(paths.report_paths(z0))

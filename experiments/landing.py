@@ -17,7 +17,6 @@ import os
 
 import numpy as np
 
-from mjx_bird import presets
 from mjx_bird.io import writers
 from mjx_bird.physics import airfield, model, sim
 from mjx_bird.physics.morphology import seagull_vehicle
@@ -88,7 +87,6 @@ if __name__ == "__main__":
                 target,
                 perch=perch,
                 cruise_z=cruise_z,
-                gains=presets.gains("seagull_vehicle", args.aero),
                 plan_overrides=overrides or None,
                 out_dir=os.path.join(args.runs, name),
                 progress=False,

@@ -13,6 +13,7 @@ the unsteady aerodynamic model, with its own settings (it has no rough-air setti
 
 import argparse
 
+from mjx_bird.physics.mjcf import AERO_MODELS
 from mjx_bird.studies import robustness
 
 if __name__ == "__main__":
@@ -23,9 +24,7 @@ if __name__ == "__main__":
     ap.add_argument("--seeds", type=int, nargs="*", default=list(robustness.SEEDS))
     ap.add_argument("--calm", action="store_true", help="the calm-air setting in turbulence too")
     ap.add_argument("--only", nargs="*", default=None, help="fly only these conditions")
-    ap.add_argument(
-        "--aero", choices=("paper", "unsteady"), default="paper", help="aerodynamic model"
-    )
+    ap.add_argument("--aero", choices=list(AERO_MODELS), default="paper", help="aerodynamic model")
     a = ap.parse_args()
     rows = robustness.report(
         a.out,

@@ -69,11 +69,7 @@ def main(argv=None) -> dict:
         help=f"largest speed reference searched, m/s (default {slow.GAINS['v_ref'][1]})",
     )
     a = p.parse_args(argv)
-    if a.trim_min is not None and not a.trim_min < a.trim_max:
-        p.error(f"--trim-min {a.trim_min:g} must be below --trim-max {a.trim_max:g} (deg)")
-    if not (a.v_ref_min or slow.GAINS["v_ref"][0]) < (a.v_ref_max or slow.GAINS["v_ref"][1]):
-        p.error("--v-ref-min must be below --v-ref-max (m/s; defaults 2 and 5)")
-    try:  # the rest of the box, before anything is built
+    try:  # the box, before anything is built
         slow.decode(
             a.family,
             [0.0] * len(slow.FAMILIES[a.family]),
@@ -85,10 +81,9 @@ def main(argv=None) -> dict:
     except ValueError as e:
         p.error(str(e))
     os.makedirs(a.out, exist_ok=True)
-    flight = presets.flight("seagull_vehicle", a.aero)
     bird = model.build(physics=presets.physics("seagull_vehicle", a.aero)).bird
     # the preset's gains on the model, under the searched ones (none on the paper model)
-    base = presets.changed_fields(flight.gains, presets.FLIGHT["seagull_vehicle"].gains)
+    base = presets.gain_fields("seagull_vehicle", a.aero)
     cfg = envelope.EnvelopeConfig(
         speeds=(0.0,) * a.members, seconds=a.seconds, measure_wingbeats=a.window
     )

@@ -180,6 +180,13 @@ def changed_fields(new, base) -> dict:
     return out
 
 
+def gain_fields(name: str, aero: str = "paper") -> dict:
+    """The guidance gains of preset ``name`` on model ``aero`` as the fields that differ from
+    ``GuidanceGains()`` (a gain variant, or the base under searched gains, of the batched
+    studies); {} for the seagull vehicle on the paper's model."""
+    return changed_fields(gains(name, aero), GuidanceGains())
+
+
 def rough_air(
     name: str,
     gains: GuidanceGains | None = None,

@@ -569,3 +569,17 @@ def test_a_landing_flies_the_preset_of_its_aerodynamic_model():
     assert u.flap_frequency_hz != landing.landing_physics().flap_frequency_hz
     bar = landing.perch_geometry((200.0, 0.0, 1.0))
     assert landing.landing_physics("paper", bar).perch == bar
+    # and it flies the preset's gains on that model unless given: the defaults on the paper's
+    from types import SimpleNamespace
+
+    from mjx_bird.cosine.guidance import GuidanceGains
+
+    def vehicle(physics):
+        return SimpleNamespace(morph=SimpleNamespace(name="seagull_vehicle"), physics=physics)
+
+    assert landing.preset_gains(vehicle(landing.landing_physics())) == GuidanceGains()
+    assert landing.preset_gains(vehicle(u)) == presets.gains("seagull_vehicle", "unsteady")
+    assert presets.gain_fields("seagull_vehicle") == {}
+    assert GuidanceGains().replace(**presets.gain_fields("seagull_vehicle", "unsteady")) == (
+        presets.gains("seagull_vehicle", "unsteady")
+    )

@@ -58,7 +58,6 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from mjx_bird import presets
     from mjx_bird.io.runfolder import RunFolder
     from mjx_bird.physics import model
     from mjx_bird.physics.morphology import seagull_vehicle
@@ -83,7 +82,6 @@ def run(args) -> int:
         args.target,
         perch=bool(perch),
         cruise_z=cruise_z,
-        gains=presets.gains("seagull_vehicle", args.aero),
         plan_overrides=overrides,
         out_dir=folder,
         progress=not args.quiet,

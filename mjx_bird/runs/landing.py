@@ -130,9 +130,15 @@ def landing_physics(aero: str = "paper", perch=None, preset: str = "seagull_vehi
     """The ``mjcf.Physics`` of a landing on aerodynamic model ``aero``: the preset's wingbeat
     frequency on that model (``presets.physics``), contact (MJX's own pipeline) and the perch bar
     ``perch`` (None: the ground alone). ``mjx-bird land`` and ``experiments/landing.py`` build
-    their vehicle from it, and fly the preset's guidance gains on that model (``presets.gains``)
-    under the landing plan (``PLAN``, found on the paper's model)."""
+    their vehicle from it; it flies ``preset_gains`` under the landing plan (``PLAN``, found on
+    the paper's model)."""
     return presets.physics(preset, aero, contact=True, dynamics="mjx", perch=perch)
+
+
+def preset_gains(bird) -> G.GuidanceGains:
+    """The guidance gains a landing flies unless given: its preset's on the vehicle's
+    aerodynamic model (``presets.gains``; ``GuidanceGains()`` on the paper's)."""
+    return presets.gains(bird.morph.name, bird.physics.aero)
 
 
 def rough_cruise(preset: str = "seagull_vehicle", gains: G.GuidanceGains | None = None):
@@ -205,7 +211,7 @@ def fly_landing(
     on flies ``gains`` at the physics' frequency (``cosine.landing.controller``)."""
     if not bird.physics.contact:
         raise ValueError("fly_landing needs a model with contact (Physics(contact=True))")
-    gains = gains or G.GuidanceGains()
+    gains = gains or preset_gains(bird)
     seconds = seconds or flight_seconds(np.asarray(plan.target), plan=plan)
     plan = jax_plan(plan)
     _, _, records = sim.simulate(
@@ -281,7 +287,7 @@ def fly_landings(
     ``flight_seconds`` of the targets."""
     if not bird.physics.contact:
         raise ValueError("fly_landings needs a model with contact (Physics(contact=True))")
-    gains = gains or G.GuidanceGains()
+    gains = gains or preset_gains(bird)
     targets = np.asarray(plans.target)
     n = len(targets)
     seconds = seconds or max(

@@ -219,7 +219,7 @@ def report(
 
     name = "seagull_vehicle"
     bird = model.build(physics=presets.physics(name, aero)).bird
-    calm = presets.changed_fields(presets.gains(name, aero), G.GuidanceGains())
+    calm = presets.gain_fields(name, aero)
     setting = {**calm, **presets.rough_variant(name, aero)} if rough else calm
     z0 = bird.morph.perch_height
     jobs = paths.report_paths(z0, names, generalisation)

@@ -78,7 +78,11 @@ def decode(
     )
     for k, (lo, hi) in box.items():
         if not lo < hi:
-            raise ValueError(f"{k}: the lower bound {lo:g} must be below the upper {hi:g}")
+            scale, unit = (1.0 / DEG, " deg") if k == "theta_trim" else (1.0, "")
+            raise ValueError(
+                f"{k}: the lower bound {lo * scale:g}{unit} must be below the upper "
+                f"{hi * scale:g}{unit}"
+            )
     return {k: float(lo + ui * (hi - lo)) for (k, (lo, hi)), ui in zip(box.items(), u)}
 
 
@@ -106,7 +110,7 @@ def gait_of(bird, family: str, p: dict) -> gaits.Gait:
 def population(bird, family: str, params: list[dict], base: dict | None = None):
     """Per-member gains and gait switch (the member's gait from the release on). ``base``: the
     gains (name -> value) every member flies under its searched ones (default none: the paper
-    model's defaults; a preset's on another model, ``presets.changed_fields``)."""
+    model's defaults; a preset's on another model, ``presets.gain_fields``)."""
     rows = [{**(base or {}), **{k: p[k] for k in GAINS}} for p in params]
     gains = G.batched_gains(G.GuidanceGains, rows)
     cruise = gaits.continuous(bird)
