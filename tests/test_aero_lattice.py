@@ -1,5 +1,6 @@
 """Horseshoe lattice: the pure-JAX solve against LAPACK and at batch 1000, the regularised
-Biot-Savart, and Prandtl's elliptic wing."""
+Biot-Savart, its semi-infinite legs and the whole influence against the float64 reference, and
+Prandtl's elliptic wing."""
 
 import math
 import os
@@ -11,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_bird.physics.aero import lattice, planform, unsteady
+from mjx_bird.physics.aero import lattice, planform, unsteady, unsteady_numpy
 
 
 def _vehicle_aic(n_sub=4, dihedral=0.3):
@@ -22,8 +23,7 @@ def _vehicle_aic(n_sub=4, dihedral=0.3):
     g = planform.flat_geom(a, b, c, math.radians(4.0))
     span, width, q, cp, _ = unsteady._frame(g)
     infl = lattice.influence(
-        cp, g.a, g.b, unsteady.trail_direction(g), lattice.core_radius(g.a, g.b, g.chord),
-        lattice.far_length(g.a, g.b),
+        cp, g.a, g.b, unsteady.trail_direction(g), lattice.core_radius(g.a, g.b, g.chord)
     )  # fmt: skip
     return np.asarray(lattice.aic(infl, g.normal))
 
@@ -73,6 +73,43 @@ def test_segment_velocity_regular_on_and_off_the_line():
     for p in ([0.5, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]):  # on, extension, ends
         val, grad = jax.value_and_grad(speed)(jnp.array(p))
         assert np.isfinite(float(val)) and np.all(np.isfinite(np.asarray(grad))), p
+
+
+def test_semi_infinite_leg_is_the_long_segments_limit():
+    # A semi-infinite line along +x seen from abreast of its start at +y: half an infinite
+    # line's 1/(2 pi h), along +z (right-hand rule).
+    n, t, core = np.zeros(3), np.array([1.0, 0.0, 0.0]), 1e-4
+    xyz = lattice._xyz
+    p = jnp.asarray([[0.0, 0.1, 0.0], [0.3, -0.2, 0.1], [-0.5, 0.05, 0.3], [2.0, 0.0, 0.4]])
+
+    def leg(n):
+        r, e = lattice._relative(xyz(p), xyz(jnp.asarray(n)[None]))
+        return np.stack([x[0] for x in lattice._leg(r, e, xyz(jnp.asarray(t)), jnp.asarray([core]))], -1)
+
+    v = leg(n)
+    np.testing.assert_allclose(v[0], [0.0, 0.0, 1 / (4 * math.pi * 0.1)], rtol=1e-5, atol=1e-7)
+    # Elsewhere: the segment law with its far end 10 km downstream.
+    far = lattice.segment_velocity(p.astype(jnp.float32), jnp.asarray(n), jnp.asarray(1e4 * t), jnp.float32(core))
+    np.testing.assert_allclose(v, np.asarray(far), rtol=2e-4, atol=1e-6)
+
+
+def test_influence_matches_the_float64_segment_law():
+    # The vehicle's strips in a flapping pose, its control and quarter-chord points: the JAX
+    # lattice (float32) against the NumPy reference's horseshoes (float64), every coefficient.
+    # The quarter-chord points are the bound vortices' midpoints in both (a point on its own
+    # vortex line, where the core's field turns by 1 / (2 pi r_c^2) per metre off it: a point
+    # rounded off the line in float32 and read in float64 would move it by 1e-5).
+    a, b, c = planform.vehicle_strips(2)
+    for p in (a, b):
+        p[:, 2] = np.abs(p[:, 1]) * math.sin(0.3)
+    g = planform.flat_geom(a, b, c, math.radians(4.0))
+    span, width, q, cp, _ = unsteady._frame(g)
+    t = unsteady.trail_direction(g)
+    w = np.asarray(lattice.influence(jnp.concatenate([cp, q]), g.a, g.b, t, lattice.core_radius(g.a, g.b, g.chord)))
+    a64, b64 = np.asarray(g.a, np.float64), np.asarray(g.b, np.float64)
+    pts = np.concatenate([np.asarray(cp, np.float64), 0.5 * (a64 + b64)])
+    ref = unsteady_numpy.horseshoes(pts, a64, b64, np.asarray(t, np.float64), np.asarray(g.chord, np.float64))
+    assert float(np.max(np.abs(w - ref))) < 1e-6 * float(np.max(np.abs(ref)))
 
 
 def test_prandtl_elliptic_wing():

@@ -154,6 +154,26 @@ def test_the_key_follows_everything_that_changes_the_program(compiled):
     assert store.key("f", (), (jnp.zeros(3),)) != k  # a placed array, not a host one
 
 
+def test_the_key_covers_the_source_of_every_floor(tmp_path, monkeypatch):
+    """The key's source digest reads every source and data file of the package, the physics
+    as well as this floor's own (a change of the aerodynamics must compile anew), and changes
+    with any one of them."""
+    files = store.package_files()
+    for f in ("physics/aero/lattice.py", "physics/sim.py", "cosine/guidance.py", "data/vehicle.xml",
+              "runtime/executable_store.py", "__init__.py"):  # fmt: skip
+        assert f in files, f
+    # A copy of the package, one physics file edited: another digest.
+    import shutil
+
+    root = tmp_path / "mjx_bird"
+    shutil.copytree(store._package_root(), root, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(store, "_package_root", lambda: str(root))
+    before = store._source_digest()
+    with open(root / "physics" / "aero" / "lattice.py", "a", encoding="utf-8") as f:
+        f.write("\n# edited\n")
+    assert store._source_digest() != before
+
+
 def test_the_aerodynamic_model_names_its_own_programs(compiled):
     """``Physics.aero`` is part of what names a program: ``executables.identity`` of the physics
     (a field of the in-process keys, ``sim._chunk_fn``'s) and the store's key of a model of the

@@ -90,18 +90,33 @@ def directory() -> str | None:
     return _DIR[0]
 
 
-def _source_digest() -> str:
-    root = os.path.dirname(os.path.abspath(__file__))
-    h = hashlib.sha256()
+def package_files() -> list:
+    """The package's files the key covers (paths relative to the package root, sorted): every
+    source and data file of ``mjx_bird``, not only this floor's."""
+    root = _package_root()
+    out = []
     for base, dirs, files in os.walk(root):
         dirs[:] = sorted(d for d in dirs if d != "__pycache__")
-        for name in sorted(files):
-            if name.endswith((".pyc", ".pyo")):
-                continue
-            path = os.path.join(base, name)
-            h.update(os.path.relpath(path, root).encode())
-            with open(path, "rb") as f:
-                h.update(f.read())
+        out.extend(
+            os.path.relpath(os.path.join(base, n), root)
+            for n in sorted(files)
+            if not n.endswith((".pyc", ".pyo"))
+        )
+    return out
+
+
+def _package_root() -> str:
+    """The ``mjx_bird`` package's folder (this module sits in its ``runtime`` floor)."""
+    return os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _source_digest() -> str:
+    root = _package_root()
+    h = hashlib.sha256()
+    for rel in package_files():
+        h.update(rel.encode())
+        with open(os.path.join(root, rel), "rb") as f:
+            h.update(f.read())
     return h.hexdigest()
 
 

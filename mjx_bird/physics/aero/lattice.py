@@ -2,12 +2,13 @@
 panel per strip). Pure JAX, float32-clean, jittable, vmappable, reverse-mode differentiable.
 
 Strip j carries a horseshoe of circulation Gamma_j (m^2/s): a bound vortex on its quarter-chord
-segment a_j -> b_j and two trailing legs, from far upstream of the wake into a_j and from b_j out
-to the far wake, both along one trailing direction t of the whole lattice and ``far`` metres long
-(about 100 spans: the legs' missing tail changes the induced velocity at the wing by far^-2,
-~1e-4 of it). The flow-tangency (Kutta) condition is met at each strip's control point, the
-3/4-chord point on the chord through the segment's midpoint (Weissinger's 1/4-3/4 rule, which
-gives thin-airfoil theory's 2 pi lift slope in the 2D limit).
+segment a_j -> b_j and two semi-infinite trailing legs, from downstream infinity into a_j and
+from b_j out to it, both along one trailing direction t of the whole lattice. A leg is the
+semi-infinite limit of the segment law: half the arithmetic of a finite leg 100 spans long, whose
+influence on the vehicle differs from it by 1.5e-7 of it (float32 rounding). The flow-tangency
+(Kutta) condition is met at each strip's control point, the 3/4-chord point on the chord
+through the segment's midpoint (Weissinger's 1/4-3/4 rule, which gives thin-airfoil theory's
+2 pi lift slope in the 2D limit).
 
 Sign convention: the circulation is that of the vortex line a_j -> b_j (right-hand rule), so the
 Kutta-Joukowski force is ``rho Gamma_j v x (b_j - a_j)`` with v the air velocity relative to the
@@ -46,8 +47,10 @@ a yaw rate of 0.07 rad/s after 0.1 s of symmetric flapping). A pivot smaller tha
 damped system the model solves (``solve_regularised``) is symmetric positive definite and needs
 no pivoting: an unpivoted Cholesky factorisation, unrolled for the static N (``solve_spd``).
 
-Cost: the Biot-Savart law is evaluated by component ((N, P) arrays, the batch of a vmap in the
-SIMD lanes), each node's offsets shared by the segments meeting there (``influence_xyz``).
+Cost: the Biot-Savart law is evaluated by component ((N, P) arrays), each node's offsets shared
+by the segments meeting there, and written so that XLA keeps only the two inverse distances and
+the three factors that divide as (N, P) arrays of their own and fuses the rest into them
+(``_horseshoes``; the cost: docs/results/aero/README.md#cost).
 """
 
 from __future__ import annotations
@@ -58,7 +61,6 @@ import jax
 import jax.numpy as jnp
 
 CORE_FRACTION = 0.1  # r_c / min(chord, width), dimensionless
-FAR_SPANS = 100.0  # trailing-leg length in spans (sum of strip widths)
 _CORE_FLOOR = 1e-6  # m: r_c at a degenerate (zero-width) strip
 _EPS_LEN = 1e-6  # m: guard of |r| at a segment's endpoint
 _TINY_PIVOT = 1e-12  # m^-1 (AIC units 1/m): smallest pivot used
@@ -98,11 +100,6 @@ def core_radius(a: jax.Array, b: jax.Array, chord: jax.Array) -> jax.Array:
     return jnp.broadcast_to(rc, chord.shape)
 
 
-def far_length(a: jax.Array, b: jax.Array) -> jax.Array:
-    """Trailing-leg length, m: ``FAR_SPANS`` times the lattice's span (sum of strip widths)."""
-    return FAR_SPANS * jnp.sum(jnp.sqrt(jnp.sum((b - a) ** 2, axis=-1)))
-
-
 def _xyz(x: jax.Array) -> tuple:
     """The components of (..., 3) as a tuple of three (...,) arrays."""
     return x[..., 0], x[..., 1], x[..., 2]
@@ -132,11 +129,14 @@ def _segment(r1: tuple, e1: tuple, r2: tuple, e2: tuple, r0: tuple, core) -> tup
     return tuple(k * ck for ck in c)
 
 
-def _legs(p: tuple, n: tuple, rn: tuple, en: tuple, trail: tuple, far, core) -> tuple:
-    """Velocity (M, P) of the trailing legs n -> n + far trail out of the nodes n (M,)."""
-    fn = tuple(nk + far * tk for nk, tk in zip(n, trail))
-    rf, ef = _relative(p, fn)
-    return _segment(rn, en, rf, ef, tuple(f - m for f, m in zip(fn, n)), core)
+def _leg(r: tuple, e: tuple, trail: tuple, core) -> tuple:
+    """Velocity (M, P) of the semi-infinite trailing legs out of the nodes n (M,) along the unit
+    ``trail``, from the points' offsets r = p - n and their unit vectors e (M, P): the limit of
+    ``_segment`` as its far end goes downstream, (t x r) (1 + t . e) / (4 pi (|t x r|^2 + r_c^2))."""
+    c = _cross3(trail, r)
+    den = _dot3(c, c) + (core * core)[:, None]
+    k = _INV_4PI * (1.0 + _dot3(trail, e)) / den
+    return tuple(k * ck for ck in c)
 
 
 def _add(*vs: tuple) -> tuple:
@@ -150,23 +150,58 @@ def _neg(v: tuple) -> tuple:
     return tuple(-x for x in v)
 
 
-def influence_xyz(points, a, b, trail, core, far, te=None) -> tuple:
+def _horseshoes(p: tuple, na: tuple, nb: tuple, t: tuple, core) -> tuple:
+    """``influence_xyz`` without chord legs, written so that only the inverse distances from
+    the nodes and the three factors that divide are (M, P) arrays of their own: every other
+    term is a product of (M,) and (P,) factors that XLA fuses into them. A cross product's
+    square is taken as that of the offset's part normal to the line, |u x v|^2 = |u|^2 |v_n|^2
+    (v_n = v - (u . v) u / |u|^2), so each cross product is read only where it scales the
+    velocity (a product read by two fusions would be an array of its own); r1 x r2 is taken as
+    r0 x (p - q), q the bound vortex's midpoint, so neither cancels."""
+
+    def rel(n):
+        return tuple(pk[None, :] - nk[:, None] for pk, nk in zip(p, n))
+
+    def normal_sq(r, u, along):  # |r - along u|^2
+        d = tuple(x - along * y for x, y in zip(r, u))
+        return _dot3(d, d)
+
+    ra, rb = rel(na), rel(nb)
+    inv_a = 1.0 / jnp.sqrt(_dot3(ra, ra) + _EPS_LEN * _EPS_LEN)
+    inv_b = 1.0 / jnp.sqrt(_dot3(rb, rb) + _EPS_LEN * _EPS_LEN)
+    r0 = tuple(y - x for x, y in zip(na, nb))
+    col = tuple(x[:, None] for x in r0)
+    l2 = _dot3(r0, r0)
+    # The bound vortex a -> b.
+    m = rel(tuple(0.5 * (x + y) for x, y in zip(na, nb)))
+    h2 = normal_sq(m, col, _dot3(col, m) / (l2[:, None] + _EPS_LEN * _EPS_LEN))
+    den = l2[:, None] * (h2 + (core * core)[:, None])
+    k = _INV_4PI * (_dot3(col, ra) * inv_a - _dot3(col, rb) * inv_b) / den
+    out = tuple(k * ck for ck in _cross3(col, m))
+    # The legs out of a (reversed: into a) and out of b.
+    for r, inv, sign in ((ra, inv_a, -1.0), (rb, inv_b, 1.0)):
+        tr = _dot3(t, r)
+        kl = (sign * _INV_4PI) * (1.0 + tr * inv) / (normal_sq(r, t, tr) + (core * core)[:, None])
+        out = tuple(o + kl * x for o, x in zip(out, _cross3(t, r)))
+    return out
+
+
+def influence_xyz(points, a, b, trail, core, te=None) -> tuple:
     """``influence`` as its three components, each (N, P): by strip, then point.
 
     Each node's offsets from the points and their unit vectors are computed once and shared by
     the segments meeting there (a horseshoe's bound vortex and legs), and a leg into a node is
     the leg out of it reversed (the same numbers, negated): the same velocities as summing
-    ``segment_velocity`` over the horseshoes' segments, to rounding.
+    ``segment_velocity`` over the horseshoes' segments, to rounding. Without chord legs
+    (``te`` None, the vehicle's lattice) by ``_horseshoes``.
     """
     p, t = _xyz(points), _xyz(trail)
     na, nb = _xyz(a), _xyz(b)
+    if te is None:
+        return _horseshoes(p, na, nb, t, core)
     ra, ea = _relative(p, na)
     rb, eb = _relative(p, nb)
     bound = _segment(ra, ea, rb, eb, tuple(y - x for x, y in zip(na, nb)), core)
-    if te is None:
-        leg_a = _legs(p, na, ra, ea, t, far, core)
-        leg_b = _legs(p, nb, rb, eb, t, far, core)
-        return _add(_neg(leg_a), bound, leg_b)
     d = _xyz(te)
     nta = tuple(x + y for x, y in zip(na, d))
     ntb = tuple(x + y for x, y in zip(nb, d))
@@ -174,13 +209,13 @@ def influence_xyz(points, a, b, trail, core, far, te=None) -> tuple:
     rtb, etb = _relative(p, ntb)
     chord_a = _segment(rta, eta, ra, ea, tuple(x - y for x, y in zip(na, nta)), core)
     chord_b = _segment(rb, eb, rtb, etb, tuple(y - x for x, y in zip(nb, ntb)), core)
-    leg_a = _legs(p, nta, rta, eta, t, far, core)
-    leg_b = _legs(p, ntb, rtb, etb, t, far, core)
-    return _add(_neg(leg_a), chord_a, bound, chord_b, leg_b)
+    return _add(_neg(_leg(rta, eta, t, core)), chord_a, bound, chord_b, _leg(rtb, etb, t, core))
 
 
-def influence_chunked(points, a, b, trail, core, far, chunks: int = 1, te=None) -> tuple:
+def influence_chunked(points, a, b, trail, core, chunks: int = 1, te=None, normal=None):
     """``influence_xyz``, the strips taken ``chunks`` at a time (``lax.map``; chunks divides N).
+    With ``normal`` (K, 3), the first K points' normal wash w . n, (N, K), comes first instead
+    of their three components (``aic``: the one component the flow-tangency condition needs).
 
     The loop's inputs are arrays of their own, so the gathers and selects that build the strips
     (``vehicle.geometry``) are not fused into, and recomputed unvectorised in, every (N, P)
@@ -193,7 +228,12 @@ def influence_chunked(points, a, b, trail, core, far, chunks: int = 1, te=None) 
 
     def one(strips):
         ca, cb, cc, ct = strips
-        return influence_xyz(points, ca, cb, trail, cc, far, ct)
+        w = influence_xyz(points, ca, cb, trail, cc, ct)
+        if normal is None:
+            return w
+        k = normal.shape[0]
+        wn = _dot3(tuple(x[:, :k] for x in w), tuple(x[None, :] for x in _xyz(normal)))
+        return (wn,) + tuple(x[:, k:] for x in w)
 
     w = jax.lax.map(one, (split(a), split(b), split(core), split(te)))
     return tuple(x.reshape((n,) + x.shape[2:]) for x in w)
@@ -205,7 +245,6 @@ def influence(
     b: jax.Array,
     trail: jax.Array,
     core: jax.Array,
-    far,
     te: jax.Array | None = None,
 ) -> jax.Array:
     """Velocity at each point induced by each horseshoe of unit circulation, (P, N, 3).
@@ -215,7 +254,6 @@ def influence(
       a, b: (N, 3) m, bound-vortex endpoints (quarter-chord segment, vortex line a -> b).
       trail: (3,) unit trailing direction (downstream).
       core: (N,) m, core radius of each horseshoe's segments.
-      far: trailing-leg length, m.
       te: optional (N, 3) m, each strip's offset from its quarter chord to its trailing edge
         (-3/4 c c_hat). Given, the legs first run along the strip's own chord to its trailing
         edge and only then along ``trail`` (Katz & Plotkin's horseshoe on a lifting surface), so
@@ -223,13 +261,7 @@ def influence(
         against the stream; without, they leave the bound vortex along ``trail`` (the same
         horseshoe when the stream lies along the chord).
     """
-    return jnp.stack([w.T for w in influence_xyz(points, a, b, trail, core, far, te)], axis=-1)
-
-
-def aic_xyz(w_cp: tuple, normal: jax.Array) -> jax.Array:
-    """``aic`` from the influence's components at the control points (``influence_xyz``, by
-    strip then point): (N, N), A_ij the normal wash at point i of strip j's unit circulation."""
-    return _dot3(w_cp, tuple(x[None, :] for x in _xyz(normal))).T
+    return jnp.stack([w.T for w in influence_xyz(points, a, b, trail, core, te)], axis=-1)
 
 
 def aic(w_cp: jax.Array, normal: jax.Array) -> jax.Array:

@@ -7,15 +7,15 @@ tip -> right tip, quarter-chord line on y (x = z = 0), vortex lines along +y.
 
 Measured by ``planform_figures`` (steady lattice, alpha = 2 deg, no camber; the ``Morphology``
 defaults with the trunk strip: b = 2.2 m, S = 0.556 m^2, AR = 8.71), against n_sub = 32
-(257 strips: lift slope 4.815 /rad, e = 0.995):
+(257 strips: lift slope 4.758 /rad, e = 0.984):
 
 | n_sub | strips | lift slope /rad | e     | slope error | e error |
 |-------|--------|-----------------|-------|-------------|---------|
-| 1     | 9      | 5.050           | 1.124 | +4.9 %      | +12.9 % |
-| 2     | 17     | 4.938           | 1.056 | +2.6 %      | +6.1 %  |
-| 3     | 25     | 4.890           | 1.034 | +1.6 %      | +3.9 %  |
-| 4     | 33     | 4.865           | 1.023 | +1.0 %      | +2.8 %  |
-| 8     | 65     | 4.828           | 1.008 | +0.3 %      | +1.3 %  |
+| 1     | 9      | 5.066           | 1.127 | +6.5 %      | +14.5 % |
+| 2     | 17     | 4.940           | 1.060 | +3.8 %      | +7.7 %  |
+| 3     | 25     | 4.880           | 1.036 | +2.6 %      | +5.3 %  |
+| 4     | 33     | 4.850           | 1.025 | +1.9 %      | +4.2 %  |
+| 8     | 65     | 4.803           | 1.008 | +0.9 %      | +2.4 %  |
 """
 
 from __future__ import annotations

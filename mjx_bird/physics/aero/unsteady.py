@@ -223,12 +223,13 @@ def quasi_steady_circulation(config: Config, geom: StripGeom):
     if config.finite_span:
         trail = trail_direction(geom, config.wake)
         core = lattice.core_radius(geom.a, geom.b, geom.chord)
-        far = lattice.far_length(geom.a, geom.b)
         chunks = _LATTICE_CHUNKS if n % _LATTICE_CHUNKS == 0 else 1
+        # The normal wash at the control points (the AIC) and the whole induced velocity at the
+        # quarter-chord points, in one loop over the strips.
         points = jnp.concatenate([cp, q])
-        w = lattice.influence_chunked(points, geom.a, geom.b, trail, core, far, chunks)
-        A = lattice.aic_xyz(tuple(x[:, :n] for x in w), geom.normal)
-        w_q = jnp.stack([x[:, n:] for x in w])
+        w = lattice.influence_chunked(points, geom.a, geom.b, trail, core, chunks, normal=geom.normal)
+        A = w[0].T
+        w_q = jnp.stack(w[1:])
         gamma = lattice.solve_regularised(A, rhs, config.lattice_damping)
     else:
         gamma = (math.pi * geom.chord * handed)[:, None] * rhs

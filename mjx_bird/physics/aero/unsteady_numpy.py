@@ -47,7 +47,6 @@ CONE_SMOOTH = 1e-3  # unsteady._CONE_SMOOTH
 EPS_C = 1e-6  # m: indicial/stall chord guard
 CORE_FRACTION = lattice.CORE_FRACTION
 CORE_FLOOR = 1e-6  # m: lattice._CORE_FLOOR
-FAR_SPANS = lattice.FAR_SPANS
 EPS_LEN = 1e-6  # m: lattice._EPS_LEN
 BODY_CD = unsteady.BODY_DRAG_COEFFICIENT
 #: The JAX model's horseshoes (``unsteady.quasi_steady_circulation``): legs straight from the
@@ -108,17 +107,26 @@ def _segment(p, a, b, rc):
     return (_dot(r0, e1 - e2) / (4.0 * math.pi * den))[..., None] * c
 
 
+def _semi_infinite(p, n, t, rc):
+    """Biot-Savart of the semi-infinite line from the nodes n (N, 3) to infinity along the unit t,
+    unit circulation, at points p (P, 3): (P, N, 3). The segment law's limit as its far end goes
+    downstream: (t x r) (1 + t . r/|r|) / (4 pi (|t x r|^2 + r_c^2)), r = p - n."""
+    r = p[:, None] - n[None]
+    c = np.cross(np.broadcast_to(t, r.shape), r)
+    den = _dot(c, c) + rc * rc
+    cos = _dot(r, t) / _snorm(r, EPS_LEN)
+    return ((1.0 + cos) / (4.0 * math.pi * den))[..., None] * c
+
+
 def horseshoes(p, a, b, trail, chord, c_hat=None):
     """Induced velocity at p (P, 3) of each horseshoe (N) of unit circulation, (P, N, 3).
 
     The horseshoe of strip j: the bound vortex a -> b; with ``c_hat`` its legs first run back
     along the strip's own chord to the trailing edge (3/4 c behind the quarter chord) and from
-    there along ``trail`` to the far wake (``FAR_SPANS`` spans); without, straight along
-    ``trail`` from a and b. One Scully core for all: ``CORE_FRACTION`` of the smallest chord or
-    width."""
+    there along ``trail`` to infinity; without, straight along ``trail`` from a and b. One
+    Scully core for all: ``CORE_FRACTION`` of the smallest chord or width."""
     width = np.linalg.norm(b - a, axis=-1)
     rc = CORE_FRACTION * np.min(np.minimum(chord, width)) + CORE_FLOOR
-    far = FAR_SPANS * np.sum(width)
     if c_hat is None:
         ta, tb = a, b
         legs = 0.0
@@ -126,8 +134,9 @@ def horseshoes(p, a, b, trail, chord, c_hat=None):
         te = -0.75 * chord[:, None] * c_hat
         ta, tb = a + te, b + te
         legs = _segment(p, ta, a, rc) + _segment(p, b, tb, rc)
-    fa, fb = ta + far * trail, tb + far * trail
-    return _segment(p, fa, ta, rc) + _segment(p, a, b, rc) + _segment(p, tb, fb, rc) + legs
+    return (
+        _semi_infinite(p, tb, trail, rc) - _semi_infinite(p, ta, trail, rc) + _segment(p, a, b, rc) + legs
+    )
 
 
 # ---------------------------------------------------------------------------------------------

@@ -35,7 +35,7 @@ from mjx_bird.physics.constants import NSURFACE, TAIL_SURFACE
 #: The lattice's trailing direction on the vehicle (``unsteady.Config.wake``).
 WAKE = "flight_path"
 
-#: Strips per wing segment: e within 6 % of the converged lattice's on the flat planform
+#: Strips per wing segment: e 7.7 % above the converged lattice's on the flat planform
 #: (``planform``'s table), at 18 strips in all.
 N_SUB = 2
 
