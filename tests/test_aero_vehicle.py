@@ -161,11 +161,13 @@ def test_tunnel_flap_kinematics_by_hand():
 
 def test_tunnel_held_wing_lift_slope_matches_the_lattice(ubird):
     """With the wings held, the unsteady model in the tunnel is steady: its lift grows with the
-    trunk's alpha at the finite wing's slope (the steady lattice, ``planform``), within 10 %."""
+    trunk's alpha at the finite wing's slope (the steady lattice, ``planform``), within 10 %.
+    Three cycles at 1.5 Hz: the tunnel program of the PteraSoftware cases at that frequency (the
+    amplitude, the speed and alpha are its inputs), compiled once for both tests."""
     from mjx_bird.physics.aero import planform
 
-    r0 = tunnel.run(ubird, 10.0, 0.0, 1.5, 0.0, cycles=1, inviscid=True)
-    r5 = tunnel.run(ubird, 10.0, 5.0, 1.5, 0.0, cycles=1, inviscid=True)
+    r0 = tunnel.run(ubird, 10.0, 0.0, 1.5, 0.0, cycles=3, inviscid=True)
+    r5 = tunnel.run(ubird, 10.0, 5.0, 1.5, 0.0, cycles=3, inviscid=True)
     q = 0.5 * 1.225 * 100.0
     a, b, c = planform.vehicle_strips(2)
     area = float(np.sum(np.linalg.norm(b - a, axis=1) * c))
