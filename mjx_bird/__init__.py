@@ -56,19 +56,28 @@ def _defer_mjx_meshes() -> None:
 
 _defer_mjx_meshes()
 
-#: XLA CPU flags set before JAX starts its backend (``_set_xla_flags``): YNNPACK library fusions
-#: for dot products only. jaxlib 0.10 also hands the batched step's small elementwise and reduce
-#: fusions (the parallel-axis shift of ``dynamics.com_pos``, over (batch, 11, 3, 3); the
-#: velocity terms' 3-wide sums) to YNNPACK, whose kernels on such operands run slower than XLA's
-#: own loops: measured 1.15-1.30x faster per env-step at batch 1000 with this setting, no change
-#: at batch 100 or for one vehicle (docs/results/bench). Results change only by float32 rounding.
+#: XLA CPU flags the package can set before JAX starts its backend (``_set_xla_flags``), only
+#: where asked (``XLA_SETTING_ENV``): YNNPACK library fusions for dot products only. jaxlib 0.10
+#: also hands the batched step's small elementwise and reduce fusions (the parallel-axis shift of
+#: ``dynamics.com_pos``, over (batch, 11, 3, 3); the velocity terms' 3-wide sums) to YNNPACK,
+#: whose kernels on such operands run slower than XLA's own loops: measured 1.15-1.30x faster per
+#: env-step at batch 1000 with this setting, no change at batch 100 or for one vehicle
+#: (docs/results/bench). It is not the default because its batched programs do not reproduce
+#: from one process to the next: the cascade's batched start flight of ``mjx-bird learn`` (two
+#: members, 5 s, ``studies.learn_episodes``), compiled and run in ten fresh processes, gave four
+#: different results (three of them crashes), where jaxlib's own choice (four processes) and no
+#: YNNPACK at all (three) gave one result in every process; one vehicle's flight is the same to
+#: the bit with and without it.
 XLA_CPU_FLAGS = ("--xla_cpu_experimental_ynn_fusion_type=dot",)
 #: The jaxlib series the flags were measured with. XLA stops the process at the first flag of
 #: ``XLA_FLAGS`` it does not know, and an experimental flag may come or go between versions, so
 #: other versions keep XLA's own choice.
 XLA_CPU_FLAGS_JAXLIB = ("0.10",)
-#: Set to 1 to keep jaxlib's own fusion choice (the setting the figures measured before this
-#: one ran with: they reproduce to the bit with it).
+#: Set to 1 to run with ``XLA_CPU_FLAGS`` (faster batched steps, not reproducible across
+#: processes); unset, the package leaves jaxlib's own choice.
+XLA_SETTING_ENV = "MJX_BIRD_XLA_YNN_DOT"
+#: Set to 1 to keep jaxlib's own fusion choice even where ``XLA_SETTING_ENV`` asks otherwise
+#: (the default; the figures measured before the setting existed reproduce to the bit with it).
 XLA_DEFAULTS_ENV = "MJX_BIRD_XLA_DEFAULTS"
 
 
@@ -84,15 +93,18 @@ def xla_flags_apply() -> bool:
 
 
 def _set_xla_flags() -> None:
-    """Add ``XLA_CPU_FLAGS`` to ``XLA_FLAGS`` unless the user's flags already name them, the
-    user asked for XLA's defaults (``XLA_DEFAULTS_ENV``), JAX's backend has started (a flag read
-    then would not apply; the run records the flags it has: ``runinfo``), or the installed
-    jaxlib is not one the flags were measured with."""
+    """Add ``XLA_CPU_FLAGS`` to ``XLA_FLAGS`` where the user asked for them
+    (``XLA_SETTING_ENV``), unless the user's flags already name them, the user asked for XLA's
+    defaults (``XLA_DEFAULTS_ENV``), JAX's backend has started (a flag read then would not
+    apply; the run records the flags it has: ``runinfo``), or the installed jaxlib is not one the
+    flags were measured with."""
     import os
 
     from mjx_bird.runtime.parallel import backend_started
 
-    if os.environ.get(XLA_DEFAULTS_ENV, "") == "1" or backend_started():
+    if os.environ.get(XLA_SETTING_ENV, "") != "1" or os.environ.get(XLA_DEFAULTS_ENV, "") == "1":
+        return
+    if backend_started():
         return
     if not xla_flags_apply():
         return

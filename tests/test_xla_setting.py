@@ -1,7 +1,9 @@
-"""The XLA CPU setting the package makes before JAX starts (``mjx_bird.XLA_CPU_FLAGS``): YNNPACK
-library fusions for dot products only, the user's own flag or ``MJX_BIRD_XLA_DEFAULTS=1``
-taking precedence, nothing changed once JAX's backend is up, and nothing set for a jaxlib the
-flags were not measured with (XLA stops at a flag it does not know)."""
+"""The XLA CPU setting the package can make before JAX starts (``mjx_bird.XLA_CPU_FLAGS``, only
+with ``MJX_BIRD_XLA_YNN_DOT=1``: its batched programs do not reproduce across processes):
+YNNPACK library fusions for dot products only, the user's own flag or
+``MJX_BIRD_XLA_DEFAULTS=1`` taking precedence, nothing changed once JAX's backend is up, and
+nothing set for a jaxlib the flags were not measured with (XLA stops at a flag it does not
+know). Unasked, the package leaves jaxlib's own choice."""
 
 from __future__ import annotations
 
@@ -12,8 +14,6 @@ import sys
 import textwrap
 from importlib import metadata
 
-import jax
-import jax.numpy as jnp
 import pytest
 
 import mjx_bird
@@ -50,7 +50,8 @@ PROBE = textwrap.dedent(
 
 
 def _probe(env_extra: dict, mode: str = "package-first") -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "MJX_BIRD_XLA_DEFAULTS")}
+    drop = ("XLA_FLAGS", "MJX_BIRD_XLA_DEFAULTS", mjx_bird.XLA_SETTING_ENV)
+    env = {k: v for k, v in os.environ.items() if k not in drop}
     env.update(env_extra)
     out = subprocess.run(
         [sys.executable, "-c", PROBE, mode],
@@ -84,10 +85,10 @@ def test_flags_only_for_the_measured_jaxlib(monkeypatch, version, applies):
 
 
 @measured_jaxlib
-def test_the_package_keeps_ynnpack_for_dots_only():
-    """Imported first, the package sets the flag: the elementwise/reduce group compiles to XLA's
-    own loop, the batched product still to a YNNPACK fusion."""
-    r = _probe({})
+def test_the_setting_keeps_ynnpack_for_dots_only():
+    """Asked for and imported first, the package sets the flag: the elementwise/reduce group
+    compiles to XLA's own loop, the batched product still to a YNNPACK fusion."""
+    r = _probe({mjx_bird.XLA_SETTING_ENV: "1"})
     assert f"{FLAG}=dot" in r["flags"].split()
     assert r["ynn_elementwise"] == 0
     assert r["ynn_dot"] >= 1
@@ -95,12 +96,14 @@ def test_the_package_keeps_ynnpack_for_dots_only():
 
 @measured_jaxlib
 def test_xla_defaults_and_the_users_own_flag_take_precedence():
-    """``MJX_BIRD_XLA_DEFAULTS=1`` leaves jaxlib's choice (which fuses the elementwise group
-    into YNNPACK too: the setting is what changes it); a user's own value of the flag stands."""
-    r = _probe({"MJX_BIRD_XLA_DEFAULTS": "1"})
-    assert FLAG not in r["flags"]
-    assert r["ynn_elementwise"] >= 1 and r["ynn_dot"] >= 1
-    r = _probe({"XLA_FLAGS": f"{FLAG}="})
+    """Unasked, or asked with ``MJX_BIRD_XLA_DEFAULTS=1``, the package leaves jaxlib's choice
+    (which fuses the elementwise group into YNNPACK too: the setting is what changes it); a
+    user's own value of the flag stands."""
+    for env in ({}, {mjx_bird.XLA_SETTING_ENV: "1", "MJX_BIRD_XLA_DEFAULTS": "1"}):
+        r = _probe(env)
+        assert FLAG not in r["flags"], env
+        assert r["ynn_elementwise"] >= 1 and r["ynn_dot"] >= 1, env
+    r = _probe({"XLA_FLAGS": f"{FLAG}=", mjx_bird.XLA_SETTING_ENV: "1"})
     assert r["flags"].split() == [f"{FLAG}="]
     assert r["ynn_elementwise"] == 0 and r["ynn_dot"] == 0
 
@@ -109,16 +112,17 @@ def test_xla_defaults_and_the_users_own_flag_take_precedence():
 def test_nothing_is_set_once_jax_has_started():
     """JAX's backend started before the package was imported: the flag would not apply, so it
     is not written (the run's recorded flags are the ones in effect)."""
-    r = _probe({}, mode="jax-first")
+    r = _probe({mjx_bird.XLA_SETTING_ENV: "1"}, mode="jax-first")
     assert FLAG not in r["flags"]
     assert r["ynn_elementwise"] >= 1
 
 
 @measured_jaxlib
-def test_this_process_runs_with_the_setting():
-    """The test session imports the package before JAX starts: its programs are the package's."""
-    assert f"{FLAG}=dot" in os.environ.get("XLA_FLAGS", "").split()
+def test_this_process_runs_with_jaxlibs_choice():
+    """The test session imports the package before JAX starts, unasked: XLA_FLAGS carries no
+    setting of the package's, so the suite's programs are jaxlib's own (reproducible across
+    the processes the suite starts: tests/test_learn.py's resumed training is one)."""
+    if os.environ.get(mjx_bird.XLA_SETTING_ENV) == "1":
+        pytest.skip("the session asked for the package's setting")
+    assert FLAG not in os.environ.get("XLA_FLAGS", "")
     assert mjx_bird.XLA_CPU_FLAGS == (f"{FLAG}=dot",)
-    off = jnp.ones((1000, 11, 3))
-    text = jax.jit(lambda o: jnp.sum(o * o, -1)[..., None] * o - o).lower(off).compile().as_text()
-    assert "__ynn_fusion" not in text
