@@ -7,10 +7,13 @@ along the wingbeat amplitude, and prints the seconds to compile, the millisecond
 (median of --reps) and a digest of the outputs (the same digest: the same numbers to the bit).
 The settings run one after another, --rounds times, interleaved; compare them within one run.
 
-    python experiments/compile_flags.py --rounds 2 \
-        --flags "" "--xla_llvm_disable_expensive_passes=true" "--xla_backend_optimization_level=1"
+    python experiments/compile_flags.py --rounds 2 -- \
+        "" "--xla_llvm_disable_expensive_passes=true" "--xla_backend_optimization_level=1"
 
-The package's own flags (``mjx_bird.XLA_CPU_FLAGS``) are added to each setting as to any run.
+(each setting one ``XLA_FLAGS`` string, after ``--``; "" is XLA's defaults).
+
+The package adds its own flags (``mjx_bird.XLA_CPU_FLAGS``) only where ``MJX_BIRD_XLA_YNN_DOT=1``
+asks for them, as in any run.
 """
 
 import argparse
@@ -79,7 +82,12 @@ def measure(flags: str, reps: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--flags", nargs="+", default=["", "--xla_llvm_disable_expensive_passes=true"])
+    ap.add_argument(
+        "flags",
+        nargs="*",
+        default=["", "--xla_llvm_disable_expensive_passes=true"],
+        help="XLA_FLAGS settings, after --",
+    )
     ap.add_argument("--rounds", type=int, default=2, help="interleaved rounds of every setting")
     ap.add_argument("--reps", type=int, default=5, help="timed runs per program")
     ap.add_argument("--out", default=None, help="JSON file of every measurement")
