@@ -60,8 +60,9 @@ def _log_saved_compile_time(event: str, seconds: float, **_) -> None:
 jax.monitoring.register_event_duration_secs_listener(_log_saved_compile_time)
 
 #: Set ``MJX_BIRD_TEST_COMPILE_LOG`` to a folder to log every XLA compilation the test processes
-#: make, one JSON line each (the test, the jitted function, seconds), in a file per process:
-#: where the suite's time goes (``python experiments/suite_compiles.py FOLDER`` sums it).
+#: make, one JSON line each (the test, the jitted function, seconds, the wall clock at its end),
+#: and one line per finished test (``tests-*.jsonl``), in a file per process: where the
+#: suite's time goes (``python experiments/suite_compiles.py FOLDER`` sums it).
 _COMPILE_LOG = os.environ.get("MJX_BIRD_TEST_COMPILE_LOG")
 _CURRENT_TEST = ["collection"]
 
@@ -69,8 +70,13 @@ _CURRENT_TEST = ["collection"]
 def _log_compile(event: str, seconds: float, fun_name: str | None = None, **_) -> None:
     if event == "/jax/core/compile/backend_compile_duration":
         row = {"test": _CURRENT_TEST[0], "function": fun_name, "seconds": round(seconds, 3)}
-        with open(os.path.join(_COMPILE_LOG, f"compiles-{os.getpid()}.jsonl"), "a") as f:
-            f.write(json.dumps(row) + "\n")
+        _write_compile_log(row)
+
+
+def _write_compile_log(row: dict, kind: str = "compiles") -> None:
+    row["t"] = round(time.time(), 2)
+    with open(os.path.join(_COMPILE_LOG, f"{kind}-{os.getpid()}.jsonl"), "a") as f:
+        f.write(json.dumps(row) + "\n")
 
 
 if _COMPILE_LOG:
@@ -80,6 +86,13 @@ if _COMPILE_LOG:
 
 def pytest_runtest_setup(item):
     _CURRENT_TEST[0] = item.nodeid
+
+
+def pytest_runtest_logreport(report):
+    # in the process that ran the test (pytest-xdist's controller, which only receives the
+    # report, knows its worker as ``report.node``)
+    if _COMPILE_LOG and report.when == "teardown" and not hasattr(report, "node"):
+        _write_compile_log({"test": report.nodeid, "worker": os.getpid()}, kind="tests")
 
 
 #: Steps of the aero-off PD rollout (tests 1, 5, 12): 300 steps = 0.56 s at dt = 1/540 s.

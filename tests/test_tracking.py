@@ -108,3 +108,30 @@ def test_short_tracking_run_moves_toward_next_point(compiled):
     assert np.all(rec["q_d"] >= lo - 1e-6) and np.all(rec["q_d"] <= hi + 1e-6)
     # lateral: it stays within a metre of the curving path
     assert metrics.distance_to_path(com, pts).max() < 1.0
+
+
+def test_fresh_states_are_strongly_typed_as_a_programs_outputs(bird):
+    """A flight runs in chunks, each chunk's program fed the state the last one returned, and a
+    jitted program is keyed on its inputs' weak types: a weakly typed leaf in a fresh state (a
+    Python scalar, ``jnp.asarray(0.0)``) that the program's arithmetic returns strongly typed
+    compiles the first chunk's program a second time for the later ones (the planner's flight
+    compiled both its programs twice). Every fresh state of the physics and of the controllers
+    is strongly typed."""
+    import jax
+
+    import jax.numpy as jnp
+
+    from mjx_bird.cosine import guidance, landing, planner
+    from mjx_bird.cosine import policy as PL
+
+    gstate, lstate, _ = landing.init_state(landing.LandingPlan(target=jnp.zeros(3)))
+    fresh = {
+        "sim.init": sim.init(bird),
+        "guidance.init_guidance": guidance.init_guidance(),
+        "planner.init_state": planner.init_state(),
+        "policy.init_controller": PL.init_controller(),
+        "landing.init_state": (gstate, lstate),
+    }
+    for name, state in fresh.items():
+        weak = [x for x in jax.tree.leaves(state) if getattr(x, "weak_type", False)]
+        assert not weak, (name, weak)

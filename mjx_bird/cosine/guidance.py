@@ -96,12 +96,12 @@ def init_guidance(delta0: float = 0.0) -> GuidanceState:
     p = CosineParams.make(delta0)
     return GuidanceState(
         delta=p.delta,
-        theta_prev=jnp.asarray(0.0),
-        theta_ref=jnp.asarray(0.0),
-        z_int=jnp.asarray(0.0),
+        theta_prev=jnp.asarray(0.0, jnp.float32),
+        theta_ref=jnp.asarray(0.0, jnp.float32),
+        z_int=jnp.asarray(0.0, jnp.float32),
         params=p,
         wind=jnp.zeros(3),
-        demand=jnp.asarray(0.0),
+        demand=jnp.asarray(0.0, jnp.float32),
     )
 
 

@@ -364,10 +364,10 @@ def init_state(plan: LandingPlan):
     """Controller state at release from the perch (cruise phase)."""
     lstate = LandingState(
         phase=jnp.asarray(CRUISE, jnp.int32),
-        psi_ref=jnp.asarray(0.0),
+        psi_ref=jnp.asarray(0.0, jnp.float32),
         start=jnp.zeros(2),
-        orbit=jnp.asarray(0.0),
+        orbit=jnp.asarray(0.0, jnp.float32),
         centre=jnp.zeros(2),
-        t0=jnp.asarray(0.0),
+        t0=jnp.asarray(0.0, jnp.float32),
     )
     return (G.init_guidance(), lstate, plan)
