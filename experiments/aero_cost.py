@@ -35,16 +35,16 @@ def main() -> None:
         t0 = time.perf_counter()
         jax.block_until_ready(fn(states, params))
         runs[aero] = {"fn": fn, "args": (states, params), "compile_s": time.perf_counter() - t0}
-    times = interleaved_times({k: functools.partial(r["fn"], *r["args"]) for k, r in runs.items()}, a.reps)
+    times = interleaved_times(
+        {k: functools.partial(r["fn"], *r["args"]) for k, r in runs.items()}, a.reps
+    )
     ratio = [p / u for p, u in zip(times["paper"], times["unsteady"])]
     res = {
         "batch": a.batch,
         "steps": a.steps,
         "reps": a.reps,
         "device": str(dev),
-        "env_steps_per_s": {
-            k: a.batch * a.steps / statistics.median(v) for k, v in times.items()
-        },
+        "env_steps_per_s": {k: a.batch * a.steps / statistics.median(v) for k, v in times.items()},
         "compile_s": {k: r["compile_s"] for k, r in runs.items()},
         "unsteady_over_paper_rate": {
             "median": statistics.median(ratio),

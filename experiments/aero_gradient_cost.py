@@ -62,7 +62,11 @@ def main() -> None:
         "reps": a.reps,
         "seconds": {k: statistics.median(v) for k, v in times.items()},
         "first_call_s": compile_s,
-        "derivative_over_flight": {"median": statistics.median(ratio), "min": min(ratio), "max": max(ratio)},
+        "derivative_over_flight": {
+            "median": statistics.median(ratio),
+            "min": min(ratio),
+            "max": max(ratio),
+        },
         "derivative": [float(v) for v in fns["derivative"](x)],
     }
     print(json.dumps(res, indent=1))

@@ -18,7 +18,11 @@ from mjx_bird.io import writers
 from mjx_bird.physics import model
 from mjx_bird.runs import tunnel
 
-MODELS = (("paper", "paper", False), ("unsteady, inviscid", "unsteady", True), ("unsteady", "unsteady", False))
+MODELS = (
+    ("paper", "paper", False),
+    ("unsteady, inviscid", "unsteady", True),
+    ("unsteady", "unsteady", False),
+)
 
 
 def _score(m: dict, u: dict) -> dict:
@@ -52,17 +56,28 @@ def main() -> None:
             if key not in birds:
                 birds[key] = model.build(physics=model.Physics(aero=aero, flap_frequency_hz=f)).bird
             res = tunnel.run(
-                birds[key], c["speed_m_s"], c["alpha_deg"], f, c["amplitude_deg"], a.cycles,
+                birds[key],
+                c["speed_m_s"],
+                c["alpha_deg"],
+                f,
+                c["amplitude_deg"],
+                a.cycles,
                 inviscid=inviscid,
             )
             m = res["summary"]["wing"]
             s = _score(m, u)
             row[f"{label}: lift"] = f"{m['mean_lift_N']:.2f} ({100 * s['mean_lift_err']:+.0f} %)"
-            row[f"{label}: amplitude"] = f"{m['lift_amplitude_N']:.2f} ({100 * s['lift_amp_err']:+.0f} %)"
+            row[f"{label}: amplitude"] = (
+                f"{m['lift_amplitude_N']:.2f} ({100 * s['lift_amp_err']:+.0f} %)"
+            )
             row[f"{label}: phase"] = f"{m['peak_lift_phase_deg']:.0f} ({s['phase_err_deg']:+.0f})"
             row[f"{label}: thrust"] = f"{m['mean_thrust_N']:.2f}"
             per = int(round(1 / f / birds[key].dt))
-            wing = [i for i, p in enumerate(res["parts"]) if p in tunnel.WING_SURFACES or p == "carry_through"]
+            wing = [
+                i
+                for i, p in enumerate(res["parts"])
+                if p in tunnel.WING_SURFACES or p == "carry_through"
+            ]
             lift = res["forces"][-per:][:, wing].sum(1)[:, 2]
             traces.setdefault(name, {})[label] = (res["phase_deg"][-per:], lift)
             print(name, label, json.dumps(s), flush=True)

@@ -28,7 +28,11 @@ def audit(rec: dict, mj, morph, dt: float, windows: int, steps: int) -> dict:
     starts = np.linspace(0, n - steps - 2, windows).astype(int)
     rows = []
     for s in starts:
-        part = {k: np.asarray(v)[s : s + steps + 1] for k, v in rec.items() if np.ndim(v) and len(v) == n}
+        part = {
+            k: np.asarray(v)[s : s + steps + 1]
+            for k, v in rec.items()
+            if np.ndim(v) and len(v) == n
+        }
         xf, info = unsteady_numpy.replay_forces(mj, morph, part, dt, state_rtol=None)
         got = np.asarray(part["xfrc_applied"], float)
         scale = np.abs(got[..., :3]).max()
@@ -51,7 +55,9 @@ def audit(rec: dict, mj, morph, dt: float, windows: int, steps: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--record", required=True, help="a run folder (record.npz, model.xml, summary.json)")
+    ap.add_argument(
+        "--record", required=True, help="a run folder (record.npz, model.xml, summary.json)"
+    )
     ap.add_argument("--windows", type=int, default=12)
     ap.add_argument("--steps", type=int, default=200, help="consecutive steps per window")
     ap.add_argument("--out", default=None)
@@ -61,7 +67,9 @@ def main() -> None:
     morph = preset(summary.get("settings", {}).get("morphology", "seagull_vehicle"))
     res = audit(rec, mj, morph, float(mj.opt.timestep), a.windows, a.steps)
     res["record"] = a.record
-    res["command"] = f"python experiments/flight_audit.py --record {a.record} --windows {a.windows} --steps {a.steps}"
+    res["command"] = (
+        f"python experiments/flight_audit.py --record {a.record} --windows {a.windows} --steps {a.steps}"
+    )
     print(json.dumps(res["worst"]))
     if a.out:
         os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)

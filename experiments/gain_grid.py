@@ -32,21 +32,31 @@ def main() -> None:
     ap.add_argument("--morphology", default="seagull_vehicle")
     ap.add_argument("--frequency", type=float, default=1.5, help="wingbeat frequency, Hz")
     ap.add_argument("--seconds", type=float, default=10.0)
-    ap.add_argument("--grid", required=True, help='JSON {gain: [values]}: every combination is a member')
-    ap.add_argument("--base", default="{}", help="JSON of gains over the preset's paper-model gains")
-    ap.add_argument("--settle", type=float, default=15.0, help="s after which the height band is measured")
+    ap.add_argument(
+        "--grid", required=True, help="JSON {gain: [values]}: every combination is a member"
+    )
+    ap.add_argument(
+        "--base", default="{}", help="JSON of gains over the preset's paper-model gains"
+    )
+    ap.add_argument(
+        "--settle", type=float, default=15.0, help="s after which the height band is measured"
+    )
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
     grid, extra = json.loads(a.grid), json.loads(a.base)
     fixed = [k for k in grid if k not in G.traced_fields(G.GuidanceGains)]
     if fixed:
         ap.error(f"{', '.join(fixed)}: not a traced gain; set it in --base (one run per value)")
-    bird = model.build(preset(a.morphology), model.Physics(flap_frequency_hz=a.frequency, aero=a.aero)).bird
+    bird = model.build(
+        preset(a.morphology), model.Physics(flap_frequency_hz=a.frequency, aero=a.aero)
+    ).bird
     base = presets.flight(a.morphology, "paper").gains.replace(**extra)
     names, combos = list(grid), list(itertools.product(*grid.values()))
     n = len(combos)
     g = jax.tree.map(lambda x: jnp.full((n,), x, jnp.float32), base)
-    g = g.replace(**{k: jnp.asarray([c[i] for c in combos], jnp.float32) for i, k in enumerate(names)})
+    g = g.replace(
+        **{k: jnp.asarray([c[i] for c in combos], jnp.float32) for i, k in enumerate(names)}
+    )
     cfg = envelope.EnvelopeConfig(speeds=(base.v_ref,) * n, seconds=a.seconds, measure_wingbeats=3)
     t0 = time.time()
     fl = envelope.fly_population(bird, cfg, gains=g)
@@ -57,9 +67,17 @@ def main() -> None:
         ok = int(fl["fail"][i]) == 0
         t_end = float(t[-1]) if ok else float(fl["fail_time"][i])
         m = (t > max(t_end - 3 * beat, 0.0)) & (t < t_end)
-        v = float(np.diff(com[i, :, 0])[m[1:]].mean() / (t[1] - t[0])) if m.sum() > 2 else float("nan")
+        v = (
+            float(np.diff(com[i, :, 0])[m[1:]].mean() / (t[1] - t[0]))
+            if m.sum() > 2
+            else float("nan")
+        )
         after = (t >= a.settle) & (t < t_end)
-        band = (float(com[i, after, 2].min()), float(com[i, after, 2].max())) if after.any() else (None, None)
+        band = (
+            (float(com[i, after, 2].min()), float(com[i, after, 2].max()))
+            if after.any()
+            else (None, None)
+        )
         rows.append(
             {
                 **dict(zip(names, c)),
@@ -72,8 +90,12 @@ def main() -> None:
             }
         )
         print(json.dumps(rows[-1]), flush=True)
-    out = {"command": "python experiments/gain_grid.py " + " ".join(f"--{k} '{v}'" for k, v in vars(a).items()),
-           "rows": rows, "wall_s": time.time() - t0}
+    out = {
+        "command": "python experiments/gain_grid.py "
+        + " ".join(f"--{k} '{v}'" for k, v in vars(a).items()),
+        "rows": rows,
+        "wall_s": time.time() - t0,
+    }
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     writers.write_json(a.out, out, indent=1)
 

@@ -21,11 +21,18 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--aero", choices=list(model.AERO_MODELS), default="unsteady")
     ap.add_argument("--morphology", default="seagull_vehicle")
-    ap.add_argument("--frequency", type=float, default=None, help="wingbeat frequency, Hz (default: the preset's)")
+    ap.add_argument(
+        "--frequency",
+        type=float,
+        default=None,
+        help="wingbeat frequency, Hz (default: the preset's)",
+    )
     ap.add_argument("--population", type=int, default=16)
     ap.add_argument("--generations", type=int, default=12)
     ap.add_argument("--seconds", type=float, default=24.0)
-    ap.add_argument("--settle", type=float, default=15.0, help="s: the altitude is scored after this")
+    ap.add_argument(
+        "--settle", type=float, default=15.0, help="s: the altitude is scored after this"
+    )
     ap.add_argument("--spread", type=float, default=0.25)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--base", default=None, help="JSON of gains over the preset's (a start point)")
@@ -33,7 +40,8 @@ if __name__ == "__main__":
     a = ap.parse_args()
     f = presets.flight(a.morphology, a.aero)
     bird = model.build(
-        preset(a.morphology), model.Physics(flap_frequency_hz=a.frequency or f.flap_frequency_hz, aero=a.aero)
+        preset(a.morphology),
+        model.Physics(flap_frequency_hz=a.frequency or f.flap_frequency_hz, aero=a.aero),
     ).bird
     base = f.gains
     if a.base:
@@ -49,9 +57,8 @@ if __name__ == "__main__":
     t0 = time.time()
     res = gain_search.search(bird, base, cfg, log=lambda r: print(json.dumps(r), flush=True))
     out = {
-        "command": "python experiments/gain_search.py " + " ".join(
-            f"--{k.replace('_', '-')} {v}" for k, v in vars(a).items() if v is not None
-        ),
+        "command": "python experiments/gain_search.py "
+        + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(a).items() if v is not None),
         "config": dataclasses.asdict(cfg),
         "changed": presets.changed_fields(res["gains"], f.gains),
         "cost": res["cost"],

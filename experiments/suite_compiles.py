@@ -24,7 +24,9 @@ def main() -> None:
     ap.add_argument("folder", help="the MJX_BIRD_TEST_COMPILE_LOG folder of a run")
     ap.add_argument("--top", type=int, default=20, help="rows per table")
     ap.add_argument("--over", type=float, default=1.0, help="s: the compilations counted as long")
-    ap.add_argument("--timeline", action="store_true", help="the modules each process ran, in order")
+    ap.add_argument(
+        "--timeline", action="store_true", help="the modules each process ran, in order"
+    )
     a = ap.parse_args()
     if a.timeline:
         timeline(a.folder)

@@ -71,7 +71,9 @@ def main() -> None:
     ap.add_argument("--aero", choices=list(model.AERO_MODELS), default="unsteady")
     ap.add_argument("--frequency", type=float, default=1.5)
     ap.add_argument("--seconds", type=float, default=12.0)
-    ap.add_argument("--gains", default="{}", help="JSON of guidance gains over the preset's paper-model gains")
+    ap.add_argument(
+        "--gains", default="{}", help="JSON of guidance gains over the preset's paper-model gains"
+    )
     ap.add_argument("--out", default=None, help="CSV")
     a = ap.parse_args()
     bird = model.build(
@@ -84,7 +86,9 @@ def main() -> None:
     if a.out and table:
         os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
         cols = list(table[0])
-        text = ",".join(cols) + "\n" + "".join(",".join(str(r[c]) for c in cols) + "\n" for r in table)
+        text = (
+            ",".join(cols) + "\n" + "".join(",".join(str(r[c]) for c in cols) + "\n" for r in table)
+        )
         writers.write_text(a.out, text)
 
 

@@ -55,7 +55,12 @@ def test_solve_batched_1000_in_a_subprocess():
         np.save(os.path.join(d, "A.npy"), _vehicle_aic(n_sub=2))
         env = {**os.environ, "PYTHONPATH": os.getcwd(), "JAX_PLATFORMS": "cpu"}
         r = subprocess.run(
-            [sys.executable, "-c", code], cwd=d, env=env, capture_output=True, text=True, timeout=120
+            [sys.executable, "-c", code],
+            cwd=d,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
         )
     assert r.returncode == 0, r.stderr[-2000:]
     assert float(r.stdout.strip().splitlines()[-1]) < 1e-4
@@ -68,9 +73,16 @@ def test_segment_velocity_regular_on_and_off_the_line():
     np.testing.assert_allclose(float(v[2]), 1 / (2 * math.pi * 0.1), rtol=1e-4)
 
     def speed(p):
-        return jnp.sum(lattice.segment_velocity(p, jnp.array([0.0, 0, 0]), jnp.array([1.0, 0, 0]), 1e-3) ** 2)
+        return jnp.sum(
+            lattice.segment_velocity(p, jnp.array([0.0, 0, 0]), jnp.array([1.0, 0, 0]), 1e-3) ** 2
+        )
 
-    for p in ([0.5, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]):  # on, extension, ends
+    for p in (
+        [0.5, 0.0, 0.0],
+        [2.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+    ):  # on, extension, ends
         val, grad = jax.value_and_grad(speed)(jnp.array(p))
         assert np.isfinite(float(val)) and np.all(np.isfinite(np.asarray(grad))), p
 
@@ -84,12 +96,16 @@ def test_semi_infinite_leg_is_the_long_segments_limit():
 
     def leg(n):
         r, e = lattice._relative(xyz(p), xyz(jnp.asarray(n)[None]))
-        return np.stack([x[0] for x in lattice._leg(r, e, xyz(jnp.asarray(t)), jnp.asarray([core]))], -1)
+        return np.stack(
+            [x[0] for x in lattice._leg(r, e, xyz(jnp.asarray(t)), jnp.asarray([core]))], -1
+        )
 
     v = leg(n)
     np.testing.assert_allclose(v[0], [0.0, 0.0, 1 / (4 * math.pi * 0.1)], rtol=1e-5, atol=1e-7)
     # Elsewhere: the segment law with its far end 10 km downstream.
-    far = lattice.segment_velocity(p.astype(jnp.float32), jnp.asarray(n), jnp.asarray(1e4 * t), jnp.float32(core))
+    far = lattice.segment_velocity(
+        p.astype(jnp.float32), jnp.asarray(n), jnp.asarray(1e4 * t), jnp.float32(core)
+    )
     np.testing.assert_allclose(v, np.asarray(far), rtol=2e-4, atol=1e-6)
 
 
@@ -105,10 +121,16 @@ def test_influence_matches_the_float64_segment_law():
     g = planform.flat_geom(a, b, c, math.radians(4.0))
     span, width, q, cp, _ = unsteady._frame(g)
     t = unsteady.trail_direction(g)
-    w = np.asarray(lattice.influence(jnp.concatenate([cp, q]), g.a, g.b, t, lattice.core_radius(g.a, g.b, g.chord)))
+    w = np.asarray(
+        lattice.influence(
+            jnp.concatenate([cp, q]), g.a, g.b, t, lattice.core_radius(g.a, g.b, g.chord)
+        )
+    )
     a64, b64 = np.asarray(g.a, np.float64), np.asarray(g.b, np.float64)
     pts = np.concatenate([np.asarray(cp, np.float64), 0.5 * (a64 + b64)])
-    ref = unsteady_numpy.horseshoes(pts, a64, b64, np.asarray(t, np.float64), np.asarray(g.chord, np.float64))
+    ref = unsteady_numpy.horseshoes(
+        pts, a64, b64, np.asarray(t, np.float64), np.asarray(g.chord, np.float64)
+    )
     assert float(np.max(np.abs(w - ref))) < 1e-6 * float(np.max(np.abs(ref)))
 
 
@@ -140,7 +162,9 @@ def test_wake_cone_leaves_the_stream_of_flight_and_bounds_a_sideslip(monkeypatch
     # quarter-chord points stays of the order of the straight flight's; without the cone the
     # legs run along the bound vortices and it grows without bound (82 m/s at 89 deg).
     a, b, c = planform.vehicle_strips(2)
-    cfg = unsteady.Config(circulation_lag=False, added_mass=False, separation=False, profile_drag=False)
+    cfg = unsteady.Config(
+        circulation_lag=False, added_mass=False, separation=False, profile_drag=False
+    )
 
     def induced_max(beta, tan_max=None):
         g = planform.flat_geom(a, b, c, math.radians(8.0), speed=6.0)

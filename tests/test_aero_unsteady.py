@@ -98,7 +98,9 @@ def test_mirror_geometry_gives_mirror_forces():
     M = np.array([1.0, -1.0, 1.0])
     scale = np.abs(np.asarray(out["force"])).max()
     np.testing.assert_allclose(np.asarray(outm["force"])[::-1] * M, out["force"], atol=1e-4 * scale)
-    np.testing.assert_allclose(np.asarray(outm["moment"])[::-1] * -M, out["moment"], atol=1e-4 * scale)
+    np.testing.assert_allclose(
+        np.asarray(outm["moment"])[::-1] * -M, out["moment"], atol=1e-4 * scale
+    )
 
 
 def test_galilean_motion_or_wind():
@@ -127,7 +129,9 @@ def test_gradients_finite_at_rest_edge_on_and_normal():
     cases = {
         "rest": dict(v_motion_cp=zero, v_motion_mid=zero, v_air_cp=zero, v_air_mid=zero),
         "edge-on": dict(v_motion_cp=span_dir, v_motion_mid=span_dir, v_air_cp=zero, v_air_mid=zero),
-        "normal": dict(v_motion_cp=normal_flow, v_motion_mid=normal_flow, v_air_cp=zero, v_air_mid=zero),
+        "normal": dict(
+            v_motion_cp=normal_flow, v_motion_mid=normal_flow, v_air_cp=zero, v_air_mid=zero
+        ),
     }
     for name, kw in cases.items():
         d = grad(g.replace(**kw))

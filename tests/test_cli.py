@@ -417,7 +417,9 @@ def _recorded_aero(cmd, out, seen) -> str:
 # ga on the unsteady model flies its start (the cosine flight to the start time) before it
 # stops: a compile of 30-40 s, left to the full suite.
 _AERO_CASES = [
-    pytest.param(cmd, aero, marks=pytest.mark.slow) if (cmd, aero) == ("ga", "unsteady") else (cmd, aero)
+    pytest.param(cmd, aero, marks=pytest.mark.slow)
+    if (cmd, aero) == ("ga", "unsteady")
+    else (cmd, aero)
     for cmd in ("land", "ga", "optimize", "sweep")
     for aero in (None, "paper", "unsteady")
 ]

@@ -1015,4 +1015,3 @@ def test_a_ga_search_past_a_day_needs_force(tmp_path, capsys, no_build):
     for argv in (["ga", "--out", out], ["ga", "--wingbeats", "1000", "--force", "--out", out]):
         with pytest.raises(Built):  # the default search, and a long one with --force
             cli.main(argv)
-

@@ -118,7 +118,6 @@ def test_fresh_states_are_strongly_typed_as_a_programs_outputs(bird):
     compiled both its programs twice). Every fresh state of the physics and of the controllers
     is strongly typed."""
     import jax
-
     import jax.numpy as jnp
 
     from mjx_bird.cosine import guidance, landing, planner

@@ -11,7 +11,12 @@ from mjx_bird.cli.common import add_aero_arg, add_out_args, finite, positive
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--speed", type=positive(float, 30.0, "--speed"), required=True, help="stream speed, m/s (0, 30]")
+    p.add_argument(
+        "--speed",
+        type=positive(float, 30.0, "--speed"),
+        required=True,
+        help="stream speed, m/s (0, 30]",
+    )
     p.add_argument(
         "--alpha",
         type=finite("--alpha", -30.0, 30.0),
@@ -20,7 +25,10 @@ def add_arguments(p) -> None:
         "4 deg more nose-up)",
     )
     p.add_argument(
-        "--frequency", type=positive(float, 20.0, "--frequency"), required=True, help="wingbeat frequency, Hz (0, 20]"
+        "--frequency",
+        type=positive(float, 20.0, "--frequency"),
+        required=True,
+        help="wingbeat frequency, Hz (0, 20]",
     )
     p.add_argument(
         "--amplitude",
@@ -34,7 +42,12 @@ def add_arguments(p) -> None:
         metavar="FILE.csv",
         help="joint-angle history instead of the flap: header time_s and joint names (rad)",
     )
-    p.add_argument("--cycles", type=positive(int, 50, "--cycles"), default=3, help="wingbeats (default 3, at most 50)")
+    p.add_argument(
+        "--cycles",
+        type=positive(int, 50, "--cycles"),
+        default=3,
+        help="wingbeats (default 3, at most 50)",
+    )
     add_aero_arg(p)
     p.add_argument(
         "--inviscid",
@@ -62,13 +75,25 @@ def run(args) -> int:
     kin = tunnel.load_kinematics(args.kinematics) if args.kinematics else None
     folder = RunFolder(args.out, "tunnel", overwrite=args.overwrite)
     physics = model.Physics(
-        flap_frequency_hz=args.frequency, steps_per_degree=int(args.steps_per_degree), aero=args.aero
+        flap_frequency_hz=args.frequency,
+        steps_per_degree=int(args.steps_per_degree),
+        aero=args.aero,
     )
     bird = model.build(physics=physics).bird
-    print(f"mjx-bird tunnel: {args.cycles} cycles at {args.frequency:g} Hz, {args.speed:g} m/s, "
-          f"alpha {args.alpha:g} deg, {args.aero} model (prescribed motion, no flight)...", file=sys.stderr)
+    print(
+        f"mjx-bird tunnel: {args.cycles} cycles at {args.frequency:g} Hz, {args.speed:g} m/s, "
+        f"alpha {args.alpha:g} deg, {args.aero} model (prescribed motion, no flight)...",
+        file=sys.stderr,
+    )
     res = tunnel.run(
-        bird, args.speed, args.alpha, args.frequency, args.amplitude, args.cycles, kin, args.inviscid
+        bird,
+        args.speed,
+        args.alpha,
+        args.frequency,
+        args.amplitude,
+        args.cycles,
+        kin,
+        args.inviscid,
     )
     header, rows = tunnel.force_rows(res)
     writers.write_rows(folder.file("forces.csv"), header, rows)

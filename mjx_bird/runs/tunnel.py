@@ -28,7 +28,9 @@ from mjx_bird.physics.constants import JOINT_NAMES, SURFACES
 WING_SURFACES = tuple(s for s in SURFACES if s != "tail")
 
 
-def flap_kinematics(amplitude_deg: float, frequency_hz: float, times) -> tuple[np.ndarray, np.ndarray]:
+def flap_kinematics(
+    amplitude_deg: float, frequency_hz: float, times
+) -> tuple[np.ndarray, np.ndarray]:
     """Joint angles (T, 15) rad and rates (T, 15) rad/s: both arm dihedrals A sin(2 pi f t)."""
     t = np.asarray(times, float)
     a = math.radians(amplitude_deg)
@@ -93,6 +95,7 @@ def _forces_fn(bird, inviscid: bool, n: int):
 
         def run(qpos, qvel, wind):
             if not unsteady:
+
                 def one(x):
                     a = paper.aero(bird, kin(*x), wind=wind)
                     return a["lift"] + a["drag"]
@@ -164,7 +167,9 @@ def _loads(f):
     return f[..., 2], f[..., 0], f[..., 1]
 
 
-def summarize(res: dict, frequency_hz: float, speed: float, dt: float, c_ref: float = 0.236) -> dict:
+def summarize(
+    res: dict, frequency_hz: float, speed: float, dt: float, c_ref: float = 0.236
+) -> dict:
     """Over the last whole cycle: cycle-mean lift and thrust, lift amplitude (half peak to peak),
     phase of peak lift, for the whole vehicle (``total``) and for the wings (``wing``: the 8 wing
     surfaces and, with the unsteady model, the carry-through strip; no tail, no body drag), and
@@ -258,7 +263,9 @@ def load_kinematics(path: str) -> dict:
         if not any(cell.strip() for cell in row):
             continue
         if len(row) != len(header):
-            raise ValueError(f"--kinematics {path}: row {r} has {len(row)} fields, expected {len(header)}")
+            raise ValueError(
+                f"--kinematics {path}: row {r} has {len(row)} fields, expected {len(header)}"
+            )
         for h, cell in zip(header, row):
             text = cell.strip()
             try:
@@ -266,7 +273,9 @@ def load_kinematics(path: str) -> dict:
                     raise ValueError
                 v = float(text)
             except ValueError:
-                raise ValueError(f"--kinematics {path}: row {r} column {h} = {cell!r} is not a number") from None
+                raise ValueError(
+                    f"--kinematics {path}: row {r} column {h} = {cell!r} is not a number"
+                ) from None
             bound = 3600.0 if h == "time_s" else math.pi
             if not (math.isfinite(v) and abs(v) <= bound):
                 raise ValueError(

@@ -70,7 +70,9 @@ class SearchConfig:
         if self.population < 4 or self.generations < 1:
             raise ValueError("population must be >= 4 and generations >= 1")
         if not 0 < self.settle_s < self.seconds:
-            raise ValueError(f"settle_s must be in (0, seconds = {self.seconds:g}), got {self.settle_s}")
+            raise ValueError(
+                f"settle_s must be in (0, seconds = {self.seconds:g}), got {self.settle_s}"
+            )
         return self
 
 
@@ -87,11 +89,16 @@ def gains_of(base: G.GuidanceGains, cfg: SearchConfig, x) -> G.GuidanceGains:
     lead = x.shape[:-1]
     g = jax.tree.map(lambda v: jnp.full(lead, v, jnp.float32), base)
     return g.replace(
-        **{n: jnp.asarray(getattr(base, n), jnp.float32) + s[i] * x[..., i] for i, n in enumerate(cfg.names)}
+        **{
+            n: jnp.asarray(getattr(base, n), jnp.float32) + s[i] * x[..., i]
+            for i, n in enumerate(cfg.names)
+        }
     )
 
 
-def flight_cost(z, t, fail, fail_time, z_ref: float, seconds: float, cfg: SearchConfig) -> np.ndarray:
+def flight_cost(
+    z, t, fail, fail_time, z_ref: float, seconds: float, cfg: SearchConfig
+) -> np.ndarray:
     """Per member: mean |z - z_ref| (m) after ``settle_s`` plus the fraction of that time spent
     outside ``band_m`` (times 10); a crash: ``CRASH_COST`` plus the seconds not flown."""
     after = t >= cfg.settle_s
@@ -111,7 +118,13 @@ def evaluate(bird, base: G.GuidanceGains, cfg: SearchConfig, x) -> tuple[np.ndar
     flown = envelope.fly_population(bird, ecfg, gains=gains_of(base, cfg, x))
     z = flown["com"][..., 2]
     cost = flight_cost(
-        z, flown["time"], flown["fail"], flown["fail_time"], bird.morph.perch_height, cfg.seconds, cfg
+        z,
+        flown["time"],
+        flown["fail"],
+        flown["fail_time"],
+        bird.morph.perch_height,
+        cfg.seconds,
+        cfg,
     )
     return cost, flown
 

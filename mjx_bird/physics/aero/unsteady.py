@@ -227,7 +227,9 @@ def quasi_steady_circulation(config: Config, geom: StripGeom):
         # The normal wash at the control points (the AIC) and the whole induced velocity at the
         # quarter-chord points, in one loop over the strips.
         points = jnp.concatenate([cp, q])
-        w = lattice.influence_chunked(points, geom.a, geom.b, trail, core, chunks, normal=geom.normal)
+        w = lattice.influence_chunked(
+            points, geom.a, geom.b, trail, core, chunks, normal=geom.normal
+        )
         A = w[0].T
         w_q = jnp.stack(w[1:])
         gamma = lattice.solve_regularised(A, rhs, config.lattice_damping)
@@ -293,7 +295,9 @@ def added_mass_force(config: Config, m_a, vn, vn_prev, dvn_prev, normal, h: floa
 def _lift_coefficient(gamma, v_loc, span, width, chord):
     """Attached c_l = 2 Gamma |v x e| / (c |v|^2) (signed by Gamma: only its square is used)."""
     e = span / width[:, None]
-    return 2.0 * gamma * _safe_norm(jnp.cross(v_loc, e)) / (chord * (_dot(v_loc, v_loc) + _EPS_V**2))
+    return (
+        2.0 * gamma * _safe_norm(jnp.cross(v_loc, e)) / (chord * (_dot(v_loc, v_loc) + _EPS_V**2))
+    )
 
 
 def _effective_alpha(v, normal):
@@ -342,8 +346,12 @@ def strip_forces(config: Config, geom: StripGeom, state: StripState, h: float):
     gm, ga = qs["gamma_motion"], qs["gamma_air"]
     if config.circulation_lag:
         speed = jnp.sqrt(qs["u_c"] ** 2 + _EPS_V**2)
-        y_m, wag = indicial.advance(config.wagner, state.wagner, state.gamma_motion, gm, speed, geom.chord, h)
-        y_a, kue = indicial.advance(config.kuessner, state.kuessner, state.gamma_air, ga, speed, geom.chord, h)
+        y_m, wag = indicial.advance(
+            config.wagner, state.wagner, state.gamma_motion, gm, speed, geom.chord, h
+        )
+        y_a, kue = indicial.advance(
+            config.kuessner, state.kuessner, state.gamma_air, ga, speed, geom.chord, h
+        )
         gamma = y_m + y_a
     else:
         gamma, wag, kue = gm + ga, indicial.initial(gm), indicial.initial(ga)
@@ -355,14 +363,22 @@ def strip_forces(config: Config, geom: StripGeom, state: StripState, h: float):
     alpha_eff = _effective_alpha(v_cp + v_ind, geom.normal)
     if config.separation:
         f_st = stall.separation_static(config.stall, alpha_eff)
-        f = stall.update(config.stall, state.f, f_st, jnp.sqrt(qs["u_c"] ** 2 + _EPS_V**2), geom.chord, h)
-        sep = (1.0 - f)[:, None] * separated_force(config.stall, rho, area, v_cp + v_ind, geom.normal)
+        f = stall.update(
+            config.stall, state.f, f_st, jnp.sqrt(qs["u_c"] ** 2 + _EPS_V**2), geom.chord, h
+        )
+        sep = (1.0 - f)[:, None] * separated_force(
+            config.stall, rho, area, v_cp + v_ind, geom.normal
+        )
     else:
         f = jnp.ones_like(gamma)
         sep = jnp.zeros_like(v_cp)
     circ = f[:, None] * kutta_joukowski(rho, gamma, v_loc, span)
     cl = _lift_coefficient(gamma, v_loc, span, width, geom.chord)
-    prof = profile_drag_force(config, area, cl, f, v_loc) if config.profile_drag else jnp.zeros_like(v_cp)
+    prof = (
+        profile_drag_force(config, area, cl, f, v_loc)
+        if config.profile_drag
+        else jnp.zeros_like(v_cp)
+    )
     vn = _dot(v_mid, geom.normal)
     if config.added_mass:
         m_a = added_mass(rho, geom.chord, width)
@@ -391,7 +407,9 @@ def strip_forces(config: Config, geom: StripGeom, state: StripState, h: float):
         "f": f,
         "cl": cl,
     }
-    new = StripState(wagner=wag, kuessner=kue, gamma_motion=gm, gamma_air=ga, vn_mid=vn, dvn_mid=dvn, f=f)
+    new = StripState(
+        wagner=wag, kuessner=kue, gamma_motion=gm, gamma_air=ga, vn_mid=vn, dvn_mid=dvn, f=f
+    )
     return out, new
 
 

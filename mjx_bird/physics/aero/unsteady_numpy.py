@@ -135,7 +135,10 @@ def horseshoes(p, a, b, trail, chord, c_hat=None):
         ta, tb = a + te, b + te
         legs = _segment(p, ta, a, rc) + _segment(p, b, tb, rc)
     return (
-        _semi_infinite(p, tb, trail, rc) - _semi_infinite(p, ta, trail, rc) + _segment(p, a, b, rc) + legs
+        _semi_infinite(p, tb, trail, rc)
+        - _semi_infinite(p, ta, trail, rc)
+        + _segment(p, a, b, rc)
+        + legs
     )
 
 

@@ -155,9 +155,7 @@ def geometry(bird, lay: Layout, d, wind=None, air=None):
     # ... and moves without the spread hinge's rate (a turn of the fan about its centroid, on
     # the hinge axis through the site, not a motion of the surface through the air).
     w_spread = d.qvel[bird.dof_adr[-1]] * z
-    u_cp = u_cp + jnp.where(
-        jnp.asarray(tail)[:, None], -jnp.cross(w_spread, cp - pos), 0.0
-    )
+    u_cp = u_cp + jnp.where(jnp.asarray(tail)[:, None], -jnp.cross(w_spread, cp - pos), 0.0)
     u_mid = u_mid + jnp.where(jnp.asarray(tail)[:, None], -jnp.cross(w_spread, mid - pos), 0.0)
     if wind is None:
         wind = jnp.asarray(bird.physics.wind, pos.dtype)
