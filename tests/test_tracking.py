@@ -114,9 +114,9 @@ def test_fresh_states_are_strongly_typed_as_a_programs_outputs(bird):
     """A flight runs in chunks, each chunk's program fed the state the last one returned, and a
     jitted program is keyed on its inputs' weak types: a weakly typed leaf in a fresh state (a
     Python scalar, ``jnp.asarray(0.0)``) that the program's arithmetic returns strongly typed
-    compiles the first chunk's program a second time for the later ones (the planner's flight
-    compiled both its programs twice). Every fresh state of the physics and of the controllers
-    is strongly typed."""
+    compiles the first chunk's program a second time for the later ones (a planned flight would
+    compile both its programs twice). Every fresh state of the physics and of the controllers is
+    strongly typed."""
     import jax
     import jax.numpy as jnp
 
