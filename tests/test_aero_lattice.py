@@ -95,10 +95,9 @@ def test_semi_infinite_leg_is_the_long_segments_limit():
     p = jnp.asarray([[0.0, 0.1, 0.0], [0.3, -0.2, 0.1], [-0.5, 0.05, 0.3], [2.0, 0.0, 0.4]])
 
     def leg(n):
-        r, e = lattice._relative(xyz(p), xyz(jnp.asarray(n)[None]))
-        return np.stack(
-            [x[0] for x in lattice._leg(r, e, xyz(jnp.asarray(t)), jnp.asarray([core]))], -1
-        )
+        r = lattice._rel(xyz(p), xyz(jnp.asarray(n)[None]))
+        v = lattice._leg(r, lattice._inv_norm(r), xyz(jnp.asarray(t)), jnp.asarray([core]))
+        return np.stack([x[0] for x in v], -1)
 
     v = leg(n)
     np.testing.assert_allclose(v[0], [0.0, 0.0, 1 / (4 * math.pi * 0.1)], rtol=1e-5, atol=1e-7)

@@ -50,7 +50,7 @@ no pivoting: an unpivoted Cholesky factorisation, unrolled for the static N (``s
 Cost: the Biot-Savart law is evaluated by component ((N, P) arrays), each node's offsets shared
 by the segments meeting there, and written so that XLA keeps only the two inverse distances and
 the three factors that divide as (N, P) arrays of their own and fuses the rest into them
-(``_horseshoes``; the cost: docs/results/aero/README.md#cost).
+(``influence_xyz``; the cost: docs/results/aero/README.md#cost).
 """
 
 from __future__ import annotations
@@ -113,106 +113,66 @@ def _cross3(x: tuple, y: tuple) -> tuple:
     return (x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0])
 
 
-def _relative(p: tuple, n: tuple) -> tuple:
-    """r = p - n (M, P) for nodes n (M,) and points p (P,) (components), and r / |r|."""
-    r = tuple(pk[None, :] - nk[:, None] for pk, nk in zip(p, n))
-    inv = 1.0 / jnp.sqrt(_dot3(r, r) + _EPS_LEN * _EPS_LEN)
-    return r, tuple(rk * inv for rk in r)
+def _rel(p: tuple, n: tuple) -> tuple:
+    """r = p - n (M, P) for nodes n (M,) and points p (P,), by component."""
+    return tuple(pk[None, :] - nk[:, None] for pk, nk in zip(p, n))
 
 
-def _segment(r1: tuple, e1: tuple, r2: tuple, e2: tuple, r0: tuple, core) -> tuple:
-    """``segment_velocity`` from the points' offsets r1, r2 (P, M) from the segments' ends and
-    their unit vectors e1, e2 (M, P), shared by the segments meeting at a node; r0 (M,) = b - a."""
-    c = _cross3(r1, r2)
-    den = _dot3(c, c) + (core * core * _dot3(r0, r0))[:, None]
-    k = _INV_4PI * _dot3(tuple(x[:, None] for x in r0), tuple(x - y for x, y in zip(e1, e2))) / den
-    return tuple(k * ck for ck in c)
+def _inv_norm(r: tuple) -> jax.Array:
+    """1 / |r| (M, P), guarded at r = 0."""
+    return 1.0 / jnp.sqrt(_dot3(r, r) + _EPS_LEN * _EPS_LEN)
 
 
-def _leg(r: tuple, e: tuple, trail: tuple, core) -> tuple:
+def _normal_sq(r: tuple, u: tuple, along) -> jax.Array:
+    """|r - along u|^2: with along = u . r / |u|^2, the square of r's part normal to u."""
+    d = tuple(x - along * y for x, y in zip(r, u))
+    return _dot3(d, d)
+
+
+def _leg(r: tuple, inv, t: tuple, core, sign: float = 1.0) -> tuple:
     """Velocity (M, P) of the semi-infinite trailing legs out of the nodes n (M,) along the unit
-    ``trail``, from the points' offsets r = p - n and their unit vectors e (M, P): the limit of
-    ``_segment`` as its far end goes downstream, (t x r) (1 + t . e) / (4 pi (|t x r|^2 + r_c^2))."""
-    c = _cross3(trail, r)
-    den = _dot3(c, c) + (core * core)[:, None]
-    k = _INV_4PI * (1.0 + _dot3(trail, e)) / den
-    return tuple(k * ck for ck in c)
+    t, from the points' offsets r = p - n and 1 / |r| (``_rel``, ``_inv_norm``): the segment
+    law's limit as its far end goes downstream, (t x r) (1 + t . r / |r|) / (4 pi (|t x r|^2 +
+    r_c^2)); ``sign`` -1 for the leg into the node."""
+    tr = _dot3(t, r)
+    k = (sign * _INV_4PI) * (1.0 + tr * inv) / (_normal_sq(r, t, tr) + (core * core)[:, None])
+    return tuple(k * x for x in _cross3(t, r))
 
 
-def _add(*vs: tuple) -> tuple:
-    out = vs[0]
-    for v in vs[1:]:
-        out = tuple(x + y for x, y in zip(out, v))
-    return out
+def influence_xyz(points, a, b, trail, core) -> tuple:
+    """``influence`` as its three components, each (N, P): by strip, then point; the same
+    velocities as summing ``segment_velocity`` over the horseshoes' segments (the legs as its
+    semi-infinite limit), to rounding.
 
-
-def _neg(v: tuple) -> tuple:
-    return tuple(-x for x in v)
-
-
-def _horseshoes(p: tuple, na: tuple, nb: tuple, t: tuple, core) -> tuple:
-    """``influence_xyz`` without chord legs, written so that only the inverse distances from
-    the nodes and the three factors that divide are (M, P) arrays of their own: every other
-    term is a product of (M,) and (P,) factors that XLA fuses into them. A cross product's
-    square is taken as that of the offset's part normal to the line, |u x v|^2 = |u|^2 |v_n|^2
-    (v_n = v - (u . v) u / |u|^2), so each cross product is read only where it scales the
-    velocity (a product read by two fusions would be an array of its own); r1 x r2 is taken as
-    r0 x (p - q), q the bound vortex's midpoint, so neither cancels."""
-
-    def rel(n):
-        return tuple(pk[None, :] - nk[:, None] for pk, nk in zip(p, n))
-
-    def normal_sq(r, u, along):  # |r - along u|^2
-        d = tuple(x - along * y for x, y in zip(r, u))
-        return _dot3(d, d)
-
-    ra, rb = rel(na), rel(nb)
-    inv_a = 1.0 / jnp.sqrt(_dot3(ra, ra) + _EPS_LEN * _EPS_LEN)
-    inv_b = 1.0 / jnp.sqrt(_dot3(rb, rb) + _EPS_LEN * _EPS_LEN)
+    Written so that only the inverse distances from the nodes and the three factors that divide
+    are (N, P) arrays of their own: every other term is a product of (N,) and (P,) factors that
+    XLA fuses into them. Each node's offsets from the points are shared by the segments meeting
+    there (a horseshoe's bound vortex and legs), and a leg into a node is the leg out of it
+    reversed. A cross product's square is taken as that of the offset's part normal to the line,
+    |u x v|^2 = |u|^2 |v_n|^2 (v_n = v - (u . v) u / |u|^2), so each cross product is read only
+    where it scales the velocity (a product read by two fusions would be an array of its own);
+    r1 x r2 is taken as r0 x (p - q), q the bound vortex's midpoint, so neither cancels; the
+    legs by ``_leg``."""
+    p, t = _xyz(points), _xyz(trail)
+    na, nb = _xyz(a), _xyz(b)
+    ra, rb = _rel(p, na), _rel(p, nb)
+    inv_a, inv_b = _inv_norm(ra), _inv_norm(rb)
     r0 = tuple(y - x for x, y in zip(na, nb))
     col = tuple(x[:, None] for x in r0)
     l2 = _dot3(r0, r0)
     # The bound vortex a -> b.
-    m = rel(tuple(0.5 * (x + y) for x, y in zip(na, nb)))
-    h2 = normal_sq(m, col, _dot3(col, m) / (l2[:, None] + _EPS_LEN * _EPS_LEN))
+    m = _rel(p, tuple(0.5 * (x + y) for x, y in zip(na, nb)))
+    h2 = _normal_sq(m, col, _dot3(col, m) / (l2[:, None] + _EPS_LEN * _EPS_LEN))
     den = l2[:, None] * (h2 + (core * core)[:, None])
     k = _INV_4PI * (_dot3(col, ra) * inv_a - _dot3(col, rb) * inv_b) / den
     out = tuple(k * ck for ck in _cross3(col, m))
     # The legs out of a (reversed: into a) and out of b.
     for r, inv, sign in ((ra, inv_a, -1.0), (rb, inv_b, 1.0)):
-        tr = _dot3(t, r)
-        kl = (sign * _INV_4PI) * (1.0 + tr * inv) / (normal_sq(r, t, tr) + (core * core)[:, None])
-        out = tuple(o + kl * x for o, x in zip(out, _cross3(t, r)))
+        out = tuple(o + v for o, v in zip(out, _leg(r, inv, t, core, sign)))
     return out
 
 
-def influence_xyz(points, a, b, trail, core, te=None) -> tuple:
-    """``influence`` as its three components, each (N, P): by strip, then point.
-
-    Each node's offsets from the points and their unit vectors are computed once and shared by
-    the segments meeting there (a horseshoe's bound vortex and legs), and a leg into a node is
-    the leg out of it reversed (the same numbers, negated): the same velocities as summing
-    ``segment_velocity`` over the horseshoes' segments, to rounding. Without chord legs
-    (``te`` None, the vehicle's lattice) by ``_horseshoes``.
-    """
-    p, t = _xyz(points), _xyz(trail)
-    na, nb = _xyz(a), _xyz(b)
-    if te is None:
-        return _horseshoes(p, na, nb, t, core)
-    ra, ea = _relative(p, na)
-    rb, eb = _relative(p, nb)
-    bound = _segment(ra, ea, rb, eb, tuple(y - x for x, y in zip(na, nb)), core)
-    d = _xyz(te)
-    nta = tuple(x + y for x, y in zip(na, d))
-    ntb = tuple(x + y for x, y in zip(nb, d))
-    rta, eta = _relative(p, nta)
-    rtb, etb = _relative(p, ntb)
-    chord_a = _segment(rta, eta, ra, ea, tuple(x - y for x, y in zip(na, nta)), core)
-    chord_b = _segment(rb, eb, rtb, etb, tuple(y - x for x, y in zip(nb, ntb)), core)
-    return _add(_neg(_leg(rta, eta, t, core)), chord_a, bound, chord_b, _leg(rtb, etb, t, core))
-
-
-def influence_chunked(points, a, b, trail, core, chunks: int = 1, te=None, normal=None):
+def influence_chunked(points, a, b, trail, core, chunks: int = 1, normal=None):
     """``influence_xyz``, the strips taken ``chunks`` at a time (``lax.map``; chunks divides N).
     With ``normal`` (K, 3), the first K points' normal wash w . n, (N, K), comes first instead
     of their three components (``aic``: the one component the flow-tangency condition needs).
@@ -224,18 +184,18 @@ def influence_chunked(points, a, b, trail, core, chunks: int = 1, te=None, norma
     size = n // chunks
 
     def split(x):
-        return None if x is None else x.reshape((chunks, size) + x.shape[1:])
+        return x.reshape((chunks, size) + x.shape[1:])
 
     def one(strips):
-        ca, cb, cc, ct = strips
-        w = influence_xyz(points, ca, cb, trail, cc, ct)
+        ca, cb, cc = strips
+        w = influence_xyz(points, ca, cb, trail, cc)
         if normal is None:
             return w
         k = normal.shape[0]
         wn = _dot3(tuple(x[:, :k] for x in w), tuple(x[None, :] for x in _xyz(normal)))
         return (wn,) + tuple(x[:, k:] for x in w)
 
-    w = jax.lax.map(one, (split(a), split(b), split(core), split(te)))
+    w = jax.lax.map(one, (split(a), split(b), split(core)))
     return tuple(x.reshape((n,) + x.shape[2:]) for x in w)
 
 
@@ -245,7 +205,6 @@ def influence(
     b: jax.Array,
     trail: jax.Array,
     core: jax.Array,
-    te: jax.Array | None = None,
 ) -> jax.Array:
     """Velocity at each point induced by each horseshoe of unit circulation, (P, N, 3).
 
@@ -254,14 +213,12 @@ def influence(
       a, b: (N, 3) m, bound-vortex endpoints (quarter-chord segment, vortex line a -> b).
       trail: (3,) unit trailing direction (downstream).
       core: (N,) m, core radius of each horseshoe's segments.
-      te: optional (N, 3) m, each strip's offset from its quarter chord to its trailing edge
-        (-3/4 c c_hat). Given, the legs first run along the strip's own chord to its trailing
-        edge and only then along ``trail`` (Katz & Plotkin's horseshoe on a lifting surface), so
-        a strip's control point lies between its own legs however the strip is swept or folded
-        against the stream; without, they leave the bound vortex along ``trail`` (the same
-        horseshoe when the stream lies along the chord).
+
+    The legs leave the bound vortex straight along ``trail``; the NumPy reference
+    (``unsteady_numpy.horseshoes``) can also lay them first along each strip's chord to its
+    trailing edge (Katz & Plotkin's horseshoe on a lifting surface), for comparison.
     """
-    return jnp.stack([w.T for w in influence_xyz(points, a, b, trail, core, te)], axis=-1)
+    return jnp.stack([w.T for w in influence_xyz(points, a, b, trail, core)], axis=-1)
 
 
 def aic(w_cp: jax.Array, normal: jax.Array) -> jax.Array:

@@ -50,8 +50,9 @@ CORE_FLOOR = 1e-6  # m: lattice._CORE_FLOOR
 EPS_LEN = 1e-6  # m: lattice._EPS_LEN
 BODY_CD = unsteady.BODY_DRAG_COEFFICIENT
 #: The JAX model's horseshoes (``unsteady.quasi_steady_circulation``): legs straight from the
-#: bound vortex along the trailing direction (False), or first along the strip's chord to its
-#: trailing edge (True, ``lattice.influence``'s ``te``). Follow the JAX model if it changes.
+#: bound vortex along the trailing direction (False, the only ones ``lattice.influence`` lays),
+#: or first along the strip's chord to its trailing edge (True: this reference's own, for
+#: comparison). Follow the JAX model if it changes.
 CHORD_LEGS = False
 
 #: The record's state columns (``vehicle.STATE_COLUMNS``), written out.
