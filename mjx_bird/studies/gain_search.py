@@ -129,29 +129,27 @@ def evaluate(bird, base: G.GuidanceGains, cfg: SearchConfig, x) -> tuple[np.ndar
     return cost, flown
 
 
-def search(bird, base: G.GuidanceGains | None = None, cfg: SearchConfig = SearchConfig(), log=None):
-    """CMA-ES over ``cfg.names`` about ``base`` (default: the guidance's defaults). Returns a dict:
-    ``gains`` (the best member's GuidanceGains), ``cost``, ``history`` (per generation: best and
-    median cost, crashes)."""
+def cma_search(dim: int, population: int, generations: int, seed: int, evaluate, log=None):
+    """CMA-ES (evosax) over x in R^dim from x = 0 (unit initial step), ``evaluate(x (P, dim))
+    -> costs (P,)`` one batched population per generation; x = 0 itself is flown in the first.
+    Returns (best cost, best x (dim,), history: per generation best and median cost, crashes
+    (costs >= ``CRASH_COST``) and the best so far)."""
     from evosax.algorithms import CMA_ES
 
-    cfg.validate()
-    base = base or G.GuidanceGains()
-    dim = len(cfg.names)
-    algo = CMA_ES(cfg.population, jnp.zeros(dim))
+    algo = CMA_ES(population, jnp.zeros(dim))
     params = algo.default_params.replace(std_init=jnp.asarray(1.0, jnp.float32))
-    key = jax.random.PRNGKey(cfg.seed)
+    key = jax.random.PRNGKey(seed)
     es = algo.init(jax.random.fold_in(key, 0), jnp.zeros(dim), params)
     ask = jax.jit(lambda k, es: algo.ask(k, es, params))
     tell = jax.jit(lambda k, x, f, es: algo.tell(k, x, f, es, params))
     best = (np.inf, np.zeros(dim))
     history = []
-    for g in range(cfg.generations):
+    for g in range(generations):
         k1, k2 = jax.random.split(jax.random.fold_in(key, g + 1))
         x, es = ask(k1, es)
         if g == 0:
             x = x.at[0].set(0.0)  # the base itself is flown in the first generation
-        cost, _ = evaluate(bird, base, cfg, np.asarray(x))
+        cost = np.asarray(evaluate(np.asarray(x)), np.float64)
         es, _ = tell(k2, x, jnp.asarray(np.minimum(cost, 1e6), jnp.float32), es)
         i = int(np.argmin(cost))
         if cost[i] < best[0]:
@@ -166,6 +164,23 @@ def search(bird, base: G.GuidanceGains | None = None, cfg: SearchConfig = Search
         history.append(row)
         if log is not None:
             log(row)
-    g = gains_of(base, cfg, best[1])
+    return best[0], best[1], history
+
+
+def search(bird, base: G.GuidanceGains | None = None, cfg: SearchConfig = SearchConfig(), log=None):
+    """CMA-ES over ``cfg.names`` about ``base`` (default: the guidance's defaults). Returns a dict:
+    ``gains`` (the best member's GuidanceGains), ``cost``, ``history`` (per generation: best and
+    median cost, crashes)."""
+    cfg.validate()
+    base = base or G.GuidanceGains()
+    cost, x, history = cma_search(
+        len(cfg.names),
+        cfg.population,
+        cfg.generations,
+        cfg.seed,
+        lambda x: evaluate(bird, base, cfg, x)[0],
+        log,
+    )
+    g = gains_of(base, cfg, x)
     gains = base.replace(**{n: round(float(getattr(g, n)), 4) for n in cfg.names})
-    return {"gains": gains, "cost": best[0], "x": best[1].tolist(), "history": history}
+    return {"gains": gains, "cost": cost, "x": x.tolist(), "history": history}

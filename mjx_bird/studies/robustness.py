@@ -33,6 +33,7 @@ from mjx_bird.physics import pytree, sim
 from mjx_bird.physics.wind import AirSpec, GustSpec, TurbulenceSpec, population
 from mjx_bird.runs import flight
 from mjx_bird.runs.metrics import distance_to_path, path_metrics
+from mjx_bird.runtime import parallel
 from mjx_bird.runtime.executables import cached_jit
 
 CROSSWIND_M_S = 3.0
@@ -138,11 +139,21 @@ def fly_airs(bird, points, specs, seconds, variants=None, chunk_seconds: float =
         f = jnp.asarray(freqs, state.freq.dtype)
         state = state.replace(freq=f, freq_cmd=f)
     cstate = pytree.broadcast((G.init_guidance(), jnp.asarray(0, jnp.int32)), n)
+    # Split across the devices when there are several (``parallel.use_all_cores``) and the
+    # population divides evenly (the vehicle's model on every device); otherwise each stays
+    # where it is. Split or not, the members fly the same flights to float32 rounding (a 0.6 s
+    # flight of 4 members on 2 devices: qpos within 1.5e-7, qvel within 5e-6 of one device).
+    placed = bird
+    if parallel.can_shard(n):
+        state, cstate, air, gains, fgains = (
+            parallel.shard(x) for x in (state, cstate, air, gains, fgains)
+        )
+        placed = parallel.replicate(bird)
     pts = np.asarray(points, np.float32)
 
     def run(take, state, cstate):
         chunk = _batched_chunk(bird, pts, take, per_member)
-        return chunk(bird, state, cstate, air, gains, fgains)
+        return chunk(placed, state, cstate, air, gains, fgains)
 
     n_total = int(round(seconds / bird.dt))
     n_chunk = int(round(chunk_seconds / bird.dt))
