@@ -78,10 +78,13 @@ class SearchConfig:
       0.021 m (README);
     - min_generations: with ``tolerance``, generations every degree runs before the tolerance
       may stop it (0, the default);
-    - shard: split each generation's population across the CPU devices (``parallel``; identical
-      results; used only with several devices and a P that splits evenly). A literal generation
-      is one physics step per individual, too little to pay for the devices' synchronisation
-      (measured P = 100, G = 20, H = 1: 124-126k evaluations/s on one device, 68-72k on two).
+    - shard: split each generation's population across the CPU devices (``parallel``; the same
+      search to float32 rounding: XLA compiles each device's smaller batch differently; used
+      only with several devices and a P that splits evenly). A literal generation is one
+      physics step per individual, too little to pay for the devices' synchronisation
+      (measured P = 100, G = 20, H = 1: 124-126k evaluations/s on one device, 68-72k on two);
+      at H = 180 it pays (P = 32, G = 5: 519-672 on one device, 792-1,073 on two;
+      docs/results/ga).
     """
 
     population_size: int = 32
