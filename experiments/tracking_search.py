@@ -18,11 +18,10 @@ import json  # noqa: E402
 import os  # noqa: E402
 import time  # noqa: E402
 
-import numpy as np  # noqa: E402
-
 from mjx_bird import presets  # noqa: E402
 from mjx_bird.io import writers  # noqa: E402
 from mjx_bird.physics import model  # noqa: E402
+from mjx_bird.runs import tracking  # noqa: E402
 from mjx_bird.studies import tracking_search  # noqa: E402
 
 REFERENCE = "docs/results/tracking/tracking_report.csv"
@@ -30,12 +29,11 @@ REFERENCE = "docs/results/tracking/tracking_report.csv"
 
 def reference_errors(path: str) -> dict:
     """Per path, the largest 3D error at the tabled points in a tracking report's CSV."""
-    out: dict = {}
+    rows: dict = {}
     with open(path, newline="") as f:
         for r in csv.DictReader(f):
-            e = np.sqrt(sum(float(r[f"ours_error_{a}_m"]) ** 2 for a in "xyz"))
-            out[r["trajectory"]] = max(out.get(r["trajectory"], 0.0), float(e))
-    return out
+            rows.setdefault(r["trajectory"], []).append(r)
+    return {name: tracking.tabled_max_error_3d(r) for name, r in rows.items()}
 
 
 if __name__ == "__main__":

@@ -63,6 +63,11 @@ def test_tracking_search_costs():
     ez[table[0][0] - 1] = -0.5
     m = {"error_x_m": ex, "error_y_m": ey, "error_z_m": ez, "tof_s": np.arange(n, dtype=float)}
     assert tracking_search.tabled_max_error(name, m) == pytest.approx(1.3)
+    # the same from a report's CSV rows (text cells), NaN rows aside; no rows: None
+    text = [{f"ours_error_{a}_m": str(v) for a, v in zip("xyz", e)} for e in ((0.3, -0.4, 1.2),)]
+    text.append({f"ours_error_{a}_m": "nan" for a in "xyz"})
+    assert tracking.tabled_max_error_3d(text) == pytest.approx(1.3)
+    assert tracking.tabled_max_error_3d([]) is None
     ok = {"ok": True, "n_reached": n, "n_points": n, "mean_error_3d_m": 0.2, "_metrics": m}
     assert tracking_search.member_cost(name, ok, {name: 0.65}) == pytest.approx(2.0)
     missed = dict(ok, ok=False, n_reached=n - 3, mean_error_3d_m=1.5)

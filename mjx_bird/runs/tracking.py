@@ -350,6 +350,15 @@ def compare_with_paper(name: str, metrics: dict) -> list[dict]:
     return rows
 
 
+def tabled_max_error_3d(rows) -> float | None:
+    """The largest 3D error (m) over rows of ``compare_with_paper`` (or of its CSV, whose cells
+    are text), NaN rows aside; None if there are none."""
+    if not rows:
+        return None
+    e = [np.sqrt(sum(float(r[f"ours_error_{a}_m"]) ** 2 for a in "xyz")) for r in rows]
+    return float(np.nanmax(e))
+
+
 def tracking_report(
     out_dir: str,
     names=None,

@@ -104,23 +104,13 @@ def fly_path(bird, spec, weights, name: str, conditions=CONDITIONS, morphology="
                 "guidance": g,
                 "rough_air_setting": s.turbulence is not None,
                 **cm,
-                "tabled_max_error_3d_m": _tabled_max(tab),
+                "tabled_max_error_3d_m": tracking.tabled_max_error_3d(tab),
                 "mean_abs_power_w": float(power.mean()),
                 "energy_j": float(power.sum() * bird.dt),
                 "flown_s": float(keep.sum() * bird.dt),
             }
         )
     return rows, wall, seconds, compile_s
-
-
-def _tabled_max(tab: list[dict]):
-    if not tab:
-        return None
-    e = [
-        np.sqrt(r["ours_error_x_m"] ** 2 + r["ours_error_y_m"] ** 2 + r["ours_error_z_m"] ** 2)
-        for r in tab
-    ]
-    return float(np.nanmax(e))
 
 
 def compare(bird, spec, weights, names=PATHS, conditions=CONDITIONS, progress=print) -> dict:

@@ -98,13 +98,7 @@ def variants_of(base: G.GuidanceGains, cfg: TrackSearchConfig, x) -> list[dict]:
 
 def tabled_max_error(name: str, metrics: dict) -> float:
     """The largest 3D error (m) at the paper's tabled points of path ``name``."""
-    rows = tracking.compare_with_paper(name, metrics)
-    return max(
-        float(
-            np.sqrt(r["ours_error_x_m"] ** 2 + r["ours_error_y_m"] ** 2 + r["ours_error_z_m"] ** 2)
-        )
-        for r in rows
-    )
+    return tracking.tabled_max_error_3d(tracking.compare_with_paper(name, metrics))
 
 
 def member_cost(name: str, result: dict, reference: dict) -> float:
