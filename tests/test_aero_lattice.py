@@ -37,6 +37,42 @@ def test_solve_matches_lapack():
     assert np.abs(x - ref).max() / np.abs(ref).max() < 1e-5
 
 
+def test_regularised_solve_matches_float64_damped_least_squares():
+    A = _vehicle_aic(n_sub=2)  # the vehicle's 18 strips
+    B = np.random.default_rng(2).normal(size=(A.shape[0], 2)).astype(np.float32)
+    lam = 0.1
+    x = np.asarray(jax.jit(lattice.solve_regularised, static_argnums=2)(A, B, lam))
+    A64 = A.astype(np.float64)
+    ref = np.linalg.solve(A64.T @ A64 + lam**2 * np.eye(A.shape[0]), A64.T @ B)
+    # float32 normal equations: relative error ~ cond(A)^2 eps = 900 x 6e-8.
+    assert np.abs(x - ref).max() / np.abs(ref).max() < 2e-4
+
+
+def test_influence_wash_is_the_influences_normal_wash_and_components():
+    a, b, c = planform.vehicle_strips(2)
+    for p in (a, b):
+        p[:, 2] = np.abs(p[:, 1]) * 0.3
+    g = planform.flat_geom(a, b, c, math.radians(4.0))
+    _, _, q, cp, _ = unsteady._frame(g)
+    gamma = jnp.asarray(np.linspace(0.2, 1.0, g.chord.shape[0]), jnp.float32)
+
+    @jax.jit
+    def both(g, cp, q, gamma):
+        t, core = unsteady.trail_direction(g), lattice.core_radius(g.a, g.b, g.chord)
+        w = lattice.influence_wash(jnp.concatenate([cp, q]), g.a, g.b, t, core, g.normal)
+        wn = lattice.aic(lattice.influence(cp, g.a, g.b, t, core), g.normal)
+        return w, wn, lattice.influence(q, g.a, g.b, t, core), unsteady.induced(w[1:], gamma)
+
+    w, wn, wq, v = jax.tree.map(np.asarray, both(g, cp, q, gamma))  # wq (P, N, 3)
+    scale = np.abs(wq).max()
+    np.testing.assert_allclose(w[0].T, wn, rtol=0, atol=1e-6 * scale)
+    for k in range(3):
+        np.testing.assert_allclose(w[1 + k].T, wq[:, :, k], rtol=0, atol=1e-6 * scale)
+    # The induced velocity of a circulation is the influence's sum over the strips.
+    ref = np.einsum("pnk,n->pk", wq, np.asarray(gamma))
+    np.testing.assert_allclose(v, ref, rtol=0, atol=1e-5 * scale)
+
+
 def test_solve_batched_1000_in_a_subprocess():
     code = textwrap.dedent("""
         import jax, jax.numpy as jnp, numpy as np

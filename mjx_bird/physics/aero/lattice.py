@@ -50,7 +50,10 @@ no pivoting: an unpivoted Cholesky factorisation, unrolled for the static N (``s
 Cost: the Biot-Savart law is evaluated by component ((N, P) arrays), each node's offsets shared
 by the segments meeting there, and written so that XLA keeps only the two inverse distances and
 the three factors that divide as (N, P) arrays of their own and fuses the rest into them
-(``influence_xyz``; the cost: docs/results/aero/README.md#cost).
+(``influence_xyz``). Sums over strips are written as additions in order (``_sum_rows``), not
+reductions: on CPU jaxlib hands small reductions to a library kernel that runs several times
+slower on (batch, 18, 18) operands than XLA's own elementwise loop (the cost:
+docs/results/aero/README.md#cost).
 """
 
 from __future__ import annotations
@@ -172,31 +175,19 @@ def influence_xyz(points, a, b, trail, core) -> tuple:
     return out
 
 
-def influence_chunked(points, a, b, trail, core, chunks: int = 1, normal=None):
-    """``influence_xyz``, the strips taken ``chunks`` at a time (``lax.map``; chunks divides N).
-    With ``normal`` (K, 3), the first K points' normal wash w . n, (N, K), comes first instead
-    of their three components (``aic``: the one component the flow-tangency condition needs).
+def influence_wash(points, a, b, trail, core, normal) -> tuple:
+    """``influence_xyz`` with the first K points' normal wash w . n (N, K) in place of their three
+    components (``aic``: the one component the flow-tangency condition needs), then the other
+    points' three components (N, P - K) each; ``normal`` (K, 3).
 
-    The loop's inputs are arrays of their own, so the gathers and selects that build the strips
-    (``vehicle.geometry``) are not fused into, and recomputed unvectorised in, every (N, P)
-    loop of the Biot-Savart law; and a chunk's intermediates stay in cache."""
-    n = a.shape[0]
-    size = n // chunks
-
-    def split(x):
-        return x.reshape((chunks, size) + x.shape[1:])
-
-    def one(strips):
-        ca, cb, cc = strips
-        w = influence_xyz(points, ca, cb, trail, cc)
-        if normal is None:
-            return w
-        k = normal.shape[0]
-        wn = _dot3(tuple(x[:, :k] for x in w), tuple(x[None, :] for x in _xyz(normal)))
-        return (wn,) + tuple(x[:, k:] for x in w)
-
-    w = jax.lax.map(one, (split(a), split(b), split(core)))
-    return tuple(x.reshape((n,) + x.shape[2:]) for x in w)
+    The inputs pass an optimisation barrier: they are arrays of their own, so the gathers and
+    selects that build the strips (``vehicle.geometry``) are not fused into, and recomputed
+    unvectorised in, every (N, P) loop of the Biot-Savart law."""
+    points, a, b, trail, core = jax.lax.optimization_barrier((points, a, b, trail, core))
+    k = normal.shape[0]
+    w = influence_xyz(points[:k], a, b, trail, core)
+    wn = _dot3(w, tuple(x[None, :] for x in _xyz(normal)))
+    return (wn,) + influence_xyz(points[k:], a, b, trail, core)
 
 
 def influence(
@@ -313,6 +304,16 @@ def solve_spd(M: jax.Array, B: jax.Array) -> jax.Array:
     return jax.lax.custom_linear_solve(lambda x: M @ x, B, substitute, symmetric=True)
 
 
+def _sum_rows(terms):
+    """The sum of a list of arrays, added in order: one elementwise loop. A reduction over the
+    (batch, N, N, N) products is handed to a library kernel on CPU that runs several times
+    slower on operands this small (docs/results/aero/README.md#cost)."""
+    out = terms[0]
+    for t in terms[1:]:
+        out = out + t
+    return out
+
+
 def solve_regularised(A: jax.Array, B: jax.Array, damping: float) -> jax.Array:
     """The damped least-squares solution of A x = B: (A^T A + damping^2 I) x = A^T B.
 
@@ -331,7 +332,9 @@ def solve_regularised(A: jax.Array, B: jax.Array, damping: float) -> jax.Array:
     if damping <= 0:
         return solve(A, B)
     n = A.shape[0]
-    AtB = jnp.sum(A[:, :, None] * (B[:, None, :] if B.ndim == 2 else B[:, None, None]), axis=0)
-    M = A.T @ A + (damping * damping) * jnp.eye(n, dtype=A.dtype)
+    B2 = B if B.ndim == 2 else B[:, None]
+    AtB = _sum_rows([A[k][:, None] * B2[k][None, :] for k in range(n)])
+    M = _sum_rows([A[k][:, None] * A[k][None, :] for k in range(n)])
+    M = M + (damping * damping) * jnp.eye(n, dtype=A.dtype)
     x = solve_spd(M, AtB)
     return x if B.ndim == 2 else x[:, 0]

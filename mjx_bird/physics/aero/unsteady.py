@@ -54,7 +54,6 @@ from mjx_bird.physics import pytree
 from mjx_bird.physics.aero import indicial, lattice, stall
 
 _EPS_V = 1e-3  # m/s: speed guard (the forces fade to zero below it)
-_LATTICE_CHUNKS = 3  # strips taken a third at a time by the lattice (``lattice.influence_chunked``)
 _SIGN_WIDTH = 0.05  # smooth sign(u_c): u_c / sqrt(u_c^2 + (0.05 |v|)^2), ~3 deg either side of 90
 _TRAIL_FALLBACK = 1e-2  # m/s: weight of the body's -x axis in the trailing direction
 # The wake's cone: the trailing direction leans at most 45 deg (tan 1) from the body's -x axis,
@@ -140,7 +139,9 @@ class StripState:
 
 
 def _dot(x, y):
-    return jnp.sum(x * y, axis=-1)
+    """x . y over the last axis (3), by component: an elementwise loop, where a reduction over
+    the three would be a library kernel of its own on CPU (docs/results/aero/README.md#cost)."""
+    return x[..., 0] * y[..., 0] + x[..., 1] * y[..., 1] + x[..., 2] * y[..., 2]
 
 
 def _safe_norm(x, eps=_EPS_V):
@@ -205,9 +206,10 @@ def _frame(geom: StripGeom):
 def quasi_steady_circulation(config: Config, geom: StripGeom):
     """Quasi-steady circulations of the motion and air parts, and what the rest of the step reuses.
 
-    Returns a dict: ``gamma_motion``, ``gamma_air`` (N,) m^2/s; ``w_q`` (3, N, N) the lattice's
-    induced velocity at the quarter-chord points per unit circulation, [component, strip,
-    point] (zeros without ``finite_span``; ``induced``); ``u_c`` (N,) chordwise airspeed at the control point, m/s.
+    Returns a dict: ``gamma_motion``, ``gamma_air`` (N,) m^2/s; ``w_q`` the lattice's induced
+    velocity at the quarter-chord points per unit circulation, three (N, N) [strip, point], one
+    per component (zeros without ``finite_span``; ``induced``); ``u_c`` (N,) chordwise airspeed
+    at the control point, m/s.
     """
     p = config.stall
     span, width, q, cp, handed = _frame(geom)
@@ -223,26 +225,29 @@ def quasi_steady_circulation(config: Config, geom: StripGeom):
     if config.finite_span:
         trail = trail_direction(geom, config.wake)
         core = lattice.core_radius(geom.a, geom.b, geom.chord)
-        chunks = _LATTICE_CHUNKS if n % _LATTICE_CHUNKS == 0 else 1
         # The normal wash at the control points (the AIC) and the whole induced velocity at the
         # quarter-chord points, in one loop over the strips.
         points = jnp.concatenate([cp, q])
-        w = lattice.influence_chunked(
-            points, geom.a, geom.b, trail, core, chunks, normal=geom.normal
-        )
+        w = lattice.influence_wash(points, geom.a, geom.b, trail, core, geom.normal)
         A = w[0].T
-        w_q = jnp.stack(w[1:])
+        w_q = tuple(w[1:])
         gamma = lattice.solve_regularised(A, rhs, config.lattice_damping)
     else:
         gamma = (math.pi * geom.chord * handed)[:, None] * rhs
-        w_q = jnp.zeros((3, n, n), geom.chord.dtype)
+        w_q = (jnp.zeros((n, n), geom.chord.dtype),) * 3
     return {"gamma_motion": gamma[:, 0], "gamma_air": gamma[:, 1], "w_q": w_q, "u_c": u_c}
 
 
 def induced(w_q: jax.Array, gamma: jax.Array) -> jax.Array:
-    """The lattice's induced velocity (N, 3) m/s at the quarter-chord points: sum_j w_q[:, j, i]
-    Gamma_j, from ``quasi_steady_circulation``'s ``w_q`` (3, N, N)."""
-    return jnp.sum(w_q * gamma[:, None], axis=1).T
+    """The lattice's induced velocity (N, 3) m/s at the quarter-chord points: sum_j w_q[c][j, i]
+    Gamma_j, from ``quasi_steady_circulation``'s ``w_q`` (three (N, N), or one (3, N, N))."""
+    comps = []
+    for w in w_q:  # the induced velocity's components, each summed over the strips in order
+        out = w[0] * gamma[0]
+        for j in range(1, gamma.shape[0]):
+            out = out + w[j] * gamma[j]
+        comps.append(out)
+    return jnp.stack(comps, axis=-1)
 
 
 def kutta_joukowski(rho: float, gamma, v_loc, span) -> jax.Array:

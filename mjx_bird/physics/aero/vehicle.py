@@ -103,8 +103,10 @@ def _frames(bird, lay: Layout, d):
     q15 = d.qpos[bird.qpos_adr[-1]]
     c, s = jnp.cos(q15), jnp.sin(q15)
     rz_inv = jnp.asarray([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]], pos.dtype)
-    tail = jnp.asarray(site == TAIL_SURFACE)
-    rot = jnp.where(tail[:, None, None], rot @ rz_inv, rot)
+    # Only the tail's strip turns: a product over every strip is a batched (3 N, 3) x (3, 3)
+    # dot, which on CPU cost 6 % of a step (docs/results/aero/README.md#cost).
+    (tail,) = np.nonzero(site == TAIL_SURFACE)
+    rot = rot.at[tail].set(rot[tail] @ rz_inv)
     return pos, rot
 
 
