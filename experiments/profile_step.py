@@ -12,11 +12,16 @@ machine's load; the shares are what to read.
 ``--scan N`` profiles ``bench.population_rollout`` over N steps instead (one call after the
 compile and a warm-up; times per env-step): the step as the population evaluation runs it,
 inside the scan, where a stage compiled alone would spend its time copying ``mjx.Data``.
+
+``--by-line D`` charges each thunk's time to the package's source lines in its stack instead
+(the innermost D of them, from the optimised program's stack-frame table), as shares of the
+profiled time: where in the code a step's time goes.
 """
 
 import argparse
 import collections
 import glob
+import re
 import sys
 import tempfile
 
@@ -25,6 +30,47 @@ import jax
 from mjx_bird.bench import run as bench
 from mjx_bird.cosine.generator import cosine_controller
 from mjx_bird.physics import model, sim
+
+
+def _frame_tables(text: str) -> tuple:
+    """The optimised program's FileNames, FileLocations and StackFrames tables, and for each
+    instruction its stack frame and result shape."""
+    files, locs, frames, inst = {}, {}, {}, {}
+    sec = None
+    for line in text.splitlines():
+        s = line.strip()
+        if s in ("FileNames", "FunctionNames", "FileLocations", "StackFrames"):
+            sec = s
+            continue
+        m = re.match(r"^(\d+) (.*)$", s)
+        if sec and m:
+            i, rest = int(m.group(1)), m.group(2)
+            if sec == "FileNames":
+                files[i] = rest.strip('"')
+            elif sec == "FileLocations":
+                locs[i] = {k: int(v) for k, v in re.findall(r"(\w+)=(\d+)", rest)}
+            elif sec == "StackFrames":
+                frames[i] = {k: int(v) for k, v in re.findall(r"(\w+)=(\d+)", rest)}
+            continue
+        sec = None
+        m = re.match(r"\s*(?:ROOT )?%([\w.\-]+) = (\S+) .*?stack_frame_id=(\d+)", line)
+        if m:
+            inst.setdefault(m.group(1), (int(m.group(3)), m.group(2)))
+    return files, locs, frames, inst
+
+
+def _source_lines(fid: int, tables: tuple, depth: int) -> str:
+    """The innermost ``depth`` package source lines of stack frame ``fid``, innermost first."""
+    files, locs, frames, _ = tables
+    out, seen = [], set()
+    while fid in frames and fid not in seen and len(out) < depth:
+        seen.add(fid)
+        loc = locs[frames[fid]["file_location_id"]]
+        name = files[loc["file_name_id"]]
+        if "mjx_bird" in name:
+            out.append(f"{name.split('mjx_bird/')[-1]}:{loc['line']}")
+        fid = frames[fid]["parent_frame_id"]
+    return " < ".join(out) or "(MJX and JAX internals)"
 
 
 def main(argv=None) -> int:
@@ -37,9 +83,10 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--scan", type=int, default=0, help="profile a rollout of N steps (0: one step)"
     )
+    ap.add_argument("--by-line", type=int, default=0, metavar="D", help="shares by source line")
     a = ap.parse_args(argv)
-    if a.scan < 0 or a.batch < 1 or a.calls < 1:
-        raise SystemExit("--scan must be >= 0, --batch and --calls >= 1")
+    if a.scan < 0 or a.batch < 1 or a.calls < 1 or a.by_line < 0:
+        raise SystemExit("--scan and --by-line must be >= 0, --batch and --calls >= 1")
     bird = model.build(physics=model.Physics(aero=a.aero)).bird
     states, params = bench.make_population(bird, a.batch)
 
@@ -75,6 +122,17 @@ def main(argv=None) -> int:
                 count[ev.name] += 1
     steps = a.calls * max(a.scan, 1)  # steps profiled, per member
     per = steps * a.batch
+    if a.by_line:
+        tables = _frame_tables(exe.as_text())
+        by_line = collections.Counter()
+        for name, ns in total.items():
+            if name in tables[3]:
+                by_line[_source_lines(tables[3][name][0], tables, a.by_line)] += ns
+        whole = sum(by_line.values())
+        print(f"{whole / per:.1f} ns per env-step in the program's thunks; shares by source line:")
+        for k, ns in by_line.most_common(a.top):
+            print(f"{100 * ns / whole:5.1f} %  {k}")
+        return 0
     print(f"{'ns/env-step':>12} {'calls':>5}  thunk")
     for name, ns in total.most_common(a.top):
         print(f"{ns / per:12.1f} {count[name] // steps:5d}  {name[:100]}")
