@@ -226,7 +226,7 @@ def quasi_steady_circulation(config: Config, geom: StripGeom):
         trail = trail_direction(geom, config.wake)
         core = lattice.core_radius(geom.a, geom.b, geom.chord)
         # The normal wash at the control points (the AIC) and the whole induced velocity at the
-        # quarter-chord points, in one loop over the strips.
+        # quarter-chord points, a Biot-Savart loop each.
         points = jnp.concatenate([cp, q])
         w = lattice.influence_wash(points, geom.a, geom.b, trail, core, geom.normal)
         A = w[0].T
