@@ -127,12 +127,13 @@ def search(bird, base: G.GuidanceGains, reference: dict, cfg=TrackSearchConfig()
     ``cost``, ``per_path`` (the best member's cost on each path), ``history``."""
     cfg.validate()
     jobs = dict(paths.report_paths(bird.morph.perch_height, list(cfg.paths), False))
-    seen = {}
+    best = {"cost": np.inf, "per_path": None}  # the best member's costs, as cma_search picks it
 
     def cost_of(x):
         total, per = evaluate(bird, jobs, base, cfg, x, reference)
-        for i, row in enumerate(np.asarray(x)):
-            seen[tuple(row.tolist())] = {k: float(v[i]) for k, v in per.items()}
+        i = int(np.argmin(total))
+        if total[i] < best["cost"]:
+            best.update(cost=float(total[i]), per_path={k: float(v[i]) for k, v in per.items()})
         return total
 
     cost, x, history = gain_search.cma_search(
@@ -144,6 +145,6 @@ def search(bird, base: G.GuidanceGains, reference: dict, cfg=TrackSearchConfig()
         "gains": gains,
         "cost": cost,
         "x": x.tolist(),
-        "per_path": seen.get(tuple(np.asarray(x).tolist())),
+        "per_path": best["per_path"],
         "history": history,
     }

@@ -50,7 +50,7 @@ no pivoting: an unpivoted Cholesky factorisation, unrolled for the static N (``s
 Cost: the Biot-Savart law is evaluated by component ((N, P) arrays), each node's offsets shared
 by the segments meeting there, and written so that XLA keeps only the two inverse distances and
 the three factors that divide as (N, P) arrays of their own and fuses the rest into them
-(``influence_xyz``). Sums over strips are written as additions in order (``_sum_rows``), not
+(``influence_xyz``). Sums over strips are written as additions in order (``sum_in_order``), not
 reductions: on CPU jaxlib hands small reductions to a library kernel that runs several times
 slower on (batch, 18, 18) operands than XLA's own elementwise loop (the cost:
 docs/results/aero/README.md#cost).
@@ -178,11 +178,13 @@ def influence_xyz(points, a, b, trail, core) -> tuple:
 def influence_wash(points, a, b, trail, core, normal) -> tuple:
     """``influence_xyz`` with the first K points' normal wash w . n (N, K) in place of their three
     components (``aic``: the one component the flow-tangency condition needs), then the other
-    points' three components (N, P - K) each; ``normal`` (K, 3).
+    points' three components (N, P - K) each; ``normal`` (K, 3). A Biot-Savart loop each.
 
-    The inputs pass an optimisation barrier: they are arrays of their own, so the gathers and
-    selects that build the strips (``vehicle.geometry``) are not fused into, and recomputed
-    unvectorised in, every (N, P) loop of the Biot-Savart law."""
+    The inputs pass an optimisation barrier together: they are arrays of their own, so the
+    gathers and selects that build the strips (``vehicle.geometry``) are not fused into, and
+    recomputed unvectorised in, every (N, P) loop of the Biot-Savart law. (Passing the two point
+    sets through it apart, not as one array, measured 0.37x instead of 0.54x on
+    ``experiments/aero_cost.py``.)"""
     points, a, b, trail, core = jax.lax.optimization_barrier((points, a, b, trail, core))
     k = normal.shape[0]
     w = influence_xyz(points[:k], a, b, trail, core)
@@ -304,7 +306,7 @@ def solve_spd(M: jax.Array, B: jax.Array) -> jax.Array:
     return jax.lax.custom_linear_solve(lambda x: M @ x, B, substitute, symmetric=True)
 
 
-def _sum_rows(terms):
+def sum_in_order(terms):
     """The sum of a list of arrays, added in order: one elementwise loop. A reduction over the
     (batch, N, N, N) products is handed to a library kernel on CPU that runs several times
     slower on operands this small (docs/results/aero/README.md#cost)."""
@@ -333,8 +335,8 @@ def solve_regularised(A: jax.Array, B: jax.Array, damping: float) -> jax.Array:
         return solve(A, B)
     n = A.shape[0]
     B2 = B if B.ndim == 2 else B[:, None]
-    AtB = _sum_rows([A[k][:, None] * B2[k][None, :] for k in range(n)])
-    M = _sum_rows([A[k][:, None] * A[k][None, :] for k in range(n)])
+    AtB = sum_in_order([A[k][:, None] * B2[k][None, :] for k in range(n)])
+    M = sum_in_order([A[k][:, None] * A[k][None, :] for k in range(n)])
     M = M + (damping * damping) * jnp.eye(n, dtype=A.dtype)
     x = solve_spd(M, AtB)
     return x if B.ndim == 2 else x[:, 0]

@@ -241,13 +241,8 @@ def quasi_steady_circulation(config: Config, geom: StripGeom):
 def induced(w_q: jax.Array, gamma: jax.Array) -> jax.Array:
     """The lattice's induced velocity (N, 3) m/s at the quarter-chord points: sum_j w_q[c][j, i]
     Gamma_j, from ``quasi_steady_circulation``'s ``w_q`` (three (N, N), or one (3, N, N))."""
-    comps = []
-    for w in w_q:  # the induced velocity's components, each summed over the strips in order
-        out = w[0] * gamma[0]
-        for j in range(1, gamma.shape[0]):
-            out = out + w[j] * gamma[j]
-        comps.append(out)
-    return jnp.stack(comps, axis=-1)
+    n = gamma.shape[0]  # each component summed over the strips in order
+    return jnp.stack([lattice.sum_in_order([w[j] * gamma[j] for j in range(n)]) for w in w_q], -1)
 
 
 def kutta_joukowski(rho: float, gamma, v_loc, span) -> jax.Array:
