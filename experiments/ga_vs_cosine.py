@@ -40,6 +40,7 @@ CASES = {
     "h30": ["--horizon", "30"],
     "h90_p64": [*H90, "--population", "64"],
     "mirrored_p64": ["--genes", "mirrored", "--population", "64"],
+    "plan_two": ["--plan", "two"],
 }
 
 

@@ -26,6 +26,7 @@ from mjx_bird.ga import checkpoint, optimizers, search
 from mjx_bird.ga import config as config_mod
 from mjx_bird.ga import evaluate as E
 from mjx_bird.ga import reference as R
+from mjx_bird.ga.degree import plan_population
 from mjx_bird.ga.result import RECORD_FIELDS
 from mjx_bird.io import record
 from mjx_bird.physics import model, sim
@@ -582,6 +583,110 @@ def test_horizon_search_counts_both_units(horizon_run):
     assert res.ga_evaluations == (P * G + P) * N_DEG
     np.testing.assert_array_equal(res.degrees, (P * G + P) * H)
     assert res.simulated_degrees == (P * G + P) * H * N_DEG + N_DEG
+
+
+# --- a plan of two gene sets ------------------------------------------------------------------
+
+#: Degrees of the horizon flown on the first set in the plan tests (the rest on the second).
+SWITCH_DEG = 5
+
+
+def test_a_two_set_plan_flies_the_second_set_exactly_from_the_boundary_on(bird, start, bounds):
+    """An individual of a two-set plan flies its first set for ``switch`` steps and its second
+    after: the same first set gives the same positions to the bit up to the switch whatever the
+    second; after it, the flight is the one the second set flies from the vehicle the first set
+    left (that state flown by a separate rollout, so to float32 rounding)."""
+    lo, hi = (np.asarray(b) for b in bounds)
+    g1 = jnp.asarray(lo + 0.35 * (hi - lo))
+    g2 = jnp.asarray(lo + 0.65 * (hi - lo))
+    pop = jnp.stack([jnp.concatenate(p) for p in ((g1, g1), (g1, g2), (g2, g2))])
+    desired = jnp.zeros((H, 3))
+    spd = bird.physics.steps_per_degree
+    switch = jnp.asarray(SWITCH_DEG * spd, jnp.int32)
+    plan = _exe(_evaluate_population, bird, start, pop, desired, None, switch)
+    ev = plan(bird, start, pop, desired, None, switch)
+    com = np.asarray(ev.com)
+    np.testing.assert_array_equal(com[0, :SWITCH_DEG], com[1, :SWITCH_DEG])
+    assert np.all(np.abs(com[0, SWITCH_DEG + 1 :] - com[1, SWITCH_DEG + 1 :]).max(-1) > 1e-5)
+    # The second set alone (switch 0: no step on the first) from the state after SWITCH_DEG
+    # degrees on g1.
+    mid = jax.jit(E.advance, static_argnums=3)(bird, start, g1, SWITCH_DEG)
+    after = plan(bird, mid, pop, desired, None, jnp.zeros((), jnp.int32))
+    np.testing.assert_allclose(
+        com[1, SWITCH_DEG:], np.asarray(after.com)[1, : H - SWITCH_DEG], rtol=0, atol=COM_ATOL
+    )
+
+
+def test_terminal_error_is_the_last_degrees_drift_over_one_more_horizon():
+    """By hand: a vehicle held still against desired positions moving 1 cm a degree in x
+    drifts 1 cm a degree, H cm over one more horizon; only the scored degrees count."""
+    h = 12
+    com = jnp.zeros((h, 3))
+    desired = jnp.zeros((h, 3)).at[:, 0].set(0.01 * jnp.arange(h))
+    full = E.terminal_error(com, desired, E.horizon_weights(h, "sum", h))
+    np.testing.assert_allclose(full, (0.01 * h) ** 2 / 3, rtol=1e-5)
+    # Desired positions that stop moving after degree 5: the last scored pair decides.
+    stops = desired.at[6:, 0].set(desired[5, 0])
+    np.testing.assert_allclose(
+        E.terminal_error(com, stops, E.horizon_weights(h, "sum", 6)), (0.01 * h) ** 2 / 3, rtol=1e-5
+    )
+    assert float(E.terminal_error(com, stops, E.horizon_weights(h, "sum", h))) == 0.0
+    assert float(E.terminal_error(com, desired, E.horizon_weights(h, "sum", 1))) == 0.0
+    # Reached and desired moving alike: no drift.
+    assert float(E.terminal_error(desired + 3.0, desired, E.horizon_weights(h, "end", h))) < 1e-9
+
+
+@dataclasses.dataclass(frozen=True)
+class _Population:
+    population: jax.Array
+
+    def replace(self, **kw):
+        return dataclasses.replace(self, **kw)
+
+
+@pytest.mark.parametrize("shift", [False, True])
+@pytest.mark.parametrize("tie", [False, True])
+def test_plan_population_shifts_at_the_boundary_and_ties_inside_the_wingbeat(shift, tie):
+    config = search.SearchConfig(4, 1, plan="two")
+    n = config.n_genes
+    pop = jnp.arange(4 * 2 * n, dtype=jnp.float32).reshape(4, 2 * n)
+    out = np.asarray(plan_population(config, _Population(pop), shift, tie).population)
+    first = pop[:, n:] if shift else pop[:, :n]
+    np.testing.assert_array_equal(out[:, :n], first)
+    np.testing.assert_array_equal(out[:, n:], first if tie else pop[:, n:])
+
+
+def test_a_two_set_plan_is_refused_where_it_cannot_run(bird):
+    with pytest.raises(ValueError, match="plan two needs a population-based optimizer"):
+        optimizers.optimizer_params(search.SearchConfig(8, 1, optimizer="CMA_ES", plan="two"), bird)
+    with pytest.raises(ValueError, match="not with wingbeat_horizon"):
+        search.SearchConfig(8, 1, plan="two", wingbeat_horizon=True).validate()
+    with pytest.raises(ValueError, match="plan must be one of one, two"):
+        search.SearchConfig(8, 1, plan="three").validate()
+    with pytest.raises(ValueError, match=r"terminal must be in \[0, 100\]"):
+        search.SearchConfig(8, 1, terminal=-1.0).validate()
+
+
+def test_a_two_set_search_across_a_wingbeat_boundary(bird, start, reference):
+    """From 2.5 degrees before a wingbeat's end, H = 12: every horizon crosses the boundary,
+    and the fourth degree starts the next wingbeat (its first set the carried second one).
+    The search counts as the one-set search does, commits one set of genes a degree (inside
+    the joint limits), and keeps the vehicle within 2 mm of the reference."""
+    late = start.replace(theta=jnp.asarray(np.radians(357.5), start.theta.dtype))
+    assert search.wingbeat_phase(late) == 357
+    ref = jax.jit(search.reference, static_argnames="n_degrees")(
+        bird, late, CosineParams.make(DELTA), n_degrees=N_DEG
+    )
+    config = dataclasses.replace(HORIZON, plan="two")
+    res = search.run_search(bird, late, ref.positions, config, seed=1)
+    assert res.complete and np.all(np.isfinite(res.fitness))
+    assert res.genes.shape == (N_DEG, config.n_genes)
+    lo, hi = optimizers.gene_bounds(config, bird)
+    assert np.all(res.genes >= np.asarray(lo)) and np.all(res.genes <= np.asarray(hi))
+    np.testing.assert_array_equal(res.evaluations, P * G)
+    assert res.ga_evaluations == (P * G + P) * N_DEG
+    assert res.opt_state.population.shape == (P, config.genome_size)
+    assert np.abs(res.com - np.asarray(ref.positions)).max() < 2e-3
 
 
 def test_tolerance_stops_a_degree_after_min_generations(bird, start, reference, horizon_run):

@@ -31,7 +31,7 @@ from mjx_bird.cli.ga_settings import (  # noqa: F401  (the settings are read as 
     search_config,
 )
 from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS
-from mjx_bird.ga.config import ALIASES, SearchConfig
+from mjx_bird.ga.config import ALIASES, PLANS, SearchConfig
 from mjx_bird.ga.evaluate import SCORES
 from mjx_bird.ga.reference import ALIGNMENTS
 from mjx_bird.io import writers
@@ -103,6 +103,20 @@ OPTIONS = (
         default=None,
         help="score the horizon only to the end of the current wingbeat, at least "
         f"{SearchConfig().min_horizon_degrees} degrees (default off)",
+    ),
+    opt(
+        "--plan",
+        choices=PLANS,
+        help="gene sets per individual: one held over the whole horizon, or two, this "
+        "wingbeat's and the next one's, for horizons that cross a wingbeat boundary "
+        f"(default {DEFAULTS['plan']}; population-based optimizers)",
+    ),
+    opt(
+        "--terminal",
+        type=number(float, "--terminal"),
+        help="weight of the velocity the horizon ends with (the last degree's displacement "
+        "against the desired one's, times the horizon) in the fitness, in [0, 100] "
+        f"(default {DEFAULTS['terminal']}; 0: positions only)",
     ),
     opt(
         "--wingbeat-generations",
@@ -276,6 +290,8 @@ def resolve_settings(args) -> tuple[dict, str, str | None]:
                 f"{path}: the GA settings must be a JSON object, got {type(settings).__name__}"
             )
         settings.setdefault("aero", "paper")  # a run begun before the setting flew the paper's
+        settings.setdefault("plan", "one")  # and one gene set, positions only
+        settings.setdefault("terminal", 0.0)
         missing = sorted(set(DEFAULTS) - set(settings))
         if missing:
             raise ValueError(

@@ -10,7 +10,7 @@ import json
 import math
 
 from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS
-from mjx_bird.ga.config import SearchConfig, canonical_optimizer
+from mjx_bird.ga.config import PLANS, SearchConfig, canonical_optimizer
 from mjx_bird.ga.evaluate import SCORES
 from mjx_bird.ga.reference import ALIGNMENTS
 from mjx_bird.physics.mjcf import AERO_MODELS
@@ -30,6 +30,8 @@ DEFAULTS = {
     "genes": _TRACE.genes,
     "reevaluate": _TRACE.reevaluate,
     "wingbeat_horizon": _TRACE.wingbeat_horizon,
+    "plan": _TRACE.plan,
+    "terminal": _TRACE.terminal,
     "wingbeat_generations": _TRACE.wingbeat_generations,
     "tolerance": _TRACE.tolerance,
     "min_generations": _TRACE.min_generations,
@@ -59,6 +61,8 @@ LITERAL = {
     "elitism": _LITERAL.elitism,
     "reevaluate": _LITERAL.reevaluate,
     "wingbeat_horizon": _LITERAL.wingbeat_horizon,
+    "plan": _LITERAL.plan,
+    "terminal": _LITERAL.terminal,
     "wingbeat_generations": _LITERAL.wingbeat_generations,
     "tolerance": _LITERAL.tolerance,
     "min_generations": _LITERAL.min_generations,
@@ -101,16 +105,18 @@ def estimate(settings: dict, force: bool = False) -> dict:
 _TYPES = {
     **{k: int for k in ("wingbeats", "population", "generations", "seed", "elitism", "horizon")},
     **{k: int for k in ("wingbeat_generations", "min_generations")},
-    **{k: float for k in ("tolerance", "start_speed", "delta", "delta_tail", "start_time")},
+    **{k: float for k in ("tolerance", "terminal", "start_speed", "delta", "delta_tail")},
+    "start_time": float,
     **{k: float for k in _OPT_PARAMS},
     **{k: bool for k in ("reevaluate", "wingbeat_horizon", "literal")},
-    **{k: str for k in ("optimizer", "score", "step", "genes", "align", "aero")},
+    **{k: str for k in ("optimizer", "score", "step", "genes", "plan", "align", "aero")},
     **{k: "path" for k in ("start", "waypoints", "reference")},
 }
 _CHOICES = {
     "score": SCORES,
     "step": STEP_ADAPTATIONS,
     "genes": GENE_LAYOUTS,
+    "plan": PLANS,
     "align": ALIGNMENTS,
     "aero": AERO_MODELS,
 }
@@ -179,6 +185,8 @@ def search_config(settings: dict) -> SearchConfig:
         genes=settings["genes"],
         reevaluate=bool(settings["reevaluate"]),
         wingbeat_horizon=bool(settings["wingbeat_horizon"]),
+        plan=settings["plan"],
+        terminal=float(settings["terminal"]),
         wingbeat_generations=settings["wingbeat_generations"],
         tolerance=float(settings["tolerance"]),
         min_generations=settings["min_generations"],
@@ -222,6 +230,7 @@ def check_settings(settings: dict) -> None:
     _finite(settings, "delta_tail", 0.0, 1.0)
     _finite(settings, "start_speed", 0.0, 30.0)
     _finite(settings, "tolerance", 0.0, 10.0)
+    _finite(settings, "terminal", 0.0, 100.0)
     _finite(settings, "start_time", 0.0, 3600.0)
     if settings["optimizer"] != "paper_ga":
         bad = [

@@ -10,7 +10,7 @@
   the optimisers' names (``paper_ga`` and every evosax algorithm);
 - ``optimizers``: the optimisers by name, their parameters, the unit box -> genes mapping;
 - ``degree``: one degree, jitted: the initialisation, a generation, the degree's generations and
-  its committed rollout, the best so far and the counters;
+  its committed rollout, the best so far and the counters, a two-set plan's boundary shift;
 - ``search``: the per-degree search over the degrees, its checkpoints and exact resume;
 - ``result``: what a search produced (``SearchResult``) and the committed flight's records;
 - ``checkpoint``: the search's atomic checkpoints and their fingerprint.
@@ -40,13 +40,14 @@ from mjx_bird.ga.algorithm import (
     uniform_population,
 )
 from mjx_bird.ga.checkpoint import load_checkpoint, save_checkpoint
-from mjx_bird.ga.config import OPTIMIZERS, SearchConfig, canonical_optimizer
+from mjx_bird.ga.config import OPTIMIZERS, PLANS, SearchConfig, canonical_optimizer
 from mjx_bird.ga.degree import (
     Best,
     Counters,
     DegreeResult,
     generation,
     init_search,
+    plan_population,
     search_degree,
 )
 from mjx_bird.ga.evaluate import (
@@ -70,6 +71,7 @@ __all__ = [
     "GENE_LAYOUTS",
     "GENE_SOURCE",
     "OPTIMIZERS",
+    "PLANS",
     "RECORD_FIELDS",
     "SCORES",
     "STEP_ADAPTATIONS",
@@ -101,6 +103,7 @@ __all__ = [
     "genes_to_amplitudes",
     "horizon_weights",
     "init_search",
+    "plan_population",
     "load_checkpoint",
     "make_optimizer",
     "mutation",

@@ -22,6 +22,9 @@ ALIASES = {"simple_ga": "SimpleGA", "cma_es": "CMA_ES", "de": "DifferentialEvolu
 OPTIMIZERS = ("paper_ga", *ALIASES, *EVOSAX_ALGORITHMS)
 _MIN_POPULATION = {"DifferentialEvolution": 4, "SV_CMA_ES": 4, "SV_Open_ES": 4}
 SV_POPULATIONS = 2  # Stein-variational ESs: the population is split into this many particles
+#: How many gene sets an individual carries (``SearchConfig.plan``): one for the whole horizon,
+#: or two, this wingbeat's and the next one's.
+PLANS = ("one", "two")
 
 
 def canonical_optimizer(name: str) -> str:
@@ -69,6 +72,21 @@ class SearchConfig:
       wingbeat (0, the default: G), where the self-adaptive steps are also set back to
       ``mutation_scale``: the population carried from the last wingbeat has closed in on that
       stroke's genes, and the reference may fly another stroke from there;
+    - plan: ``one`` gene set per individual, held over the whole horizon (the default), or
+      ``two``: this wingbeat's set and the next one's, for horizons that cross a wingbeat
+      boundary. The individual flies its first set to the boundary and its second after it;
+      the committed degree flies the first set only. While the horizon ends inside the wingbeat
+      the second set is tied to the first (a copy at the start of each degree: it cannot change
+      the fitness); once the horizon crosses, both evolve; at the boundary every individual's
+      second set becomes its first (``plan_population``). Population-based optimisers only;
+      not with ``wingbeat_horizon``. Over 10 wingbeats of cruise it held 8 within 0.050 m
+      (seed 0) and 10 within 0.072 m (seed 1) where one set passed 0.10 m in the second or
+      third (docs/results/ga); one set stays the default until the turn is measured;
+    - terminal: weight of the velocity the horizon ends with (``evaluate.terminal_error``: the
+      last degree's displacement against the desired one's, times H, as a position error) in
+      the fitness; 0, the default: positions only. Meant for the slow drift in speed and height
+      that half a wingbeat of positions hardly shows; at 1, with a plan of two, measured worse
+      than without (docs/results/ga);
     - reevaluate: re-score the carried population at the start of every degree;
     - tolerance (m): stop a degree's generations once the best individual's RMS 3D error over the
       horizon is below it (0, the default: always run G). ``generations=20, tolerance=0.01``
@@ -96,6 +114,8 @@ class SearchConfig:
     step: str = "self_adaptive"
     genes: str = "asymmetric"
     wingbeat_horizon: bool = False
+    plan: str = "one"
+    terminal: float = 0.0
     min_horizon_degrees: int = 10
     wingbeat_generations: int = 0
     reevaluate: bool = True
@@ -115,6 +135,8 @@ class SearchConfig:
             reevaluate=False,
             genes="mirrored",
             wingbeat_horizon=False,
+            plan="one",
+            terminal=0.0,
             wingbeat_generations=0,
             tolerance=0.0,
             min_generations=0,
@@ -123,7 +145,17 @@ class SearchConfig:
 
     @property
     def n_genes(self) -> int:
+        """Genes of one set: what a committed degree flies."""
         return n_genes(self.genes)
+
+    @property
+    def plan_sets(self) -> int:
+        return PLANS.index(self.plan) + 1 if self.plan in PLANS else 1
+
+    @property
+    def genome_size(self) -> int:
+        """Genes the optimiser searches: ``n_genes`` per set of the plan."""
+        return self.n_genes * self.plan_sets
 
     @property
     def algorithm(self) -> str:
@@ -162,6 +194,7 @@ class SearchConfig:
             ("score", self.score, SCORES),
             ("step", self.step, STEP_ADAPTATIONS),
             ("genes", self.genes, GENE_LAYOUTS),
+            ("plan", self.plan, PLANS),
         ):
             if value not in allowed:
                 raise ValueError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
@@ -187,3 +220,7 @@ class SearchConfig:
             )
         if not (0.0 <= float(self.tolerance) < 10.0):
             raise ValueError(f"tolerance must be in [0, 10) m, got {self.tolerance}")
+        if not (0.0 <= float(self.terminal) <= 100.0):
+            raise ValueError(f"terminal must be in [0, 100], got {self.terminal}")
+        if self.plan == "two" and self.wingbeat_horizon:
+            raise ValueError("plan two plans past the wingbeat boundary: not with wingbeat_horizon")

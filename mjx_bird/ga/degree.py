@@ -42,7 +42,7 @@ def empty_best(config: SearchConfig, sim_state: sim.State) -> Best:
     """No candidate yet (fitness +inf, in the state's float type: x64 or not)."""
     return Best(
         fitness=jnp.asarray(jnp.inf, sim_state.data.qpos.dtype),
-        genes=jnp.full((config.n_genes,), jnp.nan, jnp.result_type(float)),
+        genes=jnp.full((config.genome_size,), jnp.nan, jnp.result_type(float)),
     )
 
 
@@ -92,20 +92,35 @@ def init_search(params, key, *, config: SearchConfig):
     optimisers: their mean at the centre of the limits."""
     algo = make_optimizer(config)
     if not population_based(config):
-        return algo.init(key, jnp.full((config.n_genes,), 0.5), params)
+        return algo.init(key, jnp.full((config.genome_size,), 0.5), params)
     k_pop, k_init = jax.random.split(key)
     solutions = initial_solutions(config, algo, k_pop, params)
     return algo.init(k_init, solutions, jnp.full((config.population_size,), jnp.inf), params)
 
 
-def _evaluate(bird, config, solutions, sim_state, desired, weights):
+def _evaluate(bird, config, solutions, sim_state, desired, weights, switch=None):
     genes = decode(config, bird, solutions)
     if config.split():  # the population split across the CPU devices (parallel.py)
         genes = parallel.constrain(genes)
-    return genes, evaluate_population(bird, sim_state, genes, desired, weights)
+    return genes, evaluate_population(
+        bird, sim_state, genes, desired, weights, switch, config.terminal
+    )
 
 
-def _step(bird, config, params, carry, sim_state, desired, weights, key, of_population):
+def plan_population(config: SearchConfig, opt_state, shift: jax.Array, tie: jax.Array):
+    """A plan of two sets at the start of a degree (``SearchConfig.plan``): at a wingbeat
+    boundary (``shift``) every individual's second set becomes its first; while the horizon
+    ends inside the wingbeat (``tie``) the second set is a copy of the first."""
+    n = config.n_genes
+    pop = opt_state.population
+    first = jnp.where(shift, pop[:, n:], pop[:, :n])
+    second = jnp.where(tie, first, pop[:, n:])
+    return opt_state.replace(population=jnp.concatenate([first, second], axis=-1))
+
+
+def _step(
+    bird, config, params, carry, sim_state, desired, weights, key, of_population, switch=None
+):
     """Ask a new population (or, if ``of_population``, take the carried one), evaluate it on the
     degree, tell the optimiser (or store the carried population's fitness), update the best."""
     opt_state, best, counts = carry
@@ -114,7 +129,7 @@ def _step(bird, config, params, carry, sim_state, desired, weights, key, of_popu
     asked, asked_state = algo.ask(k_ask, opt_state, params)
     pop_based = population_based(config)
     solutions = jnp.where(of_population, opt_state.population, asked) if pop_based else asked
-    genes, ev = _evaluate(bird, config, solutions, sim_state, desired, weights)
+    genes, ev = _evaluate(bird, config, solutions, sim_state, desired, weights, switch)
     told, _ = algo.tell(k_tell, solutions, ev.fitness, asked_state, params)
     if pop_based:
         stored = opt_state.replace(fitness=jnp.where(jnp.isnan(ev.fitness), jnp.inf, ev.fitness))
@@ -162,6 +177,7 @@ def search_degree(
     new_wingbeat,
     good_enough=None,
     min_generations=None,
+    plan=None,
     *,
     config,
 ):
@@ -179,8 +195,17 @@ def search_degree(
     after ``min_generations``, once the best fitness is below ``good_enough`` (both traced;
     by default ``stop_rule(config)``). The best individual is then
     flown one degree by a recorded single-vehicle rollout, and that flight is committed.
+    ``plan`` (a plan of two sets only): (degrees to the wingbeat boundary, 1..360; whether this
+    degree starts a wingbeat after the first), traced (``plan_population``); the committed
+    degree flies the first set, and ``DegreeResult.genes`` is that set.
     Returns (opt_state, committed vehicle state, DegreeResult).
     """
+    switch = None
+    if config.plan_sets > 1:
+        left, shift = plan
+        tie = left >= config.horizon_degrees
+        opt_state = plan_population(config, opt_state, shift, tie)
+        switch = left * bird.physics.steps_per_degree
     if config.algorithm == "paper_ga" and config.step == "self_adaptive":
         step = jnp.where(new_wingbeat, params.mutation_scale, opt_state.step)
         opt_state = opt_state.replace(step=step.astype(opt_state.step.dtype))
@@ -202,13 +227,14 @@ def search_degree(
     def body(loop):
         g, c = loop
         k = jax.random.fold_in(key, g)
-        c = _step(bird, config, params, c, sim_state, desired, weights, k, g == 0)
+        c = _step(bird, config, params, c, sim_state, desired, weights, k, g == 0, switch)
         return g + 1, c
 
     _, (opt_state, best, counts) = jax.lax.while_loop(more, body, (g0, carry))
-    state, records = commit(bird, sim_state, best.genes)
+    flown = best.genes[: config.n_genes]
+    state, records = commit(bird, sim_state, flown)
     com = sim.mass_centre_of(bird, state.data)
-    return opt_state, state, DegreeResult(best.fitness, best.genes, com, counts, records)
+    return opt_state, state, DegreeResult(best.fitness, flown, com, counts, records)
 
 
 def stop_rule(config: SearchConfig) -> tuple[float, int]:

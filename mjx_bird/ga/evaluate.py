@@ -24,6 +24,8 @@ Pure functions; ``evaluate_population`` is the one vmap over the population. The
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 
@@ -88,41 +90,87 @@ class Evaluation:
 
 
 def evaluate_individual(
-    bird, state: sim.State, genes: jax.Array, desired: jax.Array, weights: jax.Array | None = None
+    bird,
+    state: sim.State,
+    genes: jax.Array,
+    desired: jax.Array,
+    weights: jax.Array | None = None,
+    switch: jax.Array | None = None,
+    terminal: float = 0.0,
 ) -> Evaluation:
     """Algorithm 5.1 lines 3-4: fitness of one individual (genes, rad) from ``state``.
 
     ``desired`` (H, 3) m: the desired mass centre after each of the H (static) degrees the genes
     are held for, or (3,) for one degree; ``weights`` (H,): each degree's weight in the fitness
-    (default: the end only, Algorithm 5.1 for H = 1).
+    (default: the end only, Algorithm 5.1 for H = 1). ``switch`` (traced int): a plan of two
+    sets (``SearchConfig.plan``): ``genes`` is both sets end to end, the first flown for the
+    horizon's first ``switch`` physics steps (to the wingbeat boundary), the second after.
+    ``terminal`` (static): weight of ``terminal_error``, added to the fitness.
     """
     desired = jnp.atleast_2d(desired)
     h, spd = desired.shape[0], bird.physics.steps_per_degree
     if weights is None:
         weights = horizon_weights(h, "end", h)
 
-    def body(s, _):
-        (q_d, qd_dot), _ = gene_controller(bird, s, genes)
-        s1, info = sim.step(bird, s, q_d, qd_dot)
-        return s1, info["com"]  # the mass centre of the state the step started from
+    if switch is None:
 
-    last, com_start = jax.lax.scan(body, state, None, length=h * spd)
+        def body(s, _):
+            (q_d, qd_dot), _ = gene_controller(bird, s, genes)
+            s1, info = sim.step(bird, s, q_d, qd_dot)
+            return s1, info["com"]  # the mass centre of the state the step started from
+
+        last, com_start = jax.lax.scan(body, state, None, length=h * spd)
+    else:
+        n = genes.shape[-1] // 2
+
+        def body(carry, _):
+            s, k = carry
+            g = jnp.where(k < switch, genes[:n], genes[n:])
+            (q_d, qd_dot), _ = gene_controller(bird, s, g)
+            s1, info = sim.step(bird, s, q_d, qd_dot)
+            return (s1, k + 1), info["com"]
+
+        (last, _), com_start = jax.lax.scan(
+            body, (state, jnp.zeros((), jnp.int32)), None, length=h * spd
+        )
     # After degree j (1..H): the state at the start of step j * spd, the last one computed anew.
     com = jnp.concatenate([com_start[spd::spd], sim.mass_centre_of(bird, last.data)[None]])
     err = jnp.where(weights > 0, position_error(com, desired), 0.0)
     fitness = jnp.sum(weights * err) / jnp.sum(weights)
+    if terminal:
+        fitness = fitness + terminal * terminal_error(com, desired, weights)
     fitness = jnp.where((last.fail != sim.OK) | jnp.isnan(fitness), jnp.inf, fitness)
     one = jnp.ones((), jnp.int32)
     return Evaluation(fitness, com, one, one * h)
 
 
+def terminal_error(com: jax.Array, desired: jax.Array, weights: jax.Array) -> jax.Array:
+    """The velocity the horizon ends with, as a position error (m^2): the difference of the
+    last two scored degrees' positions against the desired positions' (m per degree), times
+    the horizon's H degrees (the drift it would make over one more horizon), squared and
+    averaged over x, y, z. Positions only, reached and desired: the search still sees only the
+    desired positions. Zero for a horizon of one scored degree."""
+    h = com.shape[0]
+    last = h - 1 - jnp.argmax((weights > 0)[::-1])
+    prev = jnp.maximum(last - 1, 0)
+    drift = (com[last] - com[prev]) - (desired[last] - desired[prev])
+    return jnp.mean(jnp.square(drift * h))
+
+
 def evaluate_population(
-    bird, state: sim.State, population: jax.Array, desired: jax.Array, weights=None
+    bird,
+    state: sim.State,
+    population: jax.Array,
+    desired: jax.Array,
+    weights=None,
+    switch=None,
+    terminal: float = 0.0,
 ) -> Evaluation:
-    """Lines 12-15: ``evaluate_individual`` vmapped over a (P, n_genes) population, one MJX
+    """Lines 12-15: ``evaluate_individual`` vmapped over a (P, genome) population, one MJX
     batch."""
-    return jax.vmap(evaluate_individual, in_axes=(None, None, 0, None, None))(
-        bird, state, population, desired, weights
+    one = partial(evaluate_individual, terminal=terminal)
+    return jax.vmap(one, in_axes=(None, None, 0, None, None, None))(
+        bird, state, population, desired, weights, switch
     )
 
 

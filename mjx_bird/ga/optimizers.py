@@ -26,16 +26,23 @@ POPULATION_STD_INIT = 0.1  # first mutation std of the self-adapting GAs (SAMR, 
 
 
 def gene_bounds(config: SearchConfig, bird) -> tuple[jax.Array, jax.Array]:
-    """(lower, upper) rad of the config's genes: their joints' limits."""
+    """(lower, upper) rad of one set of the config's genes: their joints' limits."""
     return _gene_bounds(bird, config.genes)
 
 
+def genome_bounds(config: SearchConfig, bird) -> tuple[jax.Array, jax.Array]:
+    """(lower, upper) rad of everything the optimiser searches: ``gene_bounds`` for each set
+    of the plan."""
+    lo, hi = gene_bounds(config, bird)
+    return jnp.tile(lo, config.plan_sets), jnp.tile(hi, config.plan_sets)
+
+
 def make_optimizer(config: SearchConfig, bounds: tuple | None = None):
-    """The algorithm named by ``config.optimizer`` (``config.n_genes`` genes, P individuals).
+    """The algorithm named by ``config.optimizer`` (``config.genome_size`` genes, P individuals).
 
     ``bounds`` (lower, upper) only feed ``PaperGA.default_params``.
     """
-    n, sol, algo = config.population_size, jnp.zeros(config.n_genes), config.algorithm
+    n, sol, algo = config.population_size, jnp.zeros(config.genome_size), config.algorithm
     if algo == "paper_ga":
         lo, hi = (None, None) if bounds is None else bounds
         return PaperGA(n, sol, lower=lo, upper=hi, elitism=config.elitism, step=config.step)
@@ -64,11 +71,16 @@ def optimizer_params(config: SearchConfig, bird, **overrides):
     Raises ValueError for an unknown field or a rate outside [0, 1].
     """
     config.validate()
-    lo, hi = gene_bounds(config, bird)
+    if config.plan_sets > 1 and not population_based(config):
+        raise ValueError(
+            f"plan {config.plan} needs a population-based optimizer (paper_ga, the GAs, DE, "
+            f"PSO), got {config.optimizer}"
+        )
+    lo, hi = genome_bounds(config, bird)
     algo = make_optimizer(config, (np.asarray(lo), np.asarray(hi)))
     params = algo.default_params
-    if config.algorithm == "paper_ga" and config.n_genes != 18:
-        params = params.replace(step_learning_rate=1.0 / np.sqrt(config.n_genes))
+    if config.algorithm == "paper_ga" and config.genome_size != 18:
+        params = params.replace(step_learning_rate=1.0 / np.sqrt(config.genome_size))
     if config.algorithm != "paper_ga" and hasattr(params, "std_init"):
         std = POPULATION_STD_INIT if population_based(config) else CMA_ES_STD_INIT
         params = params.replace(std_init=jnp.asarray(std))
@@ -89,12 +101,12 @@ def optimizer_params(config: SearchConfig, bird, **overrides):
 
 
 def decode(config: SearchConfig, bird, solutions: jax.Array) -> jax.Array:
-    """Optimiser solutions -> genes (rad) inside the joint limits.
+    """Optimiser solutions -> genes (rad) inside the joint limits (every set of the plan).
 
     ``paper_ga`` already works in radians within the limits (a clip guards only rounding);
     the evosax optimisers work in the unit box, clipped to it, then scaled to the limits.
     """
-    lo, hi = gene_bounds(config, bird)
+    lo, hi = genome_bounds(config, bird)
     if config.algorithm == "paper_ga":
         return jnp.clip(solutions, lo, hi)
     return jnp.clip(lo + jnp.clip(solutions, 0.0, 1.0) * (hi - lo), lo, hi)
@@ -103,4 +115,4 @@ def decode(config: SearchConfig, bird, solutions: jax.Array) -> jax.Array:
 def initial_solutions(config: SearchConfig, algo, key, params):
     if config.algorithm == "paper_ga":
         return algo.sample_population(key, params)
-    return jax.random.uniform(key, (config.population_size, config.n_genes))
+    return jax.random.uniform(key, (config.population_size, config.genome_size))

@@ -177,7 +177,12 @@ def run_search(
         t0 = time.perf_counter()
         inputs = _degree_inputs(config, desired, d, phase, k_run)
         opt_state, sim_state, out = degree_c(
-            bird, params, *put((opt_state, sim_state, *inputs)), tol, min_gen
+            bird,
+            params,
+            *put((opt_state, sim_state, *inputs)),
+            tol,
+            min_gen,
+            *put(_plan_inputs(config, d, phase)),
         )
         out = jax.device_get(out)
         dt_run = time.perf_counter() - t0
@@ -251,9 +256,20 @@ def _compile_degree(res, config, put, bird, params, opt_state, sim_state, desire
         put(jnp.asarray(True)),
         tol,
         min_gen,
+        *put(_plan_inputs(config, done, phase)),
     )
     res.compile_s += dt
     return degree_c, tol, min_gen
+
+
+def _plan_inputs(config: SearchConfig, d: int, phase: int) -> tuple:
+    """``search_degree``'s ``plan`` for degree ``d`` (a plan of two sets; none for one): the
+    degrees left to the wingbeat boundary and whether the degree starts a wingbeat after the
+    search's first degree."""
+    if config.plan_sets == 1:
+        return ()
+    left = 360 - (phase + d) % 360
+    return ((jnp.asarray(left, jnp.int32), jnp.asarray(d > 0 and left == 360)),)
 
 
 def _degree_inputs(config: SearchConfig, desired, d: int, phase: int, k_run) -> tuple:
