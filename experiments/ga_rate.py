@@ -3,14 +3,19 @@
     python experiments/ga_rate.py --population 100 --generations 20 --degrees 4
     python experiments/ga_rate.py --population 32 --generations 5 --degrees 2 --horizon 90
     python experiments/ga_rate.py --population 100 --generations 20 --degrees 4 --shard
+    python experiments/ga_rate.py --population 32 --generations 5 --degrees 4 --horizon 180 --polish 2
 
 Per repetition: one batched rollout of the population (360 steps, one device) timed beside a
 search of ``--degrees`` degrees (literal with ``--horizon 1``, else the default search with that
 horizon and a fixed G); prints env-steps/s, the GA's simulated degrees/s and evaluations/s, and
 their ratio. ``mjx-bird bench`` reports the same ratio (``ga_to_population_one_device``).
+With ``--polish K`` each repetition also runs the memetic search (K gradient steps a degree,
+``SearchConfig.polish``) beside the plain one and prints the cost of one gradient step in the
+plain search's evaluations (its extra wall time per step over one evaluation's share).
 """
 
 import argparse
+import dataclasses
 import time
 
 from mjx_bird.runtime import parallel
@@ -37,6 +42,7 @@ def main() -> None:
     p.add_argument(
         "--shard", action="store_true", help="split the GA's population across the CPU devices"
     )
+    p.add_argument("--polish", type=int, default=0, help="also time K gradient steps a degree")
     a = p.parse_args()
     bird = model.build().bird
     start = sim.init(bird, qvel=jnp.zeros(bird.mx.nv).at[0].set(7.0))
@@ -49,6 +55,9 @@ def main() -> None:
             a.population, a.generations, horizon_degrees=a.horizon, shard=a.shard
         )
     search.run_search(bird, start, desired, config, seed=0, n_degrees=1)  # compile
+    memetic = dataclasses.replace(config, polish=a.polish) if a.polish else None
+    if memetic:
+        search.run_search(bird, start, desired, memetic, seed=0, n_degrees=1)
     states, params = jax.device_put(bench.make_population(bird, a.population), jax.devices()[0])
     rollout = bench.population_rollout(bird, 360)
     jax.block_until_ready(rollout(states, params))
@@ -63,6 +72,18 @@ def main() -> None:
             f"({res.ga_evaluations / res.run_s:,.0f} evaluations/s), ratio {degrees / physics:.3f}",
             flush=True,
         )
+        if memetic:
+            polished = search.run_search(
+                bird, start, desired, memetic, seed=rep, n_degrees=a.degrees
+            )
+            per_eval = res.run_s / res.ga_evaluations
+            step = (polished.run_s - res.run_s) / polished.gradient_steps
+            print(
+                f"  polish {a.polish}: {polished.run_s / a.degrees:.3f} s a degree against "
+                f"{res.run_s / a.degrees:.3f} s; one gradient step costs {step / per_eval:.1f} "
+                "evaluations",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

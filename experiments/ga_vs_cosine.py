@@ -41,6 +41,13 @@ CASES = {
     "h90_p64": [*H90, "--population", "64"],
     "mirrored_p64": ["--genes", "mirrored", "--population", "64"],
     "plan_two": ["--plan", "two"],
+    # the memetic GA at about the plain plan of two's wall time: one generation and one
+    # gradient step a degree (a step costs 110-141 evaluations: experiments/ga_rate.py)
+    "memetic_lamarckian": ["--plan", "two", "--generations", "1", "--polish", "1"],
+    "memetic_baldwinian": [
+        *["--plan", "two", "--generations", "1", "--polish", "1"],
+        *["--polish-mode", "baldwinian"],
+    ],
 }
 
 

@@ -29,21 +29,30 @@ from mjx_bird.cli.ga_settings import (  # noqa: F401  (the settings are read as 
     physics,
     reference_aero,
     search_config,
+    whole_wingbeats,
 )
 from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS
 from mjx_bird.ga.config import ALIASES, PLANS, SearchConfig
 from mjx_bird.ga.evaluate import SCORES
+from mjx_bird.ga.polish import POLISH_MODES
 from mjx_bird.ga.reference import ALIGNMENTS
 from mjx_bird.io import writers
 from mjx_bird.physics.mjcf import AERO_MODELS
+
+
+def _wingbeats(text: str):
+    """--wingbeats: an integer, or ``all``."""
+    return "all" if text == "all" else number(int, "--wingbeats")(text)
+
 
 #: The options of ``mjx-bird ga``, in --help order (``common.add_options``); a setting left out is
 #: None, so --resume can tell it from one given (``DEFAULTS``: what it then is).
 OPTIONS = (
     opt(
         "--wingbeats",
-        type=number(int, "--wingbeats"),
-        help="wingbeats to search, 360 degrees each (default 1)",
+        type=_wingbeats,
+        help="wingbeats to search, 360 degrees each, or all: every whole wingbeat of "
+        "--reference after --start-time (default 1)",
     ),
     opt(
         "--population",
@@ -117,6 +126,24 @@ OPTIONS = (
         help="weight of the velocity the horizon ends with (the last degree's displacement "
         "against the desired one's, times the horizon) in the fitness, in [0, 100] "
         f"(default {DEFAULTS['terminal']}; 0: positions only)",
+    ),
+    opt(
+        "--polish",
+        type=number(int, "--polish"),
+        help="gradient steps (Adam, through the horizon's rollout) on each degree's best genes "
+        "after its generations, in [0, 1000]: a memetic GA; the degree commits the better of "
+        f"the polished and unpolished genes (default {DEFAULTS['polish']}: none)",
+    ),
+    opt(
+        "--polish-mode",
+        choices=POLISH_MODES,
+        help="lamarckian: the polished genes replace the population's worst member; "
+        f"baldwinian: they are only scored and committed (default {DEFAULTS['polish_mode']})",
+    ),
+    opt(
+        "--polish-rate",
+        type=number(float, "--polish-rate"),
+        help=f"rad: the polish's Adam learning rate, in (0, 1] (default {DEFAULTS['polish_rate']})",
     ),
     opt(
         "--wingbeat-generations",
@@ -273,6 +300,8 @@ def resolve_settings(args) -> tuple[dict, str, str | None]:
     which given options must match. ValueError on a bad or conflicting setting."""
     given = _given(args)
     resume = getattr(args, "resume", None)
+    if resume and given.get("wingbeats") == "all":
+        given.pop("wingbeats")  # the resumed run's own count, resolved when it began
     if resume:
         path = os.path.join(resume, "settings.json")
         if not os.path.exists(path):
@@ -292,6 +321,9 @@ def resolve_settings(args) -> tuple[dict, str, str | None]:
         settings.setdefault("aero", "paper")  # a run begun before the setting flew the paper's
         settings.setdefault("plan", "one")  # and one gene set, positions only
         settings.setdefault("terminal", 0.0)
+        settings.setdefault("polish", 0)  # and no memetic step
+        settings.setdefault("polish_mode", DEFAULTS["polish_mode"])
+        settings.setdefault("polish_rate", DEFAULTS["polish_rate"])
         missing = sorted(set(DEFAULTS) - set(settings))
         if missing:
             raise ValueError(
@@ -315,6 +347,8 @@ def resolve_settings(args) -> tuple[dict, str, str | None]:
                 raise ValueError(f"--literal sets --{clash[0]} {LITERAL[clash[0]]}; leave it out")
             given = {**LITERAL, **given}
         settings = reference_aero({**DEFAULTS, **given}, given)
+        if settings["wingbeats"] == "all":
+            settings["wingbeats"] = whole_wingbeats(settings)
         out = getattr(args, "out", None) or os.path.join("runs", "ga")
         _check_out(out, bool(getattr(args, "overwrite", False)), settings)
     check_settings(settings)

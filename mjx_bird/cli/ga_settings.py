@@ -12,13 +12,14 @@ import math
 from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS
 from mjx_bird.ga.config import PLANS, SearchConfig, canonical_optimizer
 from mjx_bird.ga.evaluate import SCORES
+from mjx_bird.ga.polish import POLISH_MODES
 from mjx_bird.ga.reference import ALIGNMENTS
 from mjx_bird.physics.mjcf import AERO_MODELS
 
 _TRACE = SearchConfig()
 #: Defaults of the settings (None on the command line = not given, so --resume can tell).
 DEFAULTS = {
-    "wingbeats": 1,
+    "wingbeats": 1,  # or "all" on the command line: --reference's whole wingbeats
     "population": _TRACE.population_size,
     "generations": _TRACE.generations,
     "seed": 0,
@@ -32,6 +33,9 @@ DEFAULTS = {
     "wingbeat_horizon": _TRACE.wingbeat_horizon,
     "plan": _TRACE.plan,
     "terminal": _TRACE.terminal,
+    "polish": _TRACE.polish,
+    "polish_mode": _TRACE.polish_mode,
+    "polish_rate": _TRACE.polish_rate,
     "wingbeat_generations": _TRACE.wingbeat_generations,
     "tolerance": _TRACE.tolerance,
     "min_generations": _TRACE.min_generations,
@@ -63,6 +67,7 @@ LITERAL = {
     "wingbeat_horizon": _LITERAL.wingbeat_horizon,
     "plan": _LITERAL.plan,
     "terminal": _LITERAL.terminal,
+    "polish": _LITERAL.polish,
     "wingbeat_generations": _LITERAL.wingbeat_generations,
     "tolerance": _LITERAL.tolerance,
     "min_generations": _LITERAL.min_generations,
@@ -104,12 +109,14 @@ def estimate(settings: dict, force: bool = False) -> dict:
 #: default is.
 _TYPES = {
     **{k: int for k in ("wingbeats", "population", "generations", "seed", "elitism", "horizon")},
-    **{k: int for k in ("wingbeat_generations", "min_generations")},
+    **{k: int for k in ("wingbeat_generations", "min_generations", "polish")},
     **{k: float for k in ("tolerance", "terminal", "start_speed", "delta", "delta_tail")},
+    "polish_rate": float,
     "start_time": float,
     **{k: float for k in _OPT_PARAMS},
     **{k: bool for k in ("reevaluate", "wingbeat_horizon", "literal")},
     **{k: str for k in ("optimizer", "score", "step", "genes", "plan", "align", "aero")},
+    "polish_mode": str,
     **{k: "path" for k in ("start", "waypoints", "reference")},
 }
 _CHOICES = {
@@ -117,6 +124,7 @@ _CHOICES = {
     "step": STEP_ADAPTATIONS,
     "genes": GENE_LAYOUTS,
     "plan": PLANS,
+    "polish_mode": POLISH_MODES,
     "align": ALIGNMENTS,
     "aero": AERO_MODELS,
 }
@@ -173,6 +181,27 @@ def reference_aero(settings: dict, given: dict) -> dict:
     return {**settings, "aero": flown}
 
 
+def whole_wingbeats(settings: dict) -> int:
+    """``--wingbeats all``: the whole wingbeats --reference's record holds after --start-time
+    (its first step by default) on the settings' physics step; ValueError without --reference
+    or where it holds none."""
+    if not settings.get("reference"):
+        raise ValueError("--wingbeats all traces a recorded flight to its end: give --reference")
+    from mjx_bird.ga.reference import start_step
+    from mjx_bird.io.record import read_record
+
+    t = read_record(settings["reference"])[0]["time"]
+    t0 = float(t[0]) if settings.get("start_time") is None else settings["start_time"]
+    ph = physics(settings)
+    _, available = start_step(t, t0, ph.steps_per_degree, ph.timestep, settings["align"])
+    if available < 360:
+        raise ValueError(
+            f"--wingbeats all: {settings['reference']} holds {available} degrees after "
+            f"t = {t0:g} s, less than one wingbeat"
+        )
+    return available // 360
+
+
 def search_config(settings: dict) -> SearchConfig:
     return SearchConfig(
         population_size=settings["population"],
@@ -187,6 +216,9 @@ def search_config(settings: dict) -> SearchConfig:
         wingbeat_horizon=bool(settings["wingbeat_horizon"]),
         plan=settings["plan"],
         terminal=float(settings["terminal"]),
+        polish=settings["polish"],
+        polish_mode=settings["polish_mode"],
+        polish_rate=float(settings["polish_rate"]),
         wingbeat_generations=settings["wingbeat_generations"],
         tolerance=float(settings["tolerance"]),
         min_generations=settings["min_generations"],
@@ -231,6 +263,9 @@ def check_settings(settings: dict) -> None:
     _finite(settings, "start_speed", 0.0, 30.0)
     _finite(settings, "tolerance", 0.0, 10.0)
     _finite(settings, "terminal", 0.0, 100.0)
+    _finite(settings, "polish_rate", 0.0, 1.0, lo_open=True)
+    if not 0 <= settings["polish"] <= 1000:
+        raise ValueError(f"--polish must be in [0, 1000], got {settings['polish']}")
     _finite(settings, "start_time", 0.0, 3600.0)
     if settings["optimizer"] != "paper_ga":
         bad = [

@@ -11,6 +11,8 @@
 - ``optimizers``: the optimisers by name, their parameters, the unit box -> genes mapping;
 - ``degree``: one degree, jitted: the initialisation, a generation, the degree's generations and
   its committed rollout, the best so far and the counters, a two-set plan's boundary shift;
+- ``polish``: the memetic step, gradient steps (optax) on a degree's best genes through the
+  horizon's rollout, written back into the population or only scored;
 - ``search``: the per-degree search over the degrees, its checkpoints and exact resume;
 - ``result``: what a search produced (``SearchResult``) and the committed flight's records;
 - ``checkpoint``: the search's atomic checkpoints and their fingerprint.
@@ -63,6 +65,7 @@ from mjx_bird.ga.evaluate import (
     position_error,
 )
 from mjx_bird.ga.optimizers import decode, make_optimizer, optimizer_params
+from mjx_bird.ga.polish import POLISH_MODES
 from mjx_bird.ga.reference import RecordReference, from_record
 from mjx_bird.ga.result import RECORD_FIELDS, SearchResult
 from mjx_bird.ga.search import run_search
@@ -72,6 +75,7 @@ __all__ = [
     "GENE_SOURCE",
     "OPTIMIZERS",
     "PLANS",
+    "POLISH_MODES",
     "RECORD_FIELDS",
     "SCORES",
     "STEP_ADAPTATIONS",

@@ -39,12 +39,22 @@ def fingerprint(config: SearchConfig, params, seed: int, start: sim.State, desir
     p = {f.name: np.asarray(getattr(params, f.name)).tolist() for f in dataclasses.fields(params)}
     return {
         "version": CHECKPOINT_VERSION,
-        "config": dataclasses.asdict(config),
+        "config": _settings(config),
         "params": p,
         "seed": int(seed),
         "start": _hash_arrays(start.data.qpos, start.data.qvel, start.data.time, start.theta),
         "desired": _hash_arrays(desired),
     }
+
+
+def _settings(config: SearchConfig) -> dict:
+    """The config's fields, without the memetic step's while it is off: a checkpoint written
+    before that step existed resumes."""
+    settings = dataclasses.asdict(config)
+    if not config.polish:
+        for k in ("polish", "polish_mode", "polish_rate"):
+            settings.pop(k)
+    return settings
 
 
 RESULT_ARRAYS = (
@@ -56,6 +66,7 @@ RESULT_ARRAYS = (
     "population_evaluations",
     "degrees",
     "generations",
+    "polish_steps",
 )
 
 

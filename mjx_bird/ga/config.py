@@ -14,6 +14,7 @@ from evosax.algorithms import algorithms as EVOSAX_ALGORITHMS
 
 from mjx_bird.ga.algorithm import GENE_LAYOUTS, STEP_ADAPTATIONS, n_genes
 from mjx_bird.ga.evaluate import SCORES
+from mjx_bird.ga.polish import POLISH_MODES
 from mjx_bird.runtime import parallel
 
 #: Short names kept for evosax's algorithms that the command line has always offered.
@@ -79,14 +80,22 @@ class SearchConfig:
       the second set is tied to the first (a copy at the start of each degree: it cannot change
       the fitness); once the horizon crosses, both evolve; at the boundary every individual's
       second set becomes its first (``plan_population``). Population-based optimisers only;
-      not with ``wingbeat_horizon``. Over 10 wingbeats of cruise it held 8 within 0.050 m
-      (seed 0) and 10 within 0.072 m (seed 1) where one set passed 0.10 m in the second or
-      third (docs/results/ga); one set stays the default until the turn is measured;
+      not with ``wingbeat_horizon``. Over 10 wingbeats it held 0.10 m at every degree in three
+      of four runs (cruise and turn, seeds 0 and 1; 0.063-0.082 m), where one set passed 0.10
+      m in the second or third wingbeat of cruise, but lost seed 0's cruise in its ninth
+      wingbeat (docs/results/ga); one set stays the default, with which every other page was
+      measured;
     - terminal: weight of the velocity the horizon ends with (``evaluate.terminal_error``: the
       last degree's displacement against the desired one's, times H, as a position error) in
       the fitness; 0, the default: positions only. Meant for the slow drift in speed and height
       that half a wingbeat of positions hardly shows; at 1, with a plan of two, measured worse
       than without (docs/results/ga);
+    - polish: K gradient steps (Adam, ``polish_rate`` rad) on each degree's best genes after
+      its generations, the gradient of their fitness taken through the horizon's rollout
+      (``polish.polish``, a memetic GA); the degree commits the best of the unpolished and
+      polished genes. 0, the default: none. ``polish_mode``: ``lamarckian`` writes the polished
+      genes back into the population (population-based optimisers), ``baldwinian`` only scores
+      and commits them;
     - reevaluate: re-score the carried population at the start of every degree;
     - tolerance (m): stop a degree's generations once the best individual's RMS 3D error over the
       horizon is below it (0, the default: always run G). ``generations=20, tolerance=0.01``
@@ -116,6 +125,9 @@ class SearchConfig:
     wingbeat_horizon: bool = False
     plan: str = "one"
     terminal: float = 0.0
+    polish: int = 0
+    polish_mode: str = "lamarckian"
+    polish_rate: float = 0.01
     min_horizon_degrees: int = 10
     wingbeat_generations: int = 0
     reevaluate: bool = True
@@ -137,6 +149,7 @@ class SearchConfig:
             wingbeat_horizon=False,
             plan="one",
             terminal=0.0,
+            polish=0,
             wingbeat_generations=0,
             tolerance=0.0,
             min_generations=0,
@@ -195,6 +208,7 @@ class SearchConfig:
             ("step", self.step, STEP_ADAPTATIONS),
             ("genes", self.genes, GENE_LAYOUTS),
             ("plan", self.plan, PLANS),
+            ("polish_mode", self.polish_mode, POLISH_MODES),
         ):
             if value not in allowed:
                 raise ValueError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
@@ -222,5 +236,9 @@ class SearchConfig:
             raise ValueError(f"tolerance must be in [0, 10) m, got {self.tolerance}")
         if not (0.0 <= float(self.terminal) <= 100.0):
             raise ValueError(f"terminal must be in [0, 100], got {self.terminal}")
+        if int(self.polish) != self.polish or not 0 <= self.polish <= 1000:
+            raise ValueError(f"polish must be an integer in [0, 1000], got {self.polish}")
+        if not (0.0 < float(self.polish_rate) <= 1.0):
+            raise ValueError(f"polish_rate must be in (0, 1] rad, got {self.polish_rate}")
         if self.plan == "two" and self.wingbeat_horizon:
             raise ValueError("plan two plans past the wingbeat boundary: not with wingbeat_horizon")

@@ -17,10 +17,13 @@ from mjx_bird.ga.config import SearchConfig
 from mjx_bird.ga.evaluate import Evaluation, commit, evaluate_population
 from mjx_bird.ga.optimizers import (
     decode,
+    encode,
+    genome_bounds,
     initial_solutions,
     make_optimizer,
     population_based,
 )
+from mjx_bird.ga.polish import polish, write_back
 from mjx_bird.physics import pytree, sim
 from mjx_bird.runtime import parallel
 
@@ -60,7 +63,9 @@ class Counters:
     generation: evaluations in generations (the paper's P x G per degree); population: of the
     initial population (degree 0) or the re-evaluated carried one (``reevaluate``); failed:
     evaluations that diverged (fitness +inf), of either kind; degrees: degrees simulated by all
-    of them (H each); generations: generations run (fewer than G after an early stop).
+    of them (H each); generations: generations run (fewer than G after an early stop);
+    polish: gradient steps of the memetic step (``SearchConfig.polish``; one forward rollout of
+    H degrees and its reverse pass each, and one more forward rollout per degree).
     """
 
     generation: jax.Array
@@ -68,11 +73,12 @@ class Counters:
     failed: jax.Array
     degrees: jax.Array
     generations: jax.Array
+    polish: jax.Array
 
     @staticmethod
     def zero() -> "Counters":
         z = jnp.zeros((), jnp.int32)
-        return Counters(z, z, z, z, z)
+        return Counters(z, z, z, z, z, z)
 
     def add(self, ev: Evaluation, of_population: jax.Array) -> "Counters":
         n = jnp.sum(ev.count)
@@ -82,6 +88,7 @@ class Counters:
             self.failed + jnp.sum(jnp.where(jnp.isinf(ev.fitness), ev.count, 0)),
             self.degrees + jnp.sum(ev.degrees),
             self.generations + jnp.where(of_population, 0, 1),
+            self.polish,
         )
 
 
@@ -195,6 +202,7 @@ def search_degree(
     after ``min_generations``, once the best fitness is below ``good_enough`` (both traced;
     by default ``stop_rule(config)``). The best individual is then
     flown one degree by a recorded single-vehicle rollout, and that flight is committed.
+    With ``config.polish`` the best then takes that many gradient steps (``_polish``).
     ``plan`` (a plan of two sets only): (degrees to the wingbeat boundary, 1..360; whether this
     degree starts a wingbeat after the first), traced (``plan_population``); the committed
     degree flies the first set, and ``DegreeResult.genes`` is that set.
@@ -231,10 +239,29 @@ def search_degree(
         return g + 1, c
 
     _, (opt_state, best, counts) = jax.lax.while_loop(more, body, (g0, carry))
+    if config.polish:
+        opt_state, best, counts = _polish(
+            bird, config, opt_state, best, counts, sim_state, desired, weights, switch
+        )
     flown = best.genes[: config.n_genes]
     state, records = commit(bird, sim_state, flown)
     com = sim.mass_centre_of(bird, state.data)
     return opt_state, state, DegreeResult(best.fitness, flown, com, counts, records)
+
+
+def _polish(bird, config, opt_state, best, counts, sim_state, desired, weights, switch):
+    """The memetic step (``polish.polish``) on the degree's best; with ``lamarckian`` the
+    polished genes, where better, replace the population's worst member."""
+    lo, hi = genome_bounds(config, bird)
+    genes, fitness = polish(
+        bird, config, sim_state, best.genes, best.fitness, desired, weights, switch, lo, hi
+    )
+    if config.polish_mode == "lamarckian":
+        better = fitness < best.fitness
+        written = write_back(opt_state, encode(config, bird, genes), fitness)
+        opt_state = jax.tree.map(lambda a, b: jnp.where(better, a, b), written, opt_state)
+    counts = dataclasses.replace(counts, polish=counts.polish + config.polish)
+    return opt_state, Best(fitness, genes.astype(best.genes.dtype)), counts
 
 
 def stop_rule(config: SearchConfig) -> tuple[float, int]:

@@ -76,6 +76,11 @@ def optimizer_params(config: SearchConfig, bird, **overrides):
             f"plan {config.plan} needs a population-based optimizer (paper_ga, the GAs, DE, "
             f"PSO), got {config.optimizer}"
         )
+    if config.polish and config.polish_mode == "lamarckian" and not population_based(config):
+        raise ValueError(
+            f"polish mode lamarckian writes into a population: it needs a population-based "
+            f"optimizer (paper_ga, the GAs, DE, PSO), got {config.optimizer}; use baldwinian"
+        )
     lo, hi = genome_bounds(config, bird)
     algo = make_optimizer(config, (np.asarray(lo), np.asarray(hi)))
     params = algo.default_params
@@ -110,6 +115,14 @@ def decode(config: SearchConfig, bird, solutions: jax.Array) -> jax.Array:
     if config.algorithm == "paper_ga":
         return jnp.clip(solutions, lo, hi)
     return jnp.clip(lo + jnp.clip(solutions, 0.0, 1.0) * (hi - lo), lo, hi)
+
+
+def encode(config: SearchConfig, bird, genes: jax.Array) -> jax.Array:
+    """Genes (rad, inside the limits) -> the optimiser's solutions: ``decode``'s inverse."""
+    if config.algorithm == "paper_ga":
+        return genes
+    lo, hi = genome_bounds(config, bird)
+    return (genes - lo) / (hi - lo)
 
 
 def initial_solutions(config: SearchConfig, algo, key, params):

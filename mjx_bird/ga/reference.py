@@ -77,6 +77,21 @@ def check_same_model(bird, mj: mujoco.MjModel, source: str) -> None:
 ALIGNMENTS = ("degree", "wingbeat")
 
 
+def start_step(times, start_time: float, steps_per_degree: int, dt: float, align: str):
+    """(step of a record whose ``times`` (s) a reference starts at, whole degrees after it):
+    the first degree boundary, or wingbeat start (``align``), at or after ``start_time``.
+    ValueError where ``start_time`` is outside the record."""
+    t, spd = np.asarray(times, float), int(steps_per_degree)
+    if not (np.isfinite(start_time) and t[0] - 1e-9 <= start_time <= t[-1]):
+        raise ValueError(
+            f"start time must be within the record, [{t[0]:.4f}, {t[-1]:.4f}] s; got {start_time}"
+        )
+    # Every flight starts on a degree boundary (Theta = 0 at step 0) with whole steps per degree.
+    k = int(np.searchsorted(t, start_time - 0.5 * dt))
+    k += (-k) % (spd * (360 if align == "wingbeat" else 1))
+    return k, max(0, (len(t) - 1 - k) // spd)
+
+
 def from_record(
     bird,
     rec: dict,
@@ -98,14 +113,7 @@ def from_record(
         raise ValueError(f"align must be one of {', '.join(ALIGNMENTS)}, got {align!r}")
     check_same_model(bird, mj, source)
     t, spd = np.asarray(rec["time"], float), bird.physics.steps_per_degree
-    if not (np.isfinite(start_time) and t[0] - 1e-9 <= start_time <= t[-1]):
-        raise ValueError(
-            f"start time must be within the record, [{t[0]:.4f}, {t[-1]:.4f}] s; got {start_time}"
-        )
-    # Every flight starts on a degree boundary (Theta = 0 at step 0) with whole steps per degree.
-    k = int(np.searchsorted(t, start_time - 0.5 * bird.dt))
-    k += (-k) % (spd * (360 if align == "wingbeat" else 1))
-    available = (len(t) - 1 - k) // spd
+    k, available = start_step(t, start_time, spd, bird.dt, align)
     if available < n_degrees:
         raise ValueError(
             f"{source} ends at t = {t[-1]:.3f} s: {available} degrees ({available / 360:.2f} "

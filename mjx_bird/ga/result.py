@@ -25,8 +25,10 @@ class SearchResult:
     positions (those past degree n only feed the last horizons); evaluations (n,) in each
     degree's generations; population_evaluations (n,) of the initial (degree 0) or re-evaluated
     population; degrees (n,) simulated by each degree's evaluations; generations (n,) run in each
-    degree; failed (diverged evaluations, +inf fitness); records: the committed flight, per
-    physics step (``RECORD_FIELDS``, n x steps_per_degree rows; the format of ``record.npz``).
+    degree; polish_steps (n,) gradient steps of the memetic step in each degree
+    (``SearchConfig.polish``; not evaluations); failed (diverged evaluations, +inf fitness);
+    records: the committed flight, per physics step (``RECORD_FIELDS``, n x steps_per_degree
+    rows; the format of ``record.npz``).
     Wall times (s, summed over resumed sessions): compile_s (XLA compilation), run_s (the
     degrees' computation), checkpoint_s (writing).
     """
@@ -43,6 +45,7 @@ class SearchResult:
     population_evaluations: np.ndarray
     degrees: np.ndarray
     generations: np.ndarray
+    polish_steps: np.ndarray
     records: dict
     failed: int
     compile_s: float
@@ -81,6 +84,20 @@ class SearchResult:
         return self.generation_evaluations + int(
             np.sum(self.population_evaluations[: self.degrees_done])
         )
+
+    @property
+    def gradient_steps(self) -> int:
+        """Gradient steps of the memetic step (``SearchConfig.polish``), all degrees."""
+        return int(np.sum(self.polish_steps[: self.degrees_done]))
+
+    @property
+    def polish_degrees(self) -> int:
+        """Degrees the memetic step simulated forward: H per gradient step, and H for the
+        polished genes' last score in each degree that polished (each gradient step also runs
+        its reverse pass)."""
+        h = self.config.horizon_degrees
+        polished = int(np.sum(self.polish_steps[: self.degrees_done] > 0))
+        return h * (self.gradient_steps + polished)
 
     @property
     def simulated_degrees(self) -> int:
@@ -123,6 +140,7 @@ def empty_result(config, seed, desired, n, spd, start) -> SearchResult:
         population_evaluations=np.zeros(n, np.int64),
         degrees=np.zeros(n, np.int64),
         generations=np.zeros(n, np.int64),
+        polish_steps=np.zeros(n, np.int64),
         records=records,
         failed=0,
         compile_s=0.0,
@@ -140,7 +158,8 @@ def resume_into(res: SearchResult, data: dict, checkpoint: str, fp: dict) -> int
             "resume with the settings it was started with"
         )
     for k in ckpt.RESULT_ARRAYS:
-        getattr(res, k)[:] = data[k]
+        if k in data:  # a checkpoint from before the memetic step has no polish_steps: zeros
+            getattr(res, k)[:] = data[k]
     for k in res.records:
         res.records[k][:] = data[f"record_{k}"]
     res.failed = int(data["failed"])

@@ -28,7 +28,8 @@ where it happens (``Evaluation.count`` summed by ``Counters``): every generation
 not in the paper's figure) and with ``reevaluate`` the carried population (P per later degree).
 ``ga_evaluations`` is their total. *Simulated degrees* count what the evaluations cost: H per
 evaluation, plus the one committed degree (``simulated_degrees``). The cosine generator costs
-360 of both per wingbeat.
+360 of both per wingbeat. The memetic step (``SearchConfig.polish``) is counted apart: its
+gradient steps (``polish_steps``) and the degrees they flew forward (``polish_degrees``).
 
 Optimisers: ``paper_ga`` (``algorithm.PaperGA``, in radians inside the joint limits) or any
 algorithm of evosax's registry by name (``evosax.algorithms.algorithms``, population- and
@@ -297,6 +298,7 @@ def _keep_degree(res, d: int, out: DegreeResult, sim_state, opt_state, spd: int)
     res.population_evaluations[d] = int(c.population)
     res.degrees[d] = int(c.degrees)
     res.generations[d] = int(c.generations)
+    res.polish_steps[d] = int(c.polish)
     res.failed += int(c.failed)
     res.degrees_done = d + 1
     if not np.isfinite(out.fitness):

@@ -343,6 +343,10 @@ def _measured(res, cosine: dict, problem: Problem) -> dict:
             "simulated_degrees_per_s": res.simulated_degrees / max(res.run_s, 1e-12),
             "evaluations_per_wingbeat": res.ga_evaluations / wingbeats,
             "simulated_degrees_per_wingbeat": res.simulated_degrees / wingbeats,
+            # the memetic step (--polish): gradient steps and the degrees they flew forward,
+            # each with its reverse pass; not in the evaluations nor the simulated degrees
+            "gradient_steps": res.gradient_steps,
+            "polish_degrees": res.polish_degrees,
         },
         "cosine": {
             "evaluations": cos_evals,
