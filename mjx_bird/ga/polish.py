@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import optax
 
 from mjx_bird.ga.evaluate import evaluate_individual
 
@@ -36,6 +35,7 @@ def polish(bird, config, state, genes, fitness, desired, weights, switch, lo, hi
     """``config.polish`` Adam steps (rate ``config.polish_rate``, rad) on ``genes`` (the
     degree's best, fitness ``fitness`` m^2) from ``state``. Returns (genes, fitness) of the
     best seen, the unpolished ones included."""
+    import optax  # here: the settings (``POLISH_MODES``) load without it
 
     def f(g):
         ev = evaluate_individual(bird, state, g, desired, weights, switch, config.terminal)
