@@ -376,6 +376,7 @@ SLOW_FILES = frozenset(
     {
         "test_ga.py",
         "test_ga_resume.py",
+        "test_ga_polish.py",
         "test_distributed.py",
         "test_grad.py",
         "test_bench.py",
