@@ -319,11 +319,8 @@ def resolve_settings(args) -> tuple[dict, str, str | None]:
                 f"{path}: the GA settings must be a JSON object, got {type(settings).__name__}"
             )
         settings.setdefault("aero", "paper")  # a run begun before the setting flew the paper's
-        settings.setdefault("plan", "one")  # and one gene set, positions only
-        settings.setdefault("terminal", 0.0)
-        settings.setdefault("polish", 0)  # and no memetic step
-        settings.setdefault("polish_mode", DEFAULTS["polish_mode"])
-        settings.setdefault("polish_rate", DEFAULTS["polish_rate"])
+        for k in ("plan", "terminal", "polish", "polish_mode", "polish_rate"):
+            settings.setdefault(k, DEFAULTS[k])  # one gene set, positions only, no polish
         missing = sorted(set(DEFAULTS) - set(settings))
         if missing:
             raise ValueError(

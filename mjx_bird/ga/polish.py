@@ -15,9 +15,9 @@ Two ways the polished genes go on (``POLISH_MODES``):
 - ``baldwinian``: the population keeps its own genes; only the commit and the degree's best
   fitness use the polished ones (the search learns nothing from the polish but its score).
 
-Cost: every step is one forward rollout of H degrees and its reverse pass; ``polish`` returns
-the steps taken (K) and the forward rollouts made (K + 1), which the search counts apart from
-the evaluations (``SearchResult.polish_steps``).
+Cost: every step is one forward rollout of H degrees and its reverse pass, and one more forward
+rollout scores the last step's genes; the search counts the steps apart from the evaluations
+(``degree.Counters.polish``, ``SearchResult.polish_steps``).
 """
 
 from __future__ import annotations
