@@ -347,6 +347,7 @@ LONGEST_FIRST = (
     "test_aero_vehicle.py",
     "test_aero_unsteady_numpy.py",
     "test_ga_resume.py",
+    "test_ga_polish.py",
     "test_distributed.py",
     "test_grad.py",
     "test_bench.py",

@@ -35,14 +35,24 @@ def polish(bird, config, state, genes, fitness, desired, weights, switch, lo, hi
     """``config.polish`` Adam steps (rate ``config.polish_rate``, rad) on ``genes`` (the
     degree's best, fitness ``fitness`` m^2) from ``state``. Returns (genes, fitness) of the
     best seen, the unpolished ones included."""
-    import optax  # here: the settings (``POLISH_MODES``) load without it
 
     def f(g):
         ev = evaluate_individual(bird, state, g, desired, weights, switch, config.terminal)
         return ev.fitness
 
+    return descend(f, genes, fitness, lo, hi, config.polish, config.polish_rate)
+
+
+def descend(f, genes, fitness, lo, hi, steps: int, rate: float):
+    """``steps`` Adam steps (optax, learning rate ``rate``) on ``f`` from ``genes`` (whose
+    value is ``fitness``), each step's genes clipped to [lo, hi] and a non-finite gradient
+    component taken as 0. Returns (genes, value) of the lowest value seen: ``genes`` itself,
+    the genes of each step (scored by the gradient's forward pass) or the last step's (scored
+    by one more call of ``f``)."""
+    import optax  # here: the settings (``POLISH_MODES``) load without it
+
     value_and_grad = jax.value_and_grad(f)
-    opt = optax.adam(config.polish_rate)
+    opt = optax.adam(rate)
 
     def keep(best, g, v):
         better = v < best[1]  # +inf or NaN is never better
@@ -57,7 +67,7 @@ def polish(bird, config, state, genes, fitness, desired, weights, switch, lo, hi
         return (jnp.clip(g + update, lo, hi), opt_state, best), None
 
     carry = (genes, opt.init(genes), (genes, fitness))
-    (g, _, best), _ = jax.lax.scan(body, carry, None, length=config.polish)
+    (g, _, best), _ = jax.lax.scan(body, carry, None, length=steps)
     return keep(best, g, f(g))
 
 
