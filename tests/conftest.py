@@ -371,8 +371,8 @@ LONGEST_FIRST = (
 
 
 #: The quick tier (``python -m pytest -m "not slow"``) leaves out these files: the GA, gradient,
-#: distributed, planner and whole-flight files whose compiles and flights take most of the
-#: full suite's time.
+#: distributed, planner, training and whole-flight files whose compiles and flights take most of
+#: the full suite's time.
 SLOW_FILES = frozenset(
     {
         "test_ga.py",
@@ -393,6 +393,7 @@ SLOW_FILES = frozenset(
         "test_interrupts.py",
         "test_aero_vehicle.py",
         "test_aero_unsteady_numpy.py",
+        "test_learn.py",
     }
 )
 
