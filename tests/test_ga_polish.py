@@ -18,7 +18,6 @@ from mjx_bird.cosine.generator import CosineParams
 from mjx_bird.ga import algorithm as A
 from mjx_bird.ga import optimizers, search
 from mjx_bird.ga import polish as M
-from mjx_bird.physics import model, sim
 from mjx_bird.runtime.executables import compiled
 
 P, G, H = 8, 3, 12
@@ -29,15 +28,9 @@ HORIZON = search.SearchConfig(P, G, horizon_degrees=H, tolerance=0.0)
 
 
 @pytest.fixture(scope="module")
-def bird():
-    return model.build().bird
-
-
-@pytest.fixture(scope="module")
-def start(bird):
-    qvel = np.zeros(bird.mx.nv)
-    qvel[0] = 7.0
-    return sim.init(bird, qvel=qvel)
+def start(bird, helpers):
+    """7 m/s forward, the GA module's start (its programs' shapes); ``bird``: conftest's."""
+    return helpers.forward_velocity_state(bird, 7.0)
 
 
 @pytest.fixture(scope="module")

@@ -111,12 +111,10 @@ _TYPES = {
     **{k: int for k in ("wingbeats", "population", "generations", "seed", "elitism", "horizon")},
     **{k: int for k in ("wingbeat_generations", "min_generations", "polish")},
     **{k: float for k in ("tolerance", "terminal", "start_speed", "delta", "delta_tail")},
-    "polish_rate": float,
-    "start_time": float,
-    **{k: float for k in _OPT_PARAMS},
+    **{k: float for k in ("polish_rate", "start_time", *_OPT_PARAMS)},
     **{k: bool for k in ("reevaluate", "wingbeat_horizon", "literal")},
-    **{k: str for k in ("optimizer", "score", "step", "genes", "plan", "align", "aero")},
-    "polish_mode": str,
+    **{k: str for k in ("optimizer", "score", "step", "genes", "plan", "polish_mode")},
+    **{k: str for k in ("align", "aero")},
     **{k: "path" for k in ("start", "waypoints", "reference")},
 }
 _CHOICES = {
